@@ -1,0 +1,28 @@
+# Two entry points (see README): `make demo` runs the main job on a bundled
+# sample recording, `make test` runs the test suite. Each sets itself up.
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+FIPP := $(VENV)/bin/fipp
+STAMP := $(VENV)/.fipp-installed
+SAMPLE ?= sample_data/single_flow.bag
+OUT ?= out/demo
+
+.PHONY: demo test setup clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml scripts/setup.sh
+	bash scripts/setup.sh $(VENV)
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(FIPP) info $(SAMPLE)
+	$(FIPP) ingest $(SAMPLE) -o $(OUT)
+	@echo "session written to $(OUT)"
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

@@ -1,0 +1,1 @@
+"""The click layer: parse options, call one stage, map errors to exit codes (in main.py)."""

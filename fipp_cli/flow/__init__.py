@@ -1,0 +1,1 @@
+"""Flow fields: grid geometry, the Active-Langevin and baseline models, extraction."""

@@ -1,0 +1,1 @@
+"""Recording readers: one per container format, behind one registry (``registry.py``)."""

@@ -1,0 +1,170 @@
+"""Bundled message definitions of the people trackers fipp reads, and their decoders.
+
+Track families: ``hdl_people_tracking/TrackArray`` (the paper's tracker; the ROS2 port
+publishes ``hdl_people_tracking_msgs/msg/TrackArray``), ``spencer_tracking_msgs/TrackedPersons``
+and ``people_msgs/People``. Definitions are registered into a typestore whenever a
+recording does not carry its own.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from typing import Any, Callable, Literal
+
+import numpy as np
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+Dialect = Literal["ros1", "ros2"]
+
+#: package folder under msg/ -> package names it is registered as
+_PACKAGES: dict[str, tuple[str, ...]] = {
+    "hdl_people_tracking": ("hdl_people_tracking", "hdl_people_tracking_msgs"),
+    "spencer_tracking_msgs": ("spencer_tracking_msgs",),
+    "people_msgs": ("people_msgs",),
+}
+
+TRACK_TYPE_NAMES: tuple[str, ...] = (
+    "TrackArray",
+    "TrackedPersons",
+    "People",
+)
+POINTCLOUD_TYPES: tuple[str, ...] = ("sensor_msgs/msg/PointCloud2",)
+TF_TYPES: tuple[str, ...] = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
+ODOMETRY_TYPES: tuple[str, ...] = ("nav_msgs/msg/Odometry",)
+
+
+def normalize_type(name: str) -> str:
+    """'pkg/Name' or 'pkg/msg/Name' -> 'pkg/msg/Name'."""
+    parts = name.strip().split("/")
+    if len(parts) == 2:
+        return f"{parts[0]}/msg/{parts[1]}"
+    return name.strip()
+
+
+def bundled_definitions() -> dict[str, str]:
+    """Message type name ('pkg/msg/Name') -> .msg text, for every bundled type and alias."""
+    out: dict[str, str] = {}
+    root = resources.files(__package__) / "msg"
+    for folder, aliases in _PACKAGES.items():
+        msgdir = root / folder / "msg"
+        for entry in sorted(msgdir.iterdir(), key=lambda e: e.name):
+            if not entry.name.endswith(".msg"):
+                continue
+            text = entry.read_text()
+            for alias in aliases:
+                out[f"{alias}/msg/{entry.name[:-4]}"] = text.replace(f"{folder}/", f"{alias}/")
+    return out
+
+
+@lru_cache(maxsize=2)
+def typestore_for(dialect: Dialect) -> Typestore:
+    """A typestore with the standard types of the dialect plus fipp's bundled tracker types."""
+    store = get_typestore(Stores.ROS1_NOETIC if dialect == "ros1" else Stores.ROS2_HUMBLE)
+    types: dict[str, Any] = {}
+    for name, text in bundled_definitions().items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+def is_track_type(msgtype: str) -> bool:
+    """True for a message type fipp decodes as people tracks."""
+    return _decoder_for(normalize_type(msgtype)) is not None
+
+
+@dataclass(frozen=True)
+class TrackBatch:
+    """People in one track message: positions and velocities in ``frame_id``."""
+
+    stamp_ns: int
+    frame_id: str
+    ids: np.ndarray  # int64 (n,)
+    pos: np.ndarray  # float64 (n, 3)
+    vel: np.ndarray | None  # float64 (n, 3) or None when the message has none
+
+
+def stamp_ns(header: Any) -> int:
+    """ROS header stamp (ROS1 ``secs/nsecs`` is normalised to ``sec/nanosec`` by rosbags)."""
+    st = header.stamp
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+
+
+def _xyz(points: list[Any]) -> np.ndarray:
+    if not points:
+        return np.zeros((0, 3))
+    return np.array([(p.x, p.y, p.z) for p in points], dtype=np.float64)
+
+
+def _decode_hdl(msg: Any) -> TrackBatch:
+    tr = msg.tracks
+    return TrackBatch(
+        stamp_ns(msg.header),
+        msg.header.frame_id,
+        np.array([t.id for t in tr], dtype=np.int64),
+        _xyz([t.pos for t in tr]),
+        _xyz([t.vel for t in tr]),
+    )
+
+
+def _decode_spencer(msg: Any) -> TrackBatch:
+    tr = msg.tracks
+    return TrackBatch(
+        stamp_ns(msg.header),
+        msg.header.frame_id,
+        np.array([t.track_id for t in tr], dtype=np.uint64).astype(np.int64),
+        _xyz([t.pose.pose.position for t in tr]),
+        _xyz([t.twist.twist.linear for t in tr]),
+    )
+
+
+def person_id(name: str) -> int:
+    """people_msgs names are strings: a decimal name is its number, else a stable 31-bit hash."""
+    s = name.strip()
+    if s.lstrip("-").isdigit():
+        return int(s)
+    return int(zlib.crc32(s.encode()) & 0x7FFFFFFF) + (1 << 40)
+
+
+def _decode_people(msg: Any) -> TrackBatch:
+    pp = msg.people
+    return TrackBatch(
+        stamp_ns(msg.header),
+        msg.header.frame_id,
+        np.array([person_id(p.name) for p in pp], dtype=np.int64),
+        _xyz([p.position for p in pp]),
+        _xyz([p.velocity for p in pp]),
+    )
+
+
+_DECODERS: dict[str, Callable[[Any], TrackBatch]] = {
+    "TrackArray": _decode_hdl,
+    "TrackedPersons": _decode_spencer,
+    "People": _decode_people,
+}
+_PKG_OF: dict[str, tuple[str, ...]] = {
+    "TrackArray": ("hdl_people_tracking", "hdl_people_tracking_msgs"),
+    "TrackedPersons": ("spencer_tracking_msgs",),
+    "People": ("people_msgs",),
+}
+
+
+def _decoder_for(msgtype: str) -> Callable[[Any], TrackBatch] | None:
+    parts = msgtype.split("/")
+    if len(parts) != 3:
+        return None
+    pkg, _, name = parts
+    if name in _DECODERS and pkg in _PKG_OF[name]:
+        return _DECODERS[name]
+    return None
+
+
+def decode_tracks(msgtype: str, msg: Any) -> TrackBatch:
+    """Decode one deserialized track message of any supported family."""
+    dec = _decoder_for(normalize_type(msgtype))
+    if dec is None:
+        raise ValueError(f"not a track message type: {msgtype}")
+    return dec(msg)

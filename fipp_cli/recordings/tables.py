@@ -1,0 +1,177 @@
+"""Trajectory tables from public pedestrian datasets, and a documented generic CSV.
+
+=========  ==================================  ===========  ===========================
+format     columns                             units        frame period
+=========  ==================================  ===========  ===========================
+eth-ucy    ``frame ped_id x y`` (whitespace)   metres       ``--dt`` required: seconds
+                                                            between consecutive frame
+                                                            numbers present (0.4 for
+                                                            frames 0, 10, 20 of zara01)
+hermes     ``ID FRAME X Y Z`` (whitespace)     centimetres  16 frames/s (``--dt``
+                                                            overrides)
+thor       ``time_s,id,x,y,speed,angle``       m, m/s, rad  timestamps in the file
+csv        header ``t,id,x,y[,vx,vy]``         s, m, m/s    timestamps in the file
+=========  ==================================  ===========  ===========================
+
+Files are parsed as numbers only (never evaluated). A bad file raises BadInputError
+naming the file and the cause.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from ..errors import BadInputError, UsageError
+from ..tracks import Tracks, make_table
+
+HERMES_FPS = 16.0
+TABLE_FORMATS: tuple[str, ...] = ("eth-ucy", "hermes", "thor", "csv")
+
+
+def _read_numeric(path: Path, sep: str | None, ncols: tuple[int, ...], header: bool = False) -> pd.DataFrame:
+    try:
+        if sep is None:
+            df = pd.read_csv(path, sep=r"\s+", header=None, comment="#", engine="c", dtype=float)
+        else:
+            df = pd.read_csv(path, sep=sep, header=0 if header else None, comment="#", skipinitialspace=True)
+    except FileNotFoundError:
+        raise BadInputError("no such file", path) from None
+    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise BadInputError(f"not a numeric table: {str(exc).splitlines()[0]}", path) from None
+    except pd.errors.EmptyDataError:
+        raise BadInputError("empty table", path) from None
+    if df.empty:
+        raise BadInputError("empty table", path)
+    if df.shape[1] not in ncols:
+        raise BadInputError(
+            f"expected {' or '.join(map(str, ncols))} columns, found {df.shape[1]}", path
+        )
+    return df
+
+
+def frame_step(frames: np.ndarray) -> float:
+    """Spacing of the frame numbers present: the gcd of their differences (1 if only one)."""
+    u = np.unique(frames)
+    if len(u) < 2:
+        return 1.0
+    d = np.diff(u)
+    if np.allclose(u, np.round(u)):
+        return float(np.gcd.reduce(np.round(d).astype(np.int64)))
+    return float(d.min())
+
+
+def read_eth_ucy(path: Path, dt: float | None) -> Tracks:
+    """ETH/UCY ``frame ped_id x y``; ``dt`` is the period between consecutive present frames."""
+    if dt is None:
+        raise UsageError(
+            f"{path}: ETH/UCY tables carry no frame period; pass --dt (seconds between "
+            "consecutive frame numbers present, e.g. 0.4 for zara01's frames 0, 10, 20)"
+        )
+    df = _read_numeric(path, None, (4,))
+    frames = df[0].to_numpy()
+    step = frame_step(frames)
+    t = (frames - frames.min()) / step * dt
+    table, src = make_table(t, df[1].to_numpy(), df[2].to_numpy(), df[3].to_numpy())
+    return Tracks(table, "world", src)
+
+
+def read_hermes(path: Path, dt: float | None) -> Tracks:
+    """HERMES ``ID FRAME X Y Z`` in centimetres at 16 frames/s (``dt`` per frame number)."""
+    df = _read_numeric(path, None, (5,))
+    period = (1.0 / HERMES_FPS) if dt is None else dt
+    t = df[1].to_numpy() * period
+    table, src = make_table(t, df[0].to_numpy(), df[2].to_numpy() / 100.0, df[3].to_numpy() / 100.0)
+    return Tracks(table, "world", src)
+
+
+def read_thor(path: Path, dt: float | None) -> Tracks:
+    """THOR ``time_s,id,x,y,speed,angle`` (velocity from speed and motion angle)."""
+    df = _read_numeric(path, ",", (6,))
+    try:
+        arr = df.to_numpy(dtype=float)
+    except ValueError:
+        raise BadInputError("THOR table holds non-numeric values", path) from None
+    speed, ang = arr[:, 4], arr[:, 5]
+    table, src = make_table(
+        arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], speed * np.cos(ang), speed * np.sin(ang), given="table"
+    )
+    return Tracks(table, "world", src)
+
+
+def read_generic_csv(path: Path, dt: float | None) -> Tracks:
+    """Generic CSV with header ``t,id,x,y`` and optional ``vx,vy`` (s, m, m/s)."""
+    df = _read_numeric(path, ",", (4, 5, 6, 7, 8, 9, 10), header=True)
+    df.columns = [str(c).strip().lower() for c in df.columns]
+    need = ["t", "id", "x", "y"]
+    missing = [c for c in need if c not in df.columns]
+    if missing:
+        raise BadInputError(f"CSV lacks column(s) {', '.join(missing)} (need header t,id,x,y[,vx,vy])", path)
+    try:
+        num = df.apply(pd.to_numeric, errors="raise")
+    except (ValueError, TypeError) as exc:
+        raise BadInputError(f"non-numeric value in CSV: {exc}", path) from None
+    has_v = "vx" in num.columns and "vy" in num.columns
+    table, src = make_table(
+        num["t"], num["id"], num["x"], num["y"],
+        num["vx"] if has_v else None, num["vy"] if has_v else None, given="table",
+    )
+    return Tracks(table, "world", src)
+
+
+TABLE_READERS: dict[str, Callable[[Path, float | None], Tracks]] = {
+    "eth-ucy": read_eth_ucy,
+    "hermes": read_hermes,
+    "thor": read_thor,
+    "csv": read_generic_csv,
+}
+
+
+def sniff_table(path: Path) -> str | None:
+    """Guess a table format from the first lines (None when it looks like none)."""
+    try:
+        with open(path, "r", errors="strict") as fh:
+            lines = [ln for ln in (fh.readline() for _ in range(5)) if ln.strip()]
+    except (OSError, UnicodeDecodeError):
+        return None
+    if not lines:
+        return None
+    first = lines[0].strip()
+    if "," in first:
+        head = [c.strip().lower() for c in first.split(",")]
+        if head[:4] == ["t", "id", "x", "y"]:
+            return "csv"
+        if len(head) == 6 and _all_numeric(head):
+            return "thor"
+        return None
+    cols = first.split()
+    if _all_numeric(cols):
+        if len(cols) == 4:
+            return "eth-ucy"
+        if len(cols) == 5:
+            return "hermes"
+    return None
+
+
+def _all_numeric(cells: list[str]) -> bool:
+    try:
+        [float(c) for c in cells]
+    except ValueError:
+        return False
+    return True
+
+
+def read_table(path: str | Path, fmt: str, dt: float | None = None) -> Tracks:
+    """Read a trajectory table of format ``fmt`` into Tracks (frame 'world')."""
+    path = Path(path)
+    if fmt not in TABLE_READERS:
+        raise UsageError(f"unknown table format {fmt!r}; known: {', '.join(TABLE_FORMATS)}")
+    if not path.is_file():
+        raise BadInputError("no such file", path)
+    tracks = TABLE_READERS[fmt](path, dt)
+    if len(tracks) == 0:
+        raise BadInputError("table holds no finite positions", path)
+    return tracks

@@ -1,0 +1,173 @@
+"""The session folder every stage reads and writes.
+
+Layout (all written atomically: a temporary file in the same folder, then rename):
+
+- ``session.json``: what was ingested, from where, in which frame, with which
+  configuration, and a record per stage of the hashes of its inputs and settings;
+- ``tracks.parquet``: the track table (see ``fipp_cli.tracks``);
+- ``poses.parquet``: sensor pose per point-cloud frame (``t, x, y, yaw``), when clouds exist;
+- ``visibility.npz``, when clouds exist: ``grid_origin`` (x0, y0), ``grid_resolution``,
+  ``grid_shape`` (ny, nx) (see ``fipp_cli.flow.grid.Grid``); ``stamps`` (n,) s of the cloud
+  frames; ``observed`` (n, ceil(ny*nx/8)) uint8, each row ``np.packbits`` of that frame's
+  observed-cell mask (row-major, ``np.unpackbits(row)[:ny*nx].reshape(ny, nx)``);
+  ``observed_ever`` (ny, nx) bool; ``obstacles`` (ny, nx) bool, static obstacles (not
+  inflated); ``obstacle_ratio`` (ny, nx) float32, the share of frames observing a cell
+  in which it was hit above the ground by something that was not a tracked person;
+- later stages add ``flow.npz``, ``validation.parquet``, ``plan.json`` and so on.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+import pandas as pd
+
+from .errors import BadInputError
+from .tracks import Tracks, validate_table
+
+SESSION_FILE = "session.json"
+TRACKS_FILE = "tracks.parquet"
+POSES_FILE = "poses.parquet"
+VISIBILITY_FILE = "visibility.npz"
+
+
+@contextlib.contextmanager
+def atomic_path(dest: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``dest``; rename it onto ``dest`` only on success."""
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".fipp-tmp-{dest.name}.", dir=dest.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, dest)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+        raise
+
+
+def write_bytes_atomic(dest: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``dest`` atomically."""
+    with atomic_path(dest) as tmp:
+        tmp.write_bytes(data)
+
+
+def write_json_atomic(dest: str | Path, obj: Any) -> None:
+    """Write ``obj`` as indented JSON atomically (NaN is refused)."""
+    text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False, default=_json_default)
+    write_bytes_atomic(dest, (text + "\n").encode())
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def write_parquet_atomic(dest: str | Path, df: pd.DataFrame) -> None:
+    """Write a DataFrame as Parquet (zstd) atomically."""
+    with atomic_path(dest) as tmp:
+        df.to_parquet(tmp, index=False, compression="zstd")
+
+
+def write_npz_atomic(dest: str | Path, **arrays: np.ndarray) -> None:
+    """Write arrays into a compressed .npz atomically (readable by plain numpy)."""
+    with atomic_path(dest) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+
+def file_hash(path: str | Path, chunk: int = 1 << 20) -> str:
+    """SHA-256 (first 16 hex digits) of a file or, for a folder, of its files in order."""
+    path = Path(path)
+    h = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for f in files:
+        h.update(f.name.encode())
+        with open(f, "rb") as fh:
+            while block := fh.read(chunk):
+                h.update(block)
+    return h.hexdigest()[:16]
+
+
+class Session:
+    """A session folder: typed access to what the stages wrote."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def file(self, name: str) -> Path:
+        return self.path / name
+
+    def exists(self) -> bool:
+        return (self.path / SESSION_FILE).is_file()
+
+    def require(self) -> "Session":
+        """Raise BadInputError unless this is a complete ingested session."""
+        if not self.path.is_dir():
+            raise BadInputError("no such session folder", self.path)
+        if not self.exists():
+            raise BadInputError(f"not a fipp session (no {SESSION_FILE}); run 'fipp ingest' first", self.path)
+        return self
+
+    @property
+    def info(self) -> dict[str, Any]:
+        """Contents of session.json."""
+        p = self.file(SESSION_FILE)
+        try:
+            return json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise BadInputError(f"cannot read session metadata: {exc}", p) from None
+
+    def write_info(self, info: dict[str, Any]) -> None:
+        write_json_atomic(self.file(SESSION_FILE), info)
+
+    def update_info(self, **sections: Any) -> None:
+        """Merge top-level sections into session.json."""
+        info = self.info
+        info.update(sections)
+        self.write_info(info)
+
+    def read_tracks(self) -> Tracks:
+        """Load tracks.parquet with its frame and velocity source."""
+        p = self.file(TRACKS_FILE)
+        try:
+            df = pd.read_parquet(p)
+        except (OSError, ValueError) as exc:
+            raise BadInputError(f"cannot read tracks: {exc}", p) from None
+        validate_table(df, str(p))
+        info = self.info
+        return Tracks(df, info.get("fixed_frame", ""), info.get("tracks", {}).get("velocity_source", "message"))
+
+    def read_poses(self) -> pd.DataFrame | None:
+        p = self.file(POSES_FILE)
+        return pd.read_parquet(p) if p.is_file() else None
+
+    def read_visibility(self) -> "dict[str, np.ndarray] | None":
+        """visibility.npz as a dict of arrays (None when the session has no clouds)."""
+        p = self.file(VISIBILITY_FILE)
+        if not p.is_file():
+            return None
+        with np.load(p, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+
+
+def npz_bytes(**arrays: np.ndarray) -> bytes:
+    """Compressed npz as bytes (for hashing or embedding)."""
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
