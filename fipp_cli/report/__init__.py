@@ -1,0 +1,1 @@
+"""Reports: figures, HTML/Markdown/JSON reports, Foxglove MCAP, regression comparison."""
