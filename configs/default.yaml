@@ -22,7 +22,18 @@ ingest:
 
 extract: {}
 
-validate: {}
+validate:
+  threshold_m: 0.2            # m: the paper's check passes when the mean reconstruction error is at most this
+  min_duration_s: 2.0         # s: tracks shorter than this are not validated
+  integrator: rk4             # rk4 or rk2 (midpoint): how pedestrians are moved through the field
+  max_step_s: 0.1             # s: longest integration step (frame gaps are split into substeps)
+  horizons_s: [4.8, 20.0]     # s: forecast horizons (ADE/FDE reported per horizon)
+  forecast_stride_s: 4.0      # s between forecast origins t0
+  velocity_window_s: 0.4      # s: current velocity = backward difference of positions over this window (no future data)
+  blend_tau_s: 2.0            # s: blended predictor weighs the own velocity by exp(-lead/blend_tau_s), the flow by the rest
+  loo_max_tracks: 0           # leave-one-out on at most this many tracks, evenly spread over the ids; 0 = every track
+  figure_tracks: 40           # tracks drawn in the paths figure
+  cliff_min_speed_mps: 0.05   # m/s: CLiFF comparison ignores cells where our mean flow is slower than this
 
 plan: {}
 

@@ -1,13 +1,52 @@
-"""Settings of ``fipp validate``."""
+"""Settings of ``fipp validate``: the paper's reconstruction check and the honest protocols."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 
 @dataclass(frozen=True)
 class ValidateConfig:
-    """Settings for the validate stage (filled in by that stage)."""
+    """Settings for moving pedestrians through a flow field and scoring the result.
+
+    Units: metres, seconds, m/s. ``horizons_s`` are the forecast horizons; the pass/fail
+    check is the paper's in-sample reconstruction (overall mean <= ``threshold_m``).
+    """
+
+    threshold_m: float = 0.20
+    min_duration_s: float = 2.0
+    integrator: Literal["rk4", "rk2"] = "rk4"
+    max_step_s: float = 0.1
+    horizons_s: tuple[float, ...] = (4.8, 20.0)
+    forecast_stride_s: float = 4.0
+    velocity_window_s: float = 0.4
+    blend_tau_s: float = 2.0
+    loo_max_tracks: int = 0
+    figure_tracks: int = 40
+    cliff_min_speed_mps: float = 0.05
 
     def validate(self) -> None:
         """Raise ValueError on a setting out of range."""
+        if not self.threshold_m > 0:
+            raise ValueError("threshold_m must be > 0")
+        if self.min_duration_s < 0:
+            raise ValueError("min_duration_s must be >= 0")
+        if not self.max_step_s > 0:
+            raise ValueError("max_step_s must be > 0")
+        if not self.horizons_s:
+            raise ValueError("horizons_s must name at least one horizon")
+        if any(not h > 0 for h in self.horizons_s):
+            raise ValueError("horizons_s must all be > 0")
+        if not self.forecast_stride_s > 0:
+            raise ValueError("forecast_stride_s must be > 0")
+        if not self.velocity_window_s > 0:
+            raise ValueError("velocity_window_s must be > 0")
+        if not self.blend_tau_s > 0:
+            raise ValueError("blend_tau_s must be > 0")
+        if self.loo_max_tracks < 0:
+            raise ValueError("loo_max_tracks must be >= 0 (0 = every track)")
+        if self.figure_tracks < 0:
+            raise ValueError("figure_tracks must be >= 0")
+        if self.cliff_min_speed_mps < 0:
+            raise ValueError("cliff_min_speed_mps must be >= 0")
