@@ -1,0 +1,232 @@
+"""The extract stage: a session's tracks -> a per-frame ``FlowField`` (``SESSION/flow.npz``).
+
+Per frame: pedestrians are mapped to grid cells, the chosen model (``fipp_cli.flow.models``)
+gives a velocity at every cell it supports, and a cell that gets no fresh estimate (out of
+the sensor's current view, or, with ``empty_cells: hold``, nobody within ``h``) keeps its
+last estimate for ``memory_s`` seconds. Frames are processed in time order, streaming, so
+only the output frames are held in memory.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from ..config import FippConfig
+from ..config.extract import ExtractConfig
+from ..errors import BadInputError, UsageError
+from ..session import TRACKS_FILE, VISIBILITY_FILE, Session, file_hash
+from ..tracks import Tracks
+from .field import FlowField
+from .grid import Grid
+from .models import MODELS, neighbours
+
+FLOW_FILE = "flow.npz"
+Progress = Callable[[int, int], None]
+
+
+def grid_for(tracks: Tracks, cfg: ExtractConfig, visibility: dict | None = None) -> Grid:
+    """The flow grid: over the area ever observed (``visibility['observed_ever']``), or,
+    without a visibility map (tables), over the tracks' extent plus ``margin_m``.
+
+    Raises BadInputError when there is nothing to lay a grid over, UsageError when the
+    grid would exceed ``max_cells``."""
+    box = None
+    if visibility is not None and "observed_ever" in visibility:
+        vgrid = Grid.from_arrays(visibility)
+        ever = np.asarray(visibility["observed_ever"], dtype=bool)
+        if ever.shape != vgrid.shape:
+            raise BadInputError(f"observed_ever has shape {ever.shape}, grid_shape says {vgrid.shape}", VISIBILITY_FILE)
+        rows, cols = np.nonzero(ever)
+        if len(rows):
+            r = vgrid.resolution
+            box = (vgrid.x0 + cols.min() * r, vgrid.x0 + (cols.max() + 1) * r,
+                   vgrid.y0 + rows.min() * r, vgrid.y0 + (rows.max() + 1) * r)
+    if box is None:
+        xy = tracks.table[["x", "y"]].to_numpy(dtype=np.float64)
+        xy = xy[np.isfinite(xy).all(axis=1)]
+        if len(xy) == 0:
+            raise BadInputError("no tracked positions to lay a flow grid over", TRACKS_FILE)
+        m = cfg.margin_m
+        box = (xy[:, 0].min() - m, xy[:, 0].max() + m, xy[:, 1].min() - m, xy[:, 1].max() + m)
+    grid = Grid.covering(*box, cfg.resolution_m)
+    if grid.nx * grid.ny > cfg.max_cells:
+        raise UsageError(
+            f"a {cfg.resolution_m} m grid over {box[1] - box[0]:.0f} x {box[3] - box[2]:.0f} m has "
+            f"{grid.nx * grid.ny} cells, more than extract.max_cells={cfg.max_cells}; use a coarser --resolution"
+        )
+    return grid
+
+
+class _View:
+    """Per-frame observed-cell masks of the visibility map, resampled to the flow grid."""
+
+    def __init__(self, visibility: dict | None, grid: Grid) -> None:
+        self.all = np.ones(grid.nx * grid.ny, dtype=bool)
+        self.stamps: np.ndarray | None = None
+        if visibility is None or "observed" not in visibility or "stamps" not in visibility:
+            return
+        vgrid = Grid.from_arrays(visibility)
+        xs, ys = grid.mesh()
+        iy, ix, inside = vgrid.index(xs.ravel(), ys.ravel())
+        self.flat = np.where(inside, iy * vgrid.nx + ix, 0)
+        self.inside = inside
+        self.nv = vgrid.nx * vgrid.ny
+        self.stamps = np.asarray(visibility["stamps"], dtype=np.float64)
+        self.observed = np.asarray(visibility["observed"], dtype=np.uint8)
+        if len(self.stamps) != len(self.observed):
+            raise BadInputError("visibility stamps and observed rows differ in number", VISIBILITY_FILE)
+        self._cache: tuple[int, np.ndarray] | None = None
+
+    def mask(self, t: float) -> np.ndarray:
+        """Cells in view at ``t`` (the latest cloud frame at or before ``t``; all before the first)."""
+        if self.stamps is None or len(self.stamps) == 0:
+            return self.all
+        k = int(np.searchsorted(self.stamps, t + 1e-9, side="right")) - 1
+        k = max(k, 0)
+        if self._cache is not None and self._cache[0] == k:
+            return self._cache[1]
+        bits = np.unpackbits(self.observed[k])[: self.nv].astype(bool)
+        m = bits[self.flat] & self.inside
+        self._cache = (k, m)
+        return m
+
+
+def output_times(stamps: np.ndarray, cfg: ExtractConfig, times: np.ndarray | None) -> np.ndarray:
+    """The frame times to store: ``times`` if given, else every stamp thinned to ``output_rate_hz``."""
+    if times is not None:
+        out = np.unique(np.asarray(times, dtype=np.float64).ravel())
+        out = out[np.isfinite(out)]
+    else:
+        out = np.asarray(stamps, dtype=np.float64)
+        if cfg.output_rate_hz is not None and len(out):
+            slot = np.floor((out - out[0]) * cfg.output_rate_hz + 1e-9).astype(np.int64)
+            out = out[np.unique(slot, return_index=True)[1]]
+    if len(out) > cfg.max_output_frames:
+        raise UsageError(
+            f"{len(out)} output frames exceed extract.max_output_frames={cfg.max_output_frames}; "
+            "set extract.output_rate_hz (e.g. 2.0) to store fewer"
+        )
+    return out
+
+
+def compute_field(
+    tracks: Tracks,
+    grid: Grid,
+    cfg: ExtractConfig,
+    visibility: dict | None = None,
+    times: np.ndarray | None = None,
+    progress: Progress | None = None,
+) -> FlowField:
+    """The flow field of a track table (any subset of rows) on ``grid``.
+
+    ``times`` chooses the stored frames (default: every distinct stamp, thinned to
+    ``cfg.output_rate_hz``); a stored frame at ``t`` is the state after all stamps <= t.
+    ``visibility`` (visibility.npz arrays) limits fresh estimates to cells in view.
+    """
+    model = MODELS[cfg.model]
+    tab = tracks.table
+    t_all = tab["t"].to_numpy(dtype=np.float64)
+    ok = np.isfinite(t_all)
+    t_all = t_all[ok]
+    pos_all = tab[["x", "y"]].to_numpy(dtype=np.float64)[ok]
+    vel_all = tab[["vx", "vy"]].to_numpy(dtype=np.float64)[ok]
+    order = np.argsort(t_all, kind="stable")
+    t_all, pos_all, vel_all = t_all[order], pos_all[order], vel_all[order]
+    stamps, first = np.unique(t_all, return_index=True)
+    bounds = np.r_[first, len(t_all)]
+    out_t = output_times(stamps, cfg, times)
+    T, n = len(out_t), grid.nx * grid.ny
+    U = np.zeros((T, grid.ny, grid.nx), dtype=np.float32)
+    V = np.zeros((T, grid.ny, grid.nx), dtype=np.float32)
+    K = np.zeros((T, grid.ny, grid.nx), dtype=bool)
+    view = _View(visibility, grid)
+    last = np.zeros((n, 2))
+    last_t = np.full(n, -np.inf)
+    if T == 0:
+        return FlowField(grid, out_t, U, V, K, cfg.model, {})
+    # only stamps that can influence a stored frame through the memory
+    lo = int(np.searchsorted(stamps, out_t[0] - cfg.memory_s - 1e-9, side="left"))
+    hi = int(np.searchsorted(stamps, out_t[-1] + 1e-9, side="right"))
+    k_out = 0
+    total = hi - lo
+    hold = cfg.model != "paper" and cfg.empty_cells == "hold"
+
+    def emit_until(t_limit: float) -> None:
+        nonlocal k_out
+        while k_out < T and out_t[k_out] < t_limit:
+            tau = out_t[k_out]
+            known = (tau - last_t) <= cfg.memory_s + 1e-9
+            U[k_out].ravel()[:] = np.where(known, last[:, 0], 0.0)
+            V[k_out].ravel()[:] = np.where(known, last[:, 1], 0.0)
+            K[k_out].ravel()[:] = known
+            k_out += 1
+
+    for j, s in enumerate(range(lo, hi)):
+        ts = stamps[s]
+        emit_until(ts - 1e-9)
+        a, b = bounds[s], bounds[s + 1]
+        nb = neighbours(grid, pos_all[a:b], vel_all[a:b], cfg.radius_m)
+        vel, support = model(nb, cfg)
+        in_view = view.mask(ts)
+        fresh = in_view & (support if hold else True)
+        last[fresh] = np.where(support[fresh, None], vel[fresh], 0.0)
+        last_t[fresh] = ts
+        if progress is not None:
+            progress(j + 1, total)
+    emit_until(np.inf)
+    meta = {"model": cfg.model, "extract": _section(cfg), "frames_processed": total}
+    return FlowField(grid, out_t, U, V, K, cfg.model, meta)
+
+
+def _section(cfg: ExtractConfig) -> dict[str, Any]:
+    return FippConfig(extract=cfg).to_dict()["extract"]
+
+
+def extract(session: Session, cfg: FippConfig, progress: Progress | None = None) -> FlowField:
+    """Read a session's tracks (and visibility map) and compute its flow field."""
+    session.require()
+    t0 = time.perf_counter()
+    tracks = session.read_tracks()
+    vis = session.read_visibility()
+    grid = grid_for(tracks, cfg.extract, vis)
+    field = compute_field(tracks, grid, cfg.extract, vis, progress=progress)
+    tracks_hash = file_hash(session.file(TRACKS_FILE))
+    vis_path = session.file(VISIBILITY_FILE)
+    vis_hash = file_hash(vis_path) if vis_path.is_file() else None
+    cfg_hash = cfg.section_hash("extract")
+    inputs = hashlib.sha256(f"{tracks_hash}:{vis_hash}:{cfg_hash}".encode()).hexdigest()[:16]
+    field.meta.update(
+        {
+            "config": cfg.to_dict(),
+            "tracks_hash": tracks_hash,
+            "visibility_hash": vis_hash,
+            "config_hash": cfg_hash,
+            "inputs_hash": inputs,
+            "seconds": round(time.perf_counter() - t0, 3),
+        }
+    )
+    return field
+
+
+def write_flow(session: Session, field: FlowField) -> None:
+    """Write ``SESSION/flow.npz`` atomically and record the stage in session.json."""
+    path = session.file(FLOW_FILE)
+    field.save(path)
+    g = field.grid
+    session.update_info(
+        extract={
+            "model": field.model,
+            "output": FLOW_FILE,
+            "frames": int(len(field.times)),
+            "grid": {"origin": [g.x0, g.y0], "resolution": g.resolution, "shape": [g.ny, g.nx]},
+            "config": field.meta.get("extract", {}),
+            "tracks_hash": field.meta.get("tracks_hash"),
+            "visibility_hash": field.meta.get("visibility_hash"),
+            "config_hash": field.meta.get("config_hash"),
+            "inputs_hash": field.meta.get("inputs_hash"),
+        }
+    )

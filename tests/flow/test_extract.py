@@ -1,0 +1,130 @@
+"""compute_field / grid_for / extract / write_flow on a real table."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from fipp_cli.config import FippConfig
+from fipp_cli.config.extract import ExtractConfig
+from fipp_cli.flow.extract import compute_field, extract, grid_for, write_flow
+from fipp_cli.flow.field import FlowField
+from fipp_cli.flow.grid import Grid
+from fipp_cli.tracks import Tracks
+
+
+def _subset(tracks: Tracks, mask: np.ndarray) -> Tracks:
+    return Tracks(tracks.table[mask].reset_index(drop=True), tracks.frame_id, tracks.velocity_source)
+
+
+@pytest.mark.parametrize("model", ["kernel", "langevin", "paper"])
+def test_field_shapes_and_finite(zara_tracks: Tracks, model: str) -> None:
+    cfg = ExtractConfig(model=model)
+    grid = grid_for(zara_tracks, cfg, None)
+    f = compute_field(zara_tracks, grid, cfg)
+    assert f.u.shape == (len(zara_tracks.times), grid.ny, grid.nx)
+    assert f.u.dtype == np.float32
+    assert np.isfinite(f.u).all() and np.isfinite(f.v).all()
+    np.testing.assert_allclose(f.times, zara_tracks.times)
+
+
+def test_grid_covers_tracks_plus_margin(zara_tracks: Tracks) -> None:
+    cfg = ExtractConfig(resolution_m=0.5, margin_m=1.0)
+    g = grid_for(zara_tracks, cfg, None)
+    x, y = zara_tracks.table["x"], zara_tracks.table["y"]
+    xmin, xmax, ymin, ymax = g.extent
+    assert xmin <= x.min() - 1.0 and xmax >= x.max() + 1.0
+    assert ymin <= y.min() - 1.0 and ymax >= y.max() + 1.0
+    assert g.resolution == 0.5
+
+
+def test_kernel_field_equals_velocity_at_a_lone_walker(zara_tracks: Tracks) -> None:
+    """At a pedestrian's own cell, with nobody else within h, the kernel field is their velocity."""
+    tab = zara_tracks.table
+    one = _subset(zara_tracks, (tab["id"] == tab["id"].iloc[0]).to_numpy())
+    cfg = ExtractConfig(model="kernel", memory_s=0.0)
+    grid = grid_for(zara_tracks, cfg, None)
+    f = compute_field(one, grid, cfg)
+    row = one.table.iloc[len(one.table) // 2]
+    iy, ix, inside = grid.index(np.array([row.x]), np.array([row.y]))
+    k = f.frame_index(row.t)
+    assert inside[0] and f.known[k, iy[0], ix[0]]
+    assert f.u[k, iy[0], ix[0]] == pytest.approx(row.vx, abs=1e-5)
+    assert f.v[k, iy[0], ix[0]] == pytest.approx(row.vy, abs=1e-5)
+
+
+def test_times_restricts_frames_and_forecast_subset(zara_tracks: Tracks) -> None:
+    cfg = ExtractConfig(model="kernel")
+    grid = grid_for(zara_tracks, cfg, None)
+    t0 = float(zara_tracks.times[40])
+    past = _subset(zara_tracks, (zara_tracks.table["t"] <= t0).to_numpy())
+    full = compute_field(zara_tracks, grid, cfg)
+    f = compute_field(past, grid, cfg, times=np.array([t0]))
+    assert f.u.shape == (1, grid.ny, grid.nx)
+    np.testing.assert_array_equal(f.u[0], full.u[40])
+    np.testing.assert_array_equal(f.known[0], full.known[40])
+
+
+def test_memory_holds_then_forgets(zara_tracks: Tracks) -> None:
+    tab = zara_tracks.table
+    pid = tab["id"].value_counts().index[0]
+    one = _subset(zara_tracks, (tab["id"] == pid).to_numpy())
+    t_end = float(one.table["t"].max())
+    grid = grid_for(zara_tracks, ExtractConfig(), None)
+    times = np.array([t_end, t_end + 1.0, t_end + 3.0])
+    f = compute_field(one, grid, ExtractConfig(model="kernel", memory_s=2.0), times=times)
+    assert f.known[0].sum() == f.known[1].sum() > 0
+    assert f.known[2].sum() == 0 and not f.u[2].any()
+
+
+def test_output_rate_thins_frames(zara_tracks: Tracks) -> None:
+    cfg = ExtractConfig(model="kernel", output_rate_hz=1.0)
+    grid = grid_for(zara_tracks, cfg, None)
+    f = compute_field(zara_tracks, grid, cfg)
+    slots = np.floor(f.times - zara_tracks.times[0] + 1e-9)
+    assert len(np.unique(slots)) == len(slots)  # at most one stored frame per 1/rate
+    assert len(f.times) == pytest.approx((zara_tracks.times[-1] - zara_tracks.times[0]) + 1, abs=1)
+
+
+def test_visibility_limits_fresh_estimates(zara_tracks: Tracks) -> None:
+    """Cells never in view never get an estimate; the grid covers observed_ever only."""
+    cfg = ExtractConfig(model="kernel", memory_s=0.0)
+    vg = Grid.covering(-2, 16, -2, 16, 0.5)
+    ever = np.zeros(vg.shape, dtype=bool)
+    ever[:, : vg.nx // 2] = True  # left half observed
+    stamps = zara_tracks.times[:1]
+    obs = np.packbits(ever.ravel())[None, :]
+    vis = {**vg.to_arrays(), "stamps": stamps, "observed": obs, "observed_ever": ever}
+    grid = grid_for(zara_tracks, cfg, vis)
+    assert grid.extent[1] <= vg.x0 + vg.nx // 2 * 0.5 + 1e-9
+    # now a flow grid over everything: the right half must stay unknown
+    full = grid_for(zara_tracks, cfg, None)
+    f = compute_field(zara_tracks, full, cfg, vis)
+    xs, _ = full.mesh()
+    right = xs > vg.x0 + vg.nx // 2 * 0.5
+    assert f.known[:, right].sum() == 0
+    assert f.known[:, ~right].sum() > 0
+
+
+def test_extract_and_write_flow_records_stage(zara_session) -> None:
+    cfg = FippConfig(extract=ExtractConfig(model="kernel"))
+    f = extract(zara_session, cfg)
+    write_flow(zara_session, f)
+    g = FlowField.load(zara_session.file("flow.npz"))
+    np.testing.assert_array_equal(g.u, f.u)
+    info = zara_session.info["extract"]
+    assert info["model"] == "kernel"
+    assert info["config"] == cfg.to_dict()["extract"]
+    assert info["config_hash"] == cfg.section_hash("extract") and len(info["tracks_hash"]) == 16
+    meta = json.loads(str(np.load(zara_session.file("flow.npz"))["meta_json"]))
+    assert meta["config"]["extract"]["model"] == "kernel"
+
+
+def test_bad_config_values_refused() -> None:
+    with pytest.raises(ValueError):
+        dataclasses.replace(ExtractConfig(), radius_m=0.0).validate()
+    with pytest.raises(ValueError):
+        dataclasses.replace(ExtractConfig(), output_rate_hz=-1.0).validate()
