@@ -51,6 +51,36 @@ validate:
   figure_tracks: 40           # tracks drawn in the paths figure
   cliff_min_speed_mps: 0.05   # m/s: CLiFF comparison ignores cells where our mean flow is slower than this
 
-plan: {}
+plan:
+  planner: astar              # astar | lao | shortest (flow-unaware A*) | rollout (trajectory-rollout baseline)
+  cost: fipp                  # fipp = step length + flow term (default, admissible); paper = literal c_g + c_r + c_f
+  connectivity: 8             # moves per cell: 4, 8 or 16 (16 adds knight moves)
+  robot_radius_m: 0.3         # m: static obstacles are inflated by this radius
+  flow_weight: 2.0            # w: weight of the flow term (dimensionless); 0 = flow-unaware
+  flow_ref_speed_mps: 1.0     # m/s: flow speed at which a move straight against the flow costs (1 + w) x its length
+  flow_saturation_mps: 2.0    # m/s: flow speeds above this count as this (caps noisy estimates)
+  counterflow_min_speed_mps: 0.2  # m/s: a path segment is against the flow when the flow opposes it by at least this
+  crowd_min_speed_mps: 0.2    # m/s: without tracks, cells with flow at least this fast stand for pedestrians
+  robot_speed_mps: 1.0        # m/s: robot speed for timing a path (pedestrian distances along it)
+  drift_max_prob: 0.4         # LAO*: largest probability that the flow carries the robot off a move (0 = deterministic)
+  drift_speed_mps: 1.0        # LAO*: counter-flow speed (m/s) at which the drift probability reaches drift_max_prob
+  lao_epsilon: 1.0e-06        # LAO*: convergence threshold on the largest value change (cost units)
+  lao_max_iterations: 1000000 # LAO*: most depth-first traversals
+  baseline: true              # also plan flow-unaware A* on the same query and compare in plan.json
+  rollout:
+    max_speed_mps: 1.0        # m/s: largest sampled forward speed
+    max_yaw_rate_rps: 1.5     # rad/s: largest sampled turn rate (both directions)
+    speed_samples: 6          # forward speeds sampled in [0, max_speed_mps]
+    yaw_rate_samples: 15      # turn rates sampled in [-max_yaw_rate_rps, max_yaw_rate_rps]
+    horizon_s: 2.0            # s: length of each simulated arc
+    step_s: 0.1               # s: integration step of the arcs
+    control_period_s: 0.3     # s: how long the chosen arc is followed before replanning
+    progress_weight: 1.0      # score per metre of progress towards the goal
+    clearance_weight: 2.0     # score lost per metre of intrusion into social_distance_m around a pedestrian
+    social_distance_m: 1.0    # m: clearance below which pedestrians are penalised
+    pedestrian_radius_m: 0.25 # m: arcs closer than robot_radius_m + this to a predicted pedestrian are refused
+    goal_tolerance_m: 0.3     # m: the goal is reached within this distance
+    max_time_s: 300.0         # s: the rollout gives up after this simulated time
+    prediction: field         # field = pedestrians move with the flow field (own velocity where unknown); velocity = constant velocity
 
 simulate: {}

@@ -1,0 +1,285 @@
+"""Flow-Informed LAO*: the improved (depth-first) LAO* of Hansen and Zilberstein (2001).
+
+The MDP: states are free cells, actions the moves of the connectivity, each costing its
+:func:`~fipp_cli.plan.costs.edge_cost`. The crowd perturbs a move's outcome: with
+probability ``p = p_max * min(1, c / v_drift)``, where ``c = max(0, -d.f)`` is the flow's
+speed against the move (m/s), the robot is carried one cell along the flow instead (to the
+legal neighbour whose direction is nearest the flow's; it stays put when there is none);
+otherwise it arrives where it meant to. The action's cost is paid either way.
+With ``p_max = 0`` every move is deterministic and LAO* returns A*'s cost.
+
+Improved LAO*: repeat a depth-first traversal of the best partial solution graph from the
+start; in postorder expand each unexpanded tip and back up every visited state
+(``V(s) = min_a c(s,a) + (1-p) V(s_a) + p V(drift_a)``); stop when a traversal expands
+nothing and its largest change is below ``epsilon``. Values start at an admissible
+heuristic (path length times the smallest cost per metre), so the states never reached
+stay unexpanded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .costs import heuristic
+
+
+@dataclass(frozen=True)
+class Mdp:
+    """Flattened MDP on a grid: per action k and state n, outcomes, drift probability, cost."""
+
+    succ: np.ndarray  # (K, N) int64, -1 where the move is not allowed
+    drift: np.ndarray  # (K, N) int64, the cell the flow carries the robot to
+    p_drift: np.ndarray  # (K, N) float64
+    cost: np.ndarray  # (K, N) float64
+    shape: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class LaoResult:
+    """Values, policy (action index per state, -1 none) and most likely path of a solve."""
+
+    cost: float  # expected cost from the start, V(start)
+    values: np.ndarray  # (N,) float64 (heuristic values where never expanded)
+    policy: np.ndarray  # (N,) int64
+    cells: np.ndarray  # (n, 2) most likely path, (iy, ix)
+    expanded: int
+    iterations: int
+    backups: int
+    converged: bool
+    path_complete: bool  # the most likely path reaches the goal
+
+    @property
+    def found(self) -> bool:
+        return bool(np.isfinite(self.cost))
+
+
+@numba.njit(cache=True)
+def _build_mdp(costs, u, v, table, ux, uy, pmax, vdrift):  # noqa: ANN001, ANN202 - numba
+    K, ny, nx = costs.shape
+    N = ny * nx
+    succ = np.full((K, N), -1, dtype=np.int64)
+    drift = np.full((K, N), -1, dtype=np.int64)
+    pd = np.zeros((K, N))
+    cost = np.full((K, N), np.inf)
+    for iy in range(ny):
+        for ix in range(nx):
+            a = iy * nx + ix
+            for k in range(K):
+                c = costs[k, iy, ix]
+                if not np.isfinite(c):
+                    continue
+                by = iy + table[k, 0]
+                bx = ix + table[k, 1]
+                b = by * nx + bx
+                succ[k, a] = b
+                cost[k, a] = c
+                fx = 0.5 * (u[iy, ix] + u[by, bx])
+                fy = 0.5 * (v[iy, ix] + v[by, bx])
+                counter = -(fx * ux[k] + fy * uy[k])
+                p = 0.0
+                if counter > 0.0 and pmax > 0.0:
+                    p = pmax * min(1.0, counter / vdrift)
+                if p <= 0.0:
+                    drift[k, a] = b
+                    continue
+                pd[k, a] = p
+                bestdot = 0.0
+                target = a
+                for j in range(K):
+                    if not np.isfinite(costs[j, iy, ix]):
+                        continue
+                    dot = fx * ux[j] + fy * uy[j]
+                    if dot > bestdot:
+                        bestdot = dot
+                        target = (iy + table[j, 0]) * nx + ix + table[j, 1]
+                drift[k, a] = target
+    return succ, drift, pd, cost
+
+
+def build_mdp(
+    costs: np.ndarray, u: np.ndarray, v: np.ndarray, table: np.ndarray, ux: np.ndarray, uy: np.ndarray,
+    drift_max_prob: float, drift_speed: float,
+) -> Mdp:
+    """The MDP of the moves in ``costs`` (K, ny, nx) with the flow (u, v) perturbing them."""
+    succ, drift, pd, cost = _build_mdp(
+        np.ascontiguousarray(costs, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
+        np.ascontiguousarray(v, dtype=np.float64), table, ux, uy, float(drift_max_prob), float(drift_speed),
+    )
+    return Mdp(succ, drift, pd, cost, costs.shape[1:])
+
+
+@numba.njit(cache=True, inline="always")
+def _backup(a, succ, drift, pd, cost, V):  # noqa: ANN001, ANN202 - numba
+    K = succ.shape[0]
+    best = np.inf
+    arg = -1
+    for k in range(K):
+        b = succ[k, a]
+        if b < 0:
+            continue
+        p = pd[k, a]
+        q = cost[k, a] + (1.0 - p) * V[b] + p * V[drift[k, a]]
+        if q < best:
+            best = q
+            arg = k
+    return best, arg
+
+
+@numba.njit(cache=True)
+def heuristic_values(shape_y, shape_x, hmode, gy, gx, res, scale, lmax):  # noqa: ANN001, ANN201
+    """Heuristic of every cell (flattened)."""
+    out = np.empty(shape_y * shape_x)
+    for iy in range(shape_y):
+        for ix in range(shape_x):
+            out[iy * shape_x + ix] = heuristic(hmode, iy, ix, gy, gx, res, scale, lmax)
+    return out
+
+
+@numba.njit(cache=True)
+def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter):  # noqa: ANN001, ANN201 - numba
+    """Improved LAO*; returns (V, policy, expanded, iterations, backups, converged)."""
+    K, N = succ.shape
+    V = h.copy()
+    V[goal] = 0.0
+    expanded = np.zeros(N, dtype=np.uint8)
+    policy = np.full(N, -1, dtype=np.int64)
+    stamp = np.zeros(N, dtype=np.int64)
+    st_node = np.empty(2 * N + 2, dtype=np.int64)
+    st_phase = np.empty(2 * N + 2, dtype=np.uint8)
+    n_expanded = 0
+    backups = 0
+    it = 0
+    converged = False
+    while it < max_iter:
+        it += 1
+        new_tips = 0
+        resid = 0.0
+        top = 0
+        st_node[0] = start
+        st_phase[0] = 0
+        stamp[start] = it
+        top = 1
+        while top > 0:
+            top -= 1
+            a = st_node[top]
+            ph = st_phase[top]
+            if a == goal:
+                continue
+            if ph == 0:
+                st_node[top] = a
+                st_phase[top] = 1
+                top += 1
+                k = policy[a]
+                if expanded[a] and k >= 0:
+                    b = succ[k, a]
+                    if stamp[b] != it:
+                        stamp[b] = it
+                        st_node[top] = b
+                        st_phase[top] = 0
+                        top += 1
+                    d = drift[k, a]
+                    if pd[k, a] > 0.0 and stamp[d] != it:
+                        stamp[d] = it
+                        st_node[top] = d
+                        st_phase[top] = 0
+                        top += 1
+            else:
+                if not expanded[a]:
+                    expanded[a] = 1
+                    n_expanded += 1
+                    new_tips += 1
+                q, arg = _backup(a, succ, drift, pd, cost, V)
+                backups += 1
+                r = abs(q - V[a]) if np.isfinite(q) else np.inf
+                if r > resid:
+                    resid = r
+                V[a] = q
+                policy[a] = arg
+        if new_tips == 0 and resid < eps:
+            converged = True
+            break
+        if not np.isfinite(V[start]):
+            break
+    return V, policy, n_expanded, it, backups, converged
+
+
+@numba.njit(cache=True)
+def value_iteration_kernel(succ, drift, pd, cost, h, goal, eps, max_sweeps):  # noqa: ANN001, ANN201 - numba
+    """Gauss-Seidel value iteration over every state (the baseline); returns (V, policy, sweeps)."""
+    K, N = succ.shape
+    V = h.copy()
+    V[goal] = 0.0
+    policy = np.full(N, -1, dtype=np.int64)
+    sweeps = 0
+    while sweeps < max_sweeps:
+        sweeps += 1
+        resid = 0.0
+        for a in range(N):
+            if a == goal:
+                continue
+            q, arg = _backup(a, succ, drift, pd, cost, V)
+            if arg < 0:
+                continue
+            r = abs(q - V[a])
+            if r > resid:
+                resid = r
+            V[a] = q
+            policy[a] = arg
+        if resid < eps:
+            break
+    return V, policy, sweeps
+
+
+@numba.njit(cache=True)
+def _likely_path(succ, drift, pd, policy, start, goal, nx):  # noqa: ANN001, ANN201 - numba
+    N = succ.shape[1]
+    seen = np.zeros(N, dtype=np.uint8)
+    out = np.empty((N, 2), dtype=np.int64)
+    n = 0
+    a = start
+    while True:
+        out[n, 0] = a // nx
+        out[n, 1] = a % nx
+        n += 1
+        if a == goal:
+            return out[:n], True
+        seen[a] = 1
+        k = policy[a]
+        if k < 0:
+            return out[:n], False
+        b = succ[k, a] if pd[k, a] <= 0.5 else drift[k, a]
+        if seen[b]:
+            b = succ[k, a]
+            if seen[b]:
+                return out[:n], False
+        a = b
+
+
+def lao_star(
+    mdp: Mdp, start: tuple[int, int], goal: tuple[int, int], hmode: int, res: float, hscale: float,
+    lmax: float, epsilon: float = 1e-6, max_iterations: int = 1_000_000,
+) -> LaoResult:
+    """Solve the MDP from ``start`` to ``goal`` (cells (iy, ix)) with improved LAO*."""
+    ny, nx = mdp.shape
+    h = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
+    s = int(start[0]) * nx + int(start[1])
+    g = int(goal[0]) * nx + int(goal[1])
+    V, policy, n_exp, it, backups, conv = lao_kernel(
+        mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, h, s, g, float(epsilon), int(max_iterations)
+    )
+    cells, ok = _likely_path(mdp.succ, mdp.drift, mdp.p_drift, policy, s, g, nx)
+    return LaoResult(float(V[s]), V, policy, cells, int(n_exp), int(it), int(backups), bool(conv), bool(ok))
+
+
+def value_iteration(
+    mdp: Mdp, goal: tuple[int, int], hmode: int, res: float, hscale: float, lmax: float,
+    epsilon: float = 1e-6, max_sweeps: int = 100_000,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Value iteration over all states (values, policy, sweeps), initialised like LAO*."""
+    ny, nx = mdp.shape
+    h = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
+    g = int(goal[0]) * nx + int(goal[1])
+    return value_iteration_kernel(mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, h, g, float(epsilon), int(max_sweeps))
