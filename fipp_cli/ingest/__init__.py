@@ -1,0 +1,19 @@
+"""Recording or table -> session: tracks in the fixed frame, sensor poses, visibility."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+from ..config import FippConfig
+from ..session import Session
+from .ingest import IngestResult, ingest
+
+
+def ingest_recording(path: str | Path, out_dir: str | Path, cfg: FippConfig, fmt: str | None = None,
+                     progress: Callable[[int, int], None] | None = None) -> Session:
+    """Ingest ``path`` into ``out_dir`` and return the session."""
+    return ingest(path, out_dir, cfg, fmt, progress).session
+
+
+__all__ = ["IngestResult", "ingest", "ingest_recording"]

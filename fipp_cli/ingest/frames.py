@@ -1,0 +1,215 @@
+"""A tf buffer over a whole recording: ``/tf``, ``/tf_static`` or ``nav_msgs/Odometry``,
+with vectorised lookups at many stamps.
+
+Edges are stored per (parent, child) as time series; a lookup composes the edges on the
+path between two frames, interpolating translation linearly and rotation by slerp. A
+lookup outside a dynamic edge's time span by more than the tolerance, or between frames
+that are not connected, raises ``TransformError``: never a silent identity.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict, deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import TransformError
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """(n, 4) quaternions (x, y, z, w) -> (n, 3, 3) rotation matrices."""
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Spherical interpolation between quaternion rows at weights ``w`` (n,)."""
+    dot = np.sum(q0 * q1, axis=-1)
+    q1 = np.where(dot[:, None] < 0, -q1, q1)
+    dot = np.abs(dot)
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    s = np.sin(theta)
+    small = s < 1e-6
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = np.where(small, 1 - w, np.sin((1 - w) * theta) / s)
+        b = np.where(small, w, np.sin(w * theta) / s)
+    out = a[:, None] * q0 + b[:, None] * q1
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+@dataclass
+class _Edge:
+    times: np.ndarray  # (m,) ns, sorted
+    trans: np.ndarray  # (m, 3)
+    quat: np.ndarray  # (m, 4) x y z w
+    static: bool
+
+
+class TfBuffer:
+    """All transforms of a recording; collect with ``add``, then ``finalize`` and look up."""
+
+    def __init__(self, tolerance_s: float = 0.5) -> None:
+        self.tolerance_ns = int(tolerance_s * 1e9)
+        self._raw: dict[tuple[str, str], list[tuple[int, tuple[float, ...], bool]]] = defaultdict(list)
+        self._edges: dict[tuple[str, str], _Edge] = {}
+        self._adj: dict[str, set[str]] = defaultdict(set)
+        self.source = "none"
+
+    @staticmethod
+    def _clean(frame: str) -> str:
+        return frame.strip().lstrip("/")
+
+    def add(self, parent: str, child: str, stamp_ns: int, t: Any, q: Any, static: bool) -> None:
+        """One transform ``parent <- child`` (child's pose in parent)."""
+        key = (self._clean(parent), self._clean(child))
+        self._raw[key].append((int(stamp_ns), (t.x, t.y, t.z, q.x, q.y, q.z, q.w), static))
+
+    def add_tf_message(self, msg: Any, static: bool) -> None:
+        """A ``tf2_msgs/TFMessage`` (``/tf`` or ``/tf_static``)."""
+        for tr in msg.transforms:
+            st = tr.header.stamp
+            self.add(tr.header.frame_id, tr.child_frame_id, int(st.sec) * 1_000_000_000 + int(st.nanosec),
+                     tr.transform.translation, tr.transform.rotation, static)
+        self.source = "tf"
+
+    def add_odometry(self, msg: Any) -> None:
+        """A ``nav_msgs/Odometry``: header.frame_id <- child_frame_id at its stamp."""
+        st = msg.header.stamp
+        self.add(msg.header.frame_id, msg.child_frame_id, int(st.sec) * 1_000_000_000 + int(st.nanosec),
+                 msg.pose.pose.position, msg.pose.pose.orientation, False)
+        if self.source == "none":
+            self.source = "odometry"
+
+    def finalize(self) -> "TfBuffer":
+        """Sort the collected transforms into interpolable edges."""
+        for key, rows in self._raw.items():
+            static = all(r[2] for r in rows)
+            arr = np.array([r[1] for r in rows], dtype=np.float64)
+            times = np.array([r[0] for r in rows], dtype=np.int64)
+            order = np.argsort(times, kind="stable")
+            times, arr = times[order], arr[order]
+            uniq = np.r_[True, times[1:] != times[:-1]]
+            self._edges[key] = _Edge(times[uniq], arr[uniq, :3], arr[uniq, 3:], static)
+            self._adj[key[0]].add(key[1])
+            self._adj[key[1]].add(key[0])
+        self._raw.clear()
+        return self
+
+    @property
+    def frames(self) -> set[str]:
+        return set(self._adj)
+
+    def roots(self) -> list[str]:
+        """Frames that are never a child: the tops of the tf trees."""
+        children = {c for (_, c) in self._edges}
+        return sorted(f for f in self._adj if f not in children)
+
+    def root_of(self, frame: str) -> str | None:
+        """The top of the tree that holds ``frame`` (None if the buffer does not know it)."""
+        frame = self._clean(frame)
+        if frame not in self._adj:
+            return None
+        parent_of = {c: p for (p, c) in self._edges}
+        seen = set()
+        while frame in parent_of and frame not in seen:
+            seen.add(frame)
+            frame = parent_of[frame]
+        return frame
+
+    def _path(self, target: str, source: str) -> list[tuple[str, str]]:
+        """Frame pairs (a, b) to walk from ``source`` to ``target``."""
+        prev: dict[str, str | None] = {source: None}
+        q = deque([source])
+        while q:
+            f = q.popleft()
+            if f == target:
+                break
+            for n in self._adj.get(f, ()):
+                if n not in prev:
+                    prev[n] = f
+                    q.append(n)
+        if target not in prev:
+            known = ", ".join(sorted(self._adj)) or "none"
+            raise TransformError(f"no transform from frame '{source}' to '{target}' in the recording (frames with tf: {known})")
+        path = []
+        f = target
+        while prev[f] is not None:
+            path.append((prev[f], f))  # type: ignore[arg-type]
+            f = prev[f]  # type: ignore[assignment]
+        return path[::-1]
+
+    def _edge_at(self, key: tuple[str, str], t: np.ndarray, names: tuple[str, str]) -> tuple[np.ndarray, np.ndarray]:
+        e = self._edges[key]
+        n = len(t)
+        if e.static or len(e.times) == 1:
+            if not e.static and len(e.times) == 1:
+                far = np.abs(t - e.times[0]) > self.tolerance_ns
+                if far.any():
+                    raise TransformError(
+                        f"only one transform '{names[0]}' -> '{names[1]}' at {e.times[0] / 1e9:.3f} s; "
+                        f"needed at {t[far][0] / 1e9:.3f} s"
+                    )
+            R = np.broadcast_to(quat_to_matrix(e.quat[-1:])[0], (n, 3, 3))
+            return R, np.broadcast_to(e.trans[-1], (n, 3))
+        lo, hi = e.times[0] - self.tolerance_ns, e.times[-1] + self.tolerance_ns
+        bad = (t < lo) | (t > hi)
+        if bad.any():
+            raise TransformError(
+                f"transform '{names[0]}' -> '{names[1]}' is known from {e.times[0] / 1e9:.3f} to "
+                f"{e.times[-1] / 1e9:.3f} s, but is needed at {t[bad][0] / 1e9:.3f} s"
+            )
+        k1 = np.clip(np.searchsorted(e.times, t, side="right"), 1, len(e.times) - 1)
+        k0 = k1 - 1
+        span = (e.times[k1] - e.times[k0]).astype(np.float64)
+        w = np.clip((t - e.times[k0]) / span, 0.0, 1.0)
+        trans = e.trans[k0] + w[:, None] * (e.trans[k1] - e.trans[k0])
+        quat = slerp(e.quat[k0], e.quat[k1], w)
+        return quat_to_matrix(quat), trans
+
+    def lookup(self, target: str, source: str, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Rotations (n, 3, 3) and translations (n, 3) mapping ``source`` coordinates into ``target``."""
+        target, source = self._clean(target), self._clean(source)
+        t = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
+        n = len(t)
+        R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+        p = np.zeros((n, 3))
+        if target == source:
+            return R, p
+        # walk source -> ... -> target; each step maps a's coordinates into b's
+        for a, b in self._path(target, source):
+            if (b, a) in self._edges:  # b is a's parent: a's pose in b
+                Re, te = self._edge_at((b, a), t, (b, a))
+            else:  # a is b's parent: invert b's pose in a
+                Rc, tc = self._edge_at((a, b), t, (a, b))
+                Re = np.transpose(Rc, (0, 2, 1))
+                te = -np.einsum("nij,nj->ni", Re, tc)
+            p = np.einsum("nij,nj->ni", Re, p) + te
+            R = np.einsum("nij,njk->nik", Re, R)
+        return R, p
+
+    def is_static_path(self, target: str, source: str) -> bool:
+        """True when every edge between the frames is static (so the frame does not move)."""
+        target, source = self._clean(target), self._clean(source)
+        if target == source:
+            return True
+        for a, b in self._path(target, source):
+            key = (a, b) if (a, b) in self._edges else (b, a)
+            e = self._edges[key]
+            if not (e.static or len(e.times) == 1):
+                return False
+        return True
+
+
+def yaw_of(R: np.ndarray) -> np.ndarray:
+    """Heading (rad) of rotation matrices about the z axis."""
+    return np.arctan2(R[:, 1, 0], R[:, 0, 0])
