@@ -22,6 +22,8 @@ ingest:
 
 extract:
   model: langevin             # paper = the equation as printed; langevin = calibrated (docs/flow-model.md); kernel = smoothed-velocity baseline
+  velocities: positions       # pedestrian velocities: tracks = as the tracker/table gives them; positions = central differences of positions (m/s)
+  fill_gaps_s: 1.0            # s: a track is interpolated at other stamps between two of its rows at most this far apart (0 = off)
   resolution_m: 0.25          # m: flow grid cell size
   margin_m: 2.0               # m added around the tracks' extent when there is no visibility map (tables)
   max_cells: 4000000          # refuse grids with more cells than this (memory guard)

@@ -17,6 +17,8 @@ class ExtractConfig:
     """Settings for turning a session's tracks into a per-frame flow field."""
 
     model: FlowModel = "langevin"
+    velocities: Literal["tracks", "positions"] = "positions"
+    fill_gaps_s: float = 1.0
     resolution_m: float = 0.25
     margin_m: float = 2.0
     max_cells: int = 4_000_000
@@ -35,6 +37,8 @@ class ExtractConfig:
 
     def validate(self) -> None:
         """Raise ValueError on a setting out of range."""
+        if self.fill_gaps_s < 0:
+            raise ValueError("fill_gaps_s must be >= 0")
         if self.resolution_m <= 0:
             raise ValueError("resolution_m must be > 0")
         if self.margin_m < 0:

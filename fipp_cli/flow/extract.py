@@ -19,7 +19,7 @@ from ..config import FippConfig
 from ..config.extract import ExtractConfig
 from ..errors import BadInputError, UsageError
 from ..session import TRACKS_FILE, VISIBILITY_FILE, Session, file_hash
-from ..tracks import Tracks
+from ..tracks import Tracks, finite_difference_velocities
 from .field import FlowField
 from .grid import Grid
 from .models import MODELS, neighbours
@@ -128,14 +128,7 @@ def compute_field(
     ``visibility`` (visibility.npz arrays) limits fresh estimates to cells in view.
     """
     model = MODELS[cfg.model]
-    tab = tracks.table
-    t_all = tab["t"].to_numpy(dtype=np.float64)
-    ok = np.isfinite(t_all)
-    t_all = t_all[ok]
-    pos_all = tab[["x", "y"]].to_numpy(dtype=np.float64)[ok]
-    vel_all = tab[["vx", "vy"]].to_numpy(dtype=np.float64)[ok]
-    order = np.argsort(t_all, kind="stable")
-    t_all, pos_all, vel_all = t_all[order], pos_all[order], vel_all[order]
+    t_all, pos_all, vel_all = _rows(tracks, cfg)
     stamps, first = np.unique(t_all, return_index=True)
     bounds = np.r_[first, len(t_all)]
     out_t = output_times(stamps, cfg, times)
@@ -180,6 +173,53 @@ def compute_field(
     emit_until(np.inf)
     meta = {"model": cfg.model, "extract": _section(cfg), "frames_processed": total}
     return FlowField(grid, out_t, U, V, K, cfg.model, meta)
+
+
+def _rows(tracks: Tracks, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times, positions and velocities of the usable rows, sorted by time.
+
+    Rows with a non-finite time or position are dropped. With ``velocities: positions`` the
+    velocities are central differences of each track's positions. With ``fill_gaps_s > 0``
+    a track is also placed, linearly interpolated, at every other stamp between two of its
+    observations at most that far apart, so asynchronous tables (THOR: every person on its
+    own clock) give every frame all the people present.
+    """
+    tab = tracks.table
+    xy = tab[["x", "y"]].to_numpy(dtype=np.float64)
+    t = tab["t"].to_numpy(dtype=np.float64)
+    ok = np.isfinite(t) & np.isfinite(xy).all(axis=1)
+    tab = tab[ok].sort_values(["id", "t"], kind="stable").reset_index(drop=True)
+    t = tab["t"].to_numpy(dtype=np.float64)
+    pos = tab[["x", "y"]].to_numpy(dtype=np.float64)
+    if cfg.velocities == "positions":
+        vel = finite_difference_velocities(tab)
+    else:
+        vel = tab[["vx", "vy"]].to_numpy(dtype=np.float64)
+    if cfg.fill_gaps_s > 0 and len(t):
+        stamps = np.unique(t)
+        ids = tab["id"].to_numpy()
+        cut = np.flatnonzero(np.diff(ids)) + 1
+        extra_t, extra_p, extra_v = [], [], []
+        for a, b in zip(np.r_[0, cut], np.r_[cut, len(t)]):  # one numpy pass per track
+            tt = t[a:b]
+            if len(tt) < 2:
+                continue
+            s = stamps[(stamps > tt[0]) & (stamps < tt[-1])]
+            j = np.searchsorted(tt, s)
+            s_ok = (tt[np.minimum(j, len(tt) - 1)] != s) & (tt[j] - tt[j - 1] <= cfg.fill_gaps_s)
+            s, j = s[s_ok], j[s_ok]
+            if not len(s):
+                continue
+            w = ((s - tt[j - 1]) / (tt[j] - tt[j - 1]))[:, None]
+            extra_t.append(s)
+            extra_p.append((1 - w) * pos[a:b][j - 1] + w * pos[a:b][j])
+            extra_v.append((1 - w) * vel[a:b][j - 1] + w * vel[a:b][j])
+        if extra_t:
+            t = np.concatenate([t, *extra_t])
+            pos = np.concatenate([pos, *extra_p])
+            vel = np.concatenate([vel, *extra_v])
+    order = np.argsort(t, kind="stable")
+    return t[order], pos[order], vel[order]
 
 
 def _section(cfg: ExtractConfig) -> dict[str, Any]:
