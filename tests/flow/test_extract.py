@@ -57,7 +57,8 @@ def test_kernel_field_equals_velocity_at_a_lone_walker(zara_tracks: Tracks) -> N
 
 
 def test_times_restricts_frames_and_forecast_subset(zara_tracks: Tracks) -> None:
-    cfg = ExtractConfig(model="kernel")
+    # velocities as given: differences of positions would see the cut at t0
+    cfg = ExtractConfig(model="kernel", velocities="tracks")
     grid = grid_for(zara_tracks, cfg, None)
     t0 = float(zara_tracks.times[40])
     past = _subset(zara_tracks, (zara_tracks.table["t"] <= t0).to_numpy())
