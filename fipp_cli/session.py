@@ -4,7 +4,8 @@ Layout (all written atomically: a temporary file in the same folder, then rename
 
 - ``session.json``: what was ingested, from where, in which frame, with which
   configuration, and a record per stage of the hashes of its inputs and settings;
-- ``tracks.parquet``: the track table (see ``fipp_cli.tracks``);
+- ``tracks.parquet``: the track table (see ``fipp_cli.tracks``; on disk the ``id`` column
+  is named ``track_id``: ``t`` s, ``frame``, ``track_id``, ``x``, ``y`` m, ``vx``, ``vy`` m/s);
 - ``poses.parquet``: sensor pose per point-cloud frame (``t, x, y, yaw``), when clouds exist;
 - ``visibility.npz``, when clouds exist: ``grid_origin`` (x0, y0), ``grid_resolution``,
   ``grid_shape`` (ny, nx) (see ``fipp_cli.flow.grid.Grid``); ``stamps`` (n,) s of the cloud
@@ -23,6 +24,7 @@ import hashlib
 import io
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Iterator
@@ -78,6 +80,11 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def write_tracks_atomic(dest: str | Path, df: pd.DataFrame) -> None:
+    """Write the track table; on disk the id column is named ``track_id``."""
+    write_parquet_atomic(dest, df.rename(columns={"id": "track_id"}))
+
+
 def write_parquet_atomic(dest: str | Path, df: pd.DataFrame) -> None:
     """Write a DataFrame as Parquet (zstd) atomically."""
     with atomic_path(dest) as tmp:
@@ -89,6 +96,31 @@ def write_npz_atomic(dest: str | Path, **arrays: np.ndarray) -> None:
     with atomic_path(dest) as tmp:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
+
+
+@contextlib.contextmanager
+def staged_dir(dest: str | Path) -> Iterator[Path]:
+    """Yield a temporary folder beside ``dest``; on success its files replace those in ``dest``.
+
+    A new ``dest`` appears whole (one rename); an existing one gets its files replaced one by
+    one, ``session.json`` last, so a reader never sees new tracks with old metadata. On
+    failure the temporary folder is removed and ``dest`` is untouched.
+    """
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".fipp-tmp-{dest.name}.", dir=dest.parent))
+    try:
+        yield tmp
+        if not dest.exists():
+            os.replace(tmp, dest)
+            return
+        names = sorted(p.name for p in tmp.iterdir())
+        for name in [n for n in names if n != SESSION_FILE] + [n for n in names if n == SESSION_FILE]:
+            os.replace(tmp / name, dest / name)
+        tmp.rmdir()
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def file_hash(path: str | Path, chunk: int = 1 << 20) -> str:
@@ -146,7 +178,7 @@ class Session:
         """Load tracks.parquet with its frame and velocity source."""
         p = self.file(TRACKS_FILE)
         try:
-            df = pd.read_parquet(p)
+            df = pd.read_parquet(p).rename(columns={"track_id": "id"})
         except (OSError, ValueError) as exc:
             raise BadInputError(f"cannot read tracks: {exc}", p) from None
         validate_table(df, str(p))

@@ -31,6 +31,8 @@ from ..session import (
     VISIBILITY_FILE,
     Session,
     file_hash,
+    staged_dir,
+    write_tracks_atomic,
     write_npz_atomic,
     write_parquet_atomic,
 )
@@ -74,11 +76,13 @@ def ingest(path: str | Path, out: str | Path, cfg: FippConfig, fmt: str | None =
             cloud=None,
             tf_source="none",
         )
-        session = Session(out)
-        write_parquet_atomic(out / TRACKS_FILE, tracks.table)
-        info["stages"] = {"ingest": {"inputs_hash": file_hash(path), "config_hash": cfg.section_hash("ingest")}}
-        session.write_info(info)
-        return IngestResult(session, info)
+        info["stages"] = {"ingest": {"inputs_hash": info["source"]["sha256_16"], "config_hash": cfg.section_hash("ingest")}}
+        with staged_dir(out) as tmp:
+            write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
+            Session(tmp).write_info(info)
+        for stale in (POSES_FILE, VISIBILITY_FILE):
+            (out / stale).unlink(missing_ok=True)
+        return IngestResult(Session(out), info)
     assert form.opener is not None
     with form.opener(path) as reader:
         return _ingest_recording(reader, path, out, cfg, progress)
@@ -149,18 +153,17 @@ def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippC
         info["cloud"] = None
     progress(total, total)
 
-    session = Session(out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_parquet_atomic(out / TRACKS_FILE, tracks.table)
-    if vis_arrays is not None and poses is not None:
-        write_parquet_atomic(out / POSES_FILE, poses)
-        write_npz_atomic(out / VISIBILITY_FILE, **vis_arrays)
-    else:
+    info["stages"] = {"ingest": {"inputs_hash": info["source"]["sha256_16"], "config_hash": cfg.section_hash("ingest")}}
+    with staged_dir(out) as tmp:
+        write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
+        if vis_arrays is not None and poses is not None:
+            write_parquet_atomic(tmp / POSES_FILE, poses)
+            write_npz_atomic(tmp / VISIBILITY_FILE, **vis_arrays)
+        Session(tmp).write_info(info)
+    if vis_arrays is None:
         for stale in (POSES_FILE, VISIBILITY_FILE):
             (out / stale).unlink(missing_ok=True)
-    info["stages"] = {"ingest": {"inputs_hash": file_hash(path), "config_hash": cfg.section_hash("ingest")}}
-    session.write_info(info)
-    return IngestResult(session, info)
+    return IngestResult(Session(out), info)
 
 
 def _default_fixed_frame(buf: TfBuffer, track_frames: list[str]) -> str:
@@ -293,9 +296,16 @@ def _base_info(path: Path, fmt: str, storage: str, encoding: str, cfg: FippConfi
     return {
         "fipp_version": __version__,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "source": {"path": str(path.resolve()), "format": fmt, "storage": storage, "encoding": encoding},
+        "source": {"path": str(path.resolve()), "format": fmt, "storage": storage, "encoding": encoding,
+                   "size_bytes": _size(path), "sha256_16": file_hash(path)},
         "config": cfg.to_dict(),
     }
+
+
+def _size(path: Path) -> int:
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+    return path.stat().st_size
 
 
 def _time_info(start_s: float, end_s: float, source: str) -> dict[str, Any]:

@@ -60,6 +60,13 @@ def bundled_definitions() -> dict[str, str]:
     return out
 
 
+#: standard types some stores lack (rosbags' ROS1 Noetic store has no tf2_msgs)
+_STANDARD_FALLBACKS: dict[str, str] = {
+    "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
+    "tf/msg/tfMessage": "geometry_msgs/TransformStamped[] transforms\n",
+}
+
+
 @lru_cache(maxsize=2)
 def typestore_for(dialect: Dialect) -> Typestore:
     """A typestore with the standard types of the dialect plus fipp's bundled tracker types."""
@@ -67,6 +74,9 @@ def typestore_for(dialect: Dialect) -> Typestore:
     types: dict[str, Any] = {}
     for name, text in bundled_definitions().items():
         types.update(get_types_from_msg(text, name))
+    for name, text in _STANDARD_FALLBACKS.items():
+        if name not in store.fielddefs:
+            types.update(get_types_from_msg(text, name))
     store.register(types)
     return store
 

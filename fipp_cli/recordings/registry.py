@@ -22,7 +22,7 @@ from typing import Callable, Literal
 from ..errors import BadInputError, UsageError
 from .base import RecordingReader
 from .mcap_file import McapFileReader
-from .rosbag import Db3Reader, RosbagReader
+from .rosbag import Db3Reader, Rosbag1Reader, Rosbag2Reader
 from .tables import TABLE_FORMATS, sniff_table
 
 BAG1_MAGIC = b"#ROSBAG V2.0\n"
@@ -41,7 +41,7 @@ def _head(path: Path, n: int = 16) -> bytes:
 def _open_rosbag2(path: Path) -> RecordingReader:
     if path.is_file():
         return Db3Reader(path)
-    return RosbagReader(path, "rosbag2")
+    return Rosbag2Reader(path)
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ FORMATS: dict[str, Format] = {
             lambda p: (p.is_dir() and (p / "metadata.yaml").is_file()) or _head(p).startswith(SQLITE_MAGIC),
             _open_rosbag2,
         ),
-        Format("rosbag1", "recording", "ROS1 .bag", lambda p: _head(p).startswith(BAG1_MAGIC), lambda p: RosbagReader(p, "rosbag1")),
+        Format("rosbag1", "recording", "ROS1 .bag", lambda p: _head(p).startswith(BAG1_MAGIC), Rosbag1Reader),
         Format("mcap", "recording", "bare .mcap (ros1 or ros2 encoding)", lambda p: _head(p).startswith(MCAP_MAGIC), McapFileReader),
         *(
             Format(name, "table", f"{name} trajectory table", lambda p, n=name: p.is_file() and sniff_table(p) == n)

@@ -1,8 +1,9 @@
 """ROS1 ``.bag`` (plain, LZ4 or BZ2 chunks), ROS2 bag folders (sqlite3 or mcap storage)
-and bare ROS2 ``.db3`` files, read with rosbags.
+and bare ROS2 ``.db3`` files, read with rosbags' readers.
 
 Types come from the definitions the recording carries; a recording without them (older
-ROS2 bags) is decoded with the ROS2 Humble standard types plus fipp's bundled tracker types.
+ROS2 bags) is decoded with the standard types of its ROS version plus fipp's bundled
+tracker types. The format is decided by content (see ``registry.py``), not by suffix.
 """
 
 from __future__ import annotations
@@ -11,14 +12,17 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Collection, Iterator
 
-from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
-from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 from rosbags.interfaces import MessageDefinitionFormat
+from rosbags.rosbag1 import Reader as Reader1
+from rosbags.rosbag2 import Reader as Reader2
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 from ..errors import BadInputError
 from .base import Message, TopicInfo
-from .messages import normalize_type, typestore_for
+from .messages import Dialect, normalize_type, typestore_for
+
+_SEP = "=" * 80 + "\n"
 
 
 def _bad(path: Path, exc: BaseException) -> BadInputError:
@@ -26,76 +30,168 @@ def _bad(path: Path, exc: BaseException) -> BadInputError:
     return BadInputError(f"cannot read recording: {text}", path)
 
 
-class RosbagReader:
-    """ROS1 bag or ROS2 bag folder via rosbags' AnyReader."""
-
-    def __init__(self, path: Path, fmt: str) -> None:
-        self.path = Path(path)
-        self.format = fmt
-        self._reader: AnyReader | None = None
-        if fmt == "rosbag1":
-            self.storage, self.encoding = "bag", "ros1"
-        else:
-            self.storage, self.encoding = "unknown", "cdr"
-
-    def __enter__(self) -> "RosbagReader":
-        dialect = "ros1" if self.format == "rosbag1" else "ros2"
+def typestore_from_connections(conns: list[Any], dialect: Dialect, path: Path) -> Any:
+    """Standard + bundled types, overlaid with every definition the recording carries."""
+    types: dict[str, Any] = dict(typestore_for(dialect).fielddefs)
+    for c in conns:
+        fmt = c.msgdef.format
         try:
-            self._reader = AnyReader([self.path], default_typestore=typestore_for(dialect))
-            self._reader.open()
-        except (AnyReaderError, OSError, ValueError, KeyError) as exc:
+            if fmt == MessageDefinitionFormat.MSG:
+                types.update(get_types_from_msg(c.msgdef.data, c.msgtype))
+            elif fmt == MessageDefinitionFormat.IDL:
+                data = c.msgdef.data
+                parts = data.split(_SEP)[1:] if data.startswith(f"{_SEP}IDL: ") else [None]
+                for part in parts:
+                    types.update(get_types_from_idl(part.split("\n", 1)[1] if part is not None else data))
+        except Exception as exc:  # definitions are untrusted text
+            raise BadInputError(f"bad message definition for {c.msgtype}: {exc}", path) from None
+    store = get_typestore(Stores.EMPTY)
+    store.register(types)
+    return store
+
+
+class _RosbagsReader:
+    """Shared logic over a rosbags reader object with ``connections`` and ``messages``."""
+
+    format = "rosbag2"
+    storage = "unknown"
+    encoding = "cdr"
+    dialect: Dialect = "ros2"
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self._r: Any = None
+        self._store: Any = None
+
+    def _make(self) -> Any:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def __enter__(self) -> "_RosbagsReader":
+        try:
+            r = self._make()
+            r.open()
+        except BadInputError:
+            raise
+        except Exception as exc:  # rosbags raises assorted kinds on corrupt files
             raise _bad(self.path, exc) from None
-        except Exception as exc:  # rosbags raises a handful of internal kinds on corrupt files
-            raise _bad(self.path, exc) from None
-        if self.format == "rosbag2":
-            try:
-                self.storage = str(self._reader.readers[0].metadata.get("storage_identifier", "unknown"))  # type: ignore[union-attr]
-            except (AttributeError, IndexError):
-                self.storage = _storage_of_folder(self.path)
+        self._r = r
+        try:
+            self._store = typestore_from_connections(list(r.connections), self.dialect, self.path)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
         return self
 
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
-        if self._reader is not None:
-            self._reader.close()
-            self._reader = None
+        if self._r is not None:
+            try:
+                self._r.close()
+            finally:
+                self._r = None
+
+    def _span(self) -> tuple[int, int]:
+        raise NotImplementedError  # pragma: no cover
 
     @property
     def start_ns(self) -> int:
-        assert self._reader is not None
-        return int(self._reader.start_time) if self._reader.message_count else 0
+        return self._span()[0]
 
     @property
     def end_ns(self) -> int:
-        assert self._reader is not None
-        # rosbags reports the end as one past the last stamp
-        return int(self._reader.end_time) - 1 if self._reader.message_count else 0
+        return self._span()[1]
 
     def topics(self) -> list[TopicInfo]:
-        assert self._reader is not None
         out: dict[str, TopicInfo] = {}
-        for c in self._reader.connections:
+        for c in self._r.connections:
             prev = out.get(c.topic)
-            count = c.msgcount + (prev.count if prev else 0)
-            out[c.topic] = TopicInfo(c.topic, normalize_type(c.msgtype), count)
+            out[c.topic] = TopicInfo(c.topic, normalize_type(c.msgtype), c.msgcount + (prev.count if prev else 0))
         return sorted(out.values(), key=lambda t: t.name)
 
+    def _deserialize(self, raw: bytes, msgtype: str) -> Any:
+        if msgtype not in self._store.fielddefs:
+            raise BadInputError(f"message type {msgtype} has no definition in the recording or in fipp", self.path)
+        if self.dialect == "ros1":
+            return self._store.deserialize_ros1(raw, msgtype)
+        return self._store.deserialize_cdr(raw, msgtype)
+
     def messages(self, topics: Collection[str]) -> Iterator[Message]:
-        r = self._reader
-        assert r is not None
-        conns = [c for c in r.connections if c.topic in set(topics)]
+        wanted = set(topics)
+        conns = [c for c in self._r.connections if c.topic in wanted]
         if not conns:
             return
         try:
-            for conn, ts, raw in r.messages(connections=conns):
-                yield Message(conn.topic, normalize_type(conn.msgtype), int(ts), r.deserialize(raw, conn.msgtype))
-        except AnyReaderError as exc:
+            for conn, ts, raw in self._r.messages(connections=conns):
+                yield Message(conn.topic, normalize_type(conn.msgtype), int(ts), self._deserialize(raw, conn.msgtype))
+        except BadInputError:
+            raise
+        except Exception as exc:  # truncated chunks, bad payloads
             raise _bad(self.path, exc) from None
-        except Exception as exc:  # truncated chunks, bad CDR
-            if isinstance(exc, BadInputError):
-                raise
+
+
+class Rosbag1Reader(_RosbagsReader):
+    """A ROS1 bag (any suffix)."""
+
+    format = "rosbag1"
+    storage = "bag"
+    encoding = "ros1"
+    dialect: Dialect = "ros1"
+
+    def _make(self) -> Any:
+        return Reader1(self.path)
+
+    def _span(self) -> tuple[int, int]:
+        r = self._r
+        if not r.message_count:
+            return 0, 0
+        return int(r.start_time), int(r.end_time) - 1  # rosbags' end is one past the last stamp
+
+
+class Rosbag2Reader(_RosbagsReader):
+    """A ROS2 bag folder with metadata.yaml (sqlite3 or mcap storage)."""
+
+    def _make(self) -> Any:
+        return Reader2(self.path)
+
+    def __enter__(self) -> "Rosbag2Reader":
+        super().__enter__()
+        self.storage = _storage_of_folder(self.path)
+        return self
+
+    def _span(self) -> tuple[int, int]:
+        r = self._r
+        if not r.message_count:
+            return 0, 0
+        return int(r.start_time), int(r.end_time) - 1
+
+
+class Db3Reader(_RosbagsReader):
+    """A bare ROS2 ``.db3`` file (no metadata.yaml), via rosbags' sqlite3 storage."""
+
+    storage = "sqlite3"
+
+    def _make(self) -> Any:
+        return Sqlite3Reader(self.path)
+
+    def messages(self, topics: Collection[str]) -> Iterator[Message]:
+        wanted = set(topics)
+        conns = [c for c in self._r.connections if c.topic in wanted]
+        if not conns:
+            return
+        try:
+            for conn, ts, raw in self._r.messages(conns):
+                yield Message(conn.topic, normalize_type(conn.msgtype), int(ts), self._deserialize(raw, conn.msgtype))
+        except BadInputError:
+            raise
+        except Exception as exc:
             raise _bad(self.path, exc) from None
+
+    def _span(self) -> tuple[int, int]:
+        m = self._r.metadata
+        if not m.message_count:
+            return 0, 0
+        return int(m.start_time), int(m.end_time) - 1
 
 
 def _storage_of_folder(path: Path) -> str:
@@ -104,75 +200,3 @@ def _storage_of_folder(path: Path) -> str:
     if any(path.glob("*.db3")):
         return "sqlite3"
     return "unknown"
-
-
-class Db3Reader:
-    """A bare ROS2 ``.db3`` file (no metadata.yaml), via rosbags' sqlite3 storage."""
-
-    format = "rosbag2"
-    storage = "sqlite3"
-    encoding = "cdr"
-
-    def __init__(self, path: Path) -> None:
-        self.path = Path(path)
-        self._db: Sqlite3Reader | None = None
-        self._store: Any = None
-
-    def __enter__(self) -> "Db3Reader":
-        try:
-            db = Sqlite3Reader(self.path)
-            db.open()
-        except Exception as exc:
-            raise _bad(self.path, exc) from None
-        self._db = db
-        defs = [c for c in db.connections if c.msgdef.format != MessageDefinitionFormat.NONE]
-        if defs:
-            store = get_typestore(Stores.EMPTY)
-            types: dict[str, Any] = dict(typestore_for("ros2").fielddefs)
-            for c in defs:
-                if c.msgdef.format == MessageDefinitionFormat.MSG:
-                    types.update(get_types_from_msg(c.msgdef.data, c.msgtype))
-                else:
-                    types.update(get_types_from_idl(c.msgdef.data))
-            store.register(types)
-            self._store = store
-        else:
-            self._store = typestore_for("ros2")
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        if self._db is not None:
-            self._db.close()
-            self._db = None
-
-    @property
-    def start_ns(self) -> int:
-        assert self._db is not None
-        m = self._db.metadata
-        return int(m.start_time) if m.message_count else 0
-
-    @property
-    def end_ns(self) -> int:
-        assert self._db is not None
-        m = self._db.metadata
-        return int(m.end_time) - 1 if m.message_count else 0
-
-    def topics(self) -> list[TopicInfo]:
-        assert self._db is not None
-        return sorted(
-            (TopicInfo(c.topic, normalize_type(c.msgtype), c.msgcount) for c in self._db.connections),
-            key=lambda t: t.name,
-        )
-
-    def messages(self, topics: Collection[str]) -> Iterator[Message]:
-        assert self._db is not None
-        conns = [c for c in self._db.connections if c.topic in set(topics)]
-        if not conns:
-            return
-        try:
-            for conn, ts, raw in self._db.messages(conns):
-                yield Message(conn.topic, normalize_type(conn.msgtype), int(ts), self._store.deserialize_cdr(raw, conn.msgtype))
-        except Exception as exc:
-            raise _bad(self.path, exc) from None

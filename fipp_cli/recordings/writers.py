@@ -36,12 +36,14 @@ def dialect_of(fmt: ContainerFormat) -> Dialect:
 class RecordingWriter:
     """Context manager writing one recording; ``write(topic, msgtype, log_ns, msg)``."""
 
-    def __init__(self, path: str | Path, fmt: ContainerFormat, *, compress: bool = True) -> None:
+    def __init__(self, path: str | Path, fmt: ContainerFormat, *, compress: bool = True,
+                 bag_compression: Literal["lz4", "bz2"] = "lz4") -> None:
         if fmt not in CONTAINER_FORMATS:
             raise BadInputError(f"unknown container format {fmt!r}; known: {', '.join(CONTAINER_FORMATS)}")
         self.path = Path(path)
         self.fmt = fmt
         self.compress = compress
+        self.bag_compression = bag_compression
         self.dialect: Dialect = dialect_of(fmt)
         self.store = typestore_for(self.dialect)
         self.types = self.store.types
@@ -76,7 +78,8 @@ class RecordingWriter:
         if self.fmt == "bag":
             w = Bag1Writer(self._tmp)
             if self.compress:
-                w.set_compression(Bag1Writer.CompressionFormat.LZ4)
+                w.set_compression(Bag1Writer.CompressionFormat.BZ2 if self.bag_compression == "bz2"
+                                  else Bag1Writer.CompressionFormat.LZ4)
             w.open()
             self._impl = w
         elif self.fmt in ("ros2", "ros2-sqlite3"):
