@@ -1,0 +1,65 @@
+"""Figure of ``fipp plan``: paths over the frozen flow frame they were planned on."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ...session import atomic_path
+
+_STYLE = {
+    "astar": ("tab:red", "-"),
+    "lao": ("tab:purple", "-"),
+    "shortest": ("black", "--"),
+    "rollout": ("tab:orange", ":"),
+}
+
+
+def draw_frame(ax, grid, u: np.ndarray, v: np.ndarray, known: np.ndarray, obstacles: np.ndarray | None = None,
+               blocked: np.ndarray | None = None, max_arrows: int = 40) -> None:  # noqa: ANN001 - matplotlib axes
+    """Speed as colour, direction as arrows (unknown cells blank), obstacles in grey."""
+    speed = np.where(known, np.hypot(u, v), np.nan)
+    im = ax.imshow(speed, origin="lower", extent=grid.extent, cmap="Blues", vmin=0, interpolation="nearest")
+    plt.colorbar(im, ax=ax, fraction=0.04, pad=0.02, label="flow speed (m/s)")
+    if blocked is not None and blocked.any():
+        ax.imshow(np.where(blocked, 1.0, np.nan), origin="lower", extent=grid.extent, cmap="Greys", vmin=0, vmax=2,
+                  alpha=0.5, interpolation="nearest")
+    if obstacles is not None and obstacles.any():
+        ax.imshow(np.where(obstacles, 1.0, np.nan), origin="lower", extent=grid.extent, cmap="Greys", vmin=0, vmax=1,
+                  interpolation="nearest")
+    step = max(1, int(np.ceil(max(grid.nx, grid.ny) / max_arrows)))
+    xs, ys = grid.mesh()
+    sl = (slice(step // 2, None, step), slice(step // 2, None, step))
+    k = known[sl] & (np.hypot(u, v)[sl] > 0)
+    if k.any():
+        ax.quiver(xs[sl][k], ys[sl][k], u[sl][k], v[sl][k], color="tab:blue", alpha=0.7, angles="xy", width=0.003)
+
+
+def plan_figure(problem, plans: Sequence, dest: str | Path, title: str = "") -> Path:  # noqa: ANN001 - plan types
+    """Write a PNG of the plans (``fipp_cli.plan.planner.Plan``) over ``problem``'s flow frame."""
+    fig, ax = plt.subplots(figsize=(8, 7))
+    try:
+        draw_frame(ax, problem.grid, problem.u, problem.v, problem.known, problem.obstacles, problem.blocked)
+        for p in plans:
+            color, ls = _STYLE.get(p.planner, ("tab:green", "-"))
+            m = p.metrics
+            ax.plot(p.xy[:, 0], p.xy[:, 1], color=color, ls=ls, lw=2,
+                    label=f"{p.planner} ({p.cost_model}): {m['length_m']:.1f} m, flow cost {m['flow_cost']:.1f}, "
+                          f"against flow {m['counterflow_m']:.1f} m")
+        ax.plot(*problem.start_xy, "o", color="tab:red", ms=9, label="start")
+        ax.plot(*problem.goal_xy, "o", color="tab:green", ms=9, label="goal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_aspect("equal")
+        ax.set_title(title or f"plan on the flow frame at t = {problem.time:.2f} s")
+        ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
+        fig.tight_layout()
+        dest = Path(dest)
+        with atomic_path(dest) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
+    return dest
