@@ -146,7 +146,7 @@ def compute_field(
     hi = int(np.searchsorted(stamps, out_t[-1] + 1e-9, side="right"))
     k_out = 0
     total = hi - lo
-    hold = cfg.model != "paper" and cfg.empty_cells == "hold"
+    hold = cfg.empty_cells == "hold"
 
     def emit_until(t_limit: float) -> None:
         nonlocal k_out
@@ -163,11 +163,15 @@ def compute_field(
         emit_until(ts - 1e-9)
         a, b = bounds[s], bounds[s + 1]
         nb = neighbours(grid, pos_all[a:b], vel_all[a:b], cfg.radius_m)
-        vel, support = model(nb, cfg)
+        res = model(nb, cfg)
         in_view = view.mask(ts)
-        fresh = in_view & (support if hold else True)
-        last[fresh] = np.where(support[fresh, None], vel[fresh], 0.0)
-        last_t[fresh] = ts
+        if res.everywhere or not hold:  # every visible cell is fresh, 0 unless touched
+            last[in_view] = 0.0
+            last_t[in_view] = ts
+        seen = in_view[res.cells]
+        cells = res.cells[seen]
+        last[cells] = res.vel[seen]
+        last_t[cells] = ts
         if progress is not None:
             progress(j + 1, total)
     emit_until(np.inf)

@@ -6,11 +6,12 @@ cell (the paper's "centroid mapped to the closest location on the mesh grid"), a
 neighbours are the pedestrians whose cells lie within ``h = radius_m`` of it (distances
 between cell centres). The neighbourhood is built by a disk stencil around each
 pedestrian's cell, so the work is O(pedestrians x stencil + cells) with no loop over cells;
-every per-cell sum is one ``np.bincount``.
+every per-cell sum is one ``np.bincount`` over the cells that have a neighbour at all.
 
-Each model returns ``(vel, support)``: ``vel`` (ncells, 2) float64 m/s (for ``paper``,
-the force as printed, read as a velocity) and ``support`` (ncells,) bool, the cells that
-got an estimate this frame. Outputs are always finite.
+Each model returns a ``CellValues``: the touched cells (flat indices), their velocity
+(m, 2) float64 m/s (for ``paper``, the force as printed, read as a velocity), and whether
+the untouched cells also count as estimated (with 0: the paper applies its equation at
+every cell). Outputs are always finite.
 """
 
 from __future__ import annotations
@@ -35,7 +36,9 @@ class Neighbours:
 
     ``cell`` (P,) flat cell index ``iy * nx + ix``; ``ped`` (P,) pedestrian index;
     ``dist`` (P,) m, cell-centre distance (0 for the pedestrian's own cell);
-    ``vel`` (n, 2) m/s of the pedestrians; ``ncells`` the grid's cell count.
+    ``vel`` (n, 2) m/s of the pedestrians; ``ncells`` the grid's cell count;
+    ``cells`` (m,) the distinct touched cells, ascending, and ``pc`` (P,) each pair's index
+    into ``cells``.
     """
 
     cell: np.ndarray
@@ -43,6 +46,8 @@ class Neighbours:
     dist: np.ndarray
     vel: np.ndarray
     ncells: int
+    cells: np.ndarray
+    pc: np.ndarray
 
     @property
     def count(self) -> int:
@@ -76,7 +81,7 @@ def neighbours(grid: Grid, pos: np.ndarray, vel: np.ndarray, radius_m: float) ->
     ncells = grid.nx * grid.ny
     if len(pos) == 0:
         e = np.zeros(0, dtype=np.int64)
-        return Neighbours(e, e, np.zeros(0), vel, ncells)
+        return Neighbours(e, e, np.zeros(0), vel, ncells, e, e)
     # far-away pedestrians cannot reach the grid; keep indices in int64 range
     lim = 1e12
     fx = np.clip((pos[:, 0] - grid.x0) / grid.resolution, -lim, lim)
@@ -90,11 +95,30 @@ def neighbours(grid: Grid, pos: np.ndarray, vel: np.ndarray, radius_m: float) ->
     ped = np.broadcast_to(np.arange(len(pos))[:, None], cy.shape)[inside]
     cell = (cy * grid.nx + cx)[inside]
     dist = np.broadcast_to(sd[None, :] * grid.resolution, cy.shape)[inside]
-    return Neighbours(cell, ped, dist, vel, ncells)
+    cells, pc = np.unique(cell, return_inverse=True)
+    return Neighbours(cell, ped, dist, vel, ncells, cells, pc.reshape(-1))
+
+
+@dataclass(frozen=True)
+class CellValues:
+    """A model's output for one frame: velocity (m, 2) m/s at ``cells`` (m,) flat indices;
+    ``everywhere``: the other cells are estimated too, as 0 (else they have no estimate)."""
+
+    cells: np.ndarray
+    vel: np.ndarray
+    everywhere: bool = False
+
+    def dense(self, ncells: int) -> tuple[np.ndarray, np.ndarray]:
+        """(vel (ncells, 2), support (ncells,)) on the whole grid."""
+        vel = np.zeros((ncells, 2))
+        vel[self.cells] = self.vel
+        sup = np.full(ncells, self.everywhere)
+        sup[self.cells] = True
+        return vel, sup
 
 
 def _sum(nb: Neighbours, weights: np.ndarray) -> np.ndarray:
-    return np.bincount(nb.cell, weights=weights, minlength=nb.ncells)
+    return np.bincount(nb.pc, weights=weights, minlength=len(nb.cells))
 
 
 def _sum2(nb: Neighbours, w: np.ndarray | None) -> np.ndarray:
@@ -112,9 +136,9 @@ def _friction(nb: Neighbours, others: np.ndarray) -> tuple[np.ndarray, np.ndarra
     Returns (mu, neighbour count)."""
     cnt = _sum(nb, others.astype(np.float64))
     dsum = _sum(nb, np.where(others, nb.dist, 0.0))
-    dmax = np.zeros(nb.ncells)
+    dmax = np.zeros(len(nb.cells))
     if others.any():
-        np.maximum.at(dmax, nb.cell[others], nb.dist[others])
+        np.maximum.at(dmax, nb.pc[others], nb.dist[others])
     with np.errstate(invalid="ignore", divide="ignore"):
         mu = np.where((cnt > 0) & (dmax > 0), 1.0 - dsum / np.maximum(cnt, 1) / np.where(dmax > 0, dmax, 1.0), 0.0)
     return mu, cnt
@@ -131,7 +155,7 @@ def _cap_speed(vel: np.ndarray, vmax: float) -> np.ndarray:
     return vel * scale[:, None]
 
 
-def paper(nb: Neighbours, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray]:
+def paper(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     """The equation as printed: ``F = -mu*v + alpha*(v - v_rel) + xi*v`` at every cell.
 
     ``v`` is the mean velocity of the pedestrians mapped to the cell (0 in an empty cell),
@@ -148,22 +172,23 @@ def paper(nb: Neighbours, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray]:
     v_rel = _sum2(nb, others.astype(np.float64))
     v_avg = nb.vel.mean(axis=0) if nb.count else np.zeros(2)
     s_avg = float(np.hypot(*v_avg))
-    alpha = np.hypot(v_rel[:, 0], v_rel[:, 1]) / s_avg if s_avg > V_EPS else np.zeros(nb.ncells)
+    alpha = np.hypot(v_rel[:, 0], v_rel[:, 1]) / s_avg if s_avg > V_EPS else np.zeros(len(nb.cells))
     force = (cfg.xi - mu + alpha)[:, None] * v_own - alpha[:, None] * v_rel
-    return _finish(force), np.ones(nb.ncells, dtype=bool)
+    return CellValues(nb.cells, _finish(force), everywhere=True)
 
 
-def kernel(nb: Neighbours, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray]:
+def kernel(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     """Baseline: Gaussian-weighted (``kernel_sigma_m``) mean velocity of the pedestrians
     within ``h`` of each cell; supported where at least one is."""
     w = np.exp(-0.5 * (nb.dist / cfg.kernel_sigma_m) ** 2)
     wsum = _sum(nb, w)
     support = wsum > 0
     vel = _sum2(nb, w) / np.where(support, wsum, 1.0)[:, None]
-    return _finish(_cap_speed(_finish(vel), cfg.max_speed_mps)), support
+    vel = _finish(_cap_speed(_finish(vel), cfg.max_speed_mps))
+    return CellValues(nb.cells[support], vel[support])
 
 
-def langevin(nb: Neighbours, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray]:
+def langevin(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     """Calibrated Active-Langevin field in m/s (see docs/flow-model.md).
 
     ``v`` at a cell is the kernel estimate of the crowd's velocity there (so an empty cell
@@ -193,11 +218,87 @@ def langevin(nb: Neighbours, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray
     if s_avg > V_EPS:
         alpha = np.minimum(np.hypot(v_rel[:, 0], v_rel[:, 1]) / s_avg, cfg.alpha_max)
     else:
-        alpha = np.zeros(nb.ncells)
+        alpha = np.zeros(len(nb.cells))
     force = (cfg.xi - mu + alpha)[:, None] * v_cell - alpha[:, None] * v_rel
-    vel = v_cell + cfg.force_gain_s * force
-    vel = np.where(support[:, None], vel, 0.0)
-    return _finish(_cap_speed(_finish(vel), cfg.max_speed_mps)), support
+    vel = _finish(_cap_speed(_finish(v_cell + cfg.force_gain_s * force), cfg.max_speed_mps))
+    return CellValues(nb.cells[support], vel[support])
 
 
 MODELS = {"paper": paper, "langevin": langevin, "kernel": kernel}
+
+
+def reference_loop(grid: Grid, pos: np.ndarray, vel: np.ndarray, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The same equations as ``MODELS[cfg.model]``, one grid cell at a time in plain Python.
+
+    Slow by design: the ground truth for tests and the baseline of
+    ``benchmarks/bench_extract.py``. Returns (vel (ncells, 2), support (ncells,))."""
+    import math
+
+    pos, vel = clean_inputs(pos, vel)
+    res, rc = grid.resolution, cfg.radius_m / grid.resolution
+    lim = 1e12
+    cells = [
+        (
+            math.floor(min(max((p[0] - grid.x0) / res, -lim), lim)),
+            math.floor(min(max((p[1] - grid.y0) / res, -lim), lim)),
+        )
+        for p in pos
+    ]
+    n = len(pos)
+    if n:
+        mean_v = (sum(v[0] for v in vel) / n, sum(v[1] for v in vel) / n)
+        s_vec = math.hypot(*mean_v)
+        s_speed = sum(math.hypot(v[0], v[1]) for v in vel) / n
+    else:
+        s_vec = s_speed = 0.0
+    out = np.zeros((grid.nx * grid.ny, 2))
+    sup = np.zeros(grid.nx * grid.ny, dtype=bool)
+    for iy in range(grid.ny):
+        for ix in range(grid.nx):
+            own, near = [], []  # (k, d) pairs
+            for k, (cx, cy) in enumerate(cells):
+                dc = math.hypot(cy - iy, cx - ix)
+                if dc <= rc + 1e-9:
+                    (own if dc == 0 else near).append((k, dc * res))
+            c = iy * grid.nx + ix
+            if near:
+                ds = [d for _, d in near]
+                mu = 1.0 - (sum(ds) / len(ds)) / max(ds)
+            else:
+                mu = 0.0
+            rx = sum(vel[k][0] for k, _ in near)
+            ry = sum(vel[k][1] for k, _ in near)
+            if cfg.model == "paper":
+                if own:
+                    vx = sum(vel[k][0] for k, _ in own) / len(own)
+                    vy = sum(vel[k][1] for k, _ in own) / len(own)
+                else:
+                    vx = vy = 0.0
+                alpha = math.hypot(rx, ry) / s_vec if s_vec > V_EPS else 0.0
+                g = cfg.xi - mu + alpha
+                out[c] = (g * vx - alpha * rx, g * vy - alpha * ry)
+                sup[c] = True
+                continue
+            ws = wx = wy = 0.0
+            for k, d in own + near:
+                w = math.exp(-0.5 * (d / cfg.kernel_sigma_m) ** 2)
+                ws += w
+                wx += w * vel[k][0]
+                wy += w * vel[k][1]
+            if not ws > 0:
+                continue
+            sup[c] = True
+            vx, vy = wx / ws, wy / ws
+            if cfg.model == "langevin":
+                if cfg.v_rel == "mean" and near:
+                    rx, ry = rx / len(near), ry / len(near)
+                s_avg = s_vec if cfg.alpha == "vector" else s_speed
+                alpha = min(math.hypot(rx, ry) / s_avg, cfg.alpha_max) if s_avg > V_EPS else 0.0
+                g = cfg.xi - mu + alpha
+                fx, fy = g * vx - alpha * rx, g * vy - alpha * ry
+                vx, vy = vx + cfg.force_gain_s * fx, vy + cfg.force_gain_s * fy
+            s = math.hypot(vx, vy)
+            if s > cfg.max_speed_mps:
+                vx, vy = vx * cfg.max_speed_mps / s, vy * cfg.max_speed_mps / s
+            out[c] = (vx, vy)
+    return _finish(out), sup
