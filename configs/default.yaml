@@ -85,4 +85,63 @@ plan:
     max_time_s: 300.0         # s: the rollout gives up after this simulated time
     prediction: field         # field = pedestrians move with the flow field (own velocity where unknown); velocity = constant velocity
 
-simulate: {}
+simulate:
+  scenario: single-flow       # chaotic, single-flow, double-flow, intersection (generated crowds) or replay (a trajectory table)
+  duration_s: 30.0            # s simulated
+  rate_hz: 10.0               # Hz: LiDAR revolutions, /tf, tracks and ground truth per second
+  seed: 0                     # random seed; crowd, LiDAR and tracker each get a stream split from it
+  format: bag                 # container: bag (ROS1, LZ4), ros2 (ROS2 bag folder, mcap storage), ros2-sqlite3, mcap (cdr), mcap-ros1
+  start_time_s: 1700000000.0  # s: recording clock (Unix time) of the first frame
+  crowd:
+    pedestrians: 40           # people in the area at any time (a leaver is replaced by a new one)
+    area_length_m: 30.0       # m: walled area along x (the flow direction)
+    area_width_m: 20.0        # m: walled area along y
+    wall_height_m: 2.0        # m: height of the four walls
+    body_height_m: 1.7        # m: body (capsule) height, feet to top of head
+    body_radius_m: 0.25       # m: body (capsule) radius
+    desired_speed_mps: 1.34   # m/s: mean preferred walking speed (Helbing & Molnar)
+    desired_speed_std_mps: 0.26 # m/s: spread of the preferred speeds (clipped to 0.5..1.5 x mean)
+    max_speed_factor: 1.3     # speed cap as a multiple of each person's preferred speed
+    relaxation_s: 0.5         # s: relaxation time of the driving force
+    person_strength_mps2: 2.1 # m/s^2: strength of the repulsion between people
+    person_range_m: 0.3       # m: range (decay length) of that repulsion
+    anisotropy: 0.35          # weight of people behind relative to people ahead (1 = isotropic)
+    contact_stiffness_ps2: 50.0 # 1/s^2: body contact force per metre of overlap
+    wall_strength_mps2: 10.0  # m/s^2: strength of the wall repulsion
+    wall_range_m: 0.2         # m: range of the wall repulsion
+    robot_strength_mps2: 5.0  # m/s^2: strength of the robot's repulsion on people
+    robot_radius_m: 0.35      # m: robot radius (for the people avoiding it)
+    noise_mps2: 0.3           # m/s^2: standard deviation of a random acceleration per step
+    lane_width_m: 6.0         # m: width of each lane of the intersection scenario
+    substeps: 2               # social force integration steps per frame
+  robot:
+    motion: static            # static (stands among the crowd) or moving (drives a rounded-rectangle loop)
+    speed_mps: 0.6            # m/s: driving speed of the moving robot
+    mount_xyz_m: [0.05, 0.0, 1.0] # m: LiDAR position on base_link (x forward, z up)
+  lidar:
+    model: vlp16              # vlp16 (raycast LiDAR) or none (no clouds; tracks of everyone within range)
+    rings: 16                 # laser rings, evenly spread over the elevations below
+    min_elevation_deg: -15.0  # deg: lowest ring
+    max_elevation_deg: 15.0   # deg: highest ring
+    azimuth_step_deg: 0.2     # deg between firing columns (VLP-16: 0.2 at 10 Hz, 0.4 at 20 Hz)
+    min_range_m: 0.4          # m: closer returns are dropped
+    max_range_m: 100.0        # m: farther returns are dropped
+    range_noise_m: 0.03       # m: standard deviation of the range noise along each ray
+    range_resolution_m: 0.002 # m: ranges are quantised to this step (VLP-16 reports 2 mm units); 0 = off
+    dropout: 0.02             # share of returns lost at random
+    cloud_rate_hz: null       # Hz: point clouds written per second; null = every frame (the tracker sees every frame anyway)
+  tracker:
+    frame: velodyne           # frame of the published tracks: velodyne (on the robot, needs tf) or map
+    min_hits: 10              # LiDAR returns a body needs to be detected in a frame
+    confirm_frames: 3         # consecutive detections before a track is published (and gets its id)
+    max_missed_s: 1.0         # s: a track unseen longer than this is dropped; the person gets a new id when seen again
+    position_noise_m: 0.05    # m: standard deviation of the detector's position noise (on top of the cluster centroid's bias)
+    process_noise_mps2: 1.0   # m/s^2: acceleration noise of the constant-velocity Kalman filter
+    detection_range_m: 30.0   # m: people farther than this from the sensor are not detected
+    latency_s: 0.03           # s: log time of a track message after its stamp (processing delay)
+  replay:
+    trajectories: null        # trajectory table for --scenario replay (the formats ingest reads)
+    table_format: null        # eth-ucy, hermes, thor or csv
+    dt_s: null                # s between consecutive frame numbers of the table (ETH/UCY needs it; HERMES default 1/16)
+    start_s: 0.0              # s after the table's first time where the replay starts
+    margin_m: 3.0             # m between the trajectories' bounding box and the walls (the robot drives in it)

@@ -197,6 +197,18 @@ class TfBuffer:
             R = np.einsum("nij,njk->nik", Re, R)
         return R, p
 
+    def coverage(self, target: str, source: str) -> tuple[int, int]:
+        """Time span (ns) over which every dynamic edge between the frames has data."""
+        target, source = self._clean(target), self._clean(source)
+        lo, hi = -(2**62), 2**62
+        if target == source:
+            return lo, hi
+        for a, b in self._path(target, source):
+            e = self._edges[(a, b) if (a, b) in self._edges else (b, a)]
+            if not e.static:
+                lo, hi = max(lo, int(e.times[0])), min(hi, int(e.times[-1]))
+        return lo, hi
+
     def is_static_path(self, target: str, source: str) -> bool:
         """True when every edge between the frames is static (so the frame does not move)."""
         target, source = self._clean(target), self._clean(source)

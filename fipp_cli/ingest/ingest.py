@@ -201,12 +201,18 @@ def _place_tracks(batches: list, buf: TfBuffer, fixed: str, path: Path) -> Track
             if vel is not None:
                 v = np.einsum("nij,nj->ni", R, vel[sel])
                 if not buf.is_static_path(fixed, frame):
-                    h = 50_000_000  # 50 ms: velocity of the moving frame at the point
-                    Rm, pm = buf.lookup(fixed, frame, stamps[sel] - h)
-                    Rp, pp = buf.lookup(fixed, frame, stamps[sel] + h)
+                    # add the velocity of the moving frame at the point (central, one-sided at the ends)
+                    lo, hi = buf.coverage(fixed, frame)
+                    h = 50_000_000
+                    ta = np.clip(stamps[sel] - h, lo, hi)
+                    tb = np.clip(stamps[sel] + h, lo, hi)
+                    Rm, pm = buf.lookup(fixed, frame, ta)
+                    Rp, pp = buf.lookup(fixed, frame, tb)
                     a = np.einsum("nij,nj->ni", Rm, pos[sel]) + pm
                     b = np.einsum("nij,nj->ni", Rp, pos[sel]) + pp
-                    v = v + (b - a) / (2 * h * 1e-9)
+                    span = (tb - ta) * 1e-9
+                    with np.errstate(invalid="ignore", divide="ignore"):
+                        v = v + np.where(span[:, None] > 0, (b - a) / span[:, None], 0.0)
                 vel[sel] = v
         except TransformError as exc:
             raise TransformError(f"cannot place tracks in '{fixed}': {exc.message}", path) from None

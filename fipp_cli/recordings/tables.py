@@ -40,10 +40,10 @@ def _read_numeric(path: Path, sep: str | None, ncols: tuple[int, ...], header: b
             df = pd.read_csv(path, sep=sep, header=0 if header else None, comment="#", skipinitialspace=True)
     except FileNotFoundError:
         raise BadInputError("no such file", path) from None
-    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise BadInputError(f"not a numeric table: {str(exc).splitlines()[0]}", path) from None
     except pd.errors.EmptyDataError:
         raise BadInputError("empty table", path) from None
+    except (ValueError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise BadInputError(f"not a numeric table: {str(exc).splitlines()[0]}", path) from None
     if df.empty:
         raise BadInputError("empty table", path)
     if df.shape[1] not in ncols:
@@ -104,7 +104,7 @@ def read_thor(path: Path, dt: float | None) -> Tracks:
 
 def read_generic_csv(path: Path, dt: float | None) -> Tracks:
     """Generic CSV with header ``t,id,x,y`` and optional ``vx,vy`` (s, m, m/s)."""
-    df = _read_numeric(path, ",", (4, 5, 6, 7, 8, 9, 10), header=True)
+    df = _read_numeric(path, ",", tuple(range(1, 64)), header=True)
     df.columns = [str(c).strip().lower() for c in df.columns]
     need = ["t", "id", "x", "y"]
     missing = [c for c in need if c not in df.columns]
