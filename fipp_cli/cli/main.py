@@ -74,9 +74,9 @@ def cli(ctx: click.Context, debug: bool) -> None:
 
 def _register() -> None:
     """The explicit list of commands (one module each)."""
-    from . import extract, info, ingest, plan
+    from . import extract, info, ingest, plan, simulate
 
-    for mod in (extract, info, ingest, plan):
+    for mod in (extract, info, ingest, plan, simulate):
         cli.add_command(mod.command)
 
 

@@ -1,0 +1,263 @@
+"""A spinning multi-ring LiDAR raycast with open3d against ground, walls and people.
+
+The static world (ground and walls) is one ``open3d.t.geometry.RaycastingScene`` built
+once; its ray hits are cached while the sensor stands still. The people of a frame are
+one merged mesh (a capsule per person, vertices moved with numpy) in a small second
+scene built per frame; a ray's return is the nearer of the two hits, so occlusion comes
+out of the raycasting. ``cast_naive`` (everything in one scene rebuilt each frame, one
+mesh per person) is the baseline the benchmark compares against and the tests check the
+fast path with.
+
+Sensor effects (VLP-16 like): Gaussian range noise along the ray, range quantisation,
+random dropouts, a minimum and maximum range, and an intensity from a per-surface
+reflectivity times the cosine of the incidence angle (0..100, like calibrated VLP-16
+reflectivity of diffuse surfaces). Points are ordered azimuth-major (one column of all
+rings after another), like the Velodyne driver's output.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+
+from ..config.simulate import LidarConfig
+from .scenarios import Area
+
+LABEL_GROUND, LABEL_WALL, LABEL_PERSON = 0, 1, 2
+REFLECTIVITY = {LABEL_GROUND: 12.0, LABEL_WALL: 40.0}
+
+
+@dataclass(frozen=True)
+class BodyTemplate:
+    """A closed triangle mesh of one person standing at the origin (feet at z = 0)."""
+
+    vertices: np.ndarray  # float32 (V, 3)
+    triangles: np.ndarray  # uint32 (T, 3)
+    radius: float
+    height: float
+
+
+def capsule(radius: float, height: float, segments: int = 12, cap_rings: int = 3) -> BodyTemplate:
+    """A capsule ``height`` tall (feet to top of head) with ``radius``: a cylinder with
+    hemispherical ends, ``segments`` facets around."""
+    rings_z, rings_r = [], []
+    # bottom cap (south pole excluded), cylinder, top cap (north pole excluded)
+    for k in range(1, cap_rings + 1):
+        a = -0.5 * np.pi + 0.5 * np.pi * k / cap_rings
+        rings_z.append(radius + radius * np.sin(a))
+        rings_r.append(radius * np.cos(a))
+    for k in range(cap_rings - 1, 0, -1):
+        a = 0.5 * np.pi - 0.5 * np.pi * k / cap_rings
+        rings_z.append(height - radius + radius * np.sin(a))
+        rings_r.append(radius * np.cos(a))
+    rings_z.insert(cap_rings, height - radius)
+    rings_r.insert(cap_rings, radius)
+    az = 2 * np.pi * np.arange(segments) / segments
+    ring_v = [np.stack([r * np.cos(az), r * np.sin(az), np.full(segments, z)], -1) for z, r in zip(rings_z, rings_r)]
+    verts = np.concatenate(ring_v + [np.array([[0, 0, 0.0], [0, 0, height]])])
+    south, north = len(verts) - 2, len(verts) - 1
+    tris = []
+    j = np.arange(segments)
+    jn = (j + 1) % segments
+    nr = len(rings_z)
+    for k in range(nr - 1):
+        a, b = k * segments + j, (k + 1) * segments + j
+        an, bn = k * segments + jn, (k + 1) * segments + jn
+        tris += [np.stack([a, an, bn], -1), np.stack([a, bn, b], -1)]
+    tris.append(np.stack([np.full(segments, south), jn, j], -1))
+    top = (nr - 1) * segments
+    tris.append(np.stack([np.full(segments, north), top + j, top + jn], -1))
+    return BodyTemplate(verts.astype(np.float32), np.concatenate(tris).astype(np.uint32), radius, height)
+
+
+def world_meshes(area: Area, wall_height: float, ground_margin: float = 2.0) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """Ground quad (label 0) and the four walls as vertical quads (label 1)."""
+    g = ground_margin
+    gv = np.array([[area.x0 - g, area.y0 - g, 0], [area.x1 + g, area.y0 - g, 0],
+                   [area.x1 + g, area.y1 + g, 0], [area.x0 - g, area.y1 + g, 0]], np.float32)
+    gt = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
+    wv, wt = [], []
+    for k, (a, b) in enumerate(area.walls()):
+        base = 4 * k
+        wv += [[a[0], a[1], 0], [b[0], b[1], 0], [b[0], b[1], wall_height], [a[0], a[1], wall_height]]
+        wt += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
+    return {LABEL_GROUND: (gv, gt), LABEL_WALL: (np.array(wv, np.float32), np.array(wt, np.uint32))}
+
+
+def people_mesh(body: BodyTemplate, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One merged mesh of a body at each of ``xy`` (n, 2)."""
+    n = len(xy)
+    off = np.zeros((n, 1, 3), np.float32)
+    off[:, 0, :2] = xy
+    v = (body.vertices[None] + off).reshape(-1, 3)
+    t = (body.triangles[None] + (len(body.vertices) * np.arange(n, dtype=np.uint32))[:, None, None]).reshape(-1, 3)
+    return np.ascontiguousarray(v), np.ascontiguousarray(t)
+
+
+@dataclass
+class Hits:
+    """Raw ray hits: distance (inf = no hit), what was hit, and the incidence cosine."""
+
+    t: np.ndarray  # float32 (R,)
+    label: np.ndarray  # int8 (R,) -1 none
+    person: np.ndarray  # int32 (R,) index into the people of the frame, -1 if not a person
+    cos_inc: np.ndarray  # float32 (R,)
+
+
+def _rays(origin: np.ndarray, dirs: np.ndarray) -> o3d.core.Tensor:
+    r = np.empty((len(dirs), 6), np.float32)
+    r[:, :3] = origin
+    r[:, 3:] = dirs
+    return o3d.core.Tensor(r)
+
+
+def _unpack(ans: dict, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    t = ans["t_hit"].numpy()
+    gid = ans["geometry_ids"].numpy().astype(np.int64)
+    pid = ans["primitive_ids"].numpy().astype(np.int64)
+    nrm = ans["primitive_normals"].numpy()
+    cos = np.abs((nrm * dirs).sum(-1)).astype(np.float32)
+    return t, gid, pid, cos
+
+
+class World:
+    """Static geometry in one raycasting scene, with hits cached per sensor pose."""
+
+    def __init__(self, area: Area, wall_height: float) -> None:
+        self.area = area
+        self.wall_height = wall_height
+        self.meshes = world_meshes(area, wall_height)
+        self.scene = o3d.t.geometry.RaycastingScene()
+        self.label_of_geometry: dict[int, int] = {}
+        for label, (v, t) in self.meshes.items():
+            gid = self.scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(t))
+            self.label_of_geometry[gid] = label
+        self._cache_key: tuple[float, ...] | None = None
+        self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def cast(self, origin: np.ndarray, dirs: np.ndarray, key: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Distance, label (-1 none) and incidence cosine of every ray against the static world."""
+        if self._cache is not None and self._cache_key == key:
+            return self._cache
+        t, gid, _, cos = _unpack(self.scene.cast_rays(_rays(origin, dirs)), dirs)
+        label = np.full(len(t), -1, np.int8)
+        for g, lab in self.label_of_geometry.items():
+            label[gid == g] = lab
+        self._cache_key, self._cache = key, (t, label, cos)
+        return t, label, cos
+
+
+def cast(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray, people_xy: np.ndarray,
+         key: tuple[float, ...]) -> Hits:
+    """Fast path: cached static hits plus one per-frame scene of all people merged."""
+    t, label, cos = world.cast(origin, dirs, key)
+    t = t.copy()
+    label = label.copy()
+    cos = cos.copy()
+    person = np.full(len(t), -1, np.int32)
+    if len(people_xy):
+        scene = o3d.t.geometry.RaycastingScene()
+        v, tri = people_mesh(body, people_xy)
+        scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(tri))
+        tp, _, pid, cp = _unpack(scene.cast_rays(_rays(origin, dirs)), dirs)
+        nearer = tp < t
+        t[nearer] = tp[nearer]
+        label[nearer] = LABEL_PERSON
+        cos[nearer] = cp[nearer]
+        person[nearer] = (pid[nearer] // len(body.triangles)).astype(np.int32)
+    return Hits(t, label, person, cos)
+
+
+def cast_naive(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray,
+               people_xy: np.ndarray) -> Hits:
+    """Baseline: a new scene per frame holding ground, walls and one mesh per person."""
+    scene = o3d.t.geometry.RaycastingScene()
+    label_of: dict[int, tuple[int, int]] = {}
+    for label, (v, t) in world.meshes.items():
+        label_of[scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(t))] = (label, -1)
+    for i, xy in enumerate(people_xy):
+        v = body.vertices + np.array([xy[0], xy[1], 0.0], np.float32)
+        label_of[scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(body.triangles))] = (LABEL_PERSON, i)
+    t, gid, _, cos = _unpack(scene.cast_rays(_rays(origin, dirs)), dirs)
+    label = np.full(len(t), -1, np.int8)
+    person = np.full(len(t), -1, np.int32)
+    for g, (lab, i) in label_of.items():
+        m = gid == g
+        label[m] = lab
+        person[m] = i
+    return Hits(t, label, person, cos)
+
+
+class Lidar:
+    """Beam pattern and sensor effects of a spinning LiDAR."""
+
+    def __init__(self, cfg: LidarConfig) -> None:
+        self.cfg = cfg
+        self.elevations_deg = np.linspace(cfg.min_elevation_deg, cfg.max_elevation_deg, cfg.rings)
+        n_az = int(round(360.0 / cfg.azimuth_step_deg))
+        self.azimuths_deg = np.arange(n_az) * (360.0 / n_az)
+        el = np.deg2rad(self.elevations_deg)
+        az = np.deg2rad(self.azimuths_deg)
+        A, E = np.meshgrid(az, el, indexing="ij")  # azimuth-major
+        self.ring = np.broadcast_to(np.arange(cfg.rings), A.shape).reshape(-1).astype(np.uint16)
+        self.dirs = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3).astype(np.float32)
+
+    @property
+    def n_rays(self) -> int:
+        return len(self.dirs)
+
+    def world_dirs(self, yaw: float) -> np.ndarray:
+        """Beam directions rotated by the sensor's yaw into map axes."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        d = self.dirs
+        out = np.empty_like(d)
+        out[:, 0] = c * d[:, 0] - s * d[:, 1]
+        out[:, 1] = s * d[:, 0] + c * d[:, 1]
+        out[:, 2] = d[:, 2]
+        return out
+
+    def measure(self, hits: Hits, rng: np.random.Generator, person_reflectivity: np.ndarray) -> "Scan":
+        """Turn raw hits into noisy returns in the sensor frame."""
+        c = self.cfg
+        n = len(hits.t)
+        noise = rng.normal(0.0, c.range_noise_m, n).astype(np.float32)
+        drop = rng.random(n) < c.dropout
+        inten_noise = rng.normal(0.0, 1.0, n).astype(np.float32)
+        keep = np.isfinite(hits.t) & (hits.t >= c.min_range_m) & (hits.t <= c.max_range_m) & ~drop
+        r = hits.t[keep] + noise[keep]
+        if c.range_resolution_m > 0:
+            r = np.round(r / c.range_resolution_m) * c.range_resolution_m
+        r = np.maximum(r, 0.0).astype(np.float32)
+        pts = self.dirs[keep] * r[:, None]
+        label = hits.label[keep]
+        person = hits.person[keep]
+        refl = np.where(label == LABEL_GROUND, REFLECTIVITY[LABEL_GROUND], REFLECTIVITY[LABEL_WALL]).astype(np.float32)
+        isp = person >= 0
+        if isp.any():
+            refl[isp] = person_reflectivity[person[isp]]
+        inten = np.clip(np.round(refl * hits.cos_inc[keep] + inten_noise[keep]), 0, 100).astype(np.float32)
+        return Scan(pts.astype(np.float32), inten, label, person, self.ring[keep])
+
+
+@dataclass
+class Scan:
+    """Returns of one revolution in the sensor frame."""
+
+    points: np.ndarray  # float32 (k, 3)
+    intensity: np.ndarray  # float32 (k,)
+    label: np.ndarray  # int8 (k,)
+    person: np.ndarray  # int32 (k,) index into the frame's people, -1 otherwise
+    ring: np.ndarray  # uint16 (k,)
+
+    def hits_per_person(self, n: int) -> np.ndarray:
+        """Number of returns on each of the frame's ``n`` people."""
+        p = self.person[self.person >= 0]
+        return np.bincount(p, minlength=n)[:n] if n else np.zeros(0, np.int64)
+
+
+def person_reflectivity(ids: np.ndarray) -> np.ndarray:
+    """A stable clothing reflectivity per person id (10..60), the same in every frame."""
+    h = (np.asarray(ids, dtype=np.uint64) * np.uint64(2654435761)) % np.uint64(51)
+    return (10.0 + h.astype(np.float32)).astype(np.float32)
