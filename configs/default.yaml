@@ -45,8 +45,10 @@ validate:
   min_duration_s: 2.0         # s: tracks shorter than this are not validated
   integrator: rk4             # rk4 or rk2 (midpoint): how pedestrians are moved through the field
   max_step_s: 0.1             # s: longest integration step (frame gaps are split into substeps)
+  time_sampling: linear       # linear = interpolate between field frames (FlowField.sample); hold = latest frame at or before t
   horizons_s: [4.8, 20.0]     # s: forecast horizons (ADE/FDE reported per horizon)
   forecast_stride_s: 4.0      # s between forecast origins t0
+  forecast_history_s: 0.0     # s: 0 = forecast through the field frame at t0; > 0 = through the mean of the frames in [t0 - this, t0]
   velocity_window_s: 0.4      # s: current velocity = backward difference of positions over this window (no future data)
   blend_tau_s: 2.0            # s: blended predictor weighs the own velocity by exp(-lead/blend_tau_s), the flow by the rest
   loo_max_tracks: 0           # leave-one-out on at most this many tracks, evenly spread over the ids; 0 = every track

@@ -18,8 +18,10 @@ class ValidateConfig:
     min_duration_s: float = 2.0
     integrator: Literal["rk4", "rk2"] = "rk4"
     max_step_s: float = 0.1
+    time_sampling: Literal["linear", "hold"] = "linear"
     horizons_s: tuple[float, ...] = (4.8, 20.0)
     forecast_stride_s: float = 4.0
+    forecast_history_s: float = 0.0
     velocity_window_s: float = 0.4
     blend_tau_s: float = 2.0
     loo_max_tracks: int = 0
@@ -40,6 +42,8 @@ class ValidateConfig:
             raise ValueError("horizons_s must all be > 0")
         if not self.forecast_stride_s > 0:
             raise ValueError("forecast_stride_s must be > 0")
+        if self.forecast_history_s < 0:
+            raise ValueError("forecast_history_s must be >= 0")
         if not self.velocity_window_s > 0:
             raise ValueError("velocity_window_s must be > 0")
         if not self.blend_tau_s > 0:

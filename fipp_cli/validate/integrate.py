@@ -1,0 +1,105 @@
+"""Moving many pedestrians at once through a velocity field (RK4 or RK2), vectorised.
+
+Every particle has its own start and end on one shared, ascending time axis; one step
+advances all particles active on that interval together (numpy over particles, a Python
+loop only over time steps).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Literal
+
+import numpy as np
+
+from ..flow.field import FlowField
+
+#: ``velocity(p, t, idx) -> (m, 2)``: velocity of particles ``idx`` at positions ``p`` (m, 2), time ``t`` (s).
+VelocityFn = Callable[[np.ndarray, float, np.ndarray], np.ndarray]
+
+
+def field_velocity(field: FlowField, time: Literal["linear", "hold"] = "linear") -> VelocityFn:
+    """The velocity function of a flow field (its ``sample``; 0 outside the grid).
+
+    ``time="linear"`` interpolates linearly between frames (``FlowField.sample``);
+    ``"hold"`` uses the latest frame at or before ``t`` (a frame rules until the next one).
+    """
+    times = np.asarray(field.times, dtype=np.float64)
+
+    def vel(p: np.ndarray, t: float, idx: np.ndarray) -> np.ndarray:
+        if time == "hold" and len(times):
+            k = max(int(np.searchsorted(times, t + 1e-9, side="right")) - 1, 0)
+            t = float(times[k])
+        u, v = field.sample(p[:, 0], p[:, 1], t)
+        return np.stack([u, v], axis=1)
+
+    return vel
+
+
+def known_sampler(field: FlowField) -> Callable[[np.ndarray, float], np.ndarray]:
+    """Bilinear 'known' share in [0, 1] at points (how much of the field there is an estimate)."""
+    aux = FlowField(
+        field.grid,
+        field.times,
+        field.known.astype(np.float32),
+        np.zeros(field.known.shape, dtype=np.float32),
+        field.known,
+    )
+
+    def conf(p: np.ndarray, t: float) -> np.ndarray:
+        c, _ = aux.sample(p[:, 0], p[:, 1], t)
+        return np.clip(c, 0.0, 1.0)
+
+    return conf
+
+
+def integrate_paths(
+    velocity: VelocityFn,
+    starts: np.ndarray,
+    t_axis: np.ndarray,
+    start_idx: np.ndarray,
+    end_idx: np.ndarray,
+    method: Literal["rk4", "rk2"] = "rk4",
+    max_step_s: float = 0.1,
+) -> np.ndarray:
+    """Integrate particles through ``velocity``; positions (n, K, 2) at every axis stamp.
+
+    Particle ``i`` starts at ``starts[i]`` at ``t_axis[start_idx[i]]`` and is moved until
+    ``t_axis[end_idx[i]]``; entries outside ``[start_idx[i], end_idx[i]]`` are NaN. Gaps
+    between stamps longer than ``max_step_s`` are split into equal substeps.
+    """
+    starts = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
+    t_axis = np.asarray(t_axis, dtype=np.float64)
+    start_idx = np.asarray(start_idx, dtype=np.int64)
+    end_idx = np.asarray(end_idx, dtype=np.int64)
+    n, K = len(starts), len(t_axis)
+    out = np.full((n, K, 2), np.nan)
+    if n == 0 or K == 0:
+        return out
+    if method not in ("rk4", "rk2"):
+        raise ValueError(f"unknown integrator {method!r}")
+    p = starts.copy()
+    out[np.arange(n), start_idx] = starts
+    k_first, k_last = int(start_idx.min()), int(end_idx.max())
+    for k in range(k_first, k_last):
+        act = np.flatnonzero((start_idx <= k) & (end_idx > k))
+        if act.size == 0:
+            continue
+        span = t_axis[k + 1] - t_axis[k]
+        nsub = max(1, int(np.ceil(span / max_step_s - 1e-9)))
+        h = span / nsub
+        q = p[act]
+        for s in range(nsub):
+            t = t_axis[k] + s * h
+            if method == "rk4":
+                k1 = velocity(q, t, act)
+                k2 = velocity(q + 0.5 * h * k1, t + 0.5 * h, act)
+                k3 = velocity(q + 0.5 * h * k2, t + 0.5 * h, act)
+                k4 = velocity(q + h * k3, t + h, act)
+                q = q + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+            else:
+                k1 = velocity(q, t, act)
+                k2 = velocity(q + 0.5 * h * k1, t + 0.5 * h, act)
+                q = q + h * k2
+        p[act] = q
+        out[act, k + 1] = q
+    return out
