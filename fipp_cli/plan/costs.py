@@ -135,9 +135,12 @@ def edge_cost(
 def heuristic(hmode: int, iy: int, ix: int, gy: int, gx: int, res: float, scale: float, lmax: float) -> float:
     """Lower bound on the cost from cell (iy, ix) to the goal cell.
 
-    ``H_PAPER``: each move brings the robot at most ``lmax`` m nearer the goal, so after the
-    i-th move the new cell is at least ``d - i*lmax`` from it; summing ``c_g`` over the moves
-    gives ``m*d - lmax*m*(m+1)/2`` with ``m = floor(d/lmax)``, which is consistent.
+    ``H_PAPER`` (``scale`` carries ``D``, the start-goal distance in m): each move brings the
+    robot at most ``lmax`` m nearer the goal, so the cell reached by the i-th move is at least
+    ``d - i*lmax`` from the goal (a bound on its ``c_g``), and the cell j moves before the goal
+    is at least ``D - j*lmax`` from the start (a bound on its ``c_r``). With at least
+    ``n = ceil(d/lmax)`` moves left, summing both gives
+    ``sum_i max(0, d - i*lmax) + sum_{j<n} max(0, D - j*lmax)``; it is consistent.
     """
     dy = abs(iy - gy)
     dx = abs(ix - gx)
@@ -154,8 +157,12 @@ def heuristic(hmode: int, iy: int, ix: int, gy: int, gx: int, res: float, scale:
     if hmode == 4:
         return max(dx, dy) * scale
     d = math.hypot(dx, dy) * res
-    m = math.floor(d / lmax)
-    return m * d - lmax * m * (m + 1) / 2.0
+    m = math.floor(d / lmax + 1e-9)
+    hg = m * d - lmax * m * (m + 1) / 2.0
+    n = math.ceil(d / lmax - 1e-9)
+    k = min(n, math.floor(scale / lmax - 1e-9) + 1) if scale > 0 else 0
+    hr = k * scale - lmax * k * (k - 1) / 2.0 if k > 0 else 0.0
+    return max(0.0, hg) + max(0.0, hr)
 
 
 @numba.njit(cache=True)

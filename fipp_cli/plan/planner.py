@@ -193,10 +193,13 @@ def plan(
         cost_model = "fipp"
     weight = 0.0 if planner == "shortest" else cfg.flow_weight
     m, mode, prm, hmode = _cost_setup(problem, cfg, cost_model, weight)
+    # the paper heuristic's scale is the start-goal distance D (see costs.heuristic)
+    hscale = float(np.hypot(*np.diff(problem.cell_xy(np.array([problem.start_cell, problem.goal_cell])), axis=0)[0]))
+    hscale = hscale if hmode == C.H_PAPER else 1.0
     t0 = time.perf_counter()
     if planner in ("astar", "shortest"):
         r = astar(free, problem.u, problem.v, m.table, m.length, m.ux, m.uy, mode, prm, g.x0, g.y0, g.resolution,
-                  hmode, 1.0, problem.start_cell, problem.goal_cell)
+                  hmode, hscale, problem.start_cell, problem.goal_cell)
         if not r.found:
             raise NoPathError(_no_path(problem), problem.where)
         xy, cost, expanded = problem.cell_xy(r.cells), r.cost, r.expanded
@@ -212,7 +215,7 @@ def plan(
         if not reach.found:
             raise NoPathError(_no_path(problem), problem.where)
         mdp = build_mdp(costs, problem.u, problem.v, m.table, m.ux, m.uy, cfg.drift_max_prob, cfg.drift_speed_mps)
-        r = lao_star(mdp, problem.start_cell, problem.goal_cell, hmode, g.resolution, 1.0,
+        r = lao_star(mdp, problem.start_cell, problem.goal_cell, hmode, g.resolution, hscale,
                      float(m.length.max() * g.resolution), cfg.lao_epsilon, cfg.lao_max_iterations)
         xy, cost, expanded = problem.cell_xy(r.cells), r.cost, r.expanded
         policy = r.policy.reshape(g.shape)
