@@ -28,16 +28,16 @@ extract:
   margin_m: 2.0               # m added around the tracks' extent when there is no visibility map (tables)
   max_cells: 4000000          # refuse grids with more cells than this (memory guard)
   radius_m: 1.0               # m: h, the radius of influence; pedestrians within it are a cell's neighbours
-  kernel_sigma_m: 0.25        # m: Gaussian width of the velocity estimate v at a cell (langevin, kernel)
+  kernel_sigma_m: 0.15        # m: Gaussian width of the velocity estimate v at a cell (langevin, kernel)
   xi: 0.5                     # 1/s: self-propelling coefficient (Behera et al.)
   v_rel: mean                 # sum (as printed) or mean of the neighbours' velocities, m/s (langevin)
   alpha: speed                # alpha = |v_rel| / v_avg with v_avg the frame's mean speed (speed) or |mean velocity| (vector) (langevin)
   alpha_max: 1.0              # upper clip of alpha, dimensionless (langevin)
-  force_gain_s: 0.1           # s: the force (per unit mass) acts this long: field = v + force_gain_s * F (langevin)
+  force_gain_s: 0.02          # s: the force (per unit mass) acts this long: field = v + force_gain_s * F (langevin)
   max_speed_mps: 4.0          # m/s: speeds above this are capped (langevin, kernel)
   empty_cells: hold           # a visible cell with nobody within h: hold its last estimate (memory) or zero it (langevin, kernel)
   memory_s: 2.0               # s: how long a cell without a fresh estimate (out of view, or empty with hold) keeps its last one
-  output_rate_hz: null        # Hz: store at most this many frames per second; null = every track stamp
+  output_rate_hz: 5.0         # Hz: store at most this many frames per second (the first stamp of each 1/rate slot); null = every track stamp
   max_output_frames: 20000    # refuse to store more frames than this (set output_rate_hz)
 
 validate:

@@ -23,16 +23,16 @@ class ExtractConfig:
     margin_m: float = 2.0
     max_cells: int = 4_000_000
     radius_m: float = 1.0
-    kernel_sigma_m: float = 0.25
+    kernel_sigma_m: float = 0.15
     xi: float = 0.5
     v_rel: Literal["sum", "mean"] = "mean"
     alpha: Literal["vector", "speed"] = "speed"
     alpha_max: float = 1.0
-    force_gain_s: float = 0.1
+    force_gain_s: float = 0.02
     max_speed_mps: float = 4.0
     empty_cells: Literal["hold", "zero"] = "hold"
     memory_s: float = 2.0
-    output_rate_hz: float | None = None
+    output_rate_hz: float | None = 5.0
     max_output_frames: int = 20_000
 
     def validate(self) -> None:

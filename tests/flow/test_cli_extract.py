@@ -1,0 +1,53 @@
+"""``fipp extract`` end to end on a session and on a table."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+from click.testing import CliRunner
+
+from fipp_cli.cli.main import cli
+from fipp_cli.flow.field import FlowField
+
+from .conftest import DATA
+
+
+def test_extract_session_json(zara_session) -> None:
+    res = CliRunner().invoke(cli, ["extract", str(zara_session.path), "--model", "kernel", "--resolution", "0.5",
+                                   "--radius", "1.5", "--json", "--no-figures"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["model"] == "kernel" and out["resolution_m"] == 0.5 and out["radius_m"] == 1.5
+    f = FlowField.load(out["output"])
+    assert out["frames"] == len(f.times) and out["grid_shape"] == [f.grid.ny, f.grid.nx]
+    rec = zara_session.info["extract"]
+    assert rec["config"]["radius_m"] == 1.5 and rec["config"]["resolution_m"] == 0.5
+    assert not (zara_session.path / "flow_mean.png").exists()
+
+
+def test_extract_table_ingests_first_and_draws(tmp_path: Path) -> None:
+    table = tmp_path / "zara.txt"
+    shutil.copy(DATA / "zara01_head.txt", table)
+    out_dir = tmp_path / "sess"
+    res = CliRunner().invoke(cli, ["extract", str(table), "--format", "eth-ucy", "--dt", "0.4", "-o", str(out_dir), "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["model"] == "langevin"
+    for p in out["figures"]:
+        assert Path(p).stat().st_size > 1000
+    with np.load(out["output"], allow_pickle=False) as z:  # plain numpy reads it
+        assert z["u"].dtype == np.float32 and z["times"].shape[0] == out["frames"]
+
+
+def test_bad_option_is_exit_2(zara_session) -> None:
+    res = CliRunner().invoke(cli, ["extract", str(zara_session.path), "--radius", "-1"])
+    assert res.exit_code == 2
+    assert "radius_m must be > 0" in res.output
+
+
+def test_missing_session_is_exit_2(tmp_path: Path) -> None:
+    res = CliRunner().invoke(cli, ["extract", str(tmp_path / "nope")])
+    assert res.exit_code == 2
