@@ -18,8 +18,7 @@ from .protocols import (
     observed_until,
     run_validation,
 )
-
-VALIDATION_FILE = "validation.parquet"
+from .stage import VALIDATION_FILE, cliff_for, extract_builder, validate_session, write_validation
 
 __all__ = [
     "PROTOCOLS",
@@ -38,4 +37,8 @@ __all__ = [
     "observed_until",
     "read_cliff",
     "run_validation",
+    "cliff_for",
+    "extract_builder",
+    "validate_session",
+    "write_validation",
 ]
