@@ -135,7 +135,17 @@ class World:
             gid = self.scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(t))
             self.label_of_geometry[gid] = label
         self._cache_key: tuple[float, ...] | None = None
+        self._last_key: tuple[float, ...] | None = None
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def use_cache(self, key: tuple[float, ...]) -> bool:
+        """Whether to take the static hits for sensor pose ``key`` from the cache: yes once
+        the same pose came twice in a row (a static sensor). Records ``key`` as the last pose."""
+        if self._cache is not None and self._cache_key == key:
+            return True
+        repeated = self._last_key == key
+        self._last_key = key
+        return repeated
 
     def cast(self, origin: np.ndarray, dirs: np.ndarray, key: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Distance, label (-1 none) and incidence cosine of every ray against the static world."""
@@ -149,24 +159,72 @@ class World:
         return t, label, cos
 
 
+def columns_near(origin: np.ndarray, col_dirs: np.ndarray, people_xy: np.ndarray, radius: float) -> np.ndarray:
+    """Mask of the firing columns (unit directions ``col_dirs`` (C, 3)) whose azimuth can
+    meet one of the bodies (a conservative angular interval per body)."""
+    dx = people_xy[:, 0] - origin[0]
+    dy = people_xy[:, 1] - origin[1]
+    dist = np.hypot(dx, dy)
+    phi = np.arctan2(dy, dx)
+    half = np.where(dist > radius * 1.05, np.arcsin(np.minimum(1.0, radius * 1.05 / np.maximum(dist, 1e-9))), np.pi)
+    az = np.arctan2(col_dirs[:, 1], col_dirs[:, 0])
+    diff = np.abs(np.mod(az[:, None] - phi[None, :] + np.pi, 2 * np.pi) - np.pi)
+    return (diff <= half[None, :] + 1e-6).any(1)
+
+
 def cast(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray, people_xy: np.ndarray,
-         key: tuple[float, ...]) -> Hits:
-    """Fast path: cached static hits plus one per-frame scene of all people merged."""
+         key: tuple[float, ...], rings: int = 1) -> Hits:
+    """Fast path. A static sensor: cached static hits plus a per-frame scene of all people
+    merged into one mesh; a moving one: one per-frame scene of static meshes and people.
+
+    ``dirs`` are azimuth-major with ``rings`` rays per firing column; only the columns
+    whose azimuth can meet a body are cast against the people (exact: a ray outside a
+    body's angular interval cannot hit it).
+    """
+    if not world.use_cache(key):
+        return _cast_combined(world, body, origin, dirs, people_xy)
     t, label, cos = world.cast(origin, dirs, key)
     t = t.copy()
     label = label.copy()
     cos = cos.copy()
     person = np.full(len(t), -1, np.int32)
     if len(people_xy):
-        scene = o3d.t.geometry.RaycastingScene()
+        cols = columns_near(origin, dirs[::rings], people_xy, body.radius)
+        idx = (np.flatnonzero(cols)[:, None] * rings + np.arange(rings)[None, :]).reshape(-1)
+        if len(idx):
+            scene = o3d.t.geometry.RaycastingScene()
+            v, tri = people_mesh(body, people_xy)
+            scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(tri))
+            sub = dirs[idx]
+            tp, _, pid, cp = _unpack(scene.cast_rays(_rays(origin, sub)), sub)
+            nearer = tp < t[idx]
+            j = idx[nearer]
+            t[j] = tp[nearer]
+            label[j] = LABEL_PERSON
+            cos[j] = cp[nearer]
+            person[j] = (pid[nearer] // len(body.triangles)).astype(np.int32)
+    return Hits(t, label, person, cos)
+
+
+def _cast_combined(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray,
+                   people_xy: np.ndarray) -> Hits:
+    """A sensor that moved: one scene of the static meshes plus all people merged, one cast."""
+    scene = o3d.t.geometry.RaycastingScene()
+    label_of: dict[int, int] = {}
+    for label, (v, t) in world.meshes.items():
+        label_of[scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(t))] = label
+    people_gid = -2
+    if len(people_xy):
         v, tri = people_mesh(body, people_xy)
-        scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(tri))
-        tp, _, pid, cp = _unpack(scene.cast_rays(_rays(origin, dirs)), dirs)
-        nearer = tp < t
-        t[nearer] = tp[nearer]
-        label[nearer] = LABEL_PERSON
-        cos[nearer] = cp[nearer]
-        person[nearer] = (pid[nearer] // len(body.triangles)).astype(np.int32)
+        people_gid = scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(tri))
+    t, gid, pid, cos = _unpack(scene.cast_rays(_rays(origin, dirs)), dirs)
+    label = np.full(len(t), -1, np.int8)
+    for g, lab in label_of.items():
+        label[gid == g] = lab
+    person = np.full(len(t), -1, np.int32)
+    isp = gid == people_gid
+    label[isp] = LABEL_PERSON
+    person[isp] = (pid[isp] // len(body.triangles)).astype(np.int32)
     return Hits(t, label, person, cos)
 
 
@@ -219,14 +277,13 @@ class Lidar:
         return out
 
     def measure(self, hits: Hits, rng: np.random.Generator, person_reflectivity: np.ndarray) -> "Scan":
-        """Turn raw hits into noisy returns in the sensor frame."""
+        """Turn raw hits into noisy returns in the sensor frame (random draws only for
+        the rays that hit something within range)."""
         c = self.cfg
-        n = len(hits.t)
-        noise = rng.normal(0.0, c.range_noise_m, n).astype(np.float32)
-        drop = rng.random(n) < c.dropout
-        inten_noise = rng.normal(0.0, 1.0, n).astype(np.float32)
-        keep = np.isfinite(hits.t) & (hits.t >= c.min_range_m) & (hits.t <= c.max_range_m) & ~drop
-        r = hits.t[keep] + noise[keep]
+        cand = np.flatnonzero(np.isfinite(hits.t) & (hits.t >= c.min_range_m) & (hits.t <= c.max_range_m))
+        keep = cand[rng.random(len(cand)) >= c.dropout]
+        m = len(keep)
+        r = hits.t[keep] + rng.normal(0.0, c.range_noise_m, m).astype(np.float32)
         if c.range_resolution_m > 0:
             r = np.round(r / c.range_resolution_m) * c.range_resolution_m
         r = np.maximum(r, 0.0).astype(np.float32)
@@ -237,7 +294,8 @@ class Lidar:
         isp = person >= 0
         if isp.any():
             refl[isp] = person_reflectivity[person[isp]]
-        inten = np.clip(np.round(refl * hits.cos_inc[keep] + inten_noise[keep]), 0, 100).astype(np.float32)
+        inten = refl * hits.cos_inc[keep] + rng.normal(0.0, 1.0, m).astype(np.float32)
+        inten = np.clip(np.round(inten), 0, 100).astype(np.float32) + np.float32(0.0)
         return Scan(pts.astype(np.float32), inten, label, person, self.ring[keep])
 
 

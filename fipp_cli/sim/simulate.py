@@ -226,7 +226,8 @@ def simulate(cfg: SimulateConfig, out: str | Path, progress: Progress | None = N
             if use_lidar:
                 assert lidar is not None and world is not None
                 key = tuple(np.round([s_origin[0], s_origin[1], s_origin[2], byaw], 9).tolist())
-                hits = cast(world, body, s_origin.astype(np.float32), lidar.world_dirs(byaw), state.pos, key)
+                hits = cast(world, body, s_origin.astype(np.float32), lidar.world_dirs(byaw), state.pos, key,
+                            cfg.lidar.rings)
                 scan = lidar.measure(hits, lidar_rng, person_reflectivity(state.ids))
                 if k % cloud_every == 0:
                     cloud = array_to_cloud(w.types, w.header(ns, SENSOR, k), scan.points, scan.intensity)
