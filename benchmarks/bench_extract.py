@@ -66,7 +66,7 @@ def main() -> None:
     ms_frame = (time.perf_counter() - t0) / reps / N_FRAMES * 1e3
     # the model step alone
     frames = [tracks.table[tracks.table["frame"] == f] for f in range(N_FRAMES)]
-    arrays = [(f[["x", "y"]].to_numpy(), f[["vx", "vy"]].to_numpy()) for f in frames]
+    arrays = [(np.ascontiguousarray(f[["x", "y"]].to_numpy()), np.ascontiguousarray(f[["vx", "vy"]].to_numpy())) for f in frames]
     t0 = time.perf_counter()
     for pos, vel in arrays:
         MODELS[cfg.model](neighbours(grid, pos, vel, cfg.radius_m), cfg)

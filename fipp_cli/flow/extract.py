@@ -137,7 +137,8 @@ def compute_field(
     V = np.zeros((T, grid.ny, grid.nx), dtype=np.float32)
     K = np.zeros((T, grid.ny, grid.nx), dtype=bool)
     view = _View(visibility, grid)
-    last = np.zeros((n, 2))
+    last_u = np.zeros(n)
+    last_v = np.zeros(n)
     last_t = np.full(n, -np.inf)
     if T == 0:
         return FlowField(grid, out_t, U, V, K, cfg.model, {})
@@ -152,10 +153,10 @@ def compute_field(
         nonlocal k_out
         while k_out < T and out_t[k_out] < t_limit:
             tau = out_t[k_out]
-            known = (tau - last_t) <= cfg.memory_s + 1e-9
-            U[k_out].ravel()[:] = np.where(known, last[:, 0], 0.0)
-            V[k_out].ravel()[:] = np.where(known, last[:, 1], 0.0)
-            K[k_out].ravel()[:] = known
+            known = K[k_out].reshape(-1)
+            np.less_equal(tau - last_t, cfg.memory_s + 1e-9, out=known)
+            np.multiply(last_u, known, out=U[k_out].reshape(-1), casting="unsafe")
+            np.multiply(last_v, known, out=V[k_out].reshape(-1), casting="unsafe")
             k_out += 1
 
     for j, s in enumerate(range(lo, hi)):
@@ -166,11 +167,16 @@ def compute_field(
         res = model(nb, cfg)
         in_view = view.mask(ts)
         if res.everywhere or not hold:  # every visible cell is fresh, 0 unless touched
-            last[in_view] = 0.0
+            last_u[in_view] = 0.0
+            last_v[in_view] = 0.0
             last_t[in_view] = ts
-        seen = in_view[res.cells]
-        cells = res.cells[seen]
-        last[cells] = res.vel[seen]
+        if view.stamps is None:
+            cells, cv = res.cells, res.vel
+        else:
+            seen = in_view[res.cells]
+            cells, cv = res.cells[seen], res.vel[seen]
+        last_u[cells] = cv[:, 0]
+        last_v[cells] = cv[:, 1]
         last_t[cells] = ts
         if progress is not None:
             progress(j + 1, total)

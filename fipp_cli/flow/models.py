@@ -53,6 +53,15 @@ class Neighbours:
     def count(self) -> int:
         return len(self.vel)
 
+    @property
+    def pair_vel(self) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity components of each pair's pedestrian (computed once)."""
+        pv = self.__dict__.get("_pv")
+        if pv is None:
+            pv = (self.vel[self.ped, 0], self.vel[self.ped, 1])
+            object.__setattr__(self, "_pv", pv)
+        return pv
+
 
 @lru_cache(maxsize=32)
 def disk_stencil(radius_cells: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -95,8 +104,11 @@ def neighbours(grid: Grid, pos: np.ndarray, vel: np.ndarray, radius_m: float) ->
     ped = np.broadcast_to(np.arange(len(pos))[:, None], cy.shape)[inside]
     cell = (cy * grid.nx + cx)[inside]
     dist = np.broadcast_to(sd[None, :] * grid.resolution, cy.shape)[inside]
-    cells, pc = np.unique(cell, return_inverse=True)
-    return Neighbours(cell, ped, dist, vel, ncells, cells, pc.reshape(-1))
+    # distinct touched cells without sorting the pairs: mark, list, look up
+    cells = np.flatnonzero(np.bincount(cell, minlength=ncells))
+    lookup = np.empty(ncells, dtype=np.int64)
+    lookup[cells] = np.arange(len(cells))
+    return Neighbours(cell, ped, dist, vel, ncells, cells, lookup[cell])
 
 
 @dataclass(frozen=True)
@@ -123,8 +135,7 @@ def _sum(nb: Neighbours, weights: np.ndarray) -> np.ndarray:
 
 def _sum2(nb: Neighbours, w: np.ndarray | None) -> np.ndarray:
     """Per-cell sum of (weighted) neighbour velocities, (ncells, 2)."""
-    vx = nb.vel[nb.ped, 0]
-    vy = nb.vel[nb.ped, 1]
+    vx, vy = nb.pair_vel
     if w is not None:
         vx, vy = vx * w, vy * w
     return np.stack([_sum(nb, vx), _sum(nb, vy)], axis=1)
@@ -184,7 +195,7 @@ def kernel(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     wsum = _sum(nb, w)
     support = wsum > 0
     vel = _sum2(nb, w) / np.where(support, wsum, 1.0)[:, None]
-    vel = _finish(_cap_speed(_finish(vel), cfg.max_speed_mps))
+    vel = _finish(_cap_speed(vel, cfg.max_speed_mps))
     return CellValues(nb.cells[support], vel[support])
 
 
@@ -220,7 +231,7 @@ def langevin(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     else:
         alpha = np.zeros(len(nb.cells))
     force = (cfg.xi - mu + alpha)[:, None] * v_cell - alpha[:, None] * v_rel
-    vel = _finish(_cap_speed(_finish(v_cell + cfg.force_gain_s * force), cfg.max_speed_mps))
+    vel = _finish(_cap_speed(v_cell + cfg.force_gain_s * force, cfg.max_speed_mps))
     return CellValues(nb.cells[support], vel[support])
 
 
