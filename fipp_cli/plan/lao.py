@@ -139,6 +139,42 @@ def heuristic_values(shape_y, shape_x, hmode, gy, gx, res, scale, lmax):  # noqa
 
 
 @numba.njit(cache=True)
+def _check(succ, drift, pd, cost, V, policy, expanded, stamp, stack, start, goal, mark):  # noqa: ANN001, ANN202
+    """Traverse the solution graph of ``policy`` from ``start`` without changing anything:
+    (holds an unexpanded state, largest Bellman residual of the marked actions on it)."""
+    top = 1
+    stack[0] = start
+    stamp[start] = mark
+    resid = 0.0
+    while top > 0:
+        top -= 1
+        a = stack[top]
+        if a == goal:
+            continue
+        k = policy[a]
+        if not expanded[a] or k < 0:
+            return True, np.inf
+        q, _ = _backup(a, succ, drift, pd, cost, V)
+        p = pd[k, a]
+        qk = cost[k, a] + (1.0 - p) * V[succ[k, a]] + p * V[drift[k, a]]
+        # V must equal the backup of the marked action, which must be (near) the best
+        r = max(abs(qk - V[a]), qk - q)
+        if r > resid:
+            resid = r
+        b = succ[k, a]
+        if stamp[b] != mark:
+            stamp[b] = mark
+            stack[top] = b
+            top += 1
+        d = drift[k, a]
+        if pd[k, a] > 0.0 and stamp[d] != mark:
+            stamp[d] = mark
+            stack[top] = d
+            top += 1
+    return False, resid
+
+
+@numba.njit(cache=True)
 def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter):  # noqa: ANN001, ANN201 - numba
     """Improved LAO*; returns (V, policy, expanded, iterations, backups, converged)."""
     K, N = succ.shape
@@ -193,14 +229,25 @@ def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter):  # noqa: A
                     new_tips += 1
                 q, arg = _backup(a, succ, drift, pd, cost, V)
                 backups += 1
+                k0 = policy[a]
+                if k0 >= 0 and arg != k0:  # keep the current action on a tie
+                    p0 = pd[k0, a]
+                    q0 = cost[k0, a] + (1.0 - p0) * V[succ[k0, a]] + p0 * V[drift[k0, a]]
+                    if q0 <= q + 1e-12 * abs(q):
+                        arg = k0
                 r = abs(q - V[a]) if np.isfinite(q) else np.inf
                 if r > resid:
                     resid = r
                 V[a] = q
                 policy[a] = arg
         if new_tips == 0 and resid < eps:
-            converged = True
-            break
+            # backups late in a traversal can switch actions upstream, so the final solution
+            # graph may differ from the one traversed: converged only when it has no tips
+            # and every state on it is within epsilon of its backup
+            tips, r_final = _check(succ, drift, pd, cost, V, policy, expanded, stamp, st_node, start, goal, -it)
+            if not tips and r_final < eps:
+                converged = True
+                break
         if not np.isfinite(V[start]):
             break
     return V, policy, n_expanded, it, backups, converged
