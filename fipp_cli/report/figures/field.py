@@ -38,8 +38,7 @@ def draw_field(ax: Any, field: FlowField, frame: int | None = None, arrows: bool
         return None
     u, v, known, label = _frame_arrays(field, frame)
     speed = np.where(known, np.hypot(u, v), np.nan)
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("#dddddd")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="#dddddd")
     vmax = float(np.nanpercentile(speed, 99)) if np.isfinite(speed).any() else 1.0
     im = ax.imshow(np.ma.masked_invalid(speed), origin="lower", extent=g.extent, cmap=cmap,
                    vmin=0.0, vmax=max(vmax, 1e-3), interpolation="nearest")
@@ -47,11 +46,14 @@ def draw_field(ax: Any, field: FlowField, frame: int | None = None, arrows: bool
         step = max(1, int(np.ceil(max(g.nx, g.ny) / MAX_ARROWS)))
         xs, ys = g.mesh()
         sl = (slice(step // 2, None, step), slice(step // 2, None, step))
-        m = known[sl] & (np.hypot(u[sl], v[sl]) > 1e-3)
+        su, sv = u[sl], v[sl]
+        s = np.hypot(su, sv)
+        m = known[sl] & (s > 1e-3)
         if m.any():
-            ax.quiver(xs[sl][m], ys[sl][m], u[sl][m], v[sl][m], color="white", angles="xy",
-                      scale_units="xy", scale=1.0 / (step * g.resolution * 0.9 / max(vmax, 1e-3)),
-                      width=0.003, headwidth=4)
+            # an arrow of the 75th-percentile speed spans one arrow spacing
+            vref = max(float(np.percentile(s[m], 75)), 1e-3)
+            ax.quiver(xs[sl][m], ys[sl][m], su[m], sv[m], color="white", angles="xy",
+                      scale_units="xy", scale=vref / (step * g.resolution), width=0.003, headwidth=4)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
