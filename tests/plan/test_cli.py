@@ -1,0 +1,68 @@
+"""``fipp plan`` end to end on a small real table (ETH/UCY zara01 head)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from fipp_cli.cli.main import cli
+
+KEYS = ("planner", "cost", "length_m", "flow_cost", "counterflow_m", "min_pedestrian_distance_m", "planning_ms", "expanded")
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory, repo_root: Path) -> Path:
+    tmp = tmp_path_factory.mktemp("plan")
+    cfg = tmp / "c.yaml"
+    cfg.write_text("ingest:\n  dt_s: 0.4\n")
+    out = tmp / "zara.fipp"
+    res = CliRunner().invoke(cli, ["plan", str(repo_root / "tests/data/zara01_head.txt"), "-o", str(out),
+                                   "--start", "0,3", "--goal", "15,6", "--time", "20", "--config", str(cfg), "--json"])
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def test_plan_json_outputs_and_baseline(session: Path) -> None:
+    res = CliRunner().invoke(cli, ["plan", str(session), "--start", "0,3", "--goal", "15,6", "--time", "20", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    for k in KEYS:
+        assert k in out
+    assert out["planner"] == "astar" and out["pedestrian_source"] == "tracks"
+    assert out["baseline"]["planner"] == "shortest"
+    assert out["counterflow_m"] <= out["baseline"]["counterflow_m"]
+    assert out["length_m"] >= out["baseline"]["length_m"] - 1e-9
+    df = pd.read_csv(session / "plan.csv")
+    assert list(df.columns) == ["x", "y"] and len(df) == out["path_points"]
+    doc = json.loads((session / "plan.json").read_text())
+    assert doc["config"]["plan"]["connectivity"] == 8
+    assert doc["comparison"]["baseline"]["planner"] == "shortest"
+    assert doc["query"]["time_s"] == pytest.approx(20.0)
+    assert (session / "plan.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("planner", ["lao", "rollout"])
+def test_other_planners_run(session: Path, planner: str) -> None:
+    res = CliRunner().invoke(cli, ["plan", str(session), "--start", "0,3", "--goal", "15,6", "--planner", planner,
+                                   "--no-figure", "--json"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output)["planner"] == planner
+    assert (session / "plan_policy.npz").is_file() == (planner == "lao")
+
+
+def test_bad_queries_exit_2_with_the_cause(session: Path) -> None:
+    r = CliRunner().invoke(cli, ["plan", str(session), "--start", "0,3", "--goal", "150,6"])
+    assert r.exit_code == 2 and "outside the grid" in r.output and "flow.npz" in r.output
+    r = CliRunner().invoke(cli, ["plan", str(session), "--start", "0;3", "--goal", "1,1"])
+    assert r.exit_code == 2 and "--start must be X,Y" in r.output
+    r = CliRunner().invoke(cli, ["plan", str(session / "nope"), "--start", "0,3", "--goal", "1,1"])
+    assert r.exit_code == 2
+
+
+def test_help_explains(session: Path) -> None:
+    r = CliRunner().invoke(cli, ["plan", "--help"])
+    assert r.exit_code == 0 and "flow-unaware" in r.output and "--planner" in r.output
