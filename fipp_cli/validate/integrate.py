@@ -27,7 +27,7 @@ def field_velocity(field: FlowField, time: Literal["linear", "hold"] = "linear")
 
     def vel(p: np.ndarray, t: float, idx: np.ndarray) -> np.ndarray:
         if time == "hold" and len(times):
-            k = max(int(np.searchsorted(times, t + 1e-9, side="right")) - 1, 0)
+            k = max(int(np.searchsorted(times, t + 1e-12, side="right")) - 1, 0)
             t = float(times[k])
         u, v = field.sample(p[:, 0], p[:, 1], t)
         return np.stack([u, v], axis=1)
@@ -94,7 +94,9 @@ def integrate_paths(
                 k1 = velocity(q, t, act)
                 k2 = velocity(q + 0.5 * h * k1, t + 0.5 * h, act)
                 k3 = velocity(q + 0.5 * h * k2, t + 0.5 * h, act)
-                k4 = velocity(q + h * k3, t + h, act)
+                # the end stage is sampled just inside the step, so a field held constant
+                # between frames is integrated with the frame that rules this step
+                k4 = velocity(q + h * k3, t + h * (1.0 - 1e-9), act)
                 q = q + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
             else:
                 k1 = velocity(q, t, act)

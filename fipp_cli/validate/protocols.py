@@ -346,6 +346,9 @@ def forecast(
     hmax, hmin = horizons[-1], horizons[0]
     # last tracked index <= k, for every track and k (-1 when none yet)
     last_seen = np.maximum.accumulate(np.where(tracked, np.arange(K)[None, :], -1), axis=1)
+    # first tracked index >= k (K when none)
+    next_seen = np.minimum.accumulate(np.where(tracked, np.arange(K)[None, :], K)[:, ::-1], axis=1)[:, ::-1]
+    half = 0.5 * period + _EPS
     nb = int(math.ceil(hmax / period)) + 2
     lead_sum = {p: np.zeros(nb) for p in PREDICTORS}
     lead_cnt = np.zeros(nb, dtype=np.int64)
@@ -358,10 +361,10 @@ def forecast(
             continue
         kp = last_seen[:, kw]
         end_t = times[dense.last]
-        cand = np.flatnonzero(tracked[:, k0] & (kp >= 0) & (end_t >= t0 + hmin - period - _EPS))
+        cand = np.flatnonzero(tracked[:, k0] & (kp >= 0) & (end_t >= t0 + hmin - half))
         if cand.size:
             v0 = (dense.pos[cand, k0] - dense.pos[cand, kp[cand]]) / (t0 - times[kp[cand]])[:, None]
-            k_end = int(np.searchsorted(times, t0 + hmax + _EPS, side="right")) - 1
+            k_end = int(np.searchsorted(times, t0 + hmax + half, side="right")) - 1
             ends = np.minimum(dense.last[cand], k_end) - k0
             sub_times = times[k0 : k_end + 1]
             f = forecast_field(builder, observed_until(tracks, t0), times, t0, cfg.forecast_history_s)
@@ -405,9 +408,16 @@ def forecast(
             for p in PREDICTORS:
                 np.add.at(lead_sum[p], bins, d[p][ok])
             for h in horizons:
+                # FDE stamp: the tracked stamp nearest t0 + h, at most half a period away
                 kh = int(np.searchsorted(sub_times, t0 + h + _EPS, side="right")) - 1
-                kf = last_seen[cand, k0 + kh] - k0  # FDE stamp: last tracked stamp <= t0 + h
-                valid = (kf > 0) & (sub_times[np.maximum(kf, 0)] >= t0 + h - period - _EPS)
+                ka = last_seen[cand, k0 + kh] - k0
+                kb = np.minimum(next_seen[cand, min(k0 + kh + 1, K - 1)], k0 + len(sub_times) - 1) - k0
+                da = np.abs(sub_times[np.maximum(ka, 0)] - (t0 + h))
+                db = np.abs(sub_times[np.clip(kb, 0, len(sub_times) - 1)] - (t0 + h))
+                use_b = (kb > kh) & (kb <= ends) & (db < da) & tracked[cand, k0 + np.clip(kb, 0, len(sub_times) - 1)]
+                kf = np.where(use_b, kb, ka)
+                dist = np.where(use_b, db, da)
+                valid = (kf > 0) & (kf <= ends) & (dist <= half)
                 if not valid.any():
                     continue
                 rows_i = np.flatnonzero(valid)

@@ -1,0 +1,67 @@
+"""``fipp validate`` end to end on a real data cut: outputs, exit codes, JSON."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from fipp_cli.cli.main import cli
+from fipp_cli.session import Session
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+@pytest.fixture(scope="module")
+def session_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("zara") / "s"
+    res = CliRunner().invoke(cli, ["validate", str(DATA / "zara01_head.txt"), "--dt", "0.4", "-o", str(out),
+                                   "--model", "kernel", "--protocol", "reconstruction", "--threshold", "100",
+                                   "--json"])
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def test_pass_writes_outputs_and_json(session_dir: Path) -> None:
+    s = Session(session_dir)
+    rows = pd.read_parquet(s.file("validation.parquet"))
+    assert set(rows["protocol"]) == {"reconstruction"} and rows["id"].is_unique
+    info = s.info["validate"]
+    assert info["passed"] is True and info["threshold_m"] == 100.0
+    assert info["config"]["validate"]["threshold_m"] == 100.0 and info["config"]["extract"]["model"] == "kernel"
+    assert (session_dir / "validation_paths.png").stat().st_size > 1000
+    assert (session_dir / "validation_errors.png").is_file()
+
+
+def test_fail_exits_1_after_writing_and_json_has_the_keys(session_dir: Path) -> None:
+    (session_dir / "validation.parquet").unlink()
+    res = CliRunner().invoke(cli, ["validate", str(session_dir), "--model", "kernel", "--threshold", "0.001",
+                                   "--protocol", "forecast", "--horizon", "4.8", "--no-figures", "--json"])
+    assert res.exit_code == 1, res.output
+    out = json.loads(res.stdout.splitlines()[0])
+    for k in ("mean_error_m", "median_error_m", "p90_error_m", "tracks", "threshold_m", "passed",
+              "loo_mean_error_m", "forecast"):
+        assert k in out
+    assert out["passed"] is False and out["loo_mean_error_m"] is None
+    f = out["forecast"]["4.8"]
+    assert f["cases"] > 0 and all(f[k] is not None for k in ("flow_ade_m", "cvm_ade_m", "flow_fde_m", "cvm_fde_m"))
+    assert (session_dir / "validation.parquet").is_file()
+    assert "exceeds the threshold" in res.stderr
+
+
+def test_bad_input_exits_2(tmp_path: Path) -> None:
+    res = CliRunner().invoke(cli, ["validate", str(tmp_path / "nothing")])
+    assert res.exit_code == 2
+    res = CliRunner().invoke(cli, ["validate", str(DATA / "zara01_head.txt"), "--dt", "0.4", "-o",
+                                   str(tmp_path / "s"), "--threshold", "-1"])
+    assert res.exit_code == 2
+
+
+def test_help_explains_the_protocols() -> None:
+    res = CliRunner().invoke(cli, ["validate", "--help"])
+    assert res.exit_code == 0
+    for word in ("reconstruction", "loo", "forecast", "CVM", "--threshold", "--horizon"):
+        assert word in res.output
