@@ -24,11 +24,11 @@ extract:
   model: langevin             # paper = the equation as printed; langevin = calibrated (docs/flow-model.md); kernel = smoothed-velocity baseline
   velocities: positions       # pedestrian velocities: tracks = as the tracker/table gives them; positions = central differences of positions (m/s)
   fill_gaps_s: 1.0            # s: a track is interpolated at other stamps between two of its rows at most this far apart (0 = off)
-  resolution_m: 0.25          # m: flow grid cell size
+  resolution_m: 0.15          # m: flow grid cell size
   margin_m: 2.0               # m added around the tracks' extent when there is no visibility map (tables)
   max_cells: 4000000          # refuse grids with more cells than this (memory guard)
   radius_m: 1.0               # m: h, the radius of influence; pedestrians within it are a cell's neighbours
-  kernel_sigma_m: 0.15        # m: Gaussian width of the velocity estimate v at a cell (langevin, kernel)
+  kernel_sigma_m: 0.1         # m: Gaussian width of the velocity estimate v at a cell (langevin, kernel)
   xi: 0.5                     # 1/s: self-propelling coefficient (Behera et al.)
   v_rel: mean                 # sum (as printed) or mean of the neighbours' velocities, m/s (langevin)
   alpha: speed                # alpha = |v_rel| / v_avg with v_avg the frame's mean speed (speed) or |mean velocity| (vector) (langevin)
@@ -39,6 +39,7 @@ extract:
   memory_s: 2.0               # s: how long a cell without a fresh estimate (out of view, or empty with hold) keeps its last one
   output_rate_hz: 5.0         # Hz: store at most this many frames per second (the first stamp of each 1/rate slot); null = every track stamp
   max_output_frames: 20000    # refuse to store more frames than this (set output_rate_hz)
+  max_output_mb: 2000.0       # MB: refuse fields larger than this in memory (frames x cells x 9 bytes); lower output_rate_hz or coarsen
 
 validate:
   threshold_m: 0.2            # m: the paper's check passes when the mean reconstruction error is at most this

@@ -19,11 +19,11 @@ class ExtractConfig:
     model: FlowModel = "langevin"
     velocities: Literal["tracks", "positions"] = "positions"
     fill_gaps_s: float = 1.0
-    resolution_m: float = 0.25
+    resolution_m: float = 0.15
     margin_m: float = 2.0
     max_cells: int = 4_000_000
     radius_m: float = 1.0
-    kernel_sigma_m: float = 0.15
+    kernel_sigma_m: float = 0.1
     xi: float = 0.5
     v_rel: Literal["sum", "mean"] = "mean"
     alpha: Literal["vector", "speed"] = "speed"
@@ -34,6 +34,7 @@ class ExtractConfig:
     memory_s: float = 2.0
     output_rate_hz: float | None = 5.0
     max_output_frames: int = 20_000
+    max_output_mb: float = 2000.0
 
     def validate(self) -> None:
         """Raise ValueError on a setting out of range."""
@@ -63,3 +64,5 @@ class ExtractConfig:
             raise ValueError("output_rate_hz must be > 0 or null")
         if self.max_output_frames < 1:
             raise ValueError("max_output_frames must be >= 1")
+        if self.max_output_mb <= 0:
+            raise ValueError("max_output_mb must be > 0")

@@ -133,6 +133,12 @@ def compute_field(
     bounds = np.r_[first, len(t_all)]
     out_t = output_times(stamps, cfg, times)
     T, n = len(out_t), grid.nx * grid.ny
+    mb = T * n * 9 / 1e6  # u, v float32 + known bool
+    if mb > cfg.max_output_mb:
+        raise UsageError(
+            f"a field of {T} frames x {n} cells needs {mb:.0f} MB, more than extract.max_output_mb="
+            f"{cfg.max_output_mb:g}; lower extract.output_rate_hz or use a coarser --resolution"
+        )
     U = np.zeros((T, grid.ny, grid.nx), dtype=np.float32)
     V = np.zeros((T, grid.ny, grid.nx), dtype=np.float32)
     K = np.zeros((T, grid.ny, grid.nx), dtype=bool)

@@ -100,7 +100,7 @@ def test_visibility_limits_fresh_estimates(zara_tracks: Tracks) -> None:
     obs = np.packbits(ever.ravel())[None, :]
     vis = {**vg.to_arrays(), "stamps": stamps, "observed": obs, "observed_ever": ever}
     grid = grid_for(zara_tracks, cfg, vis)
-    assert grid.extent[1] <= vg.x0 + vg.nx // 2 * 0.5 + 1e-9
+    assert grid.extent[1] <= vg.x0 + vg.nx // 2 * 0.5 + grid.resolution  # aligned to its own cells
     # now a flow grid over everything: the right half must stay unknown
     full = grid_for(zara_tracks, cfg, None)
     f = compute_field(zara_tracks, full, cfg, vis)
