@@ -66,7 +66,7 @@ def command(target: str, out: str | None, threshold: float | None, protocol: str
     """
     from ..pipeline import ensure_flow, open_or_ingest
     from ..report.figures.validate import validation_figures
-    from ..validate import cliff_for, validate_session, write_validation
+    from ..validate import cliff_for, cliff_reference, validate_session, write_validation
 
     cfg = load(config_path)
     for key, val in (("validate.threshold_m", threshold), ("extract.model", model),
@@ -83,10 +83,12 @@ def command(target: str, out: str | None, threshold: float | None, protocol: str
     with progress_bar("validate", enabled=not as_json) as bar:
         result = validate_session(session, field, cfg, protocols, bar)
     cliff = cliff_for(field, cliff_path, cfg) if cliff_path else None
+    cliff_ref = cliff_reference(session.read_tracks(), cliff_path, cfg) if cliff_path else None
     fig_paths: list[Path] = []
     if figures:
         fig_paths = validation_figures(result, field, session.path, cliff, cfg.validate.figure_tracks)
-    summary = write_validation(session, result, cliff, fig_paths if figures else None, time.perf_counter() - t0)
+    summary = write_validation(session, result, cliff, fig_paths if figures else None, time.perf_counter() - t0,
+                               cliff_ref)
     summary = {"session": str(session.path), **summary}
     if as_json:
         echo_json(summary)
@@ -107,7 +109,9 @@ def command(target: str, out: str | None, threshold: float | None, protocol: str
         if cliff is not None:
             c = summary["cliff"]
             click.echo(f"CLiFF-map       {c['cells_compared']} of {c['cliff_cells']} cells: mean angle "
-                       f"{_fmt(c.get('mean_angle_deg'), ' deg')}, median {_fmt(c.get('median_angle_deg'), ' deg')}")
+                       f"{_fmt(c.get('mean_angle_deg'), ' deg')}, median {_fmt(c.get('median_angle_deg'), ' deg')} "
+                       f"(nearest component: mean {_fmt(c.get('nearest_component_mean_deg'), ' deg')}); the tracks "
+                       f"themselves: mean {_fmt(summary['cliff_tracks_reference'].get('mean_angle_deg'), ' deg')}")
         if fig_paths:
             click.echo(f"figures         {', '.join(p.name for p in fig_paths)}")
         click.echo(f"output          {session.file(r['output'])}")

@@ -18,7 +18,7 @@ from .protocols import (
     observed_until,
     run_validation,
 )
-from .stage import VALIDATION_FILE, cliff_for, extract_builder, validate_session, write_validation
+from .stage import VALIDATION_FILE, cliff_for, cliff_reference, extract_builder, validate_session, write_validation
 
 __all__ = [
     "PROTOCOLS",
@@ -38,6 +38,7 @@ __all__ = [
     "read_cliff",
     "run_validation",
     "cliff_for",
+    "cliff_reference",
     "extract_builder",
     "validate_session",
     "write_validation",

@@ -17,6 +17,7 @@ import pandas as pd
 
 from ..errors import BadInputError
 from ..flow.field import FlowField
+from ..tracks import Tracks
 
 CLIFF_COLUMNS: tuple[str, ...] = (
     "x", "y", "motion_angle", "speed", "c00", "c01", "c10", "c11", "weight", "motion_ratio", "observation_ratio",
@@ -72,6 +73,9 @@ class CliffComparison:
                 within_30_deg=float((a <= 30).mean()),
                 within_90_deg=float((a <= 90).mean()),
             )
+            near = self.cells.loc[self.cells["compared"], "nearest_component_deg"].to_numpy()
+            out.update(nearest_component_mean_deg=float(np.nanmean(near)),
+                       nearest_component_median_deg=float(np.nanmedian(near)))
         return out
 
 
@@ -96,8 +100,48 @@ def compare_cliff(field: FlowField, cliff: pd.DataFrame, min_speed_mps: float = 
     ours = np.arctan2(sv, su)
     diff = np.abs((ours - dom["angle"].to_numpy() + np.pi) % (2 * np.pi) - np.pi)
     compared = (kn > 0.5) & (speed >= min_speed_mps)
+    # the nearest of all the cell's components (a CLiFF cell is a mixture: flows in several directions)
+    comp = cliff.merge(pd.DataFrame({"x": x, "y": y, "ours": ours}), on=["x", "y"])
+    comp["d"] = np.abs((comp["ours"] - comp["motion_angle"] + np.pi) % (2 * np.pi) - np.pi)
+    nearest = comp.groupby(["x", "y"])["d"].min()
+    near = nearest.reindex(pd.MultiIndex.from_arrays([x, y])).to_numpy()
     cells = pd.DataFrame({
         "x": x, "y": y, "cliff_angle": dom["angle"].to_numpy(), "cliff_weight": dom["weight"].to_numpy(),
-        "ours_angle": ours, "ours_speed": speed, "angle_deg": np.degrees(diff), "compared": compared,
+        "ours_angle": ours, "ours_speed": speed, "angle_deg": np.degrees(diff),
+        "nearest_component_deg": np.degrees(near), "compared": compared,
+    })
+    return CliffComparison(cells, float(min_speed_mps))
+
+
+def track_directions_vs_cliff(tracks: Tracks, cliff: pd.DataFrame, min_speed_mps: float = 0.05) -> CliffComparison:
+    """The reference for :func:`compare_cliff`: per CLiFF cell, the direction of the mean
+    velocity of the tracked rows inside the cell (0.5 cell-size box) against its dominant
+    direction. It bounds what any field built from these tracks can reach."""
+    dom = dominant_directions(cliff)
+    xs = np.sort(dom["x"].unique())
+    size = float(np.median(np.diff(xs))) if len(xs) > 1 else 0.5
+    tab = tracks.table
+    px, py = tab["x"].to_numpy(), tab["y"].to_numpy()
+    vx, vy = tab["vx"].to_numpy(), tab["vy"].to_numpy()
+    moving = np.hypot(vx, vy) >= min_speed_mps
+    ix = np.floor((px - xs.min()) / size + 0.5).astype(np.int64)
+    ys = np.sort(dom["y"].unique())
+    iy = np.floor((py - ys.min()) / size + 0.5).astype(np.int64)
+    key = pd.DataFrame({"ix": ix[moving], "iy": iy[moving], "vx": vx[moving], "vy": vy[moving]})
+    sums = key.groupby(["ix", "iy"])[["vx", "vy"]].sum()
+    cix = np.floor((dom["x"].to_numpy() - xs.min()) / size + 0.5).astype(np.int64)
+    ciy = np.floor((dom["y"].to_numpy() - ys.min()) / size + 0.5).astype(np.int64)
+    got = sums.reindex(pd.MultiIndex.from_arrays([cix, ciy]))
+    mvx, mvy = got["vx"].to_numpy(), got["vy"].to_numpy()
+    has = np.isfinite(mvx)
+    mean_ang = np.arctan2(np.nan_to_num(mvy), np.nan_to_num(mvx))
+    diff = np.abs((mean_ang - dom["angle"].to_numpy() + np.pi) % (2 * np.pi) - np.pi)
+    comp = cliff.merge(pd.DataFrame({"x": dom["x"], "y": dom["y"], "ours": mean_ang}), on=["x", "y"])
+    comp["d"] = np.abs((comp["ours"] - comp["motion_angle"] + np.pi) % (2 * np.pi) - np.pi)
+    near = comp.groupby(["x", "y"])["d"].min().reindex(pd.MultiIndex.from_arrays([dom["x"], dom["y"]])).to_numpy()
+    cells = pd.DataFrame({
+        "x": dom["x"], "y": dom["y"], "cliff_angle": dom["angle"], "cliff_weight": dom["weight"],
+        "ours_angle": mean_ang, "ours_speed": np.hypot(np.nan_to_num(mvx), np.nan_to_num(mvy)),
+        "angle_deg": np.degrees(diff), "nearest_component_deg": np.degrees(near), "compared": has,
     })
     return CliffComparison(cells, float(min_speed_mps))

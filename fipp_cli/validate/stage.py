@@ -11,7 +11,7 @@ from ..config import FippConfig
 from ..flow.field import FlowField
 from ..session import Session, write_parquet_atomic
 from ..tracks import Tracks
-from .cliff import CliffComparison, compare_cliff, read_cliff
+from .cliff import CliffComparison, compare_cliff, read_cliff, track_directions_vs_cliff
 from .protocols import PROTOCOLS, FieldBuilder, Progress, ValidationResult, run_validation
 
 VALIDATION_FILE = "validation.parquet"
@@ -49,6 +49,7 @@ def validate_session(
 def write_validation(
     session: Session, result: ValidationResult, cliff: CliffComparison | None = None,
     figures: list[Path] | None = None, seconds: float | None = None,
+    cliff_ref: CliffComparison | None = None,
 ) -> dict[str, Any]:
     """Write ``SESSION/validation.parquet`` and the summary into session.json; return the summary."""
     write_parquet_atomic(session.file(VALIDATION_FILE), result.rows)
@@ -56,6 +57,8 @@ def write_validation(
     summary["output"] = VALIDATION_FILE
     if cliff is not None:
         summary["cliff"] = cliff.summary()
+    if cliff_ref is not None:
+        summary["cliff_tracks_reference"] = cliff_ref.summary()
     if figures is not None:
         summary["figures"] = [p.name for p in figures]
     if seconds is not None:
@@ -67,5 +70,10 @@ def write_validation(
 def cliff_for(field: FlowField, path: str | Path, cfg: FippConfig) -> CliffComparison:
     """Read a CLiFF-map CSV and compare it with ``field``."""
     return compare_cliff(field, read_cliff(path), cfg.validate.cliff_min_speed_mps)
+
+
+def cliff_reference(tracks: Tracks, path: str | Path, cfg: FippConfig) -> CliffComparison:
+    """The same comparison for the tracks' own mean directions per CLiFF cell (the ceiling)."""
+    return track_directions_vs_cliff(tracks, read_cliff(path), cfg.validate.cliff_min_speed_mps)
 
 

@@ -123,7 +123,11 @@ def cliff_figure(cmp: CliffComparison, field: FlowField, dest: Path) -> Path:
     ax.legend(fontsize=8, loc="upper right")
     ax.set_title("THOR1: CLiFF-map vs flow field directions")
     a = c.loc[m, "angle_deg"].to_numpy()
-    ax2.hist(a, bins=np.arange(0, 181, 10), color="tab:purple")
+    near = c.loc[m, "nearest_component_deg"].to_numpy()
+    bins = np.arange(0, 181, 10)
+    ax2.hist(a, bins=bins, color="tab:purple", alpha=0.6, label="vs CLiFF dominant direction")
+    ax2.hist(near[np.isfinite(near)], bins=bins, color="tab:green", alpha=0.5, label="vs nearest CLiFF component")
+    ax2.legend(fontsize=8)
     s = cmp.summary()
     if a.size:
         ax2.set_title(f"{a.size} cells: mean {s['mean_angle_deg']:.1f} deg, median {s['median_angle_deg']:.1f} deg")
