@@ -63,6 +63,7 @@ class TfBuffer:
         self._raw: dict[tuple[str, str], list[tuple[int, tuple[float, ...], bool]]] = defaultdict(list)
         self._edges: dict[tuple[str, str], _Edge] = {}
         self._adj: dict[str, set[str]] = defaultdict(set)
+        self._dirty = False
         self.source = "none"
 
     @staticmethod
@@ -73,6 +74,7 @@ class TfBuffer:
         """One transform ``parent <- child`` (child's pose in parent)."""
         key = (self._clean(parent), self._clean(child))
         self._raw[key].append((int(stamp_ns), (t.x, t.y, t.z, q.x, q.y, q.z, q.w), static))
+        self._dirty = True
 
     def add_tf_message(self, msg: Any, static: bool) -> None:
         """A ``tf2_msgs/TFMessage`` (``/tf`` or ``/tf_static``)."""
@@ -91,7 +93,9 @@ class TfBuffer:
             self.source = "odometry"
 
     def finalize(self) -> "TfBuffer":
-        """Sort the collected transforms into interpolable edges."""
+        """Sort the transforms collected so far into interpolable edges (call again after more ``add``)."""
+        if not self._dirty:
+            return self
         for key, rows in self._raw.items():
             static = all(r[2] for r in rows)
             arr = np.array([r[1] for r in rows], dtype=np.float64)
@@ -102,7 +106,7 @@ class TfBuffer:
             self._edges[key] = _Edge(times[uniq], arr[uniq, :3], arr[uniq, 3:], static)
             self._adj[key[0]].add(key[1])
             self._adj[key[1]].add(key[0])
-        self._raw.clear()
+        self._dirty = False
         return self
 
     @property

@@ -8,7 +8,6 @@ one at a time into the visibility accumulator. Clouds are never stored.
 from __future__ import annotations
 
 import datetime as _dt
-import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
@@ -22,7 +21,7 @@ from ..errors import BadInputError, TransformError
 from ..flow.grid import Grid
 from ..recordings.base import RecordingReader, TopicInfo
 from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, decode_tracks, stamp_ns
-from ..recordings.pointcloud import cloud_xyz
+from ..recordings.pointcloud import cloud_to_array
 from ..recordings.registry import detect_format
 from ..recordings.tables import read_table
 from ..session import (
@@ -39,7 +38,7 @@ from ..session import (
 from ..tracks import Tracks, make_table
 from .frames import TfBuffer, yaw_of
 from .topics import TopicChoice, choose_cloud, choose_tracks
-from .visibility import VisibilityAccumulator
+from .visibility import VisibilitySpool
 
 Progress = Callable[[int, int], None]
 MAX_GRID_CELLS = 16_000_000
@@ -68,7 +67,8 @@ def ingest(path: str | Path, out: str | Path, cfg: FippConfig, fmt: str | None =
         if cfg.ingest.fixed_frame:
             tracks = replace(tracks, frame_id=cfg.ingest.fixed_frame)
         tracks = _drop_short(tracks, cfg.ingest.min_track_points, path)
-        info = _base_info(path, form.name, "table", "text", cfg)
+        info = _base_info(path, form.name, "table", "text", file_hash(path))
+        info["config"] = cfg.to_dict()
         info.update(
             fixed_frame=tracks.frame_id,
             time=_time_info(tracks.table["t"].min(), tracks.table["t"].max(), "table"),
@@ -88,6 +88,55 @@ def ingest(path: str | Path, out: str | Path, cfg: FippConfig, fmt: str | None =
         return _ingest_recording(reader, path, out, cfg, progress)
 
 
+class _CloudStream:
+    """Point clouds waiting for their transform, reduced in batches as tf arrives."""
+
+    BATCH = 32
+
+    def __init__(self, cfg: FippConfig, buf: TfBuffer, n_clouds: int, path: Path) -> None:
+        self.cfg = cfg
+        self.buf = buf
+        self.path = path
+        self.spool = VisibilitySpool(cfg.ingest.visibility, n_clouds)
+        self.pending: list[tuple[int, str, np.ndarray]] = []
+        self.fixed: str | None = None
+        self.frame_id: str | None = None
+
+    def push(self, ns: int, frame: str, arr: np.ndarray) -> None:
+        if self.frame_id is None:
+            self.frame_id = frame
+        self.pending.append((ns, frame, arr))
+
+    def flush(self, final: bool) -> None:
+        """Reduce the pending scans whose transform is known (all of them when ``final``)."""
+        if not self.pending or self.fixed is None:
+            return
+        self.buf.finalize()
+        frames = {f for _, f, _ in self.pending}
+        ready_until: dict[str, int] = {}
+        for f in frames:
+            if final or f == self.fixed:
+                ready_until[f] = 2**62
+                continue
+            try:
+                ready_until[f] = 2**62 if self.buf.is_static_path(self.fixed, f) else self.buf.coverage(self.fixed, f)[1]
+            except TransformError:
+                ready_until[f] = -(2**62)  # not connected (yet): wait, or fail when final
+        take = [p for p in self.pending if p[0] <= ready_until[p[1]]]
+        if not take:
+            return
+        self.pending = [p for p in self.pending if p[0] > ready_until[p[1]]]
+        for f in {p[1] for p in take}:
+            sel = [p for p in take if p[1] == f]
+            stamps = np.array([p[0] for p in sel], dtype=np.int64)
+            try:
+                R, t = self.buf.lookup(self.fixed, f, stamps)
+            except TransformError as exc:
+                raise TransformError(f"cannot place point clouds in '{self.fixed}': {exc.message}", self.path) from None
+            for (ns, _, arr), Rk, tk in zip(sel, R, t):
+                self.spool.add(ns / 1e9, np.ascontiguousarray(Rk), np.ascontiguousarray(tk), arr["x"], arr["y"], arr["z"])
+
+
 def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippConfig, progress: Progress) -> IngestResult:
     icfg = cfg.ingest
     topics = reader.topics()
@@ -102,68 +151,161 @@ def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippC
     tf_topics = [t.name for t in topics if t.msgtype in TF_TYPES]
     odom_topics = [t.name for t in topics if t.msgtype in ODOMETRY_TYPES]
     counts = {t.name: t.count for t in topics}
-    total = counts.get(tchoice.topic, 0) + (counts.get(cchoice.topic, 0) if cchoice.topic else 0)
-    done = 0
+    n_clouds = counts.get(cchoice.topic, 0) if cchoice.topic else 0
+    total = counts.get(tchoice.topic, 0) + n_clouds
+    hasher = _BackgroundHash(path)
 
-    # pass 1: tracks and transforms
+    # one pass: tracks and transforms are collected, clouds reduced as their tf arrives
     buf = TfBuffer(icfg.tf_tolerance_s)
     batches = []
     use_log = icfg.time_source == "log"
-    for m in reader.messages([tchoice.topic, *tf_topics, *odom_topics]):
-        if m.topic == tchoice.topic:
-            b = decode_tracks(m.msgtype, m.msg)
-            if use_log:
-                b = replace(b, stamp_ns=m.log_ns)
-            batches.append(b)
-            done += 1
+    clouds = _CloudStream(cfg, buf, n_clouds, path) if n_clouds else None
+    if clouds is not None:
+        clouds.fixed = icfg.fixed_frame
+    done = 0
+    wanted = [tchoice.topic, *tf_topics, *odom_topics] + ([cchoice.topic] if clouds is not None else [])
+    try:
+        for m in reader.messages(wanted):
+            if m.topic == tchoice.topic:
+                b = decode_tracks(m.msgtype, m.msg)
+                batches.append(replace(b, stamp_ns=m.log_ns) if use_log else b)
+                done += 1
+            elif clouds is not None and m.topic == cchoice.topic:
+                try:
+                    arr = cloud_to_array(m.msg)
+                except ValueError as exc:
+                    raise BadInputError(f"point cloud {len(clouds.spool) + len(clouds.pending)}: {exc}", path) from None
+                if arr.dtype.names is None or not {"x", "y", "z"} <= set(arr.dtype.names):
+                    raise BadInputError("point cloud lacks x/y/z fields", path)
+                clouds.push(m.log_ns if use_log else stamp_ns(m.msg.header), m.msg.header.frame_id.lstrip("/"), arr)
+                done += 1
+                if len(clouds.pending) >= _CloudStream.BATCH:
+                    if clouds.fixed is None and batches:
+                        buf.finalize()
+                        clouds.fixed = _default_fixed_frame(buf, sorted({x.frame_id.lstrip("/") for x in batches}))
+                    clouds.flush(final=False)
+            elif m.msgtype in TF_TYPES:
+                buf.add_tf_message(m.msg, static="static" in m.topic)
+            elif not tf_topics:
+                buf.add_odometry(m.msg)
             if done % 50 == 0:
                 progress(done, total)
-        elif m.msgtype in TF_TYPES:
-            buf.add_tf_message(m.msg, static="static" in m.topic)
-        elif not tf_topics:
-            buf.add_odometry(m.msg)
-    buf.finalize()
-    if not batches:
-        raise BadInputError(f"track topic {tchoice.topic} holds no messages", path)
-    track_frames = sorted({b.frame_id.lstrip("/") for b in batches})
-    fixed = icfg.fixed_frame or _default_fixed_frame(buf, track_frames)
-    tracks = _place_tracks(batches, buf, fixed, path)
-    tracks = _drop_short(tracks, icfg.min_track_points, path)
-    progress(done, total)
+        buf.finalize()
+        if not batches:
+            raise BadInputError(f"track topic {tchoice.topic} holds no messages", path)
+        track_frames = sorted({b.frame_id.lstrip("/") for b in batches})
+        fixed = icfg.fixed_frame or _default_fixed_frame(buf, track_frames)
+        if clouds is not None:
+            if clouds.fixed is not None and clouds.fixed != fixed:
+                raise TransformError(
+                    f"the fixed frame changed from '{clouds.fixed}' to '{fixed}' as tf arrived; name one with --fixed-frame",
+                    path)
+            clouds.fixed = fixed
+            clouds.flush(final=True)
+        tracks = _place_tracks(batches, buf, fixed, path)
+        tracks = _drop_short(tracks, icfg.min_track_points, path)
 
-    info = _base_info(path, reader.format, reader.storage, reader.encoding, cfg)
-    info.update(
-        fixed_frame=fixed,
-        time=_time_info(reader.start_ns / 1e9, reader.end_ns / 1e9, icfg.time_source),
-        tracks=_tracks_info(tracks, tchoice, len(batches), ",".join(track_frames), transformed=track_frames != [fixed]),
-        tf_source=buf.source,
-        topics=[_topic_dict(t) for t in topics],
-    )
+        info = _base_info(path, reader.format, reader.storage, reader.encoding, hasher.result())
+        info["config"] = cfg.to_dict()
+        info.update(
+            fixed_frame=fixed,
+            time=_time_info(reader.start_ns / 1e9, reader.end_ns / 1e9, icfg.time_source),
+            tracks=_tracks_info(tracks, tchoice, len(batches), ",".join(track_frames), transformed=track_frames != [fixed]),
+            tf_source=buf.source,
+            topics=[_topic_dict(t) for t in topics],
+        )
+        info["stages"] = {"ingest": {"inputs_hash": info["source"]["sha256_16"], "config_hash": cfg.section_hash("ingest")}}
+        vis_arrays = None
+        if clouds is not None and len(clouds.spool):
+            vis_arrays = clouds.spool.finish(_lay_grid(clouds.spool, tracks, cfg, path), _people_lookup(tracks))
+            info["cloud"] = {"topic": cchoice.topic, "frames": len(clouds.spool), "frame_id": clouds.frame_id,
+                             "grid_shape": [int(v) for v in vis_arrays["grid_shape"]],
+                             "resolution_m": icfg.visibility.resolution_m,
+                             "static_obstacle_cells": int(vis_arrays["obstacles"].sum())}
+        else:
+            info["cloud"] = None
+        progress(total, total)
 
-    vis_arrays = None
-    poses = None
-    if cchoice.topic is not None and counts.get(cchoice.topic, 0) > 0:
-        vis_arrays, poses, cloud_frame, n_clouds = _clouds(reader, cchoice, buf, fixed, tracks, cfg, path,
-                                                           counts[cchoice.topic], lambda k: progress(done + k, total))
-        info["cloud"] = {"topic": cchoice.topic, "frames": n_clouds, "frame_id": cloud_frame,
-                         "grid_shape": [int(v) for v in vis_arrays["grid_shape"]],
-                         "resolution_m": icfg.visibility.resolution_m,
-                         "static_obstacle_cells": int(vis_arrays["obstacles"].sum())}
-    else:
-        info["cloud"] = None
-    progress(total, total)
-
-    info["stages"] = {"ingest": {"inputs_hash": info["source"]["sha256_16"], "config_hash": cfg.section_hash("ingest")}}
-    with staged_dir(out) as tmp:
-        write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
-        if vis_arrays is not None and poses is not None:
-            write_parquet_atomic(tmp / POSES_FILE, poses)
-            write_npz_atomic(tmp / VISIBILITY_FILE, **vis_arrays)
-        Session(tmp).write_info(info)
-    if vis_arrays is None:
-        for stale in (POSES_FILE, VISIBILITY_FILE):
-            (out / stale).unlink(missing_ok=True)
+        with staged_dir(out) as tmp:
+            write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
+            if vis_arrays is not None and clouds is not None:
+                poses = pd.DataFrame(clouds.spool.poses, columns=["t", "x", "y", "z", "yaw"])
+                write_parquet_atomic(tmp / POSES_FILE, poses)
+                write_npz_atomic(tmp / VISIBILITY_FILE, **vis_arrays)
+            Session(tmp).write_info(info)
+        if vis_arrays is None:
+            for stale in (POSES_FILE, VISIBILITY_FILE):
+                (out / stale).unlink(missing_ok=True)
+    finally:
+        if clouds is not None:
+            clouds.spool.close()
+        hasher.cancel()
     return IngestResult(Session(out), info)
+
+
+def _lay_grid(spool: VisibilitySpool, tracks: Tracks, cfg: FippConfig, path: Path) -> Grid:
+    """The visibility grid: every scan's reach and every track, plus a margin."""
+    vcfg = cfg.ingest.visibility
+    tt = tracks.table
+    xmin, xmax, ymin, ymax = spool.extent()
+    m = vcfg.margin_m
+    grid = Grid.covering(min(xmin, tt["x"].min() - m), max(xmax, tt["x"].max() + m),
+                         min(ymin, tt["y"].min() - m), max(ymax, tt["y"].max() + m), vcfg.resolution_m)
+    if grid.nx * grid.ny > MAX_GRID_CELLS:
+        raise BadInputError(
+            f"the visibility grid would have {grid.nx}x{grid.ny} cells; raise "
+            "ingest.visibility.resolution_m or lower max_range_m", path)
+    return grid
+
+
+def _people_lookup(tracks: Tracks) -> Callable[[float], np.ndarray]:
+    """t -> (m, 2) tracked positions at the nearest track stamp within 0.25 s."""
+    tt = tracks.table
+    times = tracks.times
+    tcol = tt["t"].to_numpy()
+    xy = tt[["x", "y"]].to_numpy()
+    start = np.searchsorted(tcol, times, side="left")
+    end = np.searchsorted(tcol, times, side="right")
+
+    def at(t: float) -> np.ndarray:
+        if not len(times):
+            return np.zeros((0, 2))
+        j = int(np.clip(np.searchsorted(times, t), 0, len(times) - 1))
+        if j > 0 and abs(times[j - 1] - t) < abs(times[j] - t):
+            j -= 1
+        if abs(times[j] - t) > 0.25:
+            return np.zeros((0, 2))
+        return xy[start[j]:end[j]]
+
+    return at
+
+
+class _BackgroundHash:
+    """SHA-256 of the input computed on another thread while the recording streams."""
+
+    def __init__(self, path: Path) -> None:
+        import threading
+
+        self._result: str | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, args=(path,), daemon=True)
+        self._thread.start()
+
+    def _run(self, path: Path) -> None:
+        try:
+            self._result = file_hash(path)
+        except BaseException as exc:  # reported when the result is asked for
+            self._error = exc
+
+    def result(self) -> str:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        assert self._result is not None
+        return self._result
+
+    def cancel(self) -> None:
+        self._thread.join()
 
 
 def _default_fixed_frame(buf: TfBuffer, track_frames: list[str]) -> str:
@@ -236,75 +378,12 @@ def _drop_short(tracks: Tracks, min_points: int, path: Path) -> Tracks:
     return replace(tracks, table=kept)
 
 
-def _clouds(reader: RecordingReader, choice: TopicChoice, buf: TfBuffer, fixed: str, tracks: Tracks,
-            cfg: FippConfig, path: Path, n_msgs: int, progress: Callable[[int], None]):
-    """Pass 2: stream clouds into the visibility accumulator; returns arrays, poses, frame, count."""
-    vcfg = cfg.ingest.visibility
-    use_log = cfg.ingest.time_source == "log"
-    tt = tracks.table
-    times = tracks.times
-    # the grid: sensor range around where the sensor was, plus the tracks, plus a margin
-    first_frame = None
-    for m in reader.messages([choice.topic]):
-        first_frame = m.msg.header.frame_id.lstrip("/")
-        break
-    assert first_frame is not None
-    probe = times[:: max(1, len(times) // 500)]
-    try:
-        _, sp = buf.lookup(fixed, first_frame, (probe * 1e9).astype(np.int64))
-    except TransformError as exc:
-        raise TransformError(f"cannot place point clouds in '{fixed}': {exc.message}", path) from None
-    reach = vcfg.max_range_m + vcfg.margin_m
-    xmin = min(sp[:, 0].min() - reach, tt["x"].min() - vcfg.margin_m)
-    xmax = max(sp[:, 0].max() + reach, tt["x"].max() + vcfg.margin_m)
-    ymin = min(sp[:, 1].min() - reach, tt["y"].min() - vcfg.margin_m)
-    ymax = max(sp[:, 1].max() + reach, tt["y"].max() + vcfg.margin_m)
-    grid = Grid.covering(xmin, xmax, ymin, ymax, vcfg.resolution_m)
-    if grid.nx * grid.ny > MAX_GRID_CELLS:
-        raise BadInputError(
-            f"the visibility grid would have {grid.nx}x{grid.ny} cells; raise "
-            "ingest.visibility.resolution_m or lower max_range_m", path)
-    xy = tt[["x", "y"]].to_numpy()
-    row_start = np.searchsorted(tt["t"].to_numpy(), times, side="left")
-    row_end = np.searchsorted(tt["t"].to_numpy(), times, side="right")
-    acc = VisibilityAccumulator(grid, vcfg, n_msgs, Path(tempfile.gettempdir()))
-    pose_rows = []
-    try:
-        for k, m in enumerate(reader.messages([choice.topic])):
-            frame = m.msg.header.frame_id.lstrip("/")
-            ns = m.log_ns if use_log else stamp_ns(m.msg.header)
-            pts, _ = cloud_xyz(m.msg, str(path))
-            try:
-                R, p = buf.lookup(fixed, frame, np.array([ns]))
-            except TransformError as exc:
-                raise TransformError(f"cannot place point cloud {k} in '{fixed}': {exc.message}", path) from None
-            world = pts @ R[0].T + p[0]
-            people = np.zeros((0, 2))
-            if len(times):
-                j = int(np.clip(np.searchsorted(times, ns / 1e9), 0, len(times) - 1))
-                if j > 0 and abs(times[j - 1] - ns / 1e9) < abs(times[j] - ns / 1e9):
-                    j -= 1
-                if abs(times[j] - ns / 1e9) <= 0.25:
-                    people = xy[row_start[j]:row_end[j]]
-            acc.add(ns / 1e9, p[0], world, people)
-            pose_rows.append((ns / 1e9, p[0, 0], p[0, 1], p[0, 2], float(yaw_of(R)[0])))
-            if k % 10 == 0:
-                progress(k)
-        arrays = acc.arrays()
-        arrays = {k: np.array(v) for k, v in arrays.items()}
-    finally:
-        acc.close()
-    poses = pd.DataFrame(pose_rows, columns=["t", "x", "y", "z", "yaw"])
-    return arrays, poses, first_frame, len(pose_rows)
-
-
-def _base_info(path: Path, fmt: str, storage: str, encoding: str, cfg: FippConfig) -> dict[str, Any]:
+def _base_info(path: Path, fmt: str, storage: str, encoding: str, digest: str) -> dict[str, Any]:
     return {
         "fipp_version": __version__,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "source": {"path": str(path.resolve()), "format": fmt, "storage": storage, "encoding": encoding,
-                   "size_bytes": _size(path), "sha256_16": file_hash(path)},
-        "config": cfg.to_dict(),
+                   "size_bytes": _size(path), "sha256_16": digest},
     }
 
 

@@ -1,106 +1,159 @@
-"""Per-frame maps of observed cells and a static obstacle map, from point clouds.
+"""Per-frame maps of observed cells and a static obstacle map, from streamed point clouds.
 
-A cell is *observed* in a frame when it lies no farther from the sensor than the farthest
+A cell is *observed* in a frame when it is no farther from the sensor than the farthest
 return in its azimuth sector (free space up to what the beams hit). Returns between
-``ground_max_z_m`` and ``obstacle_max_z_m`` above the ground that are not near a tracked
-person are obstacle hits; a cell hit in at least ``static_min_hit_ratio`` of the frames
-that observed it is a static obstacle. Work per frame is O(points + cells), vectorised.
-Observed masks are packed to bits and spooled to a temporary file, so memory stays flat
-however long the recording.
+``ground_max_z_m`` and ``obstacle_max_z_m`` above the ground (the 2nd percentile of the
+scan's heights) are obstacle candidates; candidates within ``person_clearance_m`` of a
+tracked person at that time are the person, not an obstacle. A cell hit in at least
+``static_min_hit_ratio`` of the frames that observed it (and in two frames at least) is a
+static obstacle.
+
+Each scan is reduced at once (compiled loop, see ``scan.py``) to two bitmaps in a
+sensor-centred stencil, which are spooled to a temporary file; the clouds themselves are
+dropped. When the stream ends, the grid is laid over everything seen and the spool is
+replayed into global per-frame masks. Memory stays flat however long the recording.
 """
 
 from __future__ import annotations
 
 import os
 import tempfile
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..config.ingest import VisibilityConfig
 from ..flow.grid import Grid
+from .scan import Stencil, replay_kernel, scan_kernel
 
 
-class VisibilityAccumulator:
-    """Feed one cloud per frame (already in the fixed frame); then ``arrays()``."""
+_MAX_INFLIGHT = 8
 
-    def __init__(self, grid: Grid, cfg: VisibilityConfig, max_frames: int, spool_dir: Path) -> None:
-        self.grid = grid
+
+class VisibilitySpool:
+    """Reduce scans as they come; ``finish`` lays the grid and returns visibility.npz arrays."""
+
+    def __init__(self, cfg: VisibilityConfig, max_frames: int, spool_dir: Path | None = None) -> None:
         self.cfg = cfg
-        n_cells = grid.nx * grid.ny
-        self._nbytes = (n_cells + 7) // 8
-        self._cx, self._cy = (a.reshape(-1) for a in grid.mesh())
-        self._observed_count = np.zeros(n_cells, dtype=np.int32)
-        self._hit_count = np.zeros(n_cells, dtype=np.int32)
-        self._stamps: list[float] = []
-        fd, name = tempfile.mkstemp(prefix=".fipp-tmp-observed.", suffix=".npy", dir=spool_dir)
+        self.stencil = Stencil(cfg.resolution_m, cfg.max_range_m, cfg.azimuth_bins)
+        nb = self.stencil.nbytes
+        fd, name = tempfile.mkstemp(prefix=".fipp-tmp-scans.", suffix=".npy", dir=spool_dir)
         os.close(fd)
-        self._spool_path = Path(name)
-        self._spool = np.lib.format.open_memmap(
-            self._spool_path, mode="w+", dtype=np.uint8, shape=(max(max_frames, 1), self._nbytes)
-        )
+        self._path = Path(name)
+        self._spool = np.lib.format.open_memmap(self._path, mode="w+", dtype=np.uint8, shape=(max(max_frames, 1), 2, nb))
+        self._cells: list[tuple[int, int]] = []
+        self._poses: list[tuple[float, float, float, float, float]] = []
+        self._reach2 = np.zeros(cfg.azimuth_bins)
+        self._wbuf = np.zeros((0, 3))
+        self._out_path: Path | None = None
+        # scans are reduced on a worker thread (the kernel releases the GIL) while the
+        # main thread reads and decodes the next messages; at most ``_MAX_INFLIGHT`` wait
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fipp-scan")
+        self._inflight: deque[Future] = deque()
 
-    def add(self, stamp_s: float, sensor_xyz: np.ndarray, points: np.ndarray, people_xy: np.ndarray) -> None:
-        """One frame: sensor position (3,), points (n, 3) in the fixed frame, tracked people (m, 2)."""
-        k = len(self._stamps)
+    def __len__(self) -> int:
+        return len(self._poses)
+
+    def add(self, stamp_s: float, R: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> None:
+        """One scan: sensor-frame coordinates and the sensor pose (R, t) in the fixed frame."""
+        k = len(self._poses)
         if k >= self._spool.shape[0]:
-            raise RuntimeError("more cloud frames than the recording announced")
-        cfg = self.cfg
-        g = self.grid
-        d = points[:, :2] - sensor_xyz[None, :2]
-        r = np.hypot(d[:, 0], d[:, 1])
-        near = r <= cfg.max_range_m
-        pts, d, r = points[near], d[near], r[near]
-        bins = cfg.azimuth_bins
-        sector = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) * (bins / (2 * np.pi))).astype(np.int64) % bins
-        reach = np.zeros(bins)
-        np.maximum.at(reach, sector, r)
-        cdx, cdy = self._cx - sensor_xyz[0], self._cy - sensor_xyz[1]
-        cr = np.hypot(cdx, cdy)
-        csec = ((np.arctan2(cdy, cdx) + np.pi) * (bins / (2 * np.pi))).astype(np.int64) % bins
-        observed = cr <= reach[csec] + 0.5 * g.resolution
-        # obstacle candidates: above ground, below head height, not a tracked person
-        if len(pts):
-            ground = np.percentile(pts[:, 2], 2.0)
-            h = pts[:, 2] - ground
-            cand = (h > cfg.ground_max_z_m) & (h < cfg.obstacle_max_z_m)
-            obs_pts = pts[cand]
-            if len(obs_pts) and len(people_xy):
-                dist, _ = cKDTree(people_xy).query(obs_pts[:, :2], k=1)
-                obs_pts = obs_pts[dist > cfg.person_clearance_m]
-            iy, ix, inside = g.index(obs_pts[:, 0], obs_pts[:, 1])
-            hit = np.zeros(g.nx * g.ny, dtype=bool)
-            hit[(iy * g.nx + ix)[inside]] = True
-            observed |= hit
-            self._hit_count += hit
-        self._observed_count += observed
-        self._spool[k] = np.packbits(observed)
-        self._stamps.append(stamp_s)
+            raise RuntimeError("more point clouds than the recording announced")
+        c = self.cfg
+        while len(self._inflight) >= _MAX_INFLIGHT:
+            self._inflight.popleft().result()
+        self._inflight.append(self._pool.submit(self._reduce, k, R, t, x, y, z))
+        res = c.resolution_m
+        self._cells.append((int(np.floor(t[0] / res)), int(np.floor(t[1] / res))))
+        self._poses.append((stamp_s, float(t[0]), float(t[1]), float(t[2]), float(np.arctan2(R[1, 0], R[0, 0]))))
 
-    def arrays(self) -> dict[str, np.ndarray]:
-        """The contents of visibility.npz (see fipp_cli/session.py)."""
-        n = len(self._stamps)
-        g = self.grid
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = np.where(self._observed_count > 0, self._hit_count / np.maximum(self._observed_count, 1), 0.0)
-        static = (ratio >= self.cfg.static_min_hit_ratio) & (self._hit_count >= 2)
+    def _reduce(self, k: int, R: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> None:
+        if len(self._wbuf) < len(x):
+            self._wbuf = np.zeros((max(len(x), 2 * len(self._wbuf)), 3))
+        c, st = self.cfg, self.stencil
+        scan_kernel(x, y, z, R, t, c.resolution_m, c.max_range_m, c.azimuth_bins, st.rc,
+                    c.ground_max_z_m, c.obstacle_max_z_m, st.index, st.range, st.sector,
+                    self._reach2, self._wbuf, self._spool[k, 0], self._spool[k, 1])
+
+    def drain(self) -> None:
+        """Wait for every submitted scan."""
+        while self._inflight:
+            self._inflight.popleft().result()
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(n, 5): t, x, y, z, yaw of the sensor per scan."""
+        return np.asarray(self._poses, dtype=np.float64).reshape(-1, 5)
+
+    def extent(self) -> tuple[float, float, float, float]:
+        """(xmin, xmax, ymin, ymax) covered by the stencils of every scan."""
+        cells = np.asarray(self._cells, dtype=np.int64).reshape(-1, 2)
+        res, rc = self.cfg.resolution_m, self.stencil.rc
+        return ((cells[:, 0].min() - rc) * res, (cells[:, 0].max() + rc + 1) * res,
+                (cells[:, 1].min() - rc) * res, (cells[:, 1].max() + rc + 1) * res)
+
+    def finish(self, grid: Grid, people_at: Callable[[float], np.ndarray]) -> dict[str, np.ndarray]:
+        """Replay the spool onto ``grid``; ``people_at(t)`` gives tracked (m, 2) positions.
+
+        The returned ``observed`` is memory-mapped; write it before ``close()``.
+        """
+        self.drain()
+        n = len(self._poses)
+        side, rc = self.stencil.side, self.stencil.rc
+        ncell = grid.nx * grid.ny
+        fd, name = tempfile.mkstemp(prefix=".fipp-tmp-observed.", suffix=".npy", dir=self._path.parent)
+        os.close(fd)
+        self._out_path = Path(name)
+        observed = np.lib.format.open_memmap(self._out_path, mode="w+", dtype=np.uint8,
+                                             shape=(max(n, 1), (ncell + 7) // 8))
+        obs_count = np.zeros(ncell, np.int32)
+        hit_count = np.zeros(ncell, np.int32)
+        gx0 = int(round(grid.x0 / grid.resolution))
+        gy0 = int(round(grid.y0 / grid.resolution))
+        clear2 = self.cfg.person_clearance_m ** 2
+        hits_row = np.zeros((ncell + 7) // 8, np.uint8)
+        hits_k = np.zeros(ncell, np.int32)
+        for k in range(n):
+            cx, cy = self._cells[k]
+            sx0, sy0 = cx - rc - gx0, cy - rc - gy0
+            replay_kernel(self._spool[k, 0], sx0, sy0, side, grid.nx, grid.ny, observed[k], obs_count)
+            if not self._spool[k, 1].any():
+                continue
+            hits_row[:] = 0
+            hits_k[:] = 0
+            replay_kernel(self._spool[k, 1], sx0, sy0, side, grid.nx, grid.ny, hits_row, hits_k)
+            cells = np.flatnonzero(hits_k)
+            people = people_at(self._poses[k][0])
+            if len(people) and len(cells):
+                hx = grid.x0 + (cells % grid.nx + 0.5) * grid.resolution
+                hy = grid.y0 + (cells // grid.nx + 0.5) * grid.resolution
+                d2 = (hx[:, None] - people[None, :, 0]) ** 2 + (hy[:, None] - people[None, :, 1]) ** 2
+                cells = cells[d2.min(axis=1) > clear2]
+            hit_count[cells] += 1
+        ratio = np.where(obs_count > 0, hit_count / np.maximum(obs_count, 1), 0.0)
+        static = (ratio >= self.cfg.static_min_hit_ratio) & (hit_count >= 2)
         return {
-            **g.to_arrays(),
-            "stamps": np.asarray(self._stamps, dtype=np.float64),
-            "observed": self._spool[:n],
-            "observed_ever": (self._observed_count > 0).reshape(g.shape),
-            "obstacles": static.reshape(g.shape),
-            "obstacle_ratio": ratio.astype(np.float32).reshape(g.shape),
+            **grid.to_arrays(),
+            "stamps": self.poses[:, 0].copy(),
+            "observed": observed[:n],
+            "observed_ever": (obs_count > 0).reshape(grid.shape),
+            "obstacles": static.reshape(grid.shape),
+            "obstacle_ratio": ratio.astype(np.float32).reshape(grid.shape),
         }
 
     def close(self) -> None:
-        """Drop the spool file."""
-        del self._spool
-        try:
-            self._spool_path.unlink()
-        except FileNotFoundError:
-            pass
+        """Drop the spool files (call after the arrays from ``finish`` are written)."""
+        for f in self._inflight:
+            f.cancel()
+        self._pool.shutdown(wait=True)
+        self._inflight.clear()
+        self.__dict__.pop("_spool", None)
+        self._path.unlink(missing_ok=True)
+        if self._out_path is not None:
+            self._out_path.unlink(missing_ok=True)
 
 
 def observed_mask(vis: dict[str, np.ndarray], k: int) -> np.ndarray:

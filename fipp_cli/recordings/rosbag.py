@@ -31,9 +31,15 @@ def _bad(path: Path, exc: BaseException) -> BadInputError:
 
 
 def typestore_from_connections(conns: list[Any], dialect: Dialect, path: Path) -> Any:
-    """Standard + bundled types, overlaid with every definition the recording carries."""
-    types: dict[str, Any] = dict(typestore_for(dialect).fielddefs)
-    for c in conns:
+    """The types the recording defines; the standard + bundled store fills in when any
+    connection carries no definition (registering only what is needed keeps start-up fast)."""
+    with_defs = [c for c in conns if c.msgdef.format != MessageDefinitionFormat.NONE]
+    if not with_defs:
+        return typestore_for(dialect)
+    types: dict[str, Any] = {}
+    if len(with_defs) < len(conns):
+        types.update(typestore_for(dialect).fielddefs)
+    for c in with_defs:
         fmt = c.msgdef.format
         try:
             if fmt == MessageDefinitionFormat.MSG:

@@ -18,7 +18,7 @@ from typing import Any, Literal
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from rosbags.rosbag1 import Writer as Bag1Writer
-from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Bag2Writer
 
 from ..errors import BadInputError
@@ -47,7 +47,10 @@ class RecordingWriter:
         self.dialect: Dialect = dialect_of(fmt)
         self.store = typestore_for(self.dialect)
         self.types = self.store.types
-        self._tmp = self.path.with_name(f".fipp-tmp-{self.path.name}")
+        # a ROS2 bag folder names its storage file after the folder: build it under its
+        # final name inside a temporary parent, so the renamed folder holds <name>/<name>.mcap
+        self._tmp_root = self.path.with_name(f".fipp-tmp-{self.path.name}")
+        self._tmp = self._tmp_root / self.path.name if fmt in ("ros2", "ros2-sqlite3") else self._tmp_root
         self._conns: dict[str, Any] = {}
         self._impl: Any = None
         self._fh: Any = None
@@ -74,7 +77,9 @@ class RecordingWriter:
         if self.path.exists():
             raise BadInputError("output exists already; remove it or choose another path", self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        _remove(self._tmp)
+        _remove(self._tmp_root)
+        if self._tmp != self._tmp_root:
+            self._tmp_root.mkdir()
         if self.fmt == "bag":
             w = Bag1Writer(self._tmp)
             if self.compress:
@@ -85,6 +90,9 @@ class RecordingWriter:
         elif self.fmt in ("ros2", "ros2-sqlite3"):
             plugin = StoragePlugin.MCAP if self.fmt == "ros2" else StoragePlugin.SQLITE3
             w2 = Bag2Writer(self._tmp, version=9, storage_plugin=plugin)
+            if self.compress and plugin == StoragePlugin.MCAP:
+                # zstd chunks inside the .mcap: still readable by the mcap library alone
+                w2.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
             w2.open()
             self._impl = w2
         else:
@@ -135,8 +143,10 @@ class RecordingWriter:
         finally:
             if exc_type is None:
                 os.replace(self._tmp, self.path)
+                if self._tmp != self._tmp_root:
+                    self._tmp_root.rmdir()
             else:
-                _remove(self._tmp)
+                _remove(self._tmp_root)
 
 
 def _remove(p: Path) -> None:

@@ -1,0 +1,146 @@
+"""One LiDAR scan -> observed cells and obstacle-candidate cells, in compiled loops.
+
+Cells are addressed in a sensor-centred *stencil*: the square of ``2*rc+1`` cells around
+the cell holding the sensor, ``rc = ceil(max_range / resolution)``. Sectors use a
+pseudo-angle (``dy / (|dx| + |dy|)`` mapped monotonically onto [0, 4)), the same
+mapping for points and for cells, so no ``atan2`` is needed per point; sectors are
+slightly unequal in true angle (at most by a factor ~1.4), which the default of 720
+sectors keeps well below a cell at the default range. The stencil is centred on the
+sensor's cell, so ranges carry an error of at most half a cell diagonal; a cell counts as
+observed up to one cell beyond the farthest return of its sector.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+_NH = 180  # ground histogram: 5 cm bins from 6 m below to 3 m above the sensor
+
+
+def pseudo_angle(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """Vectorised pseudo-angle in [0, 4), monotone in atan2(dy, dx)."""
+    s = np.abs(dx) + np.abs(dy)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = np.where(s > 0, dy / np.where(s > 0, s, 1.0), 0.0)
+    return np.where(dx < 0, 2.0 - p, np.where(dy < 0, 4.0 + p, p))
+
+
+@numba.njit(cache=True, nogil=True)
+def scan_kernel(x, y, z, R, t, resolution, max_range, bins, rc, ground_max_z, obstacle_max_z,
+                st_index, st_range, st_sector, reach2, wbuf, obs_bits, hit_bits):
+    """Reduce one scan into packed stencil bitmaps ``obs_bits`` and ``hit_bits`` (zeroed
+    here); return the ground height used (2nd percentile of the points' heights).
+
+    ``x, y, z``: sensor-frame coordinates (any stride, NaN allowed); ``R, t``: sensor pose
+    in the fixed frame; ``reach2`` (bins,) and ``wbuf`` (>= n, 3) are scratch buffers.
+    """
+    n = x.shape[0]
+    max_r2 = max_range * max_range
+    tx, ty, tz = t[0], t[1], t[2]
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+    scale = bins / 4.0
+    for b in range(bins):
+        reach2[b] = 0.0
+    hist = np.zeros(_NH, np.int64)
+    m = 0
+    for i in range(n):
+        px = np.float64(x[i])
+        py = np.float64(y[i])
+        pz = np.float64(z[i])
+        if not (abs(px) < 1e30 and abs(py) < 1e30 and abs(pz) < 1e30):  # NaN and inf fail this
+            continue
+        dx = r00 * px + r01 * py + r02 * pz
+        dy = r10 * px + r11 * py + r12 * pz
+        r2 = dx * dx + dy * dy
+        if r2 > max_r2:
+            continue
+        az = r20 * px + r21 * py + r22 * pz + tz
+        s_ = abs(dx) + abs(dy)
+        if s_ > 0.0:
+            p = dy / s_
+            pa = 2.0 - p if dx < 0.0 else (4.0 + p if dy < 0.0 else p)
+        else:
+            pa = 0.0
+        sec = int(pa * scale)
+        if sec >= bins:
+            sec = bins - 1
+        if r2 > reach2[sec]:
+            reach2[sec] = r2
+        hb = int((az - tz + 6.0) * 20.0)
+        if 0 <= hb < _NH:
+            hist[hb] += 1
+        wbuf[m, 0] = dx + tx
+        wbuf[m, 1] = dy + ty
+        wbuf[m, 2] = az
+        m += 1
+    ground = tz - 6.0
+    if m > 0:
+        target = max(1, int(0.02 * m))
+        acc = 0
+        for b in range(_NH):
+            acc += hist[b]
+            if acc >= target:
+                ground = tz - 6.0 + (b + 0.5) * 0.05
+                break
+    side = 2 * rc + 1
+    nbytes = obs_bits.shape[0]
+    for j in range(nbytes):
+        obs_bits[j] = 0
+        hit_bits[j] = 0
+    cx = np.floor(tx / resolution)
+    cy = np.floor(ty / resolution)
+    lo = ground + ground_max_z
+    hi = ground + obstacle_max_z
+    for i in range(m):
+        h = wbuf[i, 2]
+        if h <= lo or h >= hi:
+            continue
+        ix = int(np.floor(wbuf[i, 0] / resolution) - cx) + rc
+        iy = int(np.floor(wbuf[i, 1] / resolution) - cy) + rc
+        if 0 <= ix < side and 0 <= iy < side:
+            k = iy * side + ix
+            bit = np.uint8(128 >> (k & 7))
+            hit_bits[k >> 3] |= bit
+            obs_bits[k >> 3] |= bit
+    for j in range(st_index.shape[0]):
+        r = st_range[j] - resolution
+        if r <= 0.0 or r * r <= reach2[st_sector[j]]:
+            k = st_index[j]
+            obs_bits[k >> 3] |= np.uint8(128 >> (k & 7))
+    return ground
+
+
+@numba.njit(cache=True, nogil=True)
+def replay_kernel(bits, sx0, sy0, side, nx, ny, out_bits, count):
+    """Shift one packed stencil bitmap onto the global grid: set ``out_bits`` (packed,
+    zeroed by the caller) and add 1 to ``count`` for every set cell inside the grid."""
+    for k in range(side * side):
+        if bits[k >> 3] & (128 >> (k & 7)):
+            gx = sx0 + k % side
+            gy = sy0 + k // side
+            if 0 <= gx < nx and 0 <= gy < ny:
+                g = gy * nx + gx
+                out_bits[g >> 3] |= np.uint8(128 >> (g & 7))
+                count[g] += 1
+
+
+class Stencil:
+    """Range and sector of every cell around the sensor's cell, computed once."""
+
+    def __init__(self, resolution: float, max_range: float, bins: int) -> None:
+        self.resolution = resolution
+        self.max_range = max_range
+        self.rc = int(np.ceil(max_range / resolution))
+        self.side = 2 * self.rc + 1
+        off = (np.arange(self.side) - self.rc) * resolution
+        dx, dy = (a.reshape(-1) for a in np.meshgrid(off, off))
+        r = np.hypot(dx, dy)
+        inside = r <= max_range + resolution
+        self.index = np.flatnonzero(inside).astype(np.int64)
+        self.range = r[inside]
+        self.sector = np.minimum((pseudo_angle(dx[inside], dy[inside]) * (bins / 4.0)).astype(np.int64), bins - 1)
+        self.bins = bins
+        self.nbytes = (self.side * self.side + 7) // 8
