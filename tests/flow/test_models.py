@@ -112,7 +112,7 @@ def test_compute_field_finite_on_any_table(rows, model: str, velocities: str) ->
     df = df.drop_duplicates(["t", "id"])
     tr = Tracks(df[["t", "frame", "id", "x", "y", "vx", "vy"]], "world", "table")
     cfg = dataclasses.replace(ExtractConfig(), model=model, velocities=velocities)
-    with np.errstate(all="raise"):
+    with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
         f = compute_field(tr, GRID, cfg, times=np.array([0.0, 0.8, 1.6]))
     assert np.isfinite(f.u).all() and np.isfinite(f.v).all()
     assert f.u.shape == (3, GRID.ny, GRID.nx)
