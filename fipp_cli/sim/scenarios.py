@@ -179,7 +179,11 @@ def robot_path_for(scenario: str, area: Area, motion: str, speed_mps: float,
         off = 0.5 * min(bx0 - area.x0, area.x1 - bx1, by0 - area.y0, area.y1 - by1)
         half = (0.5 * (bx1 - bx0) + off, 0.5 * (by1 - by0) + off)
         center = (0.5 * (bx0 + bx1), 0.5 * (by0 + by1))
-        static = (center[0], by0 - off, 0.5 * np.pi)
+        # beside the middle of the box's longer side, facing the crowd
+        if bx1 - bx0 >= by1 - by0:
+            static = (center[0], by0 - off, 0.5 * np.pi)
+        else:
+            static = (bx0 - off, center[1], 0.0)
         return RobotPath(motion, center, half, min(2.0, off * 2), speed_mps, static)
     hx, hy = 0.5 * (area.x1 - area.x0), 0.5 * (area.y1 - area.y0)
     half = (0.6 * hx, 0.6 * hy)
