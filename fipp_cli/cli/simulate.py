@@ -88,6 +88,13 @@ def command(output: str, config_path: str | None, as_json: bool, **options: Any)
     from ..sim.simulate import simulate
 
     cfg = load(config_path)
+    scenario = options.get("scenario") or cfg.simulate.scenario
+    if scenario == "replay" and options.get("pedestrians") is not None:
+        raise UsageError("--pedestrians does not apply to --scenario replay: the table decides who walks")
+    if scenario != "replay":
+        for name in ("trajectories", "table_format", "dt", "start"):
+            if options.get(name) is not None:
+                raise UsageError(f"--{name.replace('_', '-')} applies to --scenario replay only, not {scenario}")
     for name, dotted in _SETTINGS.items():
         value = options.get(name)
         if value is not None:

@@ -1,12 +1,17 @@
 """A spinning multi-ring LiDAR raycast with open3d against ground, walls and people.
 
-The static world (ground and walls) is one ``open3d.t.geometry.RaycastingScene`` built
-once; its ray hits are cached while the sensor stands still. The people of a frame are
-one merged mesh (a capsule per person, vertices moved with numpy) in a small second
-scene built per frame; a ray's return is the nearer of the two hits, so occlusion comes
-out of the raycasting. ``cast_naive`` (everything in one scene rebuilt each frame, one
-mesh per person) is the baseline the benchmark compares against and the tests check the
-fast path with.
+Geometry: the ground is a quad, the walls are vertical quads, and every person is a
+capsule mesh (1.7 m tall, 0.25 m radius by default) placed at their position each frame.
+Occlusion comes out of the raycasting only.
+
+Speed (``cast``): a static sensor casts against the static world once (one
+``open3d.t.geometry.RaycastingScene``, hits cached for that pose) and then, per frame,
+only the firing columns whose azimuth can meet a body against a small scene holding all
+people as one merged mesh (vertices moved with numpy); a ray's return is the nearer hit.
+A moving sensor builds one scene per frame from the static meshes plus the merged people
+and casts once. ``cast_naive`` (one scene per frame, one mesh per person) is the
+baseline ``benchmarks/bench_simulate.py`` compares against and the tests check the fast
+path with (same hits).
 
 Sensor effects (VLP-16 like): Gaussian range noise along the ray, range quantisation,
 random dropouts, a minimum and maximum range, and an intensity from a per-surface

@@ -176,6 +176,8 @@ def test_cli_json_summary_and_errors(tmp_path: Path) -> None:
         (["-o", str(tmp_path / "z.bag"), "--scenario", "replay", "--trajectories", str(tmp_path / "nope.txt"),
           "--table-format", "eth-ucy", "--dt", "0.4"], "nope.txt"),
         (["-o", str(tmp_path / "p.bag"), "--pedestrians", "0"], "pedestrians must be >= 1"),
+        (["-o", str(tmp_path / "q.bag"), "--scenario", "replay", "--pedestrians", "30"], "does not apply"),
+        (["-o", str(tmp_path / "s.bag"), "--dt", "0.4"], "replay only"),
     ]
     for args, needle in cases:
         bad = run(*args)
@@ -209,5 +211,7 @@ def test_committed_sample_is_reproduced(tmp_path: Path, monkeypatch: pytest.Monk
     if _digest(fresh) != _digest(committed):  # same messages even if a library changed its framing
         a, b = read_mcap(fresh), read_mcap(committed)
         assert a.keys() == b.keys()
-        for topic in a:
+        cfg_a, cfg_b = (json.loads(x["/fipp/config"][0].data) for x in (a, b))
+        assert cfg_a["simulate"] == cfg_b["simulate"]  # the fipp version may differ
+        for topic in set(a) - {"/fipp/config"}:
             assert [repr(m) for m in a[topic]] == [repr(m) for m in b[topic]], topic
