@@ -1,12 +1,13 @@
 """Benchmark of the extract stage: time per frame, and the ratio against a per-cell Python loop.
 
-A 200 x 200 grid (0.25 m cells, 50 x 50 m) and 50 pedestrians walking in two opposite
-streams; the default model (``langevin``) with the default radius. The vectorised step is
+A 200 x 200 grid of the default resolution (0.15 m cells: 30 x 30 m) and 50 pedestrians
+walking in two opposite streams; the default model (``langevin``) and radius (1 m). The vectorised step is
 timed as ``compute_field`` runs it per frame (neighbour pairs, model, memory update, output
 frame). The loop baseline is ``fipp_cli.flow.models.reference_loop`` (the same equations,
 one cell at a time in plain Python), timed on a few frames; both outputs must agree to 1e-9.
 
 Runs on one core: BLAS/OpenMP thread pools are limited to 1 thread before numpy loads.
+Times are the best of several runs (the machine may be shared); the median run is printed too.
 Last line: one JSON object ``{"ratio_vs_loop": ..., "ms_per_frame": ...}``.
 """
 
@@ -36,15 +37,16 @@ from fipp_cli.tracks import Tracks  # noqa: E402
 N_PED, N_FRAMES, DT = 50, 200, 0.1
 
 
-def crowd(rng: np.random.Generator) -> Tracks:
-    """50 pedestrians in two opposite streams crossing a 50 m square, N_FRAMES frames."""
-    y0 = rng.uniform(5, 45, N_PED)
-    x0 = rng.uniform(5, 45, N_PED)
+def crowd(rng: np.random.Generator, size: float) -> Tracks:
+    """50 pedestrians in two opposite streams crossing a square of ``size`` m, N_FRAMES frames."""
+    lo, hi = 0.1 * size, 0.9 * size
+    y0 = rng.uniform(lo, hi, N_PED)
+    x0 = rng.uniform(lo, hi, N_PED)
     vx = np.where(np.arange(N_PED) % 2 == 0, 1.3, -1.3) + rng.normal(0, 0.1, N_PED)
     vy = rng.normal(0, 0.2, N_PED)
     t = np.repeat(np.arange(N_FRAMES) * DT, N_PED)
     k = np.tile(np.arange(N_PED), N_FRAMES)
-    x = (x0[k] + vx[k] * t - 5) % 40 + 5
+    x = (x0[k] + vx[k] * t - lo) % (hi - lo) + lo
     y = y0[k] + vy[k] * t
     df = pd.DataFrame({"t": t, "frame": np.repeat(np.arange(N_FRAMES), N_PED), "id": k,
                        "x": x, "y": y, "vx": vx[k], "vy": vy[k]})
@@ -53,30 +55,42 @@ def crowd(rng: np.random.Generator) -> Tracks:
 
 def main() -> None:
     rng = np.random.default_rng(0)
-    grid = Grid(0.0, 0.0, 0.25, 200, 200)
-    cfg = ExtractConfig(velocities="tracks", fill_gaps_s=0.0)
-    tracks = crowd(rng)
-    print(f"grid {grid.ny}x{grid.nx}, {N_PED} pedestrians, {N_FRAMES} frames, model {cfg.model}, "
+    cfg = ExtractConfig(velocities="tracks", fill_gaps_s=0.0, output_rate_hz=None)
+    grid = Grid(0.0, 0.0, cfg.resolution_m, 200, 200)
+    tracks = crowd(rng, 200 * cfg.resolution_m)
+    print(f"grid {grid.ny}x{grid.nx} of {grid.resolution} m, {N_PED} pedestrians, {N_FRAMES} frames, model {cfg.model}, "
           f"radius {cfg.radius_m} m, one thread")
     compute_field(tracks, grid, cfg)  # warm-up
-    reps = 3
-    t0 = time.perf_counter()
-    for _ in range(reps):
+    # best of several runs: the machine is shared, the minimum is the least disturbed run
+    runs = []
+    for _ in range(5):
+        t0 = time.perf_counter()
         field = compute_field(tracks, grid, cfg)
-    ms_frame = (time.perf_counter() - t0) / reps / N_FRAMES * 1e3
-    # the model step alone
+        runs.append(time.perf_counter() - t0)
+    ms_frame = min(runs) / N_FRAMES * 1e3
+    ms_frame_median = float(np.median(runs)) / N_FRAMES * 1e3
+    # the model step alone (neighbour pairs + model), best of 5 per frame
     frames = [tracks.table[tracks.table["frame"] == f] for f in range(N_FRAMES)]
-    arrays = [(np.ascontiguousarray(f[["x", "y"]].to_numpy()), np.ascontiguousarray(f[["vx", "vy"]].to_numpy())) for f in frames]
-    t0 = time.perf_counter()
+    arrays = [(np.ascontiguousarray(f[["x", "y"]].to_numpy()), np.ascontiguousarray(f[["vx", "vy"]].to_numpy()))
+              for f in frames]
+    step = []
     for pos, vel in arrays:
-        MODELS[cfg.model](neighbours(grid, pos, vel, cfg.radius_m), cfg)
-    ms_model = (time.perf_counter() - t0) / N_FRAMES * 1e3
+        best = np.inf
+        for _ in range(5):
+            t0 = time.perf_counter()
+            MODELS[cfg.model](neighbours(grid, pos, vel, cfg.radius_m), cfg)
+            best = min(best, time.perf_counter() - t0)
+        step.append(best)
+    ms_model = float(np.mean(step)) * 1e3
     # the per-cell loop on a few frames, and agreement
     n_loop = 3
     worst = 0.0
-    t0 = time.perf_counter()
-    loop_out = [reference_loop(grid, pos, vel, cfg) for pos, vel in arrays[:n_loop]]
-    ms_loop = (time.perf_counter() - t0) / n_loop * 1e3
+    loop_times, loop_out = [], []
+    for pos, vel in arrays[:n_loop]:
+        t0 = time.perf_counter()
+        loop_out.append(reference_loop(grid, pos, vel, cfg))
+        loop_times.append(time.perf_counter() - t0)
+    ms_loop = min(loop_times) * 1e3
     for (pos, vel), (ref, ref_sup) in zip(arrays[:n_loop], loop_out):
         got, sup = MODELS[cfg.model](neighbours(grid, pos, vel, cfg.radius_m), cfg).dense(grid.nx * grid.ny)
         worst = max(worst, float(np.abs(got - ref).max()))
@@ -84,10 +98,12 @@ def main() -> None:
     assert worst <= 1e-9, f"vectorised and loop outputs differ by {worst}"
     assert np.isfinite(field.u).all()
     ratio = ms_loop / ms_model
-    print(f"vectorised model step: {ms_model:.3f} ms/frame; whole compute_field: {ms_frame:.3f} ms/frame")
+    print(f"vectorised model step: {ms_model:.3f} ms/frame; whole compute_field: {ms_frame:.3f} ms/frame "
+          f"(best of 5 runs; median run {ms_frame_median:.3f})")
     print(f"per-cell Python loop: {ms_loop:.1f} ms/frame; max |difference| {worst:.2e}")
     print(f"ratio (loop / vectorised model step): {ratio:.0f}x; (loop / whole compute_field): {ms_loop / ms_frame:.0f}x")
     print(json.dumps({"ratio_vs_loop": round(ms_loop / ms_frame, 1), "ms_per_frame": round(ms_frame, 3),
+                      "ms_per_frame_median_run": round(ms_frame_median, 3),
                       "ms_per_frame_model_step": round(ms_model, 3), "ms_per_frame_loop": round(ms_loop, 1),
                       "max_abs_diff": worst, "grid": [grid.ny, grid.nx], "pedestrians": N_PED, "threads": 1}))
 
