@@ -37,7 +37,8 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[])
     args = ap.parse_args()
     changes = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in args.set)}
-    base = dataclasses.replace(ExtractConfig(), **changes, memory_s=0.0, max_speed_mps=1e3, fill_gaps_s=0.0)
+    base = dataclasses.replace(ExtractConfig(), **changes, memory_s=0.0, max_speed_mps=1e3, fill_gaps_s=0.0,
+                               output_rate_hz=None)
     out = {}
     for name in args.sets.split(","):
         path, fmt, dt = SETS[name]
