@@ -82,7 +82,7 @@ class _View:
         self._cache: tuple[int, np.ndarray] | None = None
 
     def mask(self, t: float) -> np.ndarray:
-        """Cells in view at ``t`` (the latest cloud frame at or before ``t``; all before the first)."""
+        """Cells in view at ``t``: those of the latest cloud frame at or before ``t`` (the first frame before it)."""
         if self.stamps is None or len(self.stamps) == 0:
             return self.all
         k = int(np.searchsorted(self.stamps, t + 1e-9, side="right")) - 1
