@@ -8,6 +8,7 @@ ingest:
   fixed_frame: null           # frame tracks are placed in; null = root of the tf tree, else the tracks' frame
   time_source: header         # header = header.stamp of each message; log = the recording's log time
   dt_s: null                  # s between consecutive frame numbers of a table that has no timestamps (ETH/UCY); HERMES default 1/16
+  track_velocity: ground      # velocities in track messages are over the ground (ground) or relative to the tracks' moving frame (frame)
   tf_tolerance_s: 0.5         # s: how far a transform lookup may extrapolate beyond the tf it has
   min_track_points: 2         # tracks with fewer rows are dropped
   visibility:

@@ -3,7 +3,7 @@
 A robot drives along +x at ``robot_speed`` m/s in ``map``; the LiDAR frame ``velodyne``
 sits 0.5 m above ``base_link``. Three people walk straight lines at known velocities;
 a wall segment stands at x in [6, 7], y = 4. Tracks are published in ``tracks_frame``,
-with velocities relative to that frame, as a tracker on the robot reports them.
+with velocities over the ground (or, ``relative_velocity``, relative to that frame).
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ def robot_x(t: np.ndarray, speed: float) -> np.ndarray:
 
 def make_recording(path: Path, fmt: str = "bag", *, track_type: str = "hdl", tracks_frame: str = "velodyne",
                    tf: str = "tf", clouds: bool = True, frames: int = 20, rate: float = 10.0,
-                   robot_speed: float = 0.5, with_velocity: bool = True, extra_track_topic: bool = False) -> Truth:
+                   robot_speed: float = 0.5, with_velocity: bool = True, extra_track_topic: bool = False,
+                   relative_velocity: bool = False) -> Truth:
     """Write a recording at ``path`` and return the ground truth."""
     ts = np.arange(frames) / rate
     rx = robot_x(ts, robot_speed)
@@ -70,7 +71,7 @@ def make_recording(path: Path, fmt: str = "bag", *, track_type: str = "hdl", tra
                 w.write("/odom", "nav_msgs/msg/Odometry", ns, odom)
             if tracks_frame == "velodyne":
                 off = np.array([rx[k], 0.0])
-                vel = PEOPLE_V - np.array([robot_speed, 0.0])
+                vel = PEOPLE_V - np.array([robot_speed, 0.0]) if relative_velocity else PEOPLE_V
                 z = -MOUNT_Z
             else:
                 off = np.zeros(2)

@@ -39,6 +39,7 @@ class IngestConfig:
     fixed_frame: str | None = None
     time_source: Literal["header", "log"] = "header"
     dt_s: float | None = None
+    track_velocity: Literal["ground", "frame"] = "ground"
     tf_tolerance_s: float = 0.5
     min_track_points: int = 2
     visibility: VisibilityConfig = VisibilityConfig()

@@ -202,7 +202,7 @@ def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippC
                     path)
             clouds.fixed = fixed
             clouds.flush(final=True)
-        tracks = _place_tracks(batches, buf, fixed, path)
+        tracks = _place_tracks(batches, buf, fixed, path, cfg.ingest.track_velocity == "frame")
         tracks = _drop_short(tracks, icfg.min_track_points, path)
 
         info = _base_info(path, reader.format, reader.storage, reader.encoding, hasher.result())
@@ -324,8 +324,13 @@ def _default_fixed_frame(buf: TfBuffer, track_frames: list[str]) -> str:
     raise TransformError(f"tracks come in several frames ({', '.join(track_frames)}) and no tf joins them")
 
 
-def _place_tracks(batches: list, buf: TfBuffer, fixed: str, path: Path) -> Tracks:
-    """Concatenate track batches and transform them into ``fixed`` (positions and velocities)."""
+def _place_tracks(batches: list, buf: TfBuffer, fixed: str, path: Path, relative: bool) -> Tracks:
+    """Concatenate track batches and transform them into ``fixed`` (positions and velocities).
+
+    Velocities are rotated into the fixed frame; when ``relative`` (``track_velocity:
+    frame``) they were measured relative to a moving frame, whose own velocity at the
+    point is added.
+    """
     sizes = np.array([len(b.ids) for b in batches])
     stamps = np.repeat(np.array([b.stamp_ns for b in batches], dtype=np.int64), sizes)
     frames = np.repeat(np.array([b.frame_id.lstrip("/") for b in batches], dtype=object), sizes)
@@ -342,7 +347,7 @@ def _place_tracks(batches: list, buf: TfBuffer, fixed: str, path: Path) -> Track
             pos_f = np.einsum("nij,nj->ni", R, pos[sel]) + p
             if vel is not None:
                 v = np.einsum("nij,nj->ni", R, vel[sel])
-                if not buf.is_static_path(fixed, frame):
+                if relative and not buf.is_static_path(fixed, frame):
                     # add the velocity of the moving frame at the point (central, one-sided at the ends)
                     lo, hi = buf.coverage(fixed, frame)
                     h = 50_000_000

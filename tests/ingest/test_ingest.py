@@ -35,9 +35,20 @@ def test_tracks_from_moving_sensor_land_in_map(tmp_path: Path, fmt: str) -> None
     for pid in (1, 2, 3):
         p = df[df["id"] == pid].sort_values("t")
         np.testing.assert_allclose(p[["x", "y"]].to_numpy(), truth.people_xy[:, pid - 1], atol=1e-6)
-        # velocities were relative to the moving sensor: ingest adds the frame's motion back
         np.testing.assert_allclose(p[["vx", "vy"]].to_numpy(), np.tile(PEOPLE_V[pid - 1], (12, 1)), atol=1e-6)
     assert res.info["tracks"]["velocity_source"] == "message"
+
+
+def test_velocities_relative_to_a_moving_frame_get_its_motion_added(tmp_path: Path) -> None:
+    make_recording(tmp_path / "rec.bag", "bag", frames=12, relative_velocity=True)
+    cfg = replace_path(CFG, "ingest.track_velocity", "frame")
+    df = _people(ingest(tmp_path / "rec.bag", tmp_path / "s", cfg).session)
+    for pid in (1, 2, 3):
+        v = df[df["id"] == pid][["vx", "vy"]].to_numpy()
+        np.testing.assert_allclose(v, np.tile(PEOPLE_V[pid - 1], (12, 1)), atol=1e-6)  # ends included
+    df2 = _people(ingest(tmp_path / "rec.bag", tmp_path / "s2", CFG).session)
+    v2 = df2[df2["id"] == 1][["vx", "vy"]].to_numpy()
+    np.testing.assert_allclose(v2, np.tile(PEOPLE_V[0] - [0.5, 0.0], (12, 1)), atol=1e-6)  # taken as given
 
 
 @pytest.mark.parametrize("kind, msgtype", [
