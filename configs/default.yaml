@@ -149,3 +149,13 @@ simulate:
     dt_s: null                # s between consecutive frame numbers of the table (ETH/UCY needs it; HERMES default 1/16)
     start_s: 0.0              # s after the table's first time where the replay starts
     margin_m: 3.0             # m between the trajectories' bounding box and the walls (the robot drives in it)
+
+report:
+  compare_planners: [rollout]   # fipp run: planners also run on the query, besides plan.planner and its flow-unaware baseline (plan.baseline)
+  query_min_speed_mps: 0.2      # m/s: automatic query: cells of the time-averaged field at least this fast make up the crowd flow
+  query_margin_m: 1.0           # m: automatic query: start and goal this far beyond the flow's edges (pulled back into free, seen cells)
+  query_min_length_m: 3.0       # m: automatic query: refuse (ask for --start/--goal) when start and goal end up closer than this
+  flow_frames: 4                # report: flow frames drawn, evenly spread over the recording (1..12)
+  mcap: true                    # write fipp.mcap (Foxglove channels over the recording)
+  mcap_arrows_per_axis: 30      # fipp.mcap: at most this many flow arrows along each grid axis per frame
+  mcap_min_arrow_speed_mps: 0.05  # m/s: fipp.mcap: no arrows for slower cells

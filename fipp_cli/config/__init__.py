@@ -22,6 +22,7 @@ from ..errors import BadInputError
 from .extract import ExtractConfig
 from .ingest import IngestConfig
 from .plan import PlanConfig
+from .report import ReportConfig
 from .simulate import SimulateConfig
 from .validate import ValidateConfig
 
@@ -30,6 +31,7 @@ __all__ = [
     "FippConfig",
     "IngestConfig",
     "PlanConfig",
+    "ReportConfig",
     "SimulateConfig",
     "ValidateConfig",
     "load_config",
@@ -48,6 +50,7 @@ class FippConfig:
     validate: ValidateConfig = dataclasses.field(default_factory=ValidateConfig)
     plan: PlanConfig = dataclasses.field(default_factory=PlanConfig)
     simulate: SimulateConfig = dataclasses.field(default_factory=SimulateConfig)
+    report: ReportConfig = dataclasses.field(default_factory=ReportConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dict (tuples become lists)."""
