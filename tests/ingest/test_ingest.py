@@ -171,3 +171,37 @@ def test_session_metadata_and_reingest_replaces(tmp_path: Path) -> None:
     ingest(tbl, tmp_path / "s", CFG)
     assert not (tmp_path / "s" / "visibility.npz").exists()
     assert res.session.info["source"]["format"] == "csv"
+
+
+def test_recording_without_definitions_uses_bundled_types(tmp_path: Path) -> None:
+    import sqlite3
+
+    truth = make_recording(tmp_path / "b", "ros2-sqlite3", tracks_frame="map", clouds=False, frames=4)
+    db3 = next((tmp_path / "b").glob("*.db3"))
+    con = sqlite3.connect(db3)
+    con.execute("DELETE FROM message_definitions")
+    con.commit()
+    con.close()
+    import shutil
+
+    shutil.copy(db3, tmp_path / "bare.db3")
+    res = ingest(tmp_path / "bare.db3", tmp_path / "s", CFG)
+    df = _people(res.session)
+    p = df[df["id"] == 3].sort_values("t")
+    np.testing.assert_allclose(p[["x", "y"]].to_numpy(), truth.people_xy[:, 2], atol=1e-9)
+
+
+def test_recording_with_no_messages_is_bad_input(tmp_path: Path) -> None:
+    from fipp_cli.recordings.writers import RecordingWriter
+
+    with RecordingWriter(tmp_path / "empty.mcap", "mcap"):
+        pass
+    with pytest.raises(BadInputError, match="no people-track topic"):
+        ingest(tmp_path / "empty.mcap", tmp_path / "s", CFG)
+
+
+def test_named_topic_of_another_type_is_refused(tmp_path: Path) -> None:
+    make_recording(tmp_path / "rec.mcap", "mcap", clouds=True, frames=2)
+    cfg = replace_path(CFG, "ingest.tracks_topic", "/velodyne_points")
+    with pytest.raises(UsageError, match="not a tracks type"):
+        ingest(tmp_path / "rec.mcap", tmp_path / "s", cfg)
