@@ -165,16 +165,34 @@ class World:
 
 
 def columns_near(origin: np.ndarray, col_dirs: np.ndarray, people_xy: np.ndarray, radius: float) -> np.ndarray:
-    """Mask of the firing columns (unit directions ``col_dirs`` (C, 3)) whose azimuth can
-    meet one of the bodies (a conservative angular interval per body)."""
+    """Mask of the firing columns whose azimuth can meet one of the bodies.
+
+    ``col_dirs`` (C, 3) are the columns' directions, evenly spaced over the full circle
+    in increasing azimuth (as ``Lidar`` makes them). Each body covers a conservative
+    angular interval (radius widened by 5 %, plus one column), marked with a difference
+    array: O(people + columns).
+    """
+    C = len(col_dirs)
     dx = people_xy[:, 0] - origin[0]
     dy = people_xy[:, 1] - origin[1]
     dist = np.hypot(dx, dy)
     phi = np.arctan2(dy, dx)
-    half = np.where(dist > radius * 1.05, np.arcsin(np.minimum(1.0, radius * 1.05 / np.maximum(dist, 1e-9))), np.pi)
-    az = np.arctan2(col_dirs[:, 1], col_dirs[:, 0])
-    diff = np.abs(np.mod(az[:, None] - phi[None, :] + np.pi, 2 * np.pi) - np.pi)
-    return (diff <= half[None, :] + 1e-6).any(1)
+    r = radius * 1.05
+    half = np.where(dist > r, np.arcsin(np.minimum(1.0, r / np.maximum(dist, 1e-9))), np.pi)
+    step = 2 * np.pi / C
+    az0 = float(np.arctan2(col_dirs[0, 1], col_dirs[0, 0]))
+    lo = np.floor((phi - half - az0) / step).astype(np.int64) - 1
+    hi = np.ceil((phi + half - az0) / step).astype(np.int64) + 1
+    length = np.minimum(hi - lo + 1, C)
+    start = np.mod(lo, C)
+    end = start + length
+    diff = np.zeros(C + 1, np.int64)
+    wrap = end > C
+    np.add.at(diff, start, 1)
+    np.add.at(diff, np.where(wrap, C, end), -1)
+    np.add.at(diff, np.zeros(int(wrap.sum()), np.int64), 1)
+    np.add.at(diff, end[wrap] - C, -1)
+    return np.cumsum(diff[:C]) > 0
 
 
 def cast(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray, people_xy: np.ndarray,

@@ -123,3 +123,26 @@ def test_fast_path_equals_naive_scene() -> None:
         assert np.abs(fast.t[f] - naive.t[f]).max() < 1e-4
         assert np.array_equal(fast.label, naive.label)
         assert np.array_equal(fast.person, naive.person)
+
+
+def test_column_culling_keeps_every_column_that_can_hit() -> None:
+    from fipp_cli.sim.lidar import columns_near
+
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        lidar = Lidar(dataclasses.replace(LidarConfig(), azimuth_step_deg=float(rng.choice([0.2, 0.4, 1.0]))))
+        d = lidar.world_dirs(float(rng.uniform(-4, 4)))[::16]
+        o = np.array([0.3, -0.2, 1.0])
+        people = rng.uniform(-15, 15, (int(rng.integers(2, 50)), 2))
+        people = people[np.hypot(people[:, 0] - 0.3, people[:, 1] + 0.2) > 0.5]  # not around the sensor
+        mask = columns_near(o, d, people, 0.25)
+        az = np.arctan2(d[:, 1], d[:, 0])
+        dx, dy = people[:, 0] - o[0], people[:, 1] - o[1]
+        dist = np.hypot(dx, dy)
+        half = np.arcsin(np.minimum(1, 0.25 / dist))
+        exact = (np.abs(np.mod(az[:, None] - np.arctan2(dy, dx)[None] + np.pi, 2 * np.pi) - np.pi) <= half[None]).any(1)
+        assert (mask | ~exact).all()
+        # extra columns: at most the 5 % widening plus 6 per body (rounding out, one guard column each side)
+        step = 2 * np.pi / len(d)
+        extra = (np.arcsin(np.minimum(1, 0.2625 / dist)) - half) * 2 + 6 * step
+        assert mask.mean() <= exact.mean() + extra.sum() / (2 * np.pi) + 1e-9
