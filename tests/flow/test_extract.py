@@ -129,3 +129,25 @@ def test_bad_config_values_refused() -> None:
         dataclasses.replace(ExtractConfig(), radius_m=0.0).validate()
     with pytest.raises(ValueError):
         dataclasses.replace(ExtractConfig(), output_rate_hz=-1.0).validate()
+
+
+def test_errors_name_the_cause(zara_tracks: Tracks) -> None:
+    from fipp_cli.errors import BadInputError, UsageError
+
+    empty = _subset(zara_tracks, np.zeros(len(zara_tracks.table), dtype=bool))
+    with pytest.raises(BadInputError, match="no tracked positions"):
+        grid_for(empty, ExtractConfig(), None)
+    with pytest.raises(UsageError, match="max_cells"):
+        grid_for(zara_tracks, ExtractConfig(resolution_m=0.01, max_cells=1000), None)
+    grid = grid_for(zara_tracks, ExtractConfig(), None)
+    with pytest.raises(UsageError, match="max_output_mb"):
+        compute_field(zara_tracks, grid, ExtractConfig(max_output_mb=0.001))
+
+
+def test_empty_table_gives_an_empty_field(zara_tracks: Tracks) -> None:
+    empty = _subset(zara_tracks, np.zeros(len(zara_tracks.table), dtype=bool))
+    grid = grid_for(zara_tracks, ExtractConfig(), None)
+    f = compute_field(empty, grid, ExtractConfig())
+    assert len(f.times) == 0
+    g = compute_field(empty, grid, ExtractConfig(), times=np.array([1.0, 2.0]))
+    assert g.u.shape == (2, grid.ny, grid.nx) and not g.known.any()
