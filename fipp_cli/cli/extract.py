@@ -8,8 +8,12 @@ from pathlib import Path
 import click
 
 from ..config import replace_path
+from ..config.extract import ExtractConfig
+from ..recordings.registry import FORMAT_NAMES
 from ..flow.extract import FLOW_FILE, extract, write_flow
 from .common import config_option, echo_json, json_option, load, progress_bar
+
+_D = ExtractConfig()
 
 
 @click.command("extract")
@@ -19,9 +23,10 @@ from .common import config_option, echo_json, json_option, load, progress_bar
 @click.option("--model", type=click.Choice(["paper", "langevin", "kernel"]), default=None,
               help="langevin: calibrated Active-Langevin field in m/s (default); paper: the equation as "
                    "printed; kernel: smoothed pedestrian velocities (the baseline).")
-@click.option("--resolution", type=float, default=None, help="Grid cell size in metres (default 0.25).")
-@click.option("--radius", type=float, default=None, help="Radius of influence h in metres (default 1.0).")
-@click.option("--format", "fmt", default=None, help="Input format of a RECORDING (default: sniffed).")
+@click.option("--resolution", type=float, default=None, help=f"Grid cell size in metres (default {_D.resolution_m}).")
+@click.option("--radius", type=float, default=None, help=f"Radius of influence h in metres (default {_D.radius_m}).")
+@click.option("--format", "fmt", type=click.Choice(FORMAT_NAMES), default=None,
+              help="Input format of a RECORDING (default: sniffed).")
 @click.option("--dt", type=float, default=None,
               help="Seconds between consecutive frame numbers of a table without timestamps (ETH/UCY: 0.4).")
 @click.option("--figures/--no-figures", default=True, show_default=True,
@@ -39,7 +44,10 @@ def command(target: str, out: str | None, model: str | None, resolution: float |
     known, times, grid geometry, model, effective configuration) and records the stage
     in session.json. Model choices and their measurements: docs/flow-model.md.
 
-    Example: fipp extract crowds_zara01.txt --dt 0.4 -o zara --model langevin --json
+    \b
+    Examples:
+      fipp extract SESSION
+      fipp extract crowds_zara01.txt --dt 0.4 -o zara --model paper --json
     """
     from ..pipeline import open_or_ingest
 
