@@ -1,8 +1,8 @@
 """A* on a grid whose move costs come from :mod:`fipp_cli.plan.costs`, compiled with numba.
 
-The inner loop computes each move's cost on the fly (no graph is built), keeps a binary
-heap keyed by ``(f, h)`` (ties broken towards the goal) with lazy deletion, and closes
-each cell once; with a consistent heuristic that is optimal.
+The inner loop computes each move's cost on the fly (no graph is built), keeps an indexed
+4-ary heap keyed by ``(f, h)`` (ties broken towards the goal) with decrease-key, and
+closes each cell once; with a consistent heuristic that is optimal.
 """
 
 from __future__ import annotations
@@ -33,58 +33,52 @@ def _less(fa: float, ha: float, fb: float, hb: float) -> bool:
     return fa < fb or (fa == fb and ha < hb)
 
 
-@numba.njit(cache=True)
-def _heap_push(hf, hh, hn, size, f, h, n):  # noqa: ANN001, ANN202 - numba
-    if size == hf.shape[0]:
-        nf = np.empty(2 * size)
-        nh = np.empty(2 * size)
-        nn = np.empty(2 * size, dtype=np.int64)
-        nf[:size] = hf
-        nh[:size] = hh
-        nn[:size] = hn
-        hf, hh, hn = nf, nh, nn
-    i = size
+@numba.njit(cache=True, inline="always")
+def _sift_up(hf, hh, hn, pos, i):  # noqa: ANN001, ANN202 - numba
+    f = hf[i]
+    h = hh[i]
+    n = hn[i]
     while i > 0:
-        p = (i - 1) >> 1
+        p = (i - 1) >> 2
         if _less(f, h, hf[p], hh[p]):
             hf[i] = hf[p]
             hh[i] = hh[p]
             hn[i] = hn[p]
+            pos[hn[i]] = i
             i = p
         else:
             break
     hf[i] = f
     hh[i] = h
     hn[i] = n
-    return hf, hh, hn, size + 1
+    pos[n] = i
 
 
-@numba.njit(cache=True)
-def _heap_pop(hf, hh, hn, size):  # noqa: ANN001, ANN202 - numba
-    top = hn[0]
-    size -= 1
-    f = hf[size]
-    h = hh[size]
-    n = hn[size]
-    i = 0
+@numba.njit(cache=True, inline="always")
+def _sift_down(hf, hh, hn, pos, i, size):  # noqa: ANN001, ANN202 - numba
+    f = hf[i]
+    h = hh[i]
+    n = hn[i]
     while True:
-        c = 2 * i + 1
-        if c >= size:
+        c0 = 4 * i + 1
+        if c0 >= size:
             break
-        if c + 1 < size and _less(hf[c + 1], hh[c + 1], hf[c], hh[c]):
-            c += 1
+        c = c0
+        for j in range(c0 + 1, min(c0 + 4, size)):
+            if _less(hf[j], hh[j], hf[c], hh[c]):
+                c = j
         if _less(hf[c], hh[c], f, h):
             hf[i] = hf[c]
             hh[i] = hh[c]
             hn[i] = hn[c]
+            pos[hn[i]] = i
             i = c
         else:
             break
-    if size > 0:
-        hf[i] = f
-        hh[i] = h
-        hn[i] = n
-    return top, size
+    hf[i] = f
+    hh[i] = h
+    hn[i] = n
+    pos[n] = i
 
 
 @numba.njit(cache=True)
@@ -95,17 +89,20 @@ def astar_kernel(
     hmode: int, hscale: float, lmax: float,
     sy: int, sx: int, gy: int, gx: int,
 ):  # noqa: ANN201 - numba
-    """A* from (sy, sx) to (gy, gx); returns (cost, path (n, 2), expanded)."""
+    """A* from (sy, sx) to (gy, gx); returns (cost, path (n, 2), expanded).
+
+    Indexed 4-ary heap keyed by (f, h) with decrease-key: each cell is in the heap at most
+    once, ``pos`` is its slot (-1 never reached, -2 closed).
+    """
     ny, nx = free.shape
     N = ny * nx
     K = table.shape[0]
-    g = np.full(N, np.inf)
-    parent = np.full(N, -1, dtype=np.int64)
-    closed = np.zeros(N, dtype=np.uint8)
-    cap = 1 << 12
-    hf = np.empty(cap)
-    hh = np.empty(cap)
-    hn = np.empty(cap, dtype=np.int64)
+    g = np.empty(N)
+    parent = np.empty(N, dtype=np.int64)
+    pos = np.full(N, -1, dtype=np.int64)
+    hf = np.empty(N)
+    hh = np.empty(N)
+    hn = np.empty(N, dtype=np.int64)
     size = 0
     s = sy * nx + sx
     goal = gy * nx + gx
@@ -113,17 +110,29 @@ def astar_kernel(
     sym = y0 + (sy + 0.5) * res
     gxm = x0 + (gx + 0.5) * res
     gym = y0 + (gy + 0.5) * res
+    lens = length * res
     g[s] = 0.0
+    parent[s] = -1
     h0 = heuristic(hmode, sy, sx, gy, gx, res, hscale, lmax)
-    hf, hh, hn, size = _heap_push(hf, hh, hn, size, h0, h0, s)
+    hf[0] = h0
+    hh[0] = h0
+    hn[0] = s
+    pos[s] = 0
+    size = 1
     expanded = 0
+    found = False
     while size > 0:
-        a, size = _heap_pop(hf, hh, hn, size)
-        if closed[a]:
-            continue
-        closed[a] = 1
+        a = hn[0]
+        size -= 1
+        pos[a] = -2
+        if size > 0:
+            hf[0] = hf[size]
+            hh[0] = hh[size]
+            hn[0] = hn[size]
+            _sift_down(hf, hh, hn, pos, 0, size)
         expanded += 1
         if a == goal:
+            found = True
             break
         iy = a // nx
         ix = a - iy * nx
@@ -134,24 +143,35 @@ def astar_kernel(
             if by < 0 or by >= ny or bx < 0 or bx >= nx or not free[by, bx]:
                 continue
             b = by * nx + bx
-            if closed[b]:
+            pb = pos[b]
+            if pb == -2:
                 continue
             if not free[iy + table[k, 2], ix + table[k, 3]] or not free[iy + table[k, 4], ix + table[k, 5]]:
                 continue
             if mode == 2:
-                c = node_w[by, bx] * length[k] * res
+                c = node_w[by, bx] * lens[k]
             else:
                 c = edge_cost(
-                    mode, u[iy, ix], v[iy, ix], u[by, bx], v[by, bx], ux[k], uy[k], length[k] * res, prm,
+                    mode, u[iy, ix], v[iy, ix], u[by, bx], v[by, bx], ux[k], uy[k], lens[k], prm,
                     x0 + (bx + 0.5) * res, y0 + (by + 0.5) * res, sxm, sym, gxm, gym, 1.0,
                 )
             gb = ga + c
-            if gb < g[b]:
+            if pb == -1:
+                hb = heuristic(hmode, by, bx, gy, gx, res, hscale, lmax)
                 g[b] = gb
                 parent[b] = a
-                hb = heuristic(hmode, by, bx, gy, gx, res, hscale, lmax)
-                hf, hh, hn, size = _heap_push(hf, hh, hn, size, gb + hb, hb, b)
-    if not closed[goal]:
+                hf[size] = gb + hb
+                hh[size] = hb
+                hn[size] = b
+                size += 1
+                _sift_up(hf, hh, hn, pos, size - 1)
+            elif gb < g[b]:
+                hb = hh[pb]
+                g[b] = gb
+                parent[b] = a
+                hf[pb] = gb + hb
+                _sift_up(hf, hh, hn, pos, pb)
+    if not found:
         return np.inf, np.zeros((0, 2), dtype=np.int64), expanded
     n = 1
     c = goal

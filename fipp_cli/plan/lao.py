@@ -11,9 +11,10 @@ With ``p_max = 0`` every move is deterministic and LAO* returns A*'s cost.
 Improved LAO*: repeat a depth-first traversal of the best partial solution graph from the
 start; in postorder expand each unexpanded tip and back up every visited state
 (``V(s) = min_a c(s,a) + (1-p) V(s_a) + p V(drift_a)``); stop when a traversal expands
-nothing and its largest change is below ``epsilon``. Values start at an admissible
-heuristic (path length times the smallest cost per metre), so the states never reached
-stay unexpanded.
+nothing and the final solution graph has no unexpanded state and Bellman residuals below
+``epsilon``. Values start at an admissible heuristic: by default the cost to the goal
+when the robot may choose each move's outcome (one backward Dijkstra), else path length
+times the smallest cost per metre; states outside the solution graph stay unexpanded.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from .astar import _sift_down, _sift_up
 from .costs import heuristic
 
 
@@ -35,6 +37,7 @@ class Mdp:
     p_drift: np.ndarray  # (K, N) float64
     cost: np.ndarray  # (K, N) float64
     shape: tuple[int, int]
+    table: np.ndarray  # (K, 6) the move set (see costs.Moves)
 
 
 @dataclass(frozen=True)
@@ -108,7 +111,7 @@ def build_mdp(
         np.ascontiguousarray(costs, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
         np.ascontiguousarray(v, dtype=np.float64), table, ux, uy, float(drift_max_prob), float(drift_speed),
     )
-    return Mdp(succ, drift, pd, cost, costs.shape[1:])
+    return Mdp(succ, drift, pd, cost, costs.shape[1:], np.ascontiguousarray(table, dtype=np.int64))
 
 
 @numba.njit(cache=True, inline="always")
@@ -136,6 +139,81 @@ def heuristic_values(shape_y, shape_x, hmode, gy, gx, res, scale, lmax):  # noqa
         for ix in range(shape_x):
             out[iy * shape_x + ix] = heuristic(hmode, iy, ix, gy, gx, res, scale, lmax)
     return out
+
+
+@numba.njit(cache=True)
+def hmin_kernel(succ, drift, pd, cost, table, nx, goal, start, factor, floor_h):  # noqa: ANN001, ANN201 - numba
+    """Cost to the goal when the robot may pick each move's outcome (Dijkstra backwards).
+
+    The expected cost of a move is at least that of its cheaper outcome, so this
+    all-outcomes relaxation is an admissible heuristic of the MDP (exact when moves are
+    deterministic). The search stops once its frontier passes ``factor`` times the start's
+    value (``factor`` <= 0: never); a state not settled by then gets the frontier value,
+    still a lower bound. Each value is at least ``floor_h`` (another admissible heuristic).
+    Both outcomes of a move are grid neighbours of its cell, so a state's predecessors
+    are found among its neighbours (no reverse graph is built).
+    """
+    K, N = succ.shape
+    ny = N // nx
+    dist = np.full(N, np.inf)
+    pos = np.full(N, -1, dtype=np.int64)
+    hf = np.empty(N)
+    hh = np.zeros(N)
+    hn = np.empty(N, dtype=np.int64)
+    dist[goal] = 0.0
+    hf[0] = 0.0
+    hn[0] = goal
+    pos[goal] = 0
+    size = 1
+    bound = np.inf
+    while size > 0:
+        b = hn[0]
+        if hf[0] > bound:
+            front = hf[0]
+            for a in range(N):
+                if pos[a] != -2 and front < dist[a]:
+                    dist[a] = front
+            break
+        size -= 1
+        pos[b] = -2
+        if size > 0:
+            hf[0] = hf[size]
+            hn[0] = hn[size]
+            _sift_down(hf, hh, hn, pos, 0, size)
+        db = dist[b]
+        if b == start and factor > 0.0:
+            bound = factor * db
+        by = b // nx
+        bx = b - by * nx
+        for j in range(K):
+            ay = by - table[j, 0]
+            ax = bx - table[j, 1]
+            if ay < 0 or ay >= ny or ax < 0 or ax >= nx:
+                continue
+            a = ay * nx + ax
+            pa = pos[a]
+            if pa == -2:
+                continue
+            best = np.inf
+            for k in range(K):
+                if succ[k, a] == b or (pd[k, a] > 0.0 and drift[k, a] == b):
+                    if cost[k, a] < best:
+                        best = cost[k, a]
+            da = db + best
+            if da < dist[a]:
+                dist[a] = da
+                if pa == -1:
+                    hf[size] = da
+                    hn[size] = a
+                    size += 1
+                    _sift_up(hf, hh, hn, pos, size - 1)
+                else:
+                    hf[pa] = da
+                    _sift_up(hf, hh, hn, pos, pa)
+    for a in range(N):
+        if floor_h[a] > dist[a]:
+            dist[a] = floor_h[a]
+    return dist
 
 
 @numba.njit(cache=True)
@@ -175,8 +253,14 @@ def _check(succ, drift, pd, cost, V, policy, expanded, stamp, stack, start, goal
 
 
 @numba.njit(cache=True)
-def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter):  # noqa: ANN001, ANN201 - numba
-    """Improved LAO*; returns (V, policy, expanded, iterations, backups, converged)."""
+def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter, eager):  # noqa: ANN001, ANN201 - numba
+    """Improved LAO*; returns (V, policy, expanded, iterations, backups, converged).
+
+    ``eager``: a tip met by the traversal is expanded and backed up on entry and the
+    traversal continues below it (so one traversal grows the greedy graph down to the goal
+    or to known states); otherwise tips are expanded in postorder as in Hansen and
+    Zilberstein's Table 4. Both keep values admissible and stop on the same test.
+    """
     K, N = succ.shape
     V = h.copy()
     V[goal] = 0.0
@@ -208,6 +292,17 @@ def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter):  # noqa: A
                 st_node[top] = a
                 st_phase[top] = 1
                 top += 1
+                if eager and not expanded[a]:
+                    expanded[a] = 1
+                    n_expanded += 1
+                    new_tips += 1
+                    q, arg = _backup(a, succ, drift, pd, cost, V)
+                    backups += 1
+                    r = abs(q - V[a]) if np.isfinite(q) else np.inf
+                    if r > resid:
+                        resid = r
+                    V[a] = q
+                    policy[a] = arg
                 k = policy[a]
                 if expanded[a] and k >= 0:
                     b = succ[k, a]
@@ -307,15 +402,27 @@ def _likely_path(succ, drift, pd, policy, start, goal, nx):  # noqa: ANN001, ANN
 
 def lao_star(
     mdp: Mdp, start: tuple[int, int], goal: tuple[int, int], hmode: int, res: float, hscale: float,
-    lmax: float, epsilon: float = 1e-6, max_iterations: int = 1_000_000,
+    lmax: float, epsilon: float = 1e-6, max_iterations: int = 1_000_000, heuristic_kind: str = "hmin",
+    eager: bool = False, hmin_factor: float = 2.0,
 ) -> LaoResult:
-    """Solve the MDP from ``start`` to ``goal`` (cells (iy, ix)) with improved LAO*."""
+    """Solve the MDP from ``start`` to ``goal`` (cells (iy, ix)) with improved LAO*.
+
+    ``heuristic_kind``: ``hmin`` (default) the all-outcomes relaxation (:func:`hmin_kernel`,
+    searched up to ``hmin_factor`` times the start's value), at least the geometric
+    heuristic ``hmode`` of the cost model; ``distance`` that geometric heuristic alone.
+    """
     ny, nx = mdp.shape
-    h = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
     s = int(start[0]) * nx + int(start[1])
     g = int(goal[0]) * nx + int(goal[1])
+    hd = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
+    if heuristic_kind == "hmin":
+        h = hmin_kernel(mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, mdp.table, nx, g, s, float(hmin_factor), hd)
+    elif heuristic_kind == "distance":
+        h = hd
+    else:
+        raise ValueError(f"unknown heuristic {heuristic_kind!r}")
     V, policy, n_exp, it, backups, conv = lao_kernel(
-        mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, h, s, g, float(epsilon), int(max_iterations)
+        mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, h, s, g, float(epsilon), int(max_iterations), bool(eager)
     )
     cells, ok = _likely_path(mdp.succ, mdp.drift, mdp.p_drift, policy, s, g, nx)
     return LaoResult(float(V[s]), V, policy, cells, int(n_exp), int(it), int(backups), bool(conv), bool(ok))
@@ -323,10 +430,20 @@ def lao_star(
 
 def value_iteration(
     mdp: Mdp, goal: tuple[int, int], hmode: int, res: float, hscale: float, lmax: float,
-    epsilon: float = 1e-6, max_sweeps: int = 100_000,
+    epsilon: float = 1e-6, max_sweeps: int = 100_000, init: str = "distance",
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Value iteration over all states (values, policy, sweeps), initialised like LAO*."""
+    """Gauss-Seidel value iteration over all states: (values, policy, sweeps).
+
+    ``init``: ``distance`` starts from the geometric heuristic (the usual baseline),
+    ``hmin`` from LAO*'s default heuristic, ``zero`` from 0. Every state must reach the goal.
+    """
     ny, nx = mdp.shape
-    h = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
     g = int(goal[0]) * nx + int(goal[1])
+    if init == "distance":
+        h = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
+    elif init == "hmin":
+        hd = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
+        h = hmin_kernel(mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, mdp.table, nx, g, -1, 0.0, hd)
+    else:
+        h = np.zeros(ny * nx)
     return value_iteration_kernel(mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, h, g, float(epsilon), int(max_sweeps))
