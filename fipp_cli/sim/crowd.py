@@ -216,7 +216,8 @@ class ReplayCrowd:
         if inside.empty:
             raise BadInputError(
                 f"no trajectory rows in the replay window {start_s:g}..{start_s + float(times[-1]):g} s "
-                "after the table's first time", where)
+                f"after the table's first time (the table spans 0..{float(tab['t'].max() - tab['t'].min()):.1f} s; "
+                "choose --start and --duration inside it)", where)
         self.t0 = t0
         xy = inside[["x", "y"]].to_numpy()
         lo, hi = xy.min(0), xy.max(0)
