@@ -7,7 +7,9 @@ frame). The loop baseline is ``fipp_cli.flow.models.reference_loop`` (the same e
 one cell at a time in plain Python), timed on a few frames; both outputs must agree to 1e-9.
 
 Runs on one core: BLAS/OpenMP thread pools are limited to 1 thread before numpy loads.
-Times are the best of several runs (the machine may be shared); the median run is printed too.
+Times are CPU time of this (single-threaded) process, ``time.process_time``, best of several
+runs: on a shared machine wall time mostly measures the other processes; the wall time of
+the same runs is printed too.
 Last line: one JSON object ``{"ratio_vs_loop": ..., "ms_per_frame": ...}``.
 """
 
@@ -61,35 +63,34 @@ def main() -> None:
     print(f"grid {grid.ny}x{grid.nx} of {grid.resolution} m, {N_PED} pedestrians, {N_FRAMES} frames, model {cfg.model}, "
           f"radius {cfg.radius_m} m, one thread")
     compute_field(tracks, grid, cfg)  # warm-up
-    # best of several runs: the machine is shared, the minimum is the least disturbed run
-    runs = []
+    # best of several runs, CPU time (the machine may be shared), wall time alongside
+    cpu_runs, wall_runs = [], []
     for _ in range(5):
-        t0 = time.perf_counter()
+        c0, w0 = time.process_time(), time.perf_counter()
         field = compute_field(tracks, grid, cfg)
-        runs.append(time.perf_counter() - t0)
-    ms_frame = min(runs) / N_FRAMES * 1e3
-    ms_frame_median = float(np.median(runs)) / N_FRAMES * 1e3
-    # the model step alone (neighbour pairs + model), best of 5 per frame
+        cpu_runs.append(time.process_time() - c0)
+        wall_runs.append(time.perf_counter() - w0)
+    ms_frame = min(cpu_runs) / N_FRAMES * 1e3
+    ms_frame_wall = min(wall_runs) / N_FRAMES * 1e3
+    # the model step alone (neighbour pairs + model), all frames, best of 5
     frames = [tracks.table[tracks.table["frame"] == f] for f in range(N_FRAMES)]
     arrays = [(np.ascontiguousarray(f[["x", "y"]].to_numpy()), np.ascontiguousarray(f[["vx", "vy"]].to_numpy()))
               for f in frames]
     step = []
-    for pos, vel in arrays:
-        best = np.inf
-        for _ in range(5):
-            t0 = time.perf_counter()
+    for _ in range(5):
+        c0 = time.process_time()
+        for pos, vel in arrays:
             MODELS[cfg.model](neighbours(grid, pos, vel, cfg.radius_m), cfg)
-            best = min(best, time.perf_counter() - t0)
-        step.append(best)
-    ms_model = float(np.mean(step)) * 1e3
+        step.append(time.process_time() - c0)
+    ms_model = min(step) / N_FRAMES * 1e3
     # the per-cell loop on a few frames, and agreement
     n_loop = 3
     worst = 0.0
     loop_times, loop_out = [], []
     for pos, vel in arrays[:n_loop]:
-        t0 = time.perf_counter()
+        c0 = time.process_time()
         loop_out.append(reference_loop(grid, pos, vel, cfg))
-        loop_times.append(time.perf_counter() - t0)
+        loop_times.append(time.process_time() - c0)
     ms_loop = min(loop_times) * 1e3
     for (pos, vel), (ref, ref_sup) in zip(arrays[:n_loop], loop_out):
         got, sup = MODELS[cfg.model](neighbours(grid, pos, vel, cfg.radius_m), cfg).dense(grid.nx * grid.ny)
@@ -99,11 +100,11 @@ def main() -> None:
     assert np.isfinite(field.u).all()
     ratio = ms_loop / ms_model
     print(f"vectorised model step: {ms_model:.3f} ms/frame; whole compute_field: {ms_frame:.3f} ms/frame "
-          f"(best of 5 runs; median run {ms_frame_median:.3f})")
-    print(f"per-cell Python loop: {ms_loop:.1f} ms/frame; max |difference| {worst:.2e}")
+          f"CPU (best of 5 runs; wall {ms_frame_wall:.3f} ms/frame)")
+    print(f"per-cell Python loop: {ms_loop:.1f} ms/frame CPU (best of {n_loop} frames); max |difference| {worst:.2e}")
     print(f"ratio (loop / vectorised model step): {ratio:.0f}x; (loop / whole compute_field): {ms_loop / ms_frame:.0f}x")
     print(json.dumps({"ratio_vs_loop": round(ms_loop / ms_frame, 1), "ms_per_frame": round(ms_frame, 3),
-                      "ms_per_frame_median_run": round(ms_frame_median, 3),
+                      "ms_per_frame_wall": round(ms_frame_wall, 3), "timer": "process_time",
                       "ms_per_frame_model_step": round(ms_model, 3), "ms_per_frame_loop": round(ms_loop, 1),
                       "max_abs_diff": worst, "grid": [grid.ny, grid.nx], "pedestrians": N_PED, "threads": 1}))
 

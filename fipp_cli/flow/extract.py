@@ -143,8 +143,8 @@ def compute_field(
     V = np.zeros((T, grid.ny, grid.nx), dtype=np.float32)
     K = np.zeros((T, grid.ny, grid.nx), dtype=bool)
     view = _View(visibility, grid)
-    last_u = np.zeros(n)
-    last_v = np.zeros(n)
+    last_u = np.zeros(n, dtype=np.float32)  # the stored precision
+    last_v = np.zeros(n, dtype=np.float32)
     last_t = np.full(n, -np.inf)
     if T == 0:
         return FlowField(grid, out_t, U, V, K, cfg.model, {})
@@ -160,9 +160,9 @@ def compute_field(
         while k_out < T and out_t[k_out] < t_limit:
             tau = out_t[k_out]
             known = K[k_out].reshape(-1)
-            np.less_equal(tau - last_t, cfg.memory_s + 1e-9, out=known)
-            np.multiply(last_u, known, out=U[k_out].reshape(-1), casting="unsafe")
-            np.multiply(last_v, known, out=V[k_out].reshape(-1), casting="unsafe")
+            np.greater_equal(last_t, tau - cfg.memory_s - 1e-9, out=known)
+            np.multiply(last_u, known, out=U[k_out].reshape(-1))
+            np.multiply(last_v, known, out=V[k_out].reshape(-1))
             k_out += 1
 
     for j, s in enumerate(range(lo, hi)):
