@@ -123,6 +123,29 @@ def staged_dir(dest: str | Path) -> Iterator[Path]:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def write_npz_streamed(dest: str | Path, arrays: dict[str, np.ndarray],
+                       streamed: dict[str, tuple[Path, np.dtype, tuple[int, ...]]], chunk: int = 1 << 22) -> None:
+    """A compressed .npz whose large members are copied from raw files in chunks.
+
+    ``streamed`` maps a member name to (raw C-order file, dtype, shape); memory stays at
+    one chunk whatever their size. The result is an ordinary npz (``np.load`` reads it).
+    """
+    import zipfile
+
+    with atomic_path(dest) as tmp:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+            for name, arr in arrays.items():
+                with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                    np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
+            for name, (raw, dtype, shape) in streamed.items():
+                with zf.open(f"{name}.npy", "w", force_zip64=True) as fh, open(raw, "rb") as src:
+                    header = {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
+                              "shape": tuple(int(v) for v in shape)}
+                    np.lib.format.write_array_header_2_0(fh, header)
+                    while block := src.read(chunk):
+                        fh.write(block)
+
+
 def file_hash(path: str | Path, chunk: int = 1 << 20) -> str:
     """SHA-256 (first 16 hex digits) of a file or, for a folder, of its files in order."""
     path = Path(path)

@@ -32,7 +32,7 @@ from ..session import (
     file_hash,
     staged_dir,
     write_tracks_atomic,
-    write_npz_atomic,
+    write_npz_streamed,
     write_parquet_atomic,
 )
 from ..tracks import Tracks, make_table
@@ -216,8 +216,9 @@ def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippC
         )
         info["stages"] = {"ingest": {"inputs_hash": info["source"]["sha256_16"], "config_hash": cfg.section_hash("ingest")}}
         vis_arrays = None
+        vis_streamed: dict[str, tuple] = {}
         if clouds is not None and len(clouds.spool):
-            vis_arrays = clouds.spool.finish(_lay_grid(clouds.spool, tracks, cfg, path), _people_lookup(tracks))
+            vis_arrays, vis_streamed = clouds.spool.finish(_lay_grid(clouds.spool, tracks, cfg, path), _people_lookup(tracks))
             info["cloud"] = {"topic": cchoice.topic, "frames": len(clouds.spool), "frame_id": clouds.frame_id,
                              "grid_shape": [int(v) for v in vis_arrays["grid_shape"]],
                              "resolution_m": icfg.visibility.resolution_m,
@@ -231,7 +232,7 @@ def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippC
             if vis_arrays is not None and clouds is not None:
                 poses = pd.DataFrame(clouds.spool.poses, columns=["t", "x", "y", "z", "yaw"])
                 write_parquet_atomic(tmp / POSES_FILE, poses)
-                write_npz_atomic(tmp / VISIBILITY_FILE, **vis_arrays)
+                write_npz_streamed(tmp / VISIBILITY_FILE, vis_arrays, vis_streamed)
             Session(tmp).write_info(info)
         if vis_arrays is None:
             for stale in (POSES_FILE, VISIBILITY_FILE):

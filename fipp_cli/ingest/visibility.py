@@ -34,20 +34,25 @@ _MAX_INFLIGHT = 8
 
 
 class VisibilitySpool:
-    """Reduce scans as they come; ``finish`` lays the grid and returns visibility.npz arrays."""
+    """Reduce scans as they come; ``finish`` lays the grid and writes the per-frame masks.
+
+    Spool and output masks live in plain temporary files written and read with positional
+    I/O (no memory maps), so resident memory does not grow with the recording.
+    """
 
     def __init__(self, cfg: VisibilityConfig, max_frames: int, spool_dir: Path | None = None) -> None:
         self.cfg = cfg
         self.stencil = Stencil(cfg.resolution_m, cfg.max_range_m, cfg.azimuth_bins)
-        nb = self.stencil.nbytes
-        fd, name = tempfile.mkstemp(prefix=".fipp-tmp-scans.", suffix=".npy", dir=spool_dir)
-        os.close(fd)
+        self._nb = self.stencil.nbytes
+        fd, name = tempfile.mkstemp(prefix=".fipp-tmp-scans.", suffix=".bin", dir=spool_dir)
+        self._fd = fd
         self._path = Path(name)
-        self._spool = np.lib.format.open_memmap(self._path, mode="w+", dtype=np.uint8, shape=(max(max_frames, 1), 2, nb))
+        self._max = max(max_frames, 1)
         self._cells: list[tuple[int, int]] = []
         self._poses: list[tuple[float, float, float, float, float]] = []
         self._reach2 = np.zeros(cfg.azimuth_bins)
         self._wbuf = np.zeros((0, 3))
+        self._bits = np.zeros((2, self._nb), np.uint8)
         self._out_path: Path | None = None
         # scans are reduced on a worker thread (the kernel releases the GIL) while the
         # main thread reads and decodes the next messages; at most ``_MAX_INFLIGHT`` wait
@@ -60,23 +65,24 @@ class VisibilitySpool:
     def add(self, stamp_s: float, R: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> None:
         """One scan: sensor-frame coordinates and the sensor pose (R, t) in the fixed frame."""
         k = len(self._poses)
-        if k >= self._spool.shape[0]:
+        if k >= self._max:
             raise RuntimeError("more point clouds than the recording announced")
-        c = self.cfg
         while len(self._inflight) >= _MAX_INFLIGHT:
             self._inflight.popleft().result()
         self._inflight.append(self._pool.submit(self._reduce, k, R, t, x, y, z))
-        res = c.resolution_m
+        res = self.cfg.resolution_m
         self._cells.append((int(np.floor(t[0] / res)), int(np.floor(t[1] / res))))
         self._poses.append((stamp_s, float(t[0]), float(t[1]), float(t[2]), float(np.arctan2(R[1, 0], R[0, 0]))))
 
     def _reduce(self, k: int, R: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> None:
+        """Worker thread: one scan -> two packed stencil bitmaps at record ``k`` of the spool."""
         if len(self._wbuf) < len(x):
             self._wbuf = np.zeros((max(len(x), 2 * len(self._wbuf)), 3))
         c, st = self.cfg, self.stencil
         scan_kernel(x, y, z, R, t, c.resolution_m, c.max_range_m, c.azimuth_bins, st.rc,
                     c.ground_max_z_m, c.obstacle_max_z_m, st.index, st.range, st.sector,
-                    self._reach2, self._wbuf, self._spool[k, 0], self._spool[k, 1])
+                    self._reach2, self._wbuf, self._bits[0], self._bits[1])
+        os.pwrite(self._fd, self._bits.tobytes(), k * 2 * self._nb)
 
     def drain(self) -> None:
         """Wait for every submitted scan."""
@@ -95,62 +101,71 @@ class VisibilitySpool:
         return ((cells[:, 0].min() - rc) * res, (cells[:, 0].max() + rc + 1) * res,
                 (cells[:, 1].min() - rc) * res, (cells[:, 1].max() + rc + 1) * res)
 
-    def finish(self, grid: Grid, people_at: Callable[[float], np.ndarray]) -> dict[str, np.ndarray]:
+    def finish(self, grid: Grid, people_at: Callable[[float], np.ndarray]) -> tuple[dict[str, np.ndarray], dict[str, tuple]]:
         """Replay the spool onto ``grid``; ``people_at(t)`` gives tracked (m, 2) positions.
 
-        The returned ``observed`` is memory-mapped; write it before ``close()``.
+        Returns the small arrays of visibility.npz and, for ``write_npz_streamed``, the
+        per-frame ``observed`` masks as a raw file (valid until ``close()``).
         """
         self.drain()
         n = len(self._poses)
         side, rc = self.stencil.side, self.stencil.rc
         ncell = grid.nx * grid.ny
-        fd, name = tempfile.mkstemp(prefix=".fipp-tmp-observed.", suffix=".npy", dir=self._path.parent)
-        os.close(fd)
+        out_nb = (ncell + 7) // 8
+        fd, name = tempfile.mkstemp(prefix=".fipp-tmp-observed.", suffix=".bin", dir=self._path.parent)
         self._out_path = Path(name)
-        observed = np.lib.format.open_memmap(self._out_path, mode="w+", dtype=np.uint8,
-                                             shape=(max(n, 1), (ncell + 7) // 8))
         obs_count = np.zeros(ncell, np.int32)
         hit_count = np.zeros(ncell, np.int32)
         gx0 = int(round(grid.x0 / grid.resolution))
         gy0 = int(round(grid.y0 / grid.resolution))
         clear2 = self.cfg.person_clearance_m ** 2
-        hits_row = np.zeros((ncell + 7) // 8, np.uint8)
+        row = np.zeros(out_nb, np.uint8)
+        hits_row = np.zeros(out_nb, np.uint8)
         hits_k = np.zeros(ncell, np.int32)
-        for k in range(n):
-            cx, cy = self._cells[k]
-            sx0, sy0 = cx - rc - gx0, cy - rc - gy0
-            replay_kernel(self._spool[k, 0], sx0, sy0, side, grid.nx, grid.ny, observed[k], obs_count)
-            if not self._spool[k, 1].any():
-                continue
-            hits_row[:] = 0
-            hits_k[:] = 0
-            replay_kernel(self._spool[k, 1], sx0, sy0, side, grid.nx, grid.ny, hits_row, hits_k)
-            cells = np.flatnonzero(hits_k)
-            people = people_at(self._poses[k][0])
-            if len(people) and len(cells):
-                hx = grid.x0 + (cells % grid.nx + 0.5) * grid.resolution
-                hy = grid.y0 + (cells // grid.nx + 0.5) * grid.resolution
-                d2 = (hx[:, None] - people[None, :, 0]) ** 2 + (hy[:, None] - people[None, :, 1]) ** 2
-                cells = cells[d2.min(axis=1) > clear2]
-            hit_count[cells] += 1
+        try:
+            for k in range(n):
+                rec = np.frombuffer(os.pread(self._fd, 2 * self._nb, k * 2 * self._nb), np.uint8).reshape(2, self._nb)
+                cx, cy = self._cells[k]
+                sx0, sy0 = cx - rc - gx0, cy - rc - gy0
+                row[:] = 0
+                replay_kernel(rec[0], sx0, sy0, side, grid.nx, grid.ny, row, obs_count)
+                os.write(fd, row.tobytes())
+                if not rec[1].any():
+                    continue
+                hits_row[:] = 0
+                hits_k[:] = 0
+                replay_kernel(rec[1], sx0, sy0, side, grid.nx, grid.ny, hits_row, hits_k)
+                cells = np.flatnonzero(hits_k)
+                people = people_at(self._poses[k][0])
+                if len(people) and len(cells):
+                    hx = grid.x0 + (cells % grid.nx + 0.5) * grid.resolution
+                    hy = grid.y0 + (cells // grid.nx + 0.5) * grid.resolution
+                    d2 = (hx[:, None] - people[None, :, 0]) ** 2 + (hy[:, None] - people[None, :, 1]) ** 2
+                    cells = cells[d2.min(axis=1) > clear2]
+                hit_count[cells] += 1
+        finally:
+            os.close(fd)
         ratio = np.where(obs_count > 0, hit_count / np.maximum(obs_count, 1), 0.0)
         static = (ratio >= self.cfg.static_min_hit_ratio) & (hit_count >= 2)
-        return {
+        small = {
             **grid.to_arrays(),
             "stamps": self.poses[:, 0].copy(),
-            "observed": observed[:n],
             "observed_ever": (obs_count > 0).reshape(grid.shape),
             "obstacles": static.reshape(grid.shape),
             "obstacle_ratio": ratio.astype(np.float32).reshape(grid.shape),
         }
+        return small, {"observed": (self._out_path, np.dtype(np.uint8), (n, out_nb))}
 
     def close(self) -> None:
-        """Drop the spool files (call after the arrays from ``finish`` are written)."""
+        """Stop the worker and drop the spool files."""
         for f in self._inflight:
             f.cancel()
         self._pool.shutdown(wait=True)
         self._inflight.clear()
-        self.__dict__.pop("_spool", None)
+        try:
+            os.close(self._fd)
+        except OSError:
+            pass
         self._path.unlink(missing_ok=True)
         if self._out_path is not None:
             self._out_path.unlink(missing_ok=True)
