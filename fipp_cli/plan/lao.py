@@ -38,6 +38,7 @@ class Mdp:
     cost: np.ndarray  # (K, N) float64
     shape: tuple[int, int]
     table: np.ndarray  # (K, 6) the move set (see costs.Moves)
+    drift_cost: np.ndarray  # (K, N) cheapest action of a state whose drift lands on its neighbour k (inf: none)
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,7 @@ def _build_mdp(costs, u, v, table, ux, uy, pmax, vdrift):  # noqa: ANN001, ANN20
     drift = np.full((K, N), -1, dtype=np.int64)
     pd = np.zeros((K, N))
     cost = np.full((K, N), np.inf)
+    dcost = np.full((K, N), np.inf)
     for iy in range(ny):
         for ix in range(nx):
             a = iy * nx + ix
@@ -91,6 +93,7 @@ def _build_mdp(costs, u, v, table, ux, uy, pmax, vdrift):  # noqa: ANN001, ANN20
                 pd[k, a] = p
                 bestdot = 0.0
                 target = a
+                jt = -1
                 for j in range(K):
                     if not np.isfinite(costs[j, iy, ix]):
                         continue
@@ -98,8 +101,11 @@ def _build_mdp(costs, u, v, table, ux, uy, pmax, vdrift):  # noqa: ANN001, ANN20
                     if dot > bestdot:
                         bestdot = dot
                         target = (iy + table[j, 0]) * nx + ix + table[j, 1]
+                        jt = j
                 drift[k, a] = target
-    return succ, drift, pd, cost
+                if jt >= 0 and c < dcost[jt, a]:
+                    dcost[jt, a] = c
+    return succ, drift, pd, cost, dcost
 
 
 def build_mdp(
@@ -107,11 +113,11 @@ def build_mdp(
     drift_max_prob: float, drift_speed: float,
 ) -> Mdp:
     """The MDP of the moves in ``costs`` (K, ny, nx) with the flow (u, v) perturbing them."""
-    succ, drift, pd, cost = _build_mdp(
+    succ, drift, pd, cost, dcost = _build_mdp(
         np.ascontiguousarray(costs, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
         np.ascontiguousarray(v, dtype=np.float64), table, ux, uy, float(drift_max_prob), float(drift_speed),
     )
-    return Mdp(succ, drift, pd, cost, costs.shape[1:], np.ascontiguousarray(table, dtype=np.int64))
+    return Mdp(succ, drift, pd, cost, costs.shape[1:], np.ascontiguousarray(table, dtype=np.int64), dcost)
 
 
 @numba.njit(cache=True, inline="always")
@@ -142,7 +148,7 @@ def heuristic_values(shape_y, shape_x, hmode, gy, gx, res, scale, lmax):  # noqa
 
 
 @numba.njit(cache=True)
-def hmin_kernel(succ, drift, pd, cost, table, nx, goal, start, factor, floor_h):  # noqa: ANN001, ANN201 - numba
+def hmin_kernel(succ, dcost, cost, table, nx, goal, start, factor, floor_h):  # noqa: ANN001, ANN201 - numba
     """Cost to the goal when the robot may pick each move's outcome (Dijkstra backwards).
 
     The expected cost of a move is at least that of its cheaper outcome, so this
@@ -151,7 +157,7 @@ def hmin_kernel(succ, drift, pd, cost, table, nx, goal, start, factor, floor_h):
     value (``factor`` <= 0: never); a state not settled by then gets the frontier value,
     still a lower bound. Each value is at least ``floor_h`` (another admissible heuristic).
     Both outcomes of a move are grid neighbours of its cell, so a state's predecessors
-    are found among its neighbours (no reverse graph is built).
+    are found among its neighbours (``dcost`` holds the drift edges; no reverse graph).
     """
     K, N = succ.shape
     ny = N // nx
@@ -194,11 +200,9 @@ def hmin_kernel(succ, drift, pd, cost, table, nx, goal, start, factor, floor_h):
             pa = pos[a]
             if pa == -2:
                 continue
-            best = np.inf
-            for k in range(K):
-                if succ[k, a] == b or (pd[k, a] > 0.0 and drift[k, a] == b):
-                    if cost[k, a] < best:
-                        best = cost[k, a]
+            best = dcost[j, a]
+            if succ[j, a] == b and cost[j, a] < best:
+                best = cost[j, a]
             da = db + best
             if da < dist[a]:
                 dist[a] = da
@@ -403,7 +407,7 @@ def _likely_path(succ, drift, pd, policy, start, goal, nx):  # noqa: ANN001, ANN
 def lao_star(
     mdp: Mdp, start: tuple[int, int], goal: tuple[int, int], hmode: int, res: float, hscale: float,
     lmax: float, epsilon: float = 1e-6, max_iterations: int = 1_000_000, heuristic_kind: str = "hmin",
-    eager: bool = False, hmin_factor: float = 2.0,
+    eager: bool = False, hmin_factor: float = 1.5,
 ) -> LaoResult:
     """Solve the MDP from ``start`` to ``goal`` (cells (iy, ix)) with improved LAO*.
 
@@ -416,7 +420,7 @@ def lao_star(
     g = int(goal[0]) * nx + int(goal[1])
     hd = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
     if heuristic_kind == "hmin":
-        h = hmin_kernel(mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, mdp.table, nx, g, s, float(hmin_factor), hd)
+        h = hmin_kernel(mdp.succ, mdp.drift_cost, mdp.cost, mdp.table, nx, g, s, float(hmin_factor), hd)
     elif heuristic_kind == "distance":
         h = hd
     else:
@@ -443,7 +447,7 @@ def value_iteration(
         h = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
     elif init == "hmin":
         hd = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
-        h = hmin_kernel(mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, mdp.table, nx, g, -1, 0.0, hd)
+        h = hmin_kernel(mdp.succ, mdp.drift_cost, mdp.cost, mdp.table, nx, g, -1, 0.0, hd)
     else:
         h = np.zeros(ny * nx)
     return value_iteration_kernel(mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, h, g, float(epsilon), int(max_sweeps))

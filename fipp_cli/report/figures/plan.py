@@ -15,6 +15,8 @@ _STYLE = {
     "lao": ("tab:purple", "-"),
     "shortest": ("black", "--"),
     "rollout": ("tab:orange", ":"),
+    "astar:paper": ("tab:green", "-."),
+    "lao:paper": ("tab:olive", "-."),
 }
 
 
@@ -22,7 +24,7 @@ def draw_frame(ax, grid, u: np.ndarray, v: np.ndarray, known: np.ndarray, obstac
                blocked: np.ndarray | None = None, max_arrows: int = 40) -> None:  # noqa: ANN001 - matplotlib axes
     """Speed as colour, direction as arrows (unknown cells blank), obstacles in grey."""
     speed = np.where(known, np.hypot(u, v), np.nan)
-    im = ax.imshow(speed, origin="lower", extent=grid.extent, cmap="Blues", vmin=0, interpolation="nearest")
+    im = ax.imshow(speed, origin="lower", extent=grid.extent, cmap="Blues", vmin=0, interpolation="nearest", alpha=0.6)
     plt.colorbar(im, ax=ax, fraction=0.04, pad=0.02, label="flow speed (m/s)")
     if blocked is not None and blocked.any():
         ax.imshow(np.where(blocked, 1.0, np.nan), origin="lower", extent=grid.extent, cmap="Greys", vmin=0, vmax=2,
@@ -35,7 +37,7 @@ def draw_frame(ax, grid, u: np.ndarray, v: np.ndarray, known: np.ndarray, obstac
     sl = (slice(step // 2, None, step), slice(step // 2, None, step))
     k = known[sl] & (np.hypot(u, v)[sl] > 0)
     if k.any():
-        ax.quiver(xs[sl][k], ys[sl][k], u[sl][k], v[sl][k], color="tab:blue", alpha=0.7, angles="xy", width=0.003)
+        ax.quiver(xs[sl][k], ys[sl][k], u[sl][k], v[sl][k], color="0.2", alpha=0.6, angles="xy", width=0.003)
 
 
 def plan_figure(problem, plans: Sequence, dest: str | Path, title: str = "") -> Path:  # noqa: ANN001 - plan types
@@ -44,7 +46,7 @@ def plan_figure(problem, plans: Sequence, dest: str | Path, title: str = "") -> 
     try:
         draw_frame(ax, problem.grid, problem.u, problem.v, problem.known, problem.obstacles, problem.blocked)
         for p in plans:
-            color, ls = _STYLE.get(p.planner, ("tab:green", "-"))
+            color, ls = _STYLE.get(f"{p.planner}:{p.cost_model}", _STYLE.get(p.planner, ("tab:cyan", "-")))
             m = p.metrics
             ax.plot(p.xy[:, 0], p.xy[:, 1], color=color, ls=ls, lw=2,
                     label=f"{p.planner} ({p.cost_model}): {m['length_m']:.1f} m, flow cost {m['flow_cost']:.1f}, "
@@ -54,7 +56,7 @@ def plan_figure(problem, plans: Sequence, dest: str | Path, title: str = "") -> 
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.set_aspect("equal")
-        ax.set_title(title or f"plan on the flow frame at t = {problem.time:.2f} s")
+        ax.set_title(title or f"plan on the flow frame at t = {problem.time:.2f} s", fontsize=9)
         ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
         fig.tight_layout()
         dest = Path(dest)
