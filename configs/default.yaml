@@ -142,6 +142,8 @@ simulate:
     position_noise_m: 0.05    # m: standard deviation of the detector's position noise (on top of the cluster centroid's bias)
     process_noise_mps2: 1.0   # m/s^2: acceleration noise of the constant-velocity Kalman filter
     detection_range_m: 30.0   # m: people farther than this from the sensor are not detected
+    association: nearest      # nearest = detections to predicted tracks by global nearest neighbour (ids can swap); identity = by true identity
+    gate_m: 1.0               # m: a detection farther than this from every predicted track starts a new track
     latency_s: 0.03           # s: log time of a track message after its stamp (processing delay)
   replay:
     trajectories: null        # trajectory table for --scenario replay (the formats ingest reads)

@@ -127,6 +127,8 @@ class TrackerConfig:
     position_noise_m: float = 0.05
     process_noise_mps2: float = 1.0
     detection_range_m: float = 30.0
+    association: Literal["nearest", "identity"] = "nearest"
+    gate_m: float = 1.0
     latency_s: float = 0.03
 
     def validate(self) -> None:
@@ -138,6 +140,8 @@ class TrackerConfig:
             raise ValueError("max_missed_s, position_noise_m must be >= 0 and process_noise_mps2 > 0")
         if self.detection_range_m <= 0:
             raise ValueError("detection_range_m must be > 0")
+        if self.gate_m <= 0:
+            raise ValueError("gate_m must be > 0")
         if self.latency_s < 0:
             raise ValueError("latency_s must be >= 0")
 

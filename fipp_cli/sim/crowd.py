@@ -197,6 +197,7 @@ class SocialForceCrowd:
                 self.goal[i] = self._new_goal(i, self.pos[i])
 
     def state(self) -> CrowdState:
+        """A copy of the current positions, velocities and ids."""
         return CrowdState(self.ids.copy(), self.pos.copy(), self.vel.copy(), self.born.copy())
 
 

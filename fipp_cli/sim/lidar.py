@@ -287,6 +287,7 @@ class Lidar:
 
     @property
     def n_rays(self) -> int:
+        """Rays per revolution (rings x columns)."""
         return len(self.dirs)
 
     def world_dirs(self, yaw: float) -> np.ndarray:

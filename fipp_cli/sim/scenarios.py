@@ -37,6 +37,7 @@ class Area:
 
     @property
     def center(self) -> tuple[float, float]:
+        """Centre of the rectangle (m)."""
         return (0.5 * (self.x0 + self.x1), 0.5 * (self.y0 + self.y1))
 
     def walls(self) -> np.ndarray:

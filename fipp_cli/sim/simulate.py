@@ -77,6 +77,7 @@ class SimulateResult:
     config: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict (the ``--json`` summary)."""
         return dataclasses.asdict(self)
 
 

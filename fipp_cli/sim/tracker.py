@@ -10,8 +10,9 @@ within range is detected at their true position plus that noise.
 Tracking: one constant-velocity Kalman filter per track, vectorised over tracks. A track
 is published once it has been detected ``confirm_frames`` frames in a row; it coasts on
 its prediction while unseen and is dropped after ``max_missed_s``. A pedestrian seen
-again after that gets a new track id. Association is by ground-truth identity (no id
-swaps are simulated). Ids count up from 1 like the real tracker's.
+again after that gets a new track id. Detections are assigned to the predicted tracks by
+global nearest neighbour within ``gate_m`` (so close passes can swap ids, as in a real
+tracker), or by true identity (``association: identity``). Ids count up from 1.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from ..config.simulate import TrackerConfig
 
@@ -108,6 +110,29 @@ class Tracker:
         for name in ("gid", "tid", "x", "P", "z", "streak", "confirmed", "missed_s", "start"):
             setattr(self, name, getattr(self, name)[m])
 
+    def _associate(self, det: Detections) -> np.ndarray:
+        """Track row of each detection (-1: none, starts a new track).
+
+        ``nearest``: a global nearest-neighbour assignment (Hungarian) of detections to the
+        predicted track positions within ``gate_m``, as trackers do; people passing close
+        to each other can swap ids. ``identity``: by true identity (never swaps).
+        """
+        m = len(det.gid)
+        if self.cfg.association == "identity":
+            row_of = {int(g): i for i, g in enumerate(self.gid)}
+            return np.array([row_of.get(int(g), -1) for g in det.gid], dtype=np.int64)
+        rows = np.full(m, -1, np.int64)
+        if m == 0 or len(self.gid) == 0:
+            return rows
+        d = np.sqrt(((self.x[:, None, :2] - det.xyz[None, :, :2]) ** 2).sum(-1))
+        gate = self.cfg.gate_m
+        cost = np.where(d <= gate, d, gate * 1e3 + d)
+        ri, ci = linear_sum_assignment(cost)
+        ok = d[ri, ci] <= gate
+        rows[ci[ok]] = ri[ok]
+        self.gid[ri[ok]] = det.gid[ci[ok]]  # whom each track follows now (bookkeeping only)
+        return rows
+
     def step(self, t: float, dt: float, det: Detections) -> TrackOutput:
         """Predict every track by ``dt``, update with this frame's detections, publish."""
         c = self.cfg
@@ -121,9 +146,7 @@ class Tracker:
         Q[np.ix_([1, 3], [1, 3])] = Q1
         self.x = self.x @ F.T
         self.P = F @ self.P @ F.T + Q
-        # associate by identity
-        row_of = {int(g): i for i, g in enumerate(self.gid)}
-        rows = np.array([row_of.get(int(g), -1) for g in det.gid], dtype=np.int64)
+        rows = self._associate(det)
         seen = np.zeros(len(self.gid), bool)
         old = rows >= 0
         if old.any():

@@ -77,3 +77,29 @@ def test_detection_needs_enough_hits_and_range() -> None:
     assert det.xyz[0] == pytest.approx([2.0, 0.0, 0.9])
     unseen = detect_from_hits(gid, np.full(10, -1, np.int32), pts[:10], pts[:10], 10, np.zeros(2), 30.0, rng, 0.0)
     assert len(unseen.gid) == 0
+
+
+def test_nearest_association_follows_positions_not_identities() -> None:
+    """Person 1 vanishes and person 2 appears right where 1 would be next: a real tracker
+    keeps the track (and its id) going; identity association starts a new one. A
+    detection outside the gate always starts a new track."""
+    def feed(cfg: TrackerConfig) -> list:
+        tr = Tracker(cfg)
+        out = []
+        for k in range(20):
+            gid = 1 if k < 10 else 2
+            p = np.array([[1.0 + 0.12 * k, 0.0, 0.9]])
+            det = Detections(np.array([gid]), p, np.full((1, 3), np.nan), np.full((1, 3), np.nan))
+            if k >= 15:  # plus a stranger far away
+                far = np.array([[8.0, 5.0, 0.9]])
+                det = Detections(np.array([2, 3]), np.r_[p, far], np.full((2, 3), np.nan), np.full((2, 3), np.nan))
+            out.append(tr.step(k * DT, DT if k else 0.0, det))
+        return out
+
+    near = feed(TrackerConfig(association="nearest", position_noise_m=0.0))
+    assert [o.ids.tolist() for o in near[9:13]] == [[1], [1], [1], [1]]
+    assert near[12].gid.tolist() == [2]  # the track now follows person 2
+    ident = feed(TrackerConfig(association="identity", position_noise_m=0.0))
+    assert ident[10].ids.tolist() == [1]  # coasting
+    assert ident[12].ids.tolist() == [1, 2]  # person 2 confirmed as a new track, 1 still coasting
+    assert len(near[16].ids) == 1 and near[17].ids.tolist() == [1, 2]  # the stranger: a new track, confirmed
