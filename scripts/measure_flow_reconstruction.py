@@ -9,6 +9,7 @@ extracted without the pedestrian it predicts).
 Usage:
   .venv/bin/python scripts/measure_flow_reconstruction.py [--sets zara01,hotel] [--model langevin]
       [--set force_gain_s=0.2 ...] [--horizon 4.8] [--loo 0]
+  (a set may also be ``session:PATH``, a session folder, used with its visibility map)
 Prints one JSON object per set and a last summary line.
 """
 
@@ -30,6 +31,7 @@ from fipp_cli.config.extract import ExtractConfig  # noqa: E402
 from fipp_cli.flow.extract import compute_field, grid_for  # noqa: E402
 from fipp_cli.flow.field import FlowField  # noqa: E402
 from fipp_cli.recordings.tables import read_table  # noqa: E402
+from fipp_cli.session import Session  # noqa: E402
 from fipp_cli.tracks import Tracks  # noqa: E402
 
 DATA = Path("/work/shared/data")
@@ -120,11 +122,16 @@ def main() -> None:
     horizon = args.horizon or None
     summary = {}
     for name in args.sets.split(","):
-        path, fmt, dt = SETS[name]
-        tracks = read_table(path, fmt, dt)
-        grid = grid_for(tracks, cfg, None)
+        vis = None
+        if name.startswith("session:"):  # a session folder, with its visibility map
+            sess = Session(name.split(":", 1)[1]).require()
+            tracks, vis = sess.read_tracks(), sess.read_visibility()
+        else:
+            path, fmt, dt = SETS[name]
+            tracks = read_table(path, fmt, dt)
+        grid = grid_for(tracks, cfg, vis)
         t = time.perf_counter()
-        field = compute_field(tracks, grid, cfg)
+        field = compute_field(tracks, grid, cfg, vis)
         secs = time.perf_counter() - t
         errs = reconstruction_errors(tracks, field, horizon)
         row = {"set": name, "model": cfg.model, "changes": changes, "horizon_s": horizon,
@@ -140,7 +147,7 @@ def main() -> None:
                               tracks.frame_id, tracks.velocity_source)
                 sub = tracks.table[tracks.table["id"] == pid]
                 tt = np.unique(np.r_[sub["t"].to_numpy(), sub["t"].to_numpy() + 0.0])
-                f2 = compute_field(rest, grid, cfg, times=np.arange(tt.min(), tt.max() + 0.2, 0.1))
+                f2 = compute_field(rest, grid, cfg, vis, times=np.arange(tt.min(), tt.max() + 0.2, 0.1))
                 e = reconstruction_errors(tracks, f2, horizon, ids=np.array([pid]))
                 le.extend(e.tolist())
             row["loo_pedestrians"] = len(le)

@@ -1,9 +1,9 @@
 """The extract stage: a session's tracks -> a per-frame ``FlowField`` (``SESSION/flow.npz``).
 
 Per frame: pedestrians are mapped to grid cells, the chosen model (``fipp_cli.flow.models``)
-gives a velocity at every cell it supports, and a cell that gets no fresh estimate (out of
-the sensor's current view, or, with ``empty_cells: hold``, nobody within ``h``) keeps its
-last estimate for ``memory_s`` seconds. Frames are processed in time order, streaming, so
+gives a velocity at every cell with someone within ``h`` (fresh, in view or not: the tracker
+sees them), visible cells with nobody near are zeroed (``paper``, or ``empty_cells: zero``)
+or held, and a cell without a fresh estimate keeps its last one for ``memory_s`` seconds. Frames are processed in time order, streaming, so
 only the output frames are held in memory.
 """
 
@@ -176,14 +176,11 @@ def compute_field(
             last_u[in_view] = 0.0
             last_v[in_view] = 0.0
             last_t[in_view] = ts
-        if view.stamps is None:
-            cells, cv = res.cells, res.vel
-        else:
-            seen = in_view[res.cells]
-            cells, cv = res.cells[seen], res.vel[seen]
-        last_u[cells] = cv[:, 0]
-        last_v[cells] = cv[:, 1]
-        last_t[cells] = ts
+        # cells near a tracked person are fresh even where the cloud shows no ground: the
+        # tracker sees the person (whose body hides the ground under them)
+        last_u[res.cells] = res.vel[:, 0]
+        last_v[res.cells] = res.vel[:, 1]
+        last_t[res.cells] = ts
         if progress is not None:
             progress(j + 1, total)
     emit_until(np.inf)

@@ -90,24 +90,28 @@ def test_output_rate_thins_frames(zara_tracks: Tracks) -> None:
     assert len(f.times) == pytest.approx((zara_tracks.times[-1] - zara_tracks.times[0]) + 1, abs=1)
 
 
-def test_visibility_limits_fresh_estimates(zara_tracks: Tracks) -> None:
-    """Cells never in view never get an estimate; the grid covers observed_ever only."""
-    cfg = ExtractConfig(model="kernel", memory_s=0.0)
+def test_visibility_decides_grid_and_empty_cells(zara_tracks: Tracks) -> None:
+    """The grid covers observed_ever; with empty_cells=zero, visible empty cells are known 0,
+    cells out of view only hold estimates near people for memory_s."""
     vg = Grid.covering(-2, 16, -2, 16, 0.5)
     ever = np.zeros(vg.shape, dtype=bool)
     ever[:, : vg.nx // 2] = True  # left half observed
     stamps = zara_tracks.times[:1]
     obs = np.packbits(ever.ravel())[None, :]
     vis = {**vg.to_arrays(), "stamps": stamps, "observed": obs, "observed_ever": ever}
+    cfg = ExtractConfig(model="kernel", empty_cells="zero", memory_s=0.0)
     grid = grid_for(zara_tracks, cfg, vis)
     assert grid.extent[1] <= vg.x0 + vg.nx // 2 * 0.5 + grid.resolution  # aligned to its own cells
-    # now a flow grid over everything: the right half must stay unknown
     full = grid_for(zara_tracks, cfg, None)
     f = compute_field(zara_tracks, full, cfg, vis)
-    xs, _ = full.mesh()
-    right = xs > vg.x0 + vg.nx // 2 * 0.5
-    assert f.known[:, right].sum() == 0
-    assert f.known[:, ~right].sum() > 0
+    xs, ys = full.mesh()
+    iy, ix, inside = vg.index(xs, ys)
+    left = inside & ever[np.clip(iy, 0, vg.ny - 1), np.clip(ix, 0, vg.nx - 1)]
+    assert f.known[:, left].all()  # seen: known, 0 where nobody is
+    right = f.known[:, ~left]
+    assert 0 < right.mean() < 0.5  # unseen: only around tracked people
+    hold = compute_field(zara_tracks, full, ExtractConfig(model="kernel", memory_s=0.0), vis)
+    assert hold.known[:, left].mean() < 0.5  # hold: nothing new where nobody is
 
 
 def test_extract_and_write_flow_records_stage(zara_session) -> None:
