@@ -125,7 +125,8 @@ def compute_field(
 
     ``times`` chooses the stored frames (default: every distinct stamp, thinned to
     ``cfg.output_rate_hz``); a stored frame at ``t`` is the state after all stamps <= t.
-    ``visibility`` (visibility.npz arrays) limits fresh estimates to cells in view.
+    ``visibility`` (visibility.npz arrays) tells which cells are seen empty in each frame
+    (zeroed by ``paper`` and ``empty_cells: zero``); without it every cell counts as seen.
     """
     model = MODELS[cfg.model]
     t_all, pos_all, vel_all = _rows(tracks, cfg)

@@ -134,7 +134,7 @@ def _sum(nb: Neighbours, weights: np.ndarray) -> np.ndarray:
 
 
 def _sum2(nb: Neighbours, w: np.ndarray | None) -> np.ndarray:
-    """Per-cell sum of (weighted) neighbour velocities, (ncells, 2)."""
+    """Per touched cell sum of (weighted) neighbour velocities, (m, 2)."""
     vx, vy = nb.pair_vel
     if w is not None:
         vx, vy = vx * w, vy * w
