@@ -67,7 +67,8 @@ def make(path: Path, fmt: str, frames: int, points: int, people: int = 30) -> No
             pts[rng.random(len(pts)) < 0.02] = np.nan
             w.write("/velodyne_points", "sensor_msgs/msg/PointCloud2", ns,
                     array_to_cloud(T, w.header(ns, "velodyne"), pts, rng.random(len(pts)) * 100))
-            pos = p0 + v * t
+            # people walk straight and turn back at the walls of the 40 m box (a triangle wave)
+            pos = np.abs((p0 + 20 + v * t) % 80 - 40) - 20
             tracks = [T["hdl_people_tracking/msg/Track"](
                 id=i, age=t, pos=T["geometry_msgs/msg/Point"](x=pos[i, 0], y=pos[i, 1], z=0.0),
                 vel=V3(x=v[i, 0], y=v[i, 1], z=0.0), pos_cov=np.zeros(9), vel_cov=np.zeros(9), associated=[])

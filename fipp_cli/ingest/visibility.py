@@ -120,8 +120,6 @@ class VisibilitySpool:
         gy0 = int(round(grid.y0 / grid.resolution))
         clear2 = self.cfg.person_clearance_m ** 2
         row = np.zeros(out_nb, np.uint8)
-        hits_row = np.zeros(out_nb, np.uint8)
-        hits_k = np.zeros(ncell, np.int32)
         try:
             for k in range(n):
                 rec = np.frombuffer(os.pread(self._fd, 2 * self._nb, k * 2 * self._nb), np.uint8).reshape(2, self._nb)
@@ -132,10 +130,10 @@ class VisibilitySpool:
                 os.write(fd, row.tobytes())
                 if not rec[1].any():
                     continue
-                hits_row[:] = 0
-                hits_k[:] = 0
-                replay_kernel(rec[1], sx0, sy0, side, grid.nx, grid.ny, hits_row, hits_k)
-                cells = np.flatnonzero(hits_k)
+                loc = np.flatnonzero(np.unpackbits(rec[1], count=side * side))
+                gx, gy = loc % side + sx0, loc // side + sy0
+                keep = (gx >= 0) & (gx < grid.nx) & (gy >= 0) & (gy < grid.ny)
+                cells = gy[keep] * grid.nx + gx[keep]
                 people = people_at(self._poses[k][0])
                 if len(people) and len(cells):
                     hx = grid.x0 + (cells % grid.nx + 0.5) * grid.resolution
