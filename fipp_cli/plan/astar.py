@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .costs import edge_cost, heuristic
+from .costs import edge_cost, flow_penalty, heuristic
 
 
 @dataclass(frozen=True)
@@ -137,6 +137,9 @@ def astar_kernel(
         iy = a // nx
         ix = a - iy * nx
         ga = g[a]
+        if mode != 2:
+            ua = u[iy, ix]
+            va = v[iy, ix]
         for k in range(K):
             by = iy + table[k, 0]
             bx = ix + table[k, 1]
@@ -148,11 +151,14 @@ def astar_kernel(
                 continue
             if not free[iy + table[k, 2], ix + table[k, 3]] or not free[iy + table[k, 4], ix + table[k, 5]]:
                 continue
-            if mode == 2:
+            if mode == 0:  # the fipp branch of edge_cost, without the paper's geometry
+                c = lens[k] * (1.0 + prm[0] * flow_penalty(0.5 * (ua + u[by, bx]), 0.5 * (va + v[by, bx]),
+                                                          ux[k], uy[k], prm[1], prm[2]))
+            elif mode == 2:
                 c = node_w[by, bx] * lens[k]
             else:
                 c = edge_cost(
-                    mode, u[iy, ix], v[iy, ix], u[by, bx], v[by, bx], ux[k], uy[k], lens[k], prm,
+                    mode, ua, va, u[by, bx], v[by, bx], ux[k], uy[k], lens[k], prm,
                     x0 + (bx + 0.5) * res, y0 + (by + 0.5) * res, sxm, sym, gxm, gym, 1.0,
                 )
             gb = ga + c
