@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 
 from ..config.simulate import CrowdConfig
 from ..errors import BadInputError
@@ -225,25 +226,39 @@ class ReplayCrowd:
         self.shift = -0.5 * (lo + hi)
         self.box = (float(lo[0] + self.shift[0]), float(lo[1] + self.shift[1]),
                     float(hi[0] + self.shift[0]), float(hi[1] + self.shift[1]))
-        tab = tab[(tab["t"] >= t0 - 2.0) & (tab["t"] <= t1 + 2.0)]
-        groups = list(tab.groupby("id", sort=True))
-        n, m = len(groups), len(times)
-        self.ids = np.array([int(pid) for pid, _ in groups], dtype=np.int64)
-        self.val = np.full((m, n, 4), np.nan)  # frame, person, (x, y, vx, vy)
-        self.born = np.zeros(n)
-        for k, (_, g) in enumerate(groups):
-            arr = g.sort_values("t")[["t", "x", "y", "vx", "vy"]].to_numpy(dtype=np.float64)
-            arr[:, 1:3] += self.shift
-            tt = arr[:, 0] - t0
-            self.born[k] = tt[0]
-            span = (times >= tt[0]) & (times <= tt[-1])
-            for j in range(4):
-                self.val[span, k, j] = np.interp(times[span], tt, arr[:, j + 1])
-        present = np.isfinite(self.val[..., 0]).any(0)
-        self.n_people = int(present.sum())
+        born_abs = tab.groupby("id", sort=True)["t"].min()
+        tab = tab[(tab["t"] >= t0 - 2.0) & (tab["t"] <= t1 + 2.0)].sort_values(["id", "t"], kind="stable")
+        self.times = np.asarray(times, dtype=np.float64)
+        codes, ids = pd.factorize(tab["id"], sort=True)
+        self.ids = np.asarray(ids, dtype=np.int64)
+        self._code = codes.astype(np.int64)
+        self._t = tab["t"].to_numpy(np.float64) - t0
+        self._val = tab[["x", "y", "vx", "vy"]].to_numpy(np.float64)
+        self._val[:, :2] += self.shift
+        n = len(self.ids)
+        self._seg0 = np.searchsorted(self._code, np.arange(n), side="left")
+        self._seg1 = np.searchsorted(self._code, np.arange(n), side="right")
+        self._first = self._t[self._seg0]
+        self._last = self._t[self._seg1 - 1]
+        self.born = born_abs.loc[self.ids].to_numpy(np.float64) - t0
+        # one sorted key per row (person, time) so a frame's lookups are one searchsorted
+        self._stride = float(self._t.max() - self._t.min()) + 10.0
+        self._key = self._code * self._stride + (self._t - self._t.min())
+        self.n_people = int(((self._first <= self.times[-1]) & (self._last >= 0.0)).sum())
 
     def state_at(self, frame: int) -> CrowdState:
-        """Everyone whose track spans frame ``frame``."""
-        row = self.val[frame]
-        m = np.isfinite(row[:, 0])
-        return CrowdState(self.ids[m], row[m, :2].copy(), row[m, 2:].copy(), self.born[m])
+        """Everyone whose rows span the time of frame ``frame``, linearly interpolated."""
+        tq = float(self.times[frame])
+        act = np.flatnonzero((self._first <= tq) & (self._last >= tq))
+        if len(act) == 0:
+            return CrowdState(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
+        q = act * self._stride + (tq - self._t.min())
+        hi = np.searchsorted(self._key, q, side="right")
+        hi = np.clip(hi, self._seg0[act] + 1, np.maximum(self._seg1[act] - 1, self._seg0[act] + 1))
+        single = self._seg1[act] - self._seg0[act] == 1
+        hi = np.where(single, self._seg0[act], hi)
+        lo = np.where(single, hi, hi - 1)
+        dt = self._t[hi] - self._t[lo]
+        w = np.where(dt > 0, (tq - self._t[lo]) / np.where(dt > 0, dt, 1.0), 0.0)
+        v = self._val[lo] + w[:, None] * (self._val[hi] - self._val[lo])
+        return CrowdState(self.ids[act], v[:, :2].copy(), v[:, 2:].copy(), self.born[act])
