@@ -1,1 +1,83 @@
-"""Reports: figures, HTML/Markdown/JSON reports, Foxglove MCAP, regression comparison."""
+"""Reports: figures, HTML/Markdown/JSON reports, Foxglove MCAP, regression comparison.
+
+``write_report(session, cfg)`` writes, into the session folder, ``report.html`` (self-contained),
+``report.md``, ``metrics.json`` (every number, stable keys) and ``fipp.mcap`` (Foxglove
+channels), plus the report's own figures. See docs/report.md.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..config import FippConfig
+    from ..flow.field import FlowField
+    from ..session import Session
+
+REPORT_HTML = "report.html"
+REPORT_MD = "report.md"
+
+
+def write_report(session: "Session", cfg: "FippConfig", field: "FlowField | None" = None,
+                 progress: Callable[[int, int], None] | None = None) -> dict[str, Path]:
+    """Write the report files of ``session``; return ``{role: path}`` of every file written.
+
+    Reads what the stages left in the session (whatever subset exists); draws the figures the
+    stages did not (flow figures when missing, the recording overview, a few flow frames).
+    """
+    import datetime as _dt
+
+    from ..session import write_json_atomic
+    from .figures.field import field_figures
+    from .figures.overview import FRAMES_PNG, RECORDING_PNG, flow_frames_figure, recording_figure
+    from .foxglove import MCAP_FILE, reconstruction_paths, write_mcap
+    from .html import write_html
+    from .markdown import write_markdown
+    from .metrics import METRICS_FILE, collect, metrics_document
+
+    steps = 6
+    tick = progress or (lambda done, total: None)
+    tick(0, steps)
+    data = collect(session, cfg, field)
+    written: dict[str, Path] = {}
+    figures: dict[str, str] = {}
+    if data.tracks is not None and len(data.tracks):
+        recording_figure(data.tracks, data.poses, str(data.info.get("fixed_frame", "")), session.file(RECORDING_PNG))
+        figures["recording"] = RECORDING_PNG
+        written["figure_recording"] = session.file(RECORDING_PNG)
+    tick(1, steps)
+    if data.field is not None and len(data.field.times):
+        if not (session.file("flow_mean.png").is_file() and session.file("flow_frame.png").is_file()):
+            field_figures(data.field, session.path)
+        figures["flow_mean"] = "flow_mean.png"
+        figures["flow_frame"] = "flow_frame.png"
+        flow_frames_figure(data.field, cfg.report.flow_frames, session.file(FRAMES_PNG))
+        figures["flow_frames"] = FRAMES_PNG
+        written["figure_flow_frames"] = session.file(FRAMES_PNG)
+    tick(2, steps)
+    if data.plans:
+        from_compare = "inputs" in data.plans and session.file("plan_compare.png").is_file()
+        name = "plan_compare.png" if from_compare else "plan.png"
+        if session.file(name).is_file():
+            figures["plan"] = name
+    doc = metrics_document(data)
+    write_json_atomic(session.file(METRICS_FILE), doc)
+    written["metrics"] = session.file(METRICS_FILE)
+    tick(3, steps)
+    written["html"] = write_html(data, figures, session.file(REPORT_HTML))
+    written["markdown"] = write_markdown(data, figures, session.file(REPORT_MD))
+    tick(4, steps)
+    if cfg.report.mcap:
+        paths = reconstruction_paths(data, cfg)
+        written["mcap"] = write_mcap(data, cfg, session.file(MCAP_FILE), doc, paths)
+    tick(6, steps)
+    session.update_info(report={
+        "outputs": {k: p.name for k, p in written.items()},
+        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "config": cfg.to_dict()["report"],
+    })
+    return written
+
+
+__all__ = ["REPORT_HTML", "REPORT_MD", "write_report"]

@@ -1,0 +1,49 @@
+"""``fipp report SESSION``: report.html, report.md, metrics.json and fipp.mcap of a session."""
+
+from __future__ import annotations
+
+import click
+
+from ..errors import BadInputError
+from .common import config_option, echo_json, json_option, load, progress_bar
+
+
+@click.command("report")
+@click.argument("session_dir", metavar="SESSION", type=click.Path(file_okay=False))
+@click.option("--no-mcap", is_flag=True, help="Do not write fipp.mcap.")
+@config_option
+@json_option
+def command(session_dir: str, no_mcap: bool, config_path: str | None, as_json: bool) -> None:
+    """Write the report of SESSION from whatever its stages wrote.
+
+    \b
+    report.html  one self-contained page (figures embedded, no network): the recording
+                 (topics, duration, people tracked), the flow field (time-averaged and a
+                 few frames), every validation protocol (table and figures), the plan
+                 against its baselines, the effective configuration and versions
+    report.md    the same as Markdown, figures linked
+    metrics.json every number of the report under stable keys (for `fipp compare`)
+    fipp.mcap    Foxglove channels in the recording's fixed frame and clock: the flow
+                 field (foxglove.Grid and arrows), tracked and reconstructed paths,
+                 people, planned paths (foxglove.SceneUpdate), JSON-encoded
+
+    Stages that did not run are reported as missing. See docs/report.md.
+    """
+    from ..config import replace_path
+    from ..report import write_report
+    from ..session import Session
+
+    cfg = load(config_path)
+    if no_mcap:
+        cfg = replace_path(cfg, "report.mcap", False)
+    session = Session(session_dir)
+    if not session.exists():
+        raise BadInputError("not a fipp session (no session.json); run 'fipp run' or 'fipp ingest' first", session_dir)
+    with progress_bar("report", enabled=not as_json) as bar:
+        written = write_report(session, cfg, progress=bar)
+    out = {k: str(v) for k, v in written.items()}
+    if as_json:
+        echo_json({"session": str(session.path), "outputs": out})
+        return
+    click.echo(f"report   {out['html']}")
+    click.echo(f"also     {', '.join(p.name for k, p in written.items() if k != 'html')}")

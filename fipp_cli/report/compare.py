@@ -1,0 +1,264 @@
+"""``fipp compare``: a metrics.json against a baseline, per metric direction and tolerance.
+
+Each metric key is matched against :data:`RULES` (first match wins; ``--tolerance`` patterns
+given on the command line come first). A rule says which direction is worse and how far a
+metric may move that way before it counts:
+
+- ``lower``: lower is better; worse when ``current - baseline > allowed``;
+- ``higher``: higher is better; worse when ``baseline - current > allowed``;
+- ``match``: no better direction, the value should stay put (counts of what was read, the
+  grid, the query); worse when ``|current - baseline| > allowed``;
+- ``info``: reported when it changed, never worse (timings, which depend on the machine).
+
+``allowed = max(abs, rel * |baseline|)``. Booleans count as 1 (true) and 0 (false). A metric
+of the baseline that is missing from the current file, or became undefined (null), is worse
+(unless ``info``); a new one is reported as added. docs/report.md has the table.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Literal
+
+from ..errors import BadInputError, UsageError
+
+Direction = Literal["lower", "higher", "match", "info"]
+
+
+@dataclass(frozen=True)
+class Rule:
+    """Direction and tolerance of the metrics whose key matches ``pattern`` (fnmatch)."""
+
+    pattern: str
+    direction: Direction
+    abs: float = 0.0
+    rel: float = 0.0
+
+    def allowed(self, baseline: float) -> float:
+        return max(self.abs, self.rel * abs(baseline))
+
+
+#: The default rules, first match wins (docs/report.md explains each).
+RULES: tuple[Rule, ...] = (
+    Rule("*.planning_ms", "info"),
+    Rule("*.seconds", "info"),
+    Rule("flow.mean_direction_deg", "info"),  # an angle: wraps at +-180, judged by flow.coherence instead
+    Rule("plan.*.path_points", "info"),  # resolution of a path, not its quality
+    Rule("validate.passed", "higher"),
+    Rule("*_beats_cvm", "higher"),
+    Rule("plan.*.failed", "lower"),
+    Rule("validate.threshold_m", "match"),
+    Rule("validate.*.tracks", "match"),
+    Rule("validate.*.cases", "match"),
+    Rule("validate.forecast_origins", "match"),
+    Rule("validate.*_m", "lower", abs=0.01, rel=0.05),  # every error in metres
+    Rule("plan.query.*", "match", abs=0.05),  # the automatic query follows the field: 5 cm
+    Rule("plan.*_vs_shortest.delta_min_pedestrian_distance_m", "higher", abs=0.05, rel=0.10),
+    Rule("plan.*_vs_shortest.delta_length_m", "info"),  # a trade-off against the flow cost
+    Rule("plan.*_vs_shortest.delta_*", "lower", abs=0.1, rel=0.05),  # flow, fipp cost, counter-flow vs shortest
+    Rule("plan.*.min_pedestrian_distance_m", "higher", abs=0.05, rel=0.10),
+    Rule("plan.shortest.length_m", "lower", abs=0.05, rel=0.01),
+    Rule("plan.*.length_m", "match", abs=0.2, rel=0.05),
+    Rule("plan.*.counterflow_m", "lower", abs=0.2, rel=0.05),
+    Rule("plan.*cost", "lower", abs=0.1, rel=0.05),  # cost, flow_cost, fipp_cost
+    Rule("plan.*.expanded", "lower", abs=10, rel=0.25),  # work done by the search
+    Rule("recording.*", "match", rel=1e-4),  # the same input read the same way
+    Rule("flow.frames", "match"),
+    Rule("flow.grid_*", "match"),
+    Rule("flow.resolution_m", "match"),
+    Rule("flow.*", "match", abs=0.01, rel=0.02),  # known shares, speeds, coherence
+    Rule("*", "match", rel=0.02),
+)
+
+
+@dataclass(frozen=True)
+class Change:
+    """One metric compared."""
+
+    key: str
+    baseline: Any
+    current: Any
+    status: str  # ok | worse | better | changed | missing | added | undefined
+    direction: str
+    allowed: float | None
+    delta: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"key": self.key, "baseline": self.baseline, "current": self.current, "status": self.status,
+                "direction": self.direction, "allowed": self.allowed, "delta": self.delta}
+
+
+@dataclass
+class Comparison:
+    """Every metric of both files, compared."""
+
+    changes: list[Change] = field(default_factory=list)
+    current_path: str = ""
+    baseline_path: str = ""
+
+    @property
+    def worse(self) -> list[Change]:
+        return [c for c in self.changes if c.status in ("worse", "missing", "undefined")]
+
+    @property
+    def passed(self) -> bool:
+        return not self.worse
+
+    def counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for c in self.changes:
+            out[c.status] = out.get(c.status, 0) + 1
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "passed": self.passed,
+            "current": self.current_path,
+            "baseline": self.baseline_path,
+            "counts": self.counts(),
+            "worse": [c.to_dict() for c in self.worse],
+            "changed": [c.to_dict() for c in self.changes if c.status not in ("ok",)],
+        }
+
+
+def parse_tolerance(text: str) -> Rule:
+    """``KEY=VAL`` -> a rule: VAL ``0.05`` (absolute), ``5%`` (relative) or ``ignore``.
+
+    KEY is a metric key or an fnmatch pattern (``validate.*_m``); the direction stays the one
+    of the default rule that matches (``match`` for unknown keys)."""
+    key, sep, val = text.partition("=")
+    key, val = key.strip(), val.strip()
+    if not sep or not key or not val:
+        raise UsageError(f"--tolerance wants KEY=VALUE (e.g. validate.loo.mean_error_m=0.05 or 'plan.*=10%'), got {text!r}")
+    if val.lower() == "ignore":
+        return Rule(key, "info")
+    try:
+        if val.endswith("%"):
+            rel, ab = float(val[:-1]) / 100.0, 0.0
+        else:
+            rel, ab = 0.0, float(val)
+    except ValueError:
+        raise UsageError(f"--tolerance {key}: {val!r} is not a number, a percentage or 'ignore'") from None
+    if not (math.isfinite(rel) and math.isfinite(ab)) or rel < 0 or ab < 0:
+        raise UsageError(f"--tolerance {key}: the tolerance must be a finite number >= 0")
+    return Rule(key, "match", abs=ab, rel=rel)  # direction filled in per key by rule_for
+
+
+def rule_for(key: str, overrides: Iterable[Rule] = ()) -> Rule:
+    """The rule that applies to ``key``: a matching override's tolerance with the default direction."""
+    default = next(r for r in RULES if fnmatch.fnmatchcase(key, r.pattern))
+    for o in overrides:
+        if fnmatch.fnmatchcase(key, o.pattern):
+            if o.direction == "info":
+                return o
+            return Rule(o.pattern, default.direction, o.abs, o.rel)
+    return default
+
+
+def read_metrics(path: str | Path) -> dict[str, Any]:
+    """The flat metric dict of a metrics.json (its ``metrics`` object, or the whole file when flat)."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except OSError as exc:
+        raise BadInputError(f"cannot read metrics: {exc.strerror or exc}", path) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise BadInputError(f"not a JSON metrics file: {exc}", path) from None
+    if isinstance(doc, dict) and isinstance(doc.get("metrics"), dict):
+        doc = doc["metrics"]
+    if not isinstance(doc, dict):
+        raise BadInputError("not a metrics file (expected an object with a 'metrics' object)", path)
+    bad = [k for k, v in doc.items() if not (v is None or isinstance(v, (bool, int, float)))]
+    if bad:
+        raise BadInputError(f"metrics must be numbers, booleans or null; {bad[0]!r} is not", path)
+    return doc
+
+
+def _value(v: Any) -> float | None:
+    if v is None:
+        return None
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+def compare_metrics(current: dict[str, Any], baseline: dict[str, Any], overrides: Iterable[Rule] = ()) -> Comparison:
+    """Compare two flat metric dicts (see the module docstring)."""
+    overrides = list(overrides)
+    out = Comparison()
+    for key in sorted(set(baseline) | set(current)):
+        rule = rule_for(key, overrides)
+        b, c = baseline.get(key), current.get(key)
+        bv, cv = _value(b), _value(c)
+        if key not in current:
+            status = "changed" if rule.direction == "info" else "missing"
+            out.changes.append(Change(key, b, None, status, rule.direction, None, None))
+            continue
+        if key not in baseline:
+            out.changes.append(Change(key, None, c, "added", rule.direction, None, None))
+            continue
+        if bv is None or cv is None:
+            if bv is None and cv is None:
+                status = "ok"
+            elif bv is None:
+                status = "added"
+            else:
+                status = "changed" if rule.direction == "info" else "undefined"
+            out.changes.append(Change(key, b, c, status, rule.direction, None, None))
+            continue
+        delta = cv - bv
+        allowed = rule.allowed(bv)
+        if delta == 0:
+            status = "ok"
+        elif rule.direction == "info":
+            status = "changed"
+        elif rule.direction == "match":
+            status = "worse" if abs(delta) > allowed + 1e-12 else "changed"
+        else:
+            worse_by = delta if rule.direction == "lower" else -delta
+            if worse_by > allowed + 1e-12:
+                status = "worse"
+            elif worse_by < 0:
+                status = "better"
+            else:
+                status = "changed"
+        out.changes.append(Change(key, b, c, status, rule.direction, allowed, round(delta, 9)))
+    return out
+
+
+def compare_files(current: str | Path, baseline: str | Path, overrides: Iterable[Rule] = ()) -> Comparison:
+    """Read and compare two metrics files."""
+    res = compare_metrics(read_metrics(current), read_metrics(baseline), overrides)
+    res.current_path, res.baseline_path = str(current), str(baseline)
+    return res
+
+
+def _show(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def format_comparison(res: Comparison) -> list[str]:
+    """Text lines: what changed (worse first), then a one-line summary."""
+    order = {"worse": 0, "missing": 0, "undefined": 0, "better": 1, "changed": 2, "added": 3}
+    rows = sorted((c for c in res.changes if c.status != "ok"), key=lambda c: (order.get(c.status, 9), c.key))
+    lines = []
+    if rows:
+        w = max(len(c.key) for c in rows)
+        lines.append(f"{'metric':<{w}}  {'baseline':>12}  {'current':>12}  {'delta':>11}  {'allowed':>9}  status")
+        for c in rows:
+            lines.append(f"{c.key:<{w}}  {_show(c.baseline):>12}  {_show(c.current):>12}  {_show(c.delta):>11}  "
+                         f"{_show(c.allowed):>9}  {c.status.upper() if c.status in ('worse', 'missing', 'undefined') else c.status}"
+                         f" ({c.direction})")
+    n = res.counts()
+    summary = ", ".join(f"{n[k]} {k}" for k in ("worse", "missing", "undefined", "better", "changed", "added", "ok") if k in n)
+    lines.append(f"{len(res.changes)} metrics: {summary}")
+    return lines

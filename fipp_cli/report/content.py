@@ -1,0 +1,262 @@
+"""The report's content as plain sections (text, tables, figures), rendered by ``html`` and ``markdown``.
+
+Every number shown comes from ``ReportData.metrics`` or the stage summaries it was computed
+from, so ``metrics.json`` holds every number of the report.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass, field
+from typing import Any
+
+import yaml
+
+from .metrics import ReportData, horizon_of_key
+
+
+@dataclass
+class Table:
+    """A table: header and rows of already formatted cells."""
+
+    header: list[str]
+    rows: list[list[str]]
+    caption: str = ""
+
+
+@dataclass
+class Figure:
+    """A PNG in the session folder and what it shows."""
+
+    name: str
+    caption: str
+
+
+@dataclass
+class Section:
+    """One section: a title, paragraphs, tables, figures, and an optional preformatted block."""
+
+    title: str
+    anchor: str
+    paragraphs: list[str] = field(default_factory=list)
+    tables: list[Table] = field(default_factory=list)
+    figures: list[Figure] = field(default_factory=list)
+    pre: str | None = None
+    pre_title: str = ""
+    badge: tuple[str, str] | None = None  # (text, "pass" | "fail" | "none")
+
+
+def fmt(v: Any, unit: str = "", digits: int = 3) -> str:
+    """A number for a table: fixed digits, thousands kept, ``n/a`` for missing."""
+    if v is None:
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return f"{v}{unit}"
+    return f"{float(v):.{digits}f}{unit}"
+
+
+def _utc(t: Any) -> str:
+    if t is None:
+        return "n/a"
+    try:
+        return _dt.datetime.fromtimestamp(float(t), _dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S.%f")[:-3] + " UTC"
+    except (OverflowError, OSError, ValueError):
+        return f"{float(t):.3f} s"
+
+
+def build_sections(data: ReportData, figures: dict[str, str]) -> list[Section]:
+    """Sections in report order. ``figures`` maps a role to a PNG name that exists in the session."""
+    out = [_summary(data), _recording(data, figures), _flow(data, figures), _validation(data), _planning(data, figures),
+           _configuration(data)]
+    return [s for s in out if s is not None]
+
+
+def _summary(data: ReportData) -> Section:
+    m = data.metrics
+    s = Section("Summary", "summary")
+    passed = m.get("validate.passed")
+    if "validate.passed" in m:
+        s.badge = ({True: ("validation PASS", "pass"), False: ("validation FAIL", "fail")}.get(passed, ("validation n/a", "none")))
+    bits = [f"{fmt(m.get('recording.duration_s'), ' s', 1)} of recording, {fmt(m.get('recording.people'))} people tracked"]
+    if "flow.frames" in m:
+        bits.append(f"flow field ({data.labels.get('flow.model', '')}) on {m['flow.grid_nx']} x {m['flow.grid_ny']} cells "
+                    f"of {fmt(m['flow.resolution_m'], ' m', 2)}, {m['flow.frames']} frames")
+    if m.get("validate.reconstruction.mean_error_m") is not None:
+        bits.append(f"reconstruction error {fmt(m['validate.reconstruction.mean_error_m'], ' m')} (threshold "
+                    f"{fmt(m.get('validate.threshold_m'), ' m', 2)})")
+    main = data.labels.get("plan.main")
+    if main and f"plan.{main}.length_m" in m:
+        txt = f"{main} path {fmt(m[f'plan.{main}.length_m'], ' m', 2)}, flow cost {fmt(m.get(f'plan.{main}.flow_cost'), '', 2)}"
+        if f"plan.{main}_vs_shortest.delta_flow_cost" in m:
+            txt += (f" ({fmt(m[f'plan.{main}_vs_shortest.delta_flow_cost'], '', 2)} against the flow-unaware shortest path, "
+                    f"{fmt(m.get(f'plan.{main}_vs_shortest.delta_length_m'), ' m', 2)} in length)")
+        bits.append(txt)
+    s.paragraphs.append("; ".join(bits) + ".")
+    return s
+
+
+def _recording(data: ReportData, figures: dict[str, str]) -> Section:
+    info, m = data.info, data.metrics
+    src, tm, tr, cl = (info.get(k) or {} for k in ("source", "time", "tracks", "cloud"))
+    s = Section("Recording", "recording")
+    rows = [
+        ["source", str(src.get("path", "n/a"))],
+        ["format", f"{src.get('format', 'n/a')} ({src.get('storage', '')}, {src.get('encoding', '')})"],
+        ["size", fmt(round((src.get("size_bytes") or 0) / 1e6, 2), " MB", 2) if src.get("size_bytes") else "n/a"],
+        ["fixed frame", str(info.get("fixed_frame", "n/a"))],
+        ["start / end", f"{_utc(tm.get('start_s'))} / {_utc(tm.get('end_s'))}"],
+        ["duration", fmt(m.get("recording.duration_s"), " s", 2)],
+        ["people tracked", f"{fmt(m.get('recording.people'))} ({fmt(m.get('recording.track_rows'))} positions in "
+                           f"{fmt(m.get('recording.track_frames'))} frames)"],
+        ["people per frame", f"mean {fmt(m.get('recording.people_per_frame_mean'), '', 1)}, max "
+                             f"{fmt(m.get('recording.people_per_frame_max'))}"],
+        ["mean walking speed", fmt(m.get("recording.mean_speed_mps"), " m/s", 2)],
+        ["track topic", f"{tr.get('topic') or 'table'} (velocities: {tr.get('velocity_source', 'n/a')})"],
+        ["point clouds", f"{cl.get('topic')}: {fmt(m.get('recording.cloud_frames'))} frames" if cl else "none"],
+        ["transforms", str(info.get("tf_source", "n/a"))],
+    ]
+    s.tables.append(Table(["", ""], rows))
+    topics = info.get("topics") or []
+    if topics:
+        s.tables.append(Table(["topic", "type", "messages"],
+                              [[t.get("name", ""), t.get("type", ""), fmt(t.get("count"))] for t in topics],
+                              f"{len(topics)} topics in the recording"))
+    if "recording" in figures:
+        s.figures.append(Figure(figures["recording"], "Every track in the fixed frame (the sensor's path in black) "
+                                                      "and the number of people tracked per frame."))
+    return s
+
+
+def _flow(data: ReportData, figures: dict[str, str]) -> Section | None:
+    m = data.metrics
+    s = Section("Flow field", "flow")
+    if "flow.frames" not in m:
+        s.paragraphs.append("No flow field: run `fipp extract` (or `fipp run`).")
+        return s
+    s.tables.append(Table(["", ""], [
+        ["model", data.labels.get("flow.model", "n/a")],
+        ["grid", f"{m['flow.grid_nx']} x {m['flow.grid_ny']} cells of {fmt(m['flow.resolution_m'], ' m', 2)}"],
+        ["frames", fmt(m["flow.frames"])],
+        ["cells known (mean over frames)", fmt(m.get("flow.known_share"), "", 3)],
+        ["cells ever known", fmt(m.get("flow.known_ever_share"), "", 3)],
+        ["time-averaged speed, mean / p90", f"{fmt(m.get('flow.mean_speed_mps'), ' m/s')} / "
+                                            f"{fmt(m.get('flow.p90_speed_mps'), ' m/s')}"],
+        ["mean flow direction", fmt(m.get("flow.mean_direction_deg"), " deg", 1)],
+        ["coherence (|mean velocity| / mean speed)", fmt(m.get("flow.coherence"), "", 3)],
+    ]))
+    for role, cap in (("flow_mean", "Time-averaged flow: speed (colour) and direction (arrows) over the frames "
+                                    "where each cell was known; grey where never known."),
+                      ("flow_frames", "Flow frames evenly spread over the recording."),
+                      ("flow_frame", "The frame with the most known cells.")):
+        if role in figures:
+            s.figures.append(Figure(figures[role], cap))
+    return s
+
+
+def _validation(data: ReportData) -> Section:
+    m, val = data.metrics, data.validate
+    s = Section("Validation", "validation")
+    if not val:
+        s.paragraphs.append("Not validated: run `fipp validate` (or `fipp run`).")
+        return s
+    passed = m.get("validate.passed")
+    s.badge = {True: ("PASS", "pass"), False: ("FAIL", "fail")}.get(passed, ("n/a", "none"))
+    s.paragraphs.append(
+        f"Model {data.labels.get('validate.model', '')}. The paper's check (reconstruction: every track of at least "
+        f"{fmt(data.config.get('validate', {}).get('min_duration_s'), ' s', 1)} moved through the field from its first "
+        f"position) passes when the mean error is at most {fmt(m.get('validate.threshold_m'), ' m', 2)}. "
+        "Leave-one-out uses a field built without that pedestrian; forecast predicts each pedestrian from origins "
+        "t0 with a field built only from data up to t0, against the constant-velocity model (CVM) and a blend.")
+    rows = []
+    for proto, label in (("reconstruction", "reconstruction (in-sample)"), ("loo", "leave-one-out")):
+        if f"validate.{proto}.tracks" in m:
+            rows.append([label, fmt(m[f"validate.{proto}.tracks"]), fmt(m.get(f"validate.{proto}.mean_error_m"), " m"),
+                         fmt(m.get(f"validate.{proto}.median_error_m"), " m"),
+                         fmt(m.get(f"validate.{proto}.p90_error_m"), " m"),
+                         fmt(m.get(f"validate.{proto}.mean_final_error_m"), " m") if proto == "reconstruction" else "n/a"])
+    s.tables.append(Table(["protocol", "tracks", "mean error", "median", "p90", "mean final error"], rows,
+                          "Per-track mean distance between the moved and the tracked pedestrian"))
+    hs = sorted({k.split(".")[2] for k in m if k.startswith("validate.forecast.")}, key=horizon_of_key)
+    if hs:
+        frows = []
+        for h in hs:
+            g = lambda k: m.get(f"validate.forecast.{h}.{k}")  # noqa: E731
+            frows.append([f"{horizon_of_key(h):g} s", fmt(g("cases")), fmt(g("flow_ade_m"), " m"), fmt(g("cvm_ade_m"), " m"),
+                          fmt(g("blend_ade_m"), " m"), fmt(g("flow_fde_m"), " m"), fmt(g("cvm_fde_m"), " m"),
+                          fmt(g("blend_fde_m"), " m"), fmt(g("flow_beats_cvm")), fmt(g("blend_beats_cvm"))])
+        s.tables.append(Table(["horizon", "cases", "ADE flow", "ADE CVM", "ADE blend", "FDE flow", "FDE CVM",
+                               "FDE blend", "flow beats CVM", "blend beats CVM"], frows,
+                              f"Forecast from {fmt(m.get('validate.forecast_origins'))} origins: average and final "
+                              "displacement errors, all predictors on the same cases"))
+    captions = {
+        "validation_paths.png": "Tracked (blue) and reconstructed (red) paths over the time-averaged field.",
+        "validation_errors.png": "Per-track mean errors: reconstruction and leave-one-out, with the threshold.",
+        "validation_horizon.png": "Mean forecast error against lead time: flow, CVM and blend.",
+        "validation_cliff.png": "CLiFF-map dominant directions against the mean flow.",
+    }
+    for name in val.get("figures") or []:
+        if data.session.file(name).is_file():
+            s.figures.append(Figure(name, captions.get(name, name)))
+    return s
+
+
+def _planning(data: ReportData, figures: dict[str, str]) -> Section:
+    m, pl = data.metrics, data.plans
+    s = Section("Planning", "planning")
+    if not pl:
+        s.paragraphs.append("No plan: run `fipp plan` (or `fipp run`).")
+        return s
+    q = pl.get("query") or {}
+    how = "given" if q.get("source") != "auto" else "automatic: crossing the dominant flow"
+    auto = q.get("auto") or {}
+    txt = (f"Query ({how}) from ({fmt(m.get('plan.query.start_x'), '', 2)}, {fmt(m.get('plan.query.start_y'), '', 2)}) m "
+           f"to ({fmt(m.get('plan.query.goal_x'), '', 2)}, {fmt(m.get('plan.query.goal_y'), '', 2)}) m on the flow "
+           f"frame {q.get('frame', 'n/a')} at {fmt(m.get('plan.query.time_offset_s'), ' s', 1)} after the start.")
+    if auto:
+        txt += (f" The dominant flow points at {fmt(auto.get('flow_direction_deg'), ' deg', 1)} through "
+                f"({fmt(auto.get('flow_centroid', [None, None])[0], '', 2)}, "
+                f"{fmt(auto.get('flow_centroid', [None, None])[1], '', 2)}) m ({auto.get('flow_cells')} cells).")
+    s.paragraphs.append(txt)
+    rows = []
+    for p in pl.get("plans") or []:
+        n = p["planner"]
+        rows.append([p.get("role", ""), n, str(p.get("cost_model", "")), fmt(m.get(f"plan.{n}.length_m"), " m", 2),
+                     fmt(m.get(f"plan.{n}.flow_cost"), "", 2), fmt(m.get(f"plan.{n}.fipp_cost"), "", 2),
+                     fmt(m.get(f"plan.{n}.counterflow_m"), " m", 2),
+                     fmt(m.get(f"plan.{n}.min_pedestrian_distance_m"), " m", 2), fmt(m.get(f"plan.{n}.expanded")),
+                     fmt(m.get(f"plan.{n}.planning_ms"), " ms", 1)])
+    s.tables.append(Table(["role", "planner", "objective", "length", "flow cost", "fipp cost", "against the flow",
+                           "nearest pedestrian", "expanded", "planning time"], rows,
+                          "Every planner on the same query and flow frame, measured alike"))
+    drows = []
+    for k in sorted(k for k in m if "_vs_shortest." in k):
+        drows.append([k.split(".")[1].replace("_vs_shortest", ""), k.split(".")[2].replace("delta_", ""), fmt(m[k], "", 3)])
+    if drows:
+        s.tables.append(Table(["planner", "metric", "minus shortest path"], drows,
+                              "Differences to the flow-unaware shortest path (negative flow cost: less against the flow)"))
+    for name, why in (pl.get("failed") or {}).items():
+        s.paragraphs.append(f"{name}: no path ({why}).")
+    if "plan" in figures:
+        s.figures.append(Figure(figures["plan"], "Planned paths over the flow frame they were planned on "
+                                                 "(static obstacles grey, inflated by the robot radius lighter)."))
+    return s
+
+
+def _configuration(data: ReportData) -> Section:
+    s = Section("Configuration and versions", "configuration")
+    stages = data.info.get("stages") or {}
+    rows = []
+    for name in ("ingest", "extract", "validate", "plan", "report"):
+        r = stages.get(name)
+        if r:
+            rows.append([name, str(r.get("inputs_hash", "")), str(r.get("config_hash", "")),
+                         fmt(r.get("seconds"), " s", 2) if r.get("seconds") is not None else "n/a"])
+    if rows:
+        s.tables.append(Table(["stage", "inputs hash", "settings hash", "last run took"], rows,
+                              "What each stage was last computed from (fipp run skips a stage when both are unchanged)"))
+    s.tables.append(Table(["package", "version"], [[k, v] for k, v in data.versions.items()], "Versions"))
+    s.pre_title = "Effective configuration (YAML, as --config accepts it)"
+    s.pre = yaml.safe_dump(data.config, sort_keys=False, default_flow_style=None, width=100)
+    return s

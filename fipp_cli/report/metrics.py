@@ -1,0 +1,249 @@
+"""Everything a report says, gathered once from a session: ``ReportData`` and ``metrics.json``.
+
+``metrics.json`` holds every number of the report under stable, dotted key names (flat, so
+``fipp compare`` and ``--tolerance KEY=VAL`` can name them)::
+
+    {"schema": "fipp-metrics/1", "session": ..., "recording": ..., "labels": {...},
+     "metrics": {"recording.duration_s": 19.93, "validate.reconstruction.mean_error_m": 1.39, ...},
+     "config": {...effective configuration...}, "versions": {...}}
+
+Key families (docs/report.md lists them all): ``recording.*`` (what was read), ``flow.*`` (the
+field), ``validate.*`` (every protocol; ``validate.forecast.<horizon>.*`` per horizon, e.g. ``4_8s`` for 4.8 s),
+``plan.query.*`` and ``plan.<planner>.*`` (the planner and its baselines on one query) and
+``plan.<planner>_vs_shortest.*`` (differences to the flow-unaware baseline).
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .. import __version__
+from ..config import FippConfig
+from ..errors import BadInputError
+from ..flow.field import FlowField
+from ..session import Session
+
+SCHEMA = "fipp-metrics/1"
+METRICS_FILE = "metrics.json"
+PLAN_KEYS = ("cost", "length_m", "flow_cost", "fipp_cost", "counterflow_m", "min_pedestrian_distance_m",
+             "path_points", "expanded", "planning_ms")
+DELTA_KEYS = ("length_m", "flow_cost", "fipp_cost", "counterflow_m", "min_pedestrian_distance_m")
+ERROR_KEYS = ("tracks", "mean_error_m", "median_error_m", "p90_error_m")
+FORECAST_KEYS = ("cases", "flow_ade_m", "cvm_ade_m", "blend_ade_m", "flow_fde_m", "cvm_fde_m", "blend_fde_m",
+                 "flow_beats_cvm", "blend_beats_cvm")
+VERSION_PACKAGES = ("numpy", "scipy", "pandas", "pyarrow", "numba", "matplotlib", "mcap", "rosbags", "open3d",
+                    "click", "pyyaml")
+
+
+@dataclass
+class ReportData:
+    """What the report shows, read from the session's files (nothing recomputed but summaries)."""
+
+    session: Session
+    info: dict[str, Any]
+    config: dict[str, Any]
+    field: FlowField | None
+    tracks: pd.DataFrame | None
+    poses: pd.DataFrame | None
+    validate: dict[str, Any] | None
+    plans: dict[str, Any] | None  # plan_compare.json, or plan.json recast in its shape
+    versions: dict[str, str]
+    metrics: dict[str, Any] = field(default_factory=dict)
+    labels: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        src = (self.info.get("source") or {}).get("path")
+        return Path(src).name if src else self.session.path.name
+
+    @property
+    def start_s(self) -> float:
+        return float((self.info.get("time") or {}).get("start_s") or 0.0)
+
+
+def versions() -> dict[str, str]:
+    """Versions of fipp, Python and the libraries that shape the numbers."""
+    out = {"fipp": __version__, "python": platform.python_version(), "platform": sys.platform}
+    for pkg in VERSION_PACKAGES:
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise BadInputError(f"cannot read: {exc}", path) from None
+
+
+def _plans_of(session: Session) -> dict[str, Any] | None:
+    """plan_compare.json (``fipp run``), else plan.json (``fipp plan``) in the same shape."""
+    doc = _read_json(session.file("plan_compare.json"))
+    single = _read_json(session.file("plan.json"))
+    if doc is not None and single is not None:
+        # a later `fipp plan` on another query replaces the comparison: trust the newer one
+        if session.file("plan.json").stat().st_mtime > session.file("plan_compare.json").stat().st_mtime + 1e-3:
+            doc = None
+    if doc is not None:
+        return doc
+    if single is None:
+        return None
+    plans = [{"role": "main", **single["summary"]}]
+    base = (single.get("comparison") or {}).get("baseline")
+    if base:
+        plans.append({"role": "baseline", **base})
+    paths: dict[str, Any] = {}
+    csv = session.file("plan.csv")
+    if csv.is_file():
+        xy = pd.read_csv(csv)
+        paths[single["summary"]["planner"]] = np.round(xy[["x", "y"]].to_numpy(), 4).tolist()
+    q = single.get("query") or {}
+    return {"query": {"start": q.get("start"), "goal": q.get("goal"), "time_s": q.get("time_s"),
+                      "frame": q.get("frame"), "source": "given"},
+            "main": single["summary"]["planner"], "plans": plans, "paths": paths, "failed": {},
+            "config": single.get("config")}
+
+
+def collect(session: Session, cfg: FippConfig, field: FlowField | None = None) -> ReportData:
+    """Read what the stages wrote into ``session`` and compute the report's metrics."""
+    session.require()
+    info = session.info
+    if field is None and session.file("flow.npz").is_file():
+        field = FlowField.load(session.file("flow.npz"))
+    tracks = session.read_tracks().table if session.file("tracks.parquet").is_file() else None
+    data = ReportData(
+        session=session, info=info, config=cfg.to_dict(), field=field, tracks=tracks,
+        poses=session.read_poses(), validate=info.get("validate"), plans=_plans_of(session), versions=versions(),
+    )
+    data.metrics, data.labels = compute_metrics(data)
+    return data
+
+
+def horizon_key(h: Any) -> str:
+    """The key of a forecast horizon: 4.8 s -> ``4_8s`` (no dot inside a key part)."""
+    return f"{float(h):g}".replace(".", "_") + "s"
+
+
+def horizon_of_key(key: str) -> float:
+    """Inverse of :func:`horizon_key`."""
+    return float(key.rstrip("s").replace("_", "."))
+
+
+def _num(x: Any) -> float | int | bool | None:
+    if x is None or isinstance(x, bool):
+        return x
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    v = float(x)
+    return round(v, 6) if np.isfinite(v) else None
+
+
+def compute_metrics(data: ReportData) -> tuple[dict[str, Any], dict[str, str]]:
+    """The flat metric dict (stable dotted keys) and text labels (model, planners, frame)."""
+    m: dict[str, Any] = {}
+    labels: dict[str, str] = {}
+    info = data.info
+    tr = info.get("tracks") or {}
+    tm = info.get("time") or {}
+    labels["recording.name"] = data.name
+    labels["recording.format"] = str((info.get("source") or {}).get("format", ""))
+    labels["recording.fixed_frame"] = str(info.get("fixed_frame", ""))
+    m["recording.duration_s"] = _num(tm.get("duration_s"))
+    m["recording.people"] = _num(tr.get("people"))
+    m["recording.track_rows"] = _num(tr.get("rows"))
+    m["recording.track_frames"] = _num(tr.get("frames"))
+    m["recording.cloud_frames"] = _num((info.get("cloud") or {}).get("frames", 0))
+    m["recording.topics"] = len(info.get("topics") or [])
+    if data.tracks is not None and len(data.tracks):
+        per = data.tracks.groupby("t").size()
+        speed = np.hypot(data.tracks["vx"].to_numpy(), data.tracks["vy"].to_numpy())
+        m["recording.people_per_frame_mean"] = _num(per.mean())
+        m["recording.people_per_frame_max"] = _num(per.max())
+        m["recording.mean_speed_mps"] = _num(np.nanmean(speed))
+    f = data.field
+    if f is not None and len(f.times):
+        labels["flow.model"] = f.model
+        g = f.grid
+        u, v, ever = f.mean()
+        sp = np.hypot(u, v)
+        m["flow.frames"] = len(f.times)
+        m["flow.grid_nx"], m["flow.grid_ny"] = g.nx, g.ny
+        m["flow.resolution_m"] = _num(g.resolution)
+        m["flow.known_share"] = _num(f.known.mean())
+        m["flow.known_ever_share"] = _num(ever.mean())
+        m["flow.mean_speed_mps"] = _num(sp[ever].mean()) if ever.any() else None
+        m["flow.p90_speed_mps"] = _num(np.percentile(sp[ever], 90)) if ever.any() else None
+        if ever.any():
+            w = sp[ever]
+            mu, mv = float((u[ever] * w).sum()), float((v[ever] * w).sum())
+            m["flow.mean_direction_deg"] = _num(np.degrees(np.arctan2(mv, mu)))
+            m["flow.coherence"] = _num(np.hypot(u[ever].sum(), v[ever].sum()) / max(float(w.sum()), 1e-12))
+    val = data.validate
+    if val:
+        labels["validate.model"] = str(val.get("model", ""))
+        m["validate.passed"] = val.get("passed")
+        m["validate.threshold_m"] = _num(val.get("threshold_m"))
+        for k in ERROR_KEYS:
+            m[f"validate.reconstruction.{k}"] = _num(val.get(k))
+        m["validate.reconstruction.mean_final_error_m"] = _num(val.get("mean_final_error_m"))
+        if val.get("loo_tracks") is not None:
+            for k in ERROR_KEYS:
+                m[f"validate.loo.{k}"] = _num(val.get("loo_tracks" if k == "tracks" else f"loo_{k}"))
+        if "forecast" in (val.get("protocols") or []):
+            m["validate.forecast_origins"] = _num(val.get("forecast_origins"))
+            for h, s in (val.get("forecast") or {}).items():
+                for k in FORECAST_KEYS:
+                    m[f"validate.forecast.{horizon_key(h)}.{k}"] = _num(s.get(k))
+    pl = data.plans
+    if pl:
+        q = pl.get("query") or {}
+        labels["plan.main"] = str(pl.get("main", ""))
+        labels["plan.query_source"] = str(q.get("source", ""))
+        if q.get("start") and q.get("goal"):
+            m["plan.query.start_x"], m["plan.query.start_y"] = (_num(x) for x in q["start"])
+            m["plan.query.goal_x"], m["plan.query.goal_y"] = (_num(x) for x in q["goal"])
+        if q.get("time_s") is not None:
+            m["plan.query.time_offset_s"] = _num(float(q["time_s"]) - data.start_s)
+        by = {p["planner"]: p for p in pl.get("plans") or []}
+        for name, p in by.items():
+            for k in PLAN_KEYS:
+                if k in p:
+                    m[f"plan.{name}.{k}"] = _num(p[k])
+        base = by.get("shortest")
+        if base is not None:
+            for name, p in by.items():
+                if name == "shortest":
+                    continue
+                for k in DELTA_KEYS:
+                    a, b = p.get(k), base.get(k)
+                    m[f"plan.{name}_vs_shortest.delta_{k}"] = None if a is None or b is None else _num(a - b)
+        for name in pl.get("failed") or {}:
+            m[f"plan.{name}.failed"] = True
+    return m, labels
+
+
+def metrics_document(data: ReportData) -> dict[str, Any]:
+    """The content of ``metrics.json``."""
+    return {
+        "schema": SCHEMA,
+        "session": str(data.session.path),
+        "recording": data.name,
+        "labels": data.labels,
+        "metrics": data.metrics,
+        "config": data.config,
+        "versions": data.versions,
+    }
