@@ -389,7 +389,7 @@ def write_outputs(
         from ..report.figures.plan import plan_figure
 
         plans = [main] + ([base] if base is not None else [])
-        plan_figure(problem, plans, out_dir / "plan.png")
+        plan_figure(problem, plans, out_dir / "plan.png", model=str((inputs or {}).get("flow_model", "flow")))
         written["figure"] = str(out_dir / "plan.png")
     doc = {
         "summary": main.summary(),

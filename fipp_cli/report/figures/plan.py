@@ -8,43 +8,41 @@ from typing import Sequence
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ...flow.field import FlowField
 from ...session import atomic_path
+from .field import draw_field
 
 _STYLE = {
     "astar": ("tab:red", "-"),
-    "lao": ("tab:purple", "-"),
+    "lao": ("cyan", "-"),
     "shortest": ("black", "--"),
     "rollout": ("tab:orange", ":"),
-    "astar:paper": ("tab:green", "-."),
-    "lao:paper": ("tab:olive", "-."),
+    "astar:paper": ("magenta", "-."),
+    "lao:paper": ("tab:pink", "-."),
 }
 
 
 def draw_frame(ax, grid, u: np.ndarray, v: np.ndarray, known: np.ndarray, obstacles: np.ndarray | None = None,
-               blocked: np.ndarray | None = None, max_arrows: int = 40) -> None:  # noqa: ANN001 - matplotlib axes
-    """Speed as colour, direction as arrows (unknown cells blank), obstacles in grey."""
-    speed = np.where(known, np.hypot(u, v), np.nan)
-    im = ax.imshow(speed, origin="lower", extent=grid.extent, cmap="Blues", vmin=0, interpolation="nearest", alpha=0.6)
-    plt.colorbar(im, ax=ax, fraction=0.04, pad=0.02, label="flow speed (m/s)")
+               blocked: np.ndarray | None = None, time: float = 0.0, model: str = "flow") -> None:  # noqa: ANN001
+    """The frozen flow frame with the extract stage's ``draw_field`` (speed, arrows), then the
+    inflation margin (light grey) and the static obstacles (dark grey) on top."""
+    frame = FlowField(grid, np.array([time]), u[None].astype(np.float32), v[None].astype(np.float32),
+                      known[None].astype(bool), model)
+    draw_field(ax, frame, 0)
     if blocked is not None and blocked.any():
         ax.imshow(np.where(blocked, 1.0, np.nan), origin="lower", extent=grid.extent, cmap="Greys", vmin=0, vmax=2,
-                  alpha=0.5, interpolation="nearest")
+                  alpha=0.6, interpolation="nearest")
     if obstacles is not None and obstacles.any():
-        ax.imshow(np.where(obstacles, 1.0, np.nan), origin="lower", extent=grid.extent, cmap="Greys", vmin=0, vmax=1,
+        ax.imshow(np.where(obstacles, 1.0, np.nan), origin="lower", extent=grid.extent, cmap="Greys", vmin=0, vmax=1.2,
                   interpolation="nearest")
-    step = max(1, int(np.ceil(max(grid.nx, grid.ny) / max_arrows)))
-    xs, ys = grid.mesh()
-    sl = (slice(step // 2, None, step), slice(step // 2, None, step))
-    k = known[sl] & (np.hypot(u, v)[sl] > 0)
-    if k.any():
-        ax.quiver(xs[sl][k], ys[sl][k], u[sl][k], v[sl][k], color="0.2", alpha=0.6, angles="xy", width=0.003)
 
 
-def plan_figure(problem, plans: Sequence, dest: str | Path, title: str = "") -> Path:  # noqa: ANN001 - plan types
+def plan_figure(problem, plans: Sequence, dest: str | Path, title: str = "", model: str = "flow") -> Path:  # noqa: ANN001
     """Write a PNG of the plans (``fipp_cli.plan.planner.Plan``) over ``problem``'s flow frame."""
     fig, ax = plt.subplots(figsize=(8, 7))
     try:
-        draw_frame(ax, problem.grid, problem.u, problem.v, problem.known, problem.obstacles, problem.blocked)
+        draw_frame(ax, problem.grid, problem.u, problem.v, problem.known, problem.obstacles, problem.blocked,
+                   problem.time, model)
         for p in plans:
             color, ls = _STYLE.get(f"{p.planner}:{p.cost_model}", _STYLE.get(p.planner, ("tab:cyan", "-")))
             m = p.metrics
