@@ -103,7 +103,7 @@ def output_times(stamps: np.ndarray, cfg: ExtractConfig, times: np.ndarray | Non
     else:
         out = np.asarray(stamps, dtype=np.float64)
         if cfg.output_rate_hz is not None and len(out):
-            slot = np.floor((out - out[0]) * cfg.output_rate_hz + 1e-9).astype(np.int64)
+            slot = np.round((out - out[0]) * cfg.output_rate_hz).astype(np.int64)  # jitter-proof
             out = out[np.unique(slot, return_index=True)[1]]
     if len(out) > cfg.max_output_frames:
         raise UsageError(

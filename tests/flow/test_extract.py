@@ -85,7 +85,7 @@ def test_output_rate_thins_frames(zara_tracks: Tracks) -> None:
     cfg = ExtractConfig(model="kernel", output_rate_hz=1.0)
     grid = grid_for(zara_tracks, cfg, None)
     f = compute_field(zara_tracks, grid, cfg)
-    slots = np.floor(f.times - zara_tracks.times[0] + 1e-9)
+    slots = np.round(f.times - zara_tracks.times[0])
     assert len(np.unique(slots)) == len(slots)  # at most one stored frame per 1/rate
     assert len(f.times) == pytest.approx((zara_tracks.times[-1] - zara_tracks.times[0]) + 1, abs=1)
 
