@@ -81,15 +81,6 @@ class SimulateResult:
         return dataclasses.asdict(self)
 
 
-def _ensure_tf_type(writer: RecordingWriter) -> None:
-    """ROS1 Noetic's rosbags store lacks tf2_msgs/TFMessage; register it when missing."""
-    if TF_TYPE not in writer.types:
-        from rosbags.typesys import get_types_from_msg
-
-        writer.store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", TF_TYPE))
-        writer.types = writer.store.types
-
-
 def _yaw_quat(types: Any, yaw: float) -> Any:
     return types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=float(np.sin(yaw / 2)), w=float(np.cos(yaw / 2)))
 
@@ -207,7 +198,6 @@ def simulate(cfg: SimulateConfig, out: str | Path, progress: Progress | None = N
     gt_z = 0.5 * cc.body_height_m
 
     with RecordingWriter(out, cfg.format) as w:
-        _ensure_tf_type(w)
         w.write(TOPIC_CONFIG, STRING_TYPE, start_ns, w.types[STRING_TYPE](data=cfg_json))
         w.write(TOPIC_TF_STATIC, TF_TYPE, start_ns, _tf(w, start_ns, BASE, SENSOR, tuple(mount), 0.0))
         counts[TOPIC_CONFIG] += 1
