@@ -1,0 +1,98 @@
+"""fipp.mcap is readable by the mcap library alone and holds the results in the fixed frame and clock."""
+
+from __future__ import annotations
+
+import base64
+import json
+from collections import Counter, defaultdict
+
+import numpy as np
+from mcap.reader import make_reader
+
+from fipp_cli.flow.field import FlowField
+from fipp_cli.pipeline import RunResult
+
+
+def _read(path):
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)  # no decoder factories: plain mcap
+        summary = reader.get_summary()
+        msgs = defaultdict(list)
+        for schema, channel, message in reader.iter_messages(log_time_order=True):
+            assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+            json.loads(schema.data)
+            msgs[channel.topic].append((schema.name, message.log_time, message.publish_time, json.loads(message.data)))
+        fh.seek(0)
+        reader = make_reader(fh)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        attachments = {a.name: a.data for a in reader.iter_attachments()}
+    return summary, msgs, meta, attachments
+
+
+def test_channels_schemas_frame_and_clock(sample_run: RunResult) -> None:
+    s = sample_run.session
+    summary, msgs, meta, attachments = _read(s.file("fipp.mcap"))
+    info = s.info
+    frame = info["fixed_frame"]
+    t0, t1 = info["time"]["start_s"], info["time"]["end_s"]
+    want = {"/fipp/flow": "foxglove.Grid", "/fipp/flow_mean": "foxglove.Grid", "/fipp/obstacles": "foxglove.Grid",
+            "/fipp/flow_arrows": "foxglove.SceneUpdate", "/fipp/tracked_paths": "foxglove.SceneUpdate",
+            "/fipp/predicted_paths": "foxglove.SceneUpdate", "/fipp/people": "foxglove.SceneUpdate",
+            "/fipp/plan": "foxglove.SceneUpdate"}
+    assert {t: m[0][0] for t, m in msgs.items()} == want
+    for topic, items in msgs.items():
+        for _, log_time, pub_time, d in items:
+            assert log_time == pub_time
+            assert int(t0 * 1e9) - 1000 <= log_time <= int(t1 * 1e9) + 1000, topic
+            frames = [d["frame_id"]] if "frame_id" in d else [e["frame_id"] for e in d["entities"]]
+            assert set(frames) <= {frame}, topic
+            if "timestamp" in d:
+                assert d["timestamp"]["sec"] * 10**9 + d["timestamp"]["nsec"] == log_time
+    assert meta["fipp"]["fixed_frame"] == frame
+    doc = json.loads(s.file("metrics.json").read_text())
+    assert json.loads(attachments["metrics.json"])["metrics"] == doc["metrics"]
+
+
+def test_flow_grids_decode_to_the_field(sample_run: RunResult) -> None:
+    s = sample_run.session
+    field = FlowField.load(s.file("flow.npz"))
+    _, msgs, _, _ = _read(s.file("fipp.mcap"))
+    grids = msgs["/fipp/flow"]
+    assert len(grids) == len(field.times)
+    assert [m[1] for m in grids] == [int(round(t * 1e9)) for t in field.times]
+    g = field.grid
+    for k in (0, len(grids) // 2, len(grids) - 1):
+        d = grids[k][3]
+        assert d["column_count"] == g.nx and d["cell_size"] == {"x": g.resolution, "y": g.resolution}
+        assert (d["pose"]["position"]["x"], d["pose"]["position"]["y"]) == (g.x0, g.y0)
+        assert [f["name"] for f in d["fields"]] == ["speed", "u", "v"] and {f["type"] for f in d["fields"]} == {7}
+        raw = base64.b64decode(d["data"])
+        assert len(raw) == d["row_stride"] * g.ny and d["row_stride"] == d["cell_stride"] * g.nx
+        a = np.frombuffer(raw, "<f4").reshape(g.ny, g.nx, 3)
+        known = field.known[k]
+        assert np.array_equal(np.isfinite(a[..., 0]), known)
+        np.testing.assert_allclose(a[..., 1][known], field.u[k][known], rtol=1e-6)
+        np.testing.assert_allclose(a[..., 0][known], np.hypot(field.u[k], field.v[k])[known], rtol=1e-5)
+    arrows = msgs["/fipp/flow_arrows"]
+    assert len(arrows) == len(field.times)
+    assert any(e["arrows"] for m in arrows for e in m[3]["entities"])
+
+
+def test_paths_people_and_plan(sample_run: RunResult) -> None:
+    s = sample_run.session
+    _, msgs, _, _ = _read(s.file("fipp.mcap"))
+    tracked = msgs["/fipp/tracked_paths"][0][3]["entities"]
+    predicted = msgs["/fipp/predicted_paths"][0][3]["entities"]
+    n_validated = s.info["validate"]["tracks"]
+    assert len(tracked) == len(predicted) == n_validated
+    assert all(len(e["lines"][0]["points"]) >= 2 for e in tracked)
+    people = msgs["/fipp/people"]
+    assert len(people) >= 100 and any(len(m[3]["entities"][0]["spheres"]) > 10 for m in people)
+    plan_doc = json.loads(s.file("plan_compare.json").read_text())
+    ents = {e["id"]: e for e in msgs["/fipp/plan"][0][3]["entities"]}
+    for name, xy in plan_doc["paths"].items():
+        pts = [(p["x"], p["y"]) for p in ents[f"plan/{name}"]["lines"][0]["points"]]
+        np.testing.assert_allclose(pts, xy)
+    spheres = ents["plan/query"]["spheres"]
+    assert [spheres[0]["pose"]["position"]["x"], spheres[0]["pose"]["position"]["y"]] == plan_doc["query"]["start"]
+    assert Counter(m[0] for m in msgs["/fipp/plan"]) == Counter({"foxglove.SceneUpdate": 1})
