@@ -34,7 +34,7 @@ extract:
   v_rel: mean                 # sum (as printed) or mean of the neighbours' velocities, m/s (langevin)
   alpha: speed                # alpha = |v_rel| / v_avg with v_avg the frame's mean speed (speed) or |mean velocity| (vector) (langevin)
   alpha_max: 1.0              # upper clip of alpha, dimensionless (langevin)
-  force_gain_s: 0.02          # s: the force (per unit mass) acts this long: field = v + force_gain_s * F (langevin)
+  force_gain_s: 0.01          # s: the force (per unit mass) acts this long: field = v + force_gain_s * F (langevin)
   max_speed_mps: 4.0          # m/s: speeds above this are capped (langevin, kernel)
   empty_cells: hold           # a visible cell with nobody within h: hold its last estimate (memory) or zero it (langevin, kernel)
   memory_s: 2.0               # s: how long a cell without a fresh estimate (out of view, or empty with hold) keeps its last one

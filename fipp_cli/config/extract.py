@@ -28,7 +28,7 @@ class ExtractConfig:
     v_rel: Literal["sum", "mean"] = "mean"
     alpha: Literal["vector", "speed"] = "speed"
     alpha_max: float = 1.0
-    force_gain_s: float = 0.02
+    force_gain_s: float = 0.01
     max_speed_mps: float = 4.0
     empty_cells: Literal["hold", "zero"] = "hold"
     memory_s: float = 2.0
