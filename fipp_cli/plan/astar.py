@@ -81,6 +81,56 @@ def _sift_down(hf, hh, hn, pos, i, size):  # noqa: ANN001, ANN202 - numba
     pos[n] = i
 
 
+@numba.njit(cache=True, inline="always")
+def _up(H, pos, i):  # noqa: ANN001, ANN202 - numba
+    """Sift slot i up in the packed heap H (rows f, h, node)."""
+    f = H[i, 0]
+    h = H[i, 1]
+    n = H[i, 2]
+    while i > 0:
+        p = (i - 1) >> 2
+        if _less(f, h, H[p, 0], H[p, 1]):
+            H[i, 0] = H[p, 0]
+            H[i, 1] = H[p, 1]
+            H[i, 2] = H[p, 2]
+            pos[int(H[i, 2])] = i
+            i = p
+        else:
+            break
+    H[i, 0] = f
+    H[i, 1] = h
+    H[i, 2] = n
+    pos[int(n)] = i
+
+
+@numba.njit(cache=True, inline="always")
+def _down(H, pos, i, size):  # noqa: ANN001, ANN202 - numba
+    """Sift slot i down in the packed heap H."""
+    f = H[i, 0]
+    h = H[i, 1]
+    n = H[i, 2]
+    while True:
+        c0 = 4 * i + 1
+        if c0 >= size:
+            break
+        c = c0
+        for j in range(c0 + 1, min(c0 + 4, size)):
+            if _less(H[j, 0], H[j, 1], H[c, 0], H[c, 1]):
+                c = j
+        if _less(H[c, 0], H[c, 1], f, h):
+            H[i, 0] = H[c, 0]
+            H[i, 1] = H[c, 1]
+            H[i, 2] = H[c, 2]
+            pos[int(H[i, 2])] = i
+            i = c
+        else:
+            break
+    H[i, 0] = f
+    H[i, 1] = h
+    H[i, 2] = n
+    pos[int(n)] = i
+
+
 @numba.njit(cache=True)
 def astar_kernel(
     free: np.ndarray, u: np.ndarray, v: np.ndarray, node_w: np.ndarray,
@@ -100,9 +150,7 @@ def astar_kernel(
     g = np.empty(N)
     parent = np.empty(N, dtype=np.int64)
     pos = np.full(N, -1, dtype=np.int64)
-    hf = np.empty(N)
-    hh = np.empty(N)
-    hn = np.empty(N, dtype=np.int64)
+    H = np.empty((N, 3))  # heap rows: f, h, node (exact as float64): a slot and its children are contiguous
     size = 0
     s = sy * nx + sx
     goal = gy * nx + gx
@@ -114,22 +162,22 @@ def astar_kernel(
     g[s] = 0.0
     parent[s] = -1
     h0 = heuristic(hmode, sy, sx, gy, gx, res, hscale, lmax)
-    hf[0] = h0
-    hh[0] = h0
-    hn[0] = s
+    H[0, 0] = h0
+    H[0, 1] = h0
+    H[0, 2] = s
     pos[s] = 0
     size = 1
     expanded = 0
     found = False
     while size > 0:
-        a = hn[0]
+        a = int(H[0, 2])
         size -= 1
         pos[a] = -2
         if size > 0:
-            hf[0] = hf[size]
-            hh[0] = hh[size]
-            hn[0] = hn[size]
-            _sift_down(hf, hh, hn, pos, 0, size)
+            H[0, 0] = H[size, 0]
+            H[0, 1] = H[size, 1]
+            H[0, 2] = H[size, 2]
+            _down(H, pos, 0, size)
         expanded += 1
         if a == goal:
             found = True
@@ -166,17 +214,17 @@ def astar_kernel(
                 hb = heuristic(hmode, by, bx, gy, gx, res, hscale, lmax)
                 g[b] = gb
                 parent[b] = a
-                hf[size] = gb + hb
-                hh[size] = hb
-                hn[size] = b
+                H[size, 0] = gb + hb
+                H[size, 1] = hb
+                H[size, 2] = b
                 size += 1
-                _sift_up(hf, hh, hn, pos, size - 1)
+                _up(H, pos, size - 1)
             elif gb < g[b]:
-                hb = hh[pb]
+                hb = H[pb, 1]
                 g[b] = gb
                 parent[b] = a
-                hf[pb] = gb + hb
-                _sift_up(hf, hh, hn, pos, pb)
+                H[pb, 0] = gb + hb
+                _up(H, pos, pb)
     if not found:
         return np.inf, np.zeros((0, 2), dtype=np.int64), expanded
     n = 1
