@@ -12,7 +12,8 @@
    inside its time.
 
 Every numba kernel is run once on a small instance first, so compile time is excluded.
-Each timing is the best of ``--repeat`` runs. The optimal costs/values are checked equal.
+Each timing is the best of ``--repeat`` runs, ours and the baseline alternating (so that
+load from other jobs on the machine hits both). The optimal costs/values are checked equal.
 The last line is one JSON object of time ratios, ours first (lower is better for us).
 """
 
@@ -47,6 +48,20 @@ def best_of(fn, repeat: int):  # noqa: ANN001, ANN201
     return best, out
 
 
+def paired(fa, fb, repeat: int):  # noqa: ANN001, ANN201
+    """Best times and last results of two functions run alternately (load drifts hit both)."""
+    ta = tb = np.inf
+    ra = rb = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        ra = fa()
+        ta = min(ta, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        rb = fb()
+        tb = min(tb, time.perf_counter() - t0)
+    return ta, ra, tb, rb
+
+
 def connected(free: np.ndarray, want: list[tuple[int, int]]) -> list[tuple[int, int]]:
     """The cells of the largest 4-connected free region nearest the wanted ones."""
     lab, k = ndimage.label(free)
@@ -76,15 +91,17 @@ def bench_dijkstra(repeat: int) -> dict:
     start, goal = connected(free, [(20, 20), (n - 21, n - 21)])
     m = C.moves(8)
     prm = np.array([2.0, 1.0, 2.0])
-    t_a, r = best_of(lambda: astar(free, u, v, m.table, m.length, m.ux, m.uy, C.MODE_FIPP, prm, 0.0, 0.0, res,
-                                   C.H_OCTILE, 1.0, start, goal), repeat)
     t0 = time.perf_counter()
     costs = C.edge_cost_array(free.astype(np.uint8), u, v, np.ones((1, 1)), m.table, m.length, m.ux, m.uy,
                               C.MODE_FIPP, prm, 0.0, 0.0, res, *start, *goal)
     G = C.csr_graph(costs, m.table)
     t_build = time.perf_counter() - t0
+    del costs
     s, g = start[0] * n + start[1], goal[0] * n + goal[1]
-    t_d, dist = best_of(lambda: dijkstra(G, directed=True, indices=s), repeat)
+    t_a, r, t_d, dist = paired(
+        lambda: astar(free, u, v, m.table, m.length, m.ux, m.uy, C.MODE_FIPP, prm, 0.0, 0.0, res, C.H_OCTILE, 1.0,
+                      start, goal),
+        lambda: dijkstra(G, directed=True, indices=s), repeat)
     same = bool(np.isclose(r.cost, dist[g], rtol=1e-9, atol=0))
     return {"n": n, "edges": int(G.nnz), "astar_s": t_a, "dijkstra_s": t_d, "graph_build_s": t_build,
             "astar_cost": r.cost, "dijkstra_cost": float(dist[g]), "same_cost": same, "expanded": r.expanded,
@@ -112,8 +129,7 @@ def bench_pyastar2d(repeat: int) -> dict:
         return astar(free, z, z, m.table, ones, m.ux, m.uy, C.MODE_NODE, np.zeros(3), 0.0, 0.0, 1.0,
                      C.H_CHEBYSHEV, hscale, start, goal, node_w=w64)
 
-    t_o, r = best_of(ours, repeat)
-    t_p, path = best_of(lambda: pyastar2d.astar_path(w, start, goal, allow_diagonal=True), repeat)
+    t_o, r, t_p, path = paired(ours, lambda: pyastar2d.astar_path(w, start, goal, allow_diagonal=True), repeat)
     pc = float(w64[path[1:, 0], path[1:, 1]].sum())
     return {"n": n, "ours_s": t_o, "pyastar2d_s": t_p, "ours_cost": r.cost, "pyastar2d_cost": pc,
             "same_cost": bool(np.isclose(r.cost, pc, rtol=1e-5)), "ratio": t_o / t_p}
@@ -151,8 +167,8 @@ def bench_lao(repeat: int, queries: int = 6) -> dict:
     rows = []
     for q in range(queries):  # random start and goal, as in the paper's simulation runs
         start, goal = (tuple(int(c) for c in cells[i]) for i in rng.choice(len(cells), 2, replace=False))
-        t_l, r = best_of(lambda: lao_star(mdp, start, goal, C.H_OCTILE, res, 1.0, lmax, eps), repeat)
-        t_v, (V, _, sweeps) = best_of(lambda: value_iteration(mdp, goal, C.H_OCTILE, res, 1.0, lmax, eps), repeat)
+        t_l, r, t_v, (V, _, sweeps) = paired(lambda: lao_star(mdp, start, goal, C.H_OCTILE, res, 1.0, lmax, eps),
+                                             lambda: value_iteration(mdp, goal, C.H_OCTILE, res, 1.0, lmax, eps), repeat)
         t_ld, rd = best_of(lambda: lao_star(mdp, start, goal, C.H_OCTILE, res, 1.0, lmax, eps,
                                             heuristic_kind="distance"), repeat)
         t_vh, (_, _, sweeps_h) = best_of(lambda: value_iteration(mdp, goal, C.H_OCTILE, res, 1.0, lmax, eps,
@@ -173,7 +189,7 @@ def bench_lao(repeat: int, queries: int = 6) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     t0 = time.perf_counter()
     warm_up()
