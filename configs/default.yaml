@@ -37,7 +37,7 @@ extract:
   force_gain_s: 0.01          # s: the force (per unit mass) acts this long: field = v + force_gain_s * F (langevin)
   max_speed_mps: 4.0          # m/s: speeds above this are capped (langevin, kernel)
   empty_cells: hold           # a visible cell with nobody within h: hold its last estimate (memory) or zero it (langevin, kernel)
-  memory_s: 2.0               # s: how long a cell without a fresh estimate (out of view, or empty with hold) keeps its last one
+  memory_s: 10.0              # s: how long a cell without a fresh estimate (out of view, or empty with hold) keeps its last one
   output_rate_hz: null        # Hz: store at most this many frames per second (the first stamp nearest each 1/rate slot); null = every track stamp
   max_output_frames: 20000    # refuse to store more frames than this (set output_rate_hz)
   max_output_mb: 2000.0       # MB: refuse fields larger than this in memory (frames x cells x 9 bytes); lower output_rate_hz or coarsen

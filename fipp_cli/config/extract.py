@@ -31,7 +31,7 @@ class ExtractConfig:
     force_gain_s: float = 0.01
     max_speed_mps: float = 4.0
     empty_cells: Literal["hold", "zero"] = "hold"
-    memory_s: float = 2.0
+    memory_s: float = 10.0
     output_rate_hz: float | None = None
     max_output_frames: int = 20_000
     max_output_mb: float = 2000.0
