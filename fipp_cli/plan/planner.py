@@ -189,6 +189,7 @@ def plan(
     free = ~problem.blocked
     extra: dict[str, Any] = {}
     policy = None
+    times = None
     if planner == "shortest":
         cost_model = "fipp"
     weight = 0.0 if planner == "shortest" else cfg.flow_weight
@@ -229,11 +230,11 @@ def plan(
                 f"trajectory rollout did not reach the goal within {cfg.rollout.max_time_s:g} s "
                 f"(stopped {np.hypot(*(rr.xy[-1] - problem.goal_xy)):.2f} m from it)", problem.where
             )
-        xy, expanded = rr.xy, rr.arcs_evaluated
+        xy, expanded, times = rr.xy, rr.arcs_evaluated, rr.times
         cost = float(rr.times[-1])
         extra = {"rollout_time_s": round(float(rr.times[-1]), 3), "rollout_cycles": rr.cycles}
     ms = (time.perf_counter() - t0) * 1e3
-    metrics = plan_metrics(problem, xy, cfg, pedestrians)
+    metrics = plan_metrics(problem, xy, cfg, pedestrians, times)
     label = {"shortest": "length", "rollout": "time_s"}.get(planner, cost_model)
     return Plan(planner, label, xy, float(cost), int(expanded), ms, metrics, extra, policy)
 
@@ -300,18 +301,24 @@ def _resample(xy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def pedestrian_distance(
-    problem: PlanProblem, xy: np.ndarray, cfg: PlanConfig, pedestrians: Pedestrians | None
+    problem: PlanProblem, xy: np.ndarray, cfg: PlanConfig, pedestrians: Pedestrians | None,
+    times: np.ndarray | None = None,
 ) -> tuple[float | None, str]:
     """Smallest robot-pedestrian distance (m) along a path, and where pedestrians came from.
 
     With tracks: the robot follows the path at ``robot_speed_mps`` from the plan time; at each
     point the pedestrians of the nearest recorded frame, moved at constant velocity to that
-    time. Without: the nearest cell whose flow is at least ``crowd_min_speed_mps`` (the crowd
-    the field predicts). None when there are no pedestrians at all.
+    time; ``times`` (s after the plan time, one per point of ``xy``) replaces that timing for
+    a trajectory that carries its own (the rollout's, which may wait). Without tracks: the
+    nearest cell whose flow is at least ``crowd_min_speed_mps`` (the crowd the field
+    predicts). None when there are no pedestrians at all.
     """
     pts, s = _resample(xy, 0.1)
     if pedestrians is not None and len(pedestrians):
-        tq = problem.time + s / cfg.robot_speed_mps
+        if times is not None:
+            pts, tq = xy, problem.time + np.asarray(times, dtype=float)
+        else:
+            tq = problem.time + s / cfg.robot_speed_mps
         best = np.inf
         for ti, p in zip(tq, pts):
             ped, _ = pedestrians.at(float(ti))
@@ -327,10 +334,11 @@ def pedestrian_distance(
     return float(dist[iy[inside], ix[inside]].min()) if inside.any() else None, "field"
 
 
-def plan_metrics(problem: PlanProblem, xy: np.ndarray, cfg: PlanConfig, pedestrians: Pedestrians | None = None) -> dict[str, Any]:
+def plan_metrics(problem: PlanProblem, xy: np.ndarray, cfg: PlanConfig, pedestrians: Pedestrians | None = None,
+                 times: np.ndarray | None = None) -> dict[str, Any]:
     """Length, flow cost, counter-flow distance and pedestrian clearance of a path (all planners alike)."""
     L, flow, along = path_flow_terms(problem, xy, cfg)
-    dmin, source = pedestrian_distance(problem, xy, cfg, pedestrians)
+    dmin, source = pedestrian_distance(problem, xy, cfg, pedestrians, times)
     return {
         "length_m": round(float(L.sum()), 6),
         "flow_cost": round(float(flow.sum()), 6),
