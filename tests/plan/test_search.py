@@ -146,3 +146,19 @@ def test_lao_matches_value_iteration_with_drift(start, goal, upwind: bool) -> No
     else:  # with the crowd the heuristic is tight and keeps LAO* off most of the grid
         assert lao.expanded < 0.25 * free.size
         assert lao.cost >= det.cost - 1e-9
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=200, deadline=None)
+@given(fx=st.floats(-3, 3), fy=st.floats(-3, 3), ang=st.floats(0, 2 * np.pi))
+def test_flow_penalty_is_bounded_and_zero_with_the_flow(fx: float, fy: float, ang: float) -> None:
+    ref, sat = 1.0, 2.0
+    ux, uy = np.cos(ang), np.sin(ang)
+    pen = C.flow_penalty(fx, fy, ux, uy, ref, sat)
+    m = np.hypot(fx, fy)
+    assert -1e-12 <= pen <= min(m, sat) / ref + 1e-12
+    if m > 1e-9:
+        assert C.flow_penalty(fx, fy, fx / m, fy / m, ref, sat) == pytest.approx(0.0, abs=1e-12)
+        assert C.flow_penalty(fx, fy, -fx / m, -fy / m, ref, sat) == pytest.approx(min(m, sat) / ref)
