@@ -71,11 +71,12 @@ def _save(fig: Any, dest: Path) -> Path:
 
 
 def field_figures(field: FlowField, out_dir: str | Path, frame: int | None = None) -> list[Path]:
-    """Write ``flow_frame.png`` (frame ``frame``; default the one with most known cells)
+    """Write ``flow_frame.png`` (frame ``frame``; default the one with most moving cells)
     and ``flow_mean.png`` (time average) into ``out_dir``; return their paths."""
     out_dir = Path(out_dir)
-    if frame is None:
-        frame = int(np.argmax(field.known.reshape(len(field.times), -1).sum(axis=1))) if len(field.times) else 0
+    if frame is None and len(field.times):
+        moving = field.known & ((field.u != 0) | (field.v != 0))
+        frame = int(np.argmax(moving.reshape(len(field.times), -1).sum(axis=1)))
     paths = []
     for name, fr in (("flow_frame.png", frame), ("flow_mean.png", None)):
         fig, ax = plt.subplots(figsize=(7, 6))
