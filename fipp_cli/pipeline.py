@@ -18,6 +18,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .config import FippConfig
+from .config.report import stage_config_hash
 from .errors import BadInputError, UsageError
 from .session import SESSION_FILE, TRACKS_FILE, VISIBILITY_FILE, Session, file_hash, write_json_atomic
 
@@ -150,11 +151,6 @@ class RunResult:
 def _digest(*parts: Any) -> str:
     blob = json.dumps(parts, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
-
-
-def _section_hashes(cfg: FippConfig, *names: str) -> str:
-    d = cfg.to_dict()
-    return _digest(*[d[n] for n in names])
 
 
 def _optional_hash(path: Path) -> str | None:
@@ -327,7 +323,7 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
 
     t0 = time.perf_counter()
     events("extract", "start", {})
-    ins, conf = _digest(tracks_hash, vis_hash), cfg.section_hash("extract")
+    ins, conf = _digest(tracks_hash, vis_hash), stage_config_hash(cfg.to_dict(), "extract")
     field = None
     outs = [FLOW_FILE, "flow_frame.png", "flow_mean.png"]
     if _is_current(session, "extract", ins, conf):
@@ -352,7 +348,7 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
     # validate
     t0 = time.perf_counter()
     events("validate", "start", {})
-    ins, conf = _digest(tracks_hash, vis_hash, flow_hash), _section_hashes(cfg, "validate", "extract")
+    ins, conf = _digest(tracks_hash, vis_hash, flow_hash), stage_config_hash(cfg.to_dict(), "validate")
     rec = stage_record(session, "validate")
     if _is_current(session, "validate", ins, conf):
         finish("validate", "skipped", t0, list(rec.get("outputs") or {}))
@@ -379,7 +375,7 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
         rc = cfg.report
         spec = {"auto": [rc.query_min_speed_mps, rc.query_margin_m, rc.query_min_length_m]}
     ins = _digest(tracks_hash, vis_hash, flow_hash, spec)
-    conf = _digest(cfg.to_dict()["plan"], list(cfg.report.compare_planners))
+    conf = stage_config_hash(cfg.to_dict(), "plan")
     if _is_current(session, "plan", ins, conf):
         rec = stage_record(session, "plan")
         finish("plan", "skipped", t0, list(rec.get("outputs") or {}))
@@ -396,7 +392,7 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
     info = session.info
     upstream = {n: {k: (info.get("stages") or {}).get(n, {}).get(k) for k in ("inputs_hash", "config_hash", "outputs")}
                 for n in STAGE_INPUTS["report"]}
-    ins, conf = _digest(upstream), _digest(cfg.to_dict())
+    ins, conf = _digest(upstream), stage_config_hash(cfg.to_dict(), "report")
     if _is_current(session, "report", ins, conf):
         rec = stage_record(session, "report")
         finish("report", "skipped", t0, list(rec.get("outputs") or {}))
@@ -404,7 +400,8 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
         from .report import write_report
 
         with bars("report") as bar:
-            written = write_report(session, cfg, field=get_field(), progress=bar)
+            written = write_report(session, cfg, field=get_field(), progress=bar,
+                                   config_source="the settings of this fipp run")
         outs = [Path(p).name for p in written.values()]
         _record_stage(session, "report", ins, conf, outs, time.perf_counter() - t0)
         finish("report", "ran", t0, outs)

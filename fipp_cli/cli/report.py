@@ -27,20 +27,27 @@ def command(session_dir: str, no_mcap: bool, config_path: str | None, as_json: b
                  field (foxglove.Grid and arrows), tracked and reconstructed paths,
                  people, planned paths (foxglove.SceneUpdate), JSON-encoded
 
-    Stages that did not run are reported as missing. See docs/report.md.
+    The effective configuration shown (and used for the report's own settings) is --config,
+    else the one the session's latest stage recorded. Stages that did not run are reported
+    as missing. See docs/report.md.
     """
     from ..config import replace_path
     from ..report import write_report
+    from ..report.metrics import recorded_config
     from ..session import Session
 
-    cfg = load(config_path)
-    if no_mcap:
-        cfg = replace_path(cfg, "report.mcap", False)
     session = Session(session_dir)
     if not session.exists():
         raise BadInputError("not a fipp session (no session.json); run 'fipp run' or 'fipp ingest' first", session_dir)
+    if config_path:
+        cfg, source = load(config_path), f"--config {config_path}"
+    else:
+        cfg, source = recorded_config(session)
+        source = f"as recorded in {source}" if source != "defaults" else "the defaults (no stage recorded one)"
+    if no_mcap:
+        cfg = replace_path(cfg, "report.mcap", False)
     with progress_bar("report", enabled=not as_json) as bar:
-        written = write_report(session, cfg, progress=bar)
+        written = write_report(session, cfg, progress=bar, config_source=source)
     out = {k: str(v) for k, v in written.items()}
     if as_json:
         echo_json({"session": str(session.path), "outputs": out})

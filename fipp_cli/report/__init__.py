@@ -20,7 +20,7 @@ REPORT_MD = "report.md"
 
 
 def write_report(session: "Session", cfg: "FippConfig", field: "FlowField | None" = None,
-                 progress: Callable[[int, int], None] | None = None) -> dict[str, Path]:
+                 progress: Callable[[int, int], None] | None = None, config_source: str = "this run") -> dict[str, Path]:
     """Write the report files of ``session``; return ``{role: path}`` of every file written.
 
     Reads what the stages left in the session (whatever subset exists); draws the figures the
@@ -39,7 +39,7 @@ def write_report(session: "Session", cfg: "FippConfig", field: "FlowField | None
     steps = 6
     tick = progress or (lambda done, total: None)
     tick(0, steps)
-    data = collect(session, cfg, field)
+    data = collect(session, cfg, field, config_source)
     written: dict[str, Path] = {}
     figures: dict[str, str] = {}
     if data.tracks is not None and len(data.tracks):

@@ -12,6 +12,7 @@ from typing import Any
 
 import yaml
 
+from ..config.report import stage_config_hash
 from .metrics import ReportData, horizon_of_key
 
 
@@ -231,11 +232,16 @@ def _planning(data: ReportData, figures: dict[str, str]) -> Section:
                            "nearest pedestrian", "expanded", "planning time"], rows,
                           "Every planner on the same query and flow frame, measured alike"))
     drows = []
-    for k in sorted(k for k in m if "_vs_shortest." in k):
-        drows.append([k.split(".")[1].replace("_vs_shortest", ""), k.split(".")[2].replace("delta_", ""), fmt(m[k], "", 3)])
+    for p in pl.get("plans") or []:
+        n = p["planner"]
+        if f"plan.{n}_vs_shortest.delta_flow_cost" in m:
+            d = lambda k: m.get(f"plan.{n}_vs_shortest.delta_{k}")  # noqa: E731
+            drows.append([n, fmt(d("length_m"), " m", 2), fmt(d("flow_cost"), "", 2), fmt(d("fipp_cost"), "", 2),
+                          fmt(d("counterflow_m"), " m", 2), fmt(d("min_pedestrian_distance_m"), " m", 2)])
     if drows:
-        s.tables.append(Table(["planner", "metric", "minus shortest path"], drows,
-                              "Differences to the flow-unaware shortest path (negative flow cost: less against the flow)"))
+        s.tables.append(Table(["planner", "length", "flow cost", "fipp cost", "against the flow", "nearest pedestrian"],
+                              drows, "Minus the flow-unaware shortest path (negative flow cost: less against the flow; "
+                                     "positive nearest pedestrian: more clearance)"))
     for name, why in (pl.get("failed") or {}).items():
         s.paragraphs.append(f"{name}: no path ({why}).")
     if "plan" in figures:
@@ -247,15 +253,18 @@ def _planning(data: ReportData, figures: dict[str, str]) -> Section:
 def _configuration(data: ReportData) -> Section:
     s = Section("Configuration and versions", "configuration")
     stages = data.info.get("stages") or {}
+    s.paragraphs.append(f"Effective configuration: {data.config_source}.")
     rows = []
     for name in ("ingest", "extract", "validate", "plan", "report"):
         r = stages.get(name)
         if r:
-            rows.append([name, str(r.get("inputs_hash", "")), str(r.get("config_hash", "")),
+            same = r.get("config_hash") == stage_config_hash(data.config, name)
+            rows.append([name, str(r.get("inputs_hash", "")), str(r.get("config_hash", "")), "yes" if same else "no",
                          fmt(r.get("seconds"), " s", 2) if r.get("seconds") is not None else "n/a"])
     if rows:
-        s.tables.append(Table(["stage", "inputs hash", "settings hash", "last run took"], rows,
-                              "What each stage was last computed from (fipp run skips a stage when both are unchanged)"))
+        s.tables.append(Table(["stage", "inputs hash", "settings hash", "with the settings below", "last run took"],
+                              rows, "What each stage was last computed from (fipp run skips a stage when both "
+                                    "hashes are unchanged)"))
     s.tables.append(Table(["package", "version"], [[k, v] for k, v in data.versions.items()], "Versions"))
     s.pre_title = "Effective configuration (YAML, as --config accepts it)"
     s.pre = yaml.safe_dump(data.config, sort_keys=False, default_flow_style=None, width=100)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import html
 import os
+import re
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -45,12 +46,12 @@ pre { background:var(--band); border:1px solid var(--line); padding:10px; font-s
 footer { color:var(--muted); font-size:12px; text-align:center; padding:14px; }
 """
 
-_NUMERIC_START = set("-0123456789")
+_NUMERIC = re.compile(r"-?\d[\d.,]*( ?(m|s|ms|m/s|MB|deg))?")
 WIDE_FIGURES = {"report_recording.png", "report_flow_frames.png", "plan_compare.png", "plan.png"}
 
 
 def _cell(text: str, tag: str = "td") -> str:
-    cls = ' class="num"' if tag == "td" and text[:1] in _NUMERIC_START and len(text) < 24 else ""
+    cls = ' class="num"' if tag == "td" and _NUMERIC.fullmatch(text) else ""
     return f"<{tag}{cls}>{html.escape(text)}</{tag}>"
 
 

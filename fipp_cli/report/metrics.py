@@ -59,6 +59,7 @@ class ReportData:
     versions: dict[str, str]
     metrics: dict[str, Any] = field(default_factory=dict)
     labels: dict[str, str] = field(default_factory=dict)
+    config_source: str = "this run"
 
     @property
     def name(self) -> str:
@@ -118,7 +119,41 @@ def _plans_of(session: Session) -> dict[str, Any] | None:
             "config": single.get("config")}
 
 
-def collect(session: Session, cfg: FippConfig, field: FlowField | None = None) -> ReportData:
+def recorded_config(session: Session) -> tuple[FippConfig, str]:
+    """The configuration the session's outputs were made with: the one recorded by the most
+    downstream stage (plan_compare.json, plan.json, the validation, flow.npz, session.json),
+    layered on today's defaults; the defaults when none can be read. Returns (config, source)."""
+    from ..config import config_from_dict
+
+    session.require()
+    info = session.info
+    candidates: list[tuple[str, Any]] = []
+    for name in ("plan_compare.json", "plan.json"):
+        doc = _read_json(session.file(name)) if session.file(name).is_file() else None
+        candidates.append((name, (doc or {}).get("config")))
+    candidates.append(("session.json (validate)", (info.get("validate") or {}).get("config")))
+    if session.file("flow.npz").is_file():
+        try:
+            with np.load(session.file("flow.npz"), allow_pickle=False) as z:
+                meta = json.loads(str(z["meta_json"])) if "meta_json" in z.files else {}
+        except (OSError, ValueError):
+            meta = {}
+        candidates.append(("flow.npz", meta.get("config")))
+    candidates.append(("session.json", info.get("config")))
+    for source, data in candidates:
+        if isinstance(data, dict) and data:
+            # the simulate section does not shape a session's results (and fixed-length tuples in
+            # it do not round-trip through config_from_dict today): today's defaults stand for it
+            data = {k: v for k, v in data.items() if k != "simulate"}
+            try:
+                return config_from_dict(data), source
+            except BadInputError:
+                continue  # made by another fipp version: try the next record
+    return FippConfig(), "defaults"
+
+
+def collect(session: Session, cfg: FippConfig, field: FlowField | None = None,
+            config_source: str = "this run") -> ReportData:
     """Read what the stages wrote into ``session`` and compute the report's metrics."""
     session.require()
     info = session.info
@@ -128,6 +163,7 @@ def collect(session: Session, cfg: FippConfig, field: FlowField | None = None) -
     data = ReportData(
         session=session, info=info, config=cfg.to_dict(), field=field, tracks=tracks,
         poses=session.read_poses(), validate=info.get("validate"), plans=_plans_of(session), versions=versions(),
+        config_source=config_source,
     )
     data.metrics, data.labels = compute_metrics(data)
     return data
