@@ -35,6 +35,8 @@ def main() -> int:
     ap.add_argument("--models", default="langevin,kernel,paper")
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--loo-tracks", type=int, default=None)
+    ap.add_argument("--protocols", default="reconstruction,loo,forecast")
+    ap.add_argument("--tag", default="", help="suffix of the session folders (for variants)")
     ap.add_argument("--extra", action="append", default=[], metavar="PATH=VALUE",
                     help="another setting, e.g. validate.time_sampling=hold (repeatable)")
     ap.add_argument("--recording", action="append", default=[], metavar="NAME=PATH",
@@ -62,17 +64,17 @@ def main() -> int:
                 key, val = spec.split("=", 1)
                 cfg = replace_path(cfg, key, json.loads(val) if val[:1] in "0123456789-[{tfn" else val)
             t0 = time.perf_counter()
-            session = open_or_ingest(path, Path(args.out) / f"{name}-{model}", cfg, fmt)
+            session = open_or_ingest(path, Path(args.out) / f"{name}-{model}{args.tag}", cfg, fmt)
             field = ensure_flow(session, cfg)
             t1 = time.perf_counter()
-            result = validate_session(session, field, cfg)
+            result = validate_session(session, field, cfg, args.protocols.split(","))
             t2 = time.perf_counter()
             cliff = cliff_for(field, CLIFF, cfg) if name == "thor1" else None
             ref = cliff_reference(session.read_tracks(), CLIFF, cfg) if name == "thor1" else None
             figs = validation_figures(result, field, session.path, cliff, cfg.validate.figure_tracks)
             summary = write_validation(session, result, cliff, figs, t2 - t0, ref)
             summary.pop("config")
-            summary.update(set=name, extract_s=round(t1 - t0, 2), validate_s=round(t2 - t1, 2),
+            summary.update(set=name, extra=args.extra, extract_s=round(t1 - t0, 2), validate_s=round(t2 - t1, 2),
                            session=str(session.path))
             results.append(summary)
             print(json.dumps(summary), flush=True)

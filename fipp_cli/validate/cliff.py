@@ -72,6 +72,8 @@ class CliffComparison:
                 median_angle_deg=float(np.median(a)),
                 within_30_deg=float((a <= 30).mean()),
                 within_90_deg=float((a <= 90).mean()),
+                opposite_150_deg=float((a >= 150).mean()),
+                axial_mean_deg=float(np.minimum(a, 180 - a).mean()),
             )
             near = self.cells.loc[self.cells["compared"], "nearest_component_deg"].to_numpy()
             out.update(nearest_component_mean_deg=float(np.nanmean(near)),
