@@ -407,13 +407,13 @@ def _likely_path(succ, drift, pd, policy, start, goal, nx):  # noqa: ANN001, ANN
 def lao_star(
     mdp: Mdp, start: tuple[int, int], goal: tuple[int, int], hmode: int, res: float, hscale: float,
     lmax: float, epsilon: float = 1e-6, max_iterations: int = 1_000_000, heuristic_kind: str = "hmin",
-    eager: bool = False, hmin_factor: float = 1.5,
+    eager: bool = False, hmin_factor: float = 0.0,
 ) -> LaoResult:
     """Solve the MDP from ``start`` to ``goal`` (cells (iy, ix)) with improved LAO*.
 
     ``heuristic_kind``: ``hmin`` (default) the all-outcomes relaxation (:func:`hmin_kernel`,
-    searched up to ``hmin_factor`` times the start's value), at least the geometric
-    heuristic ``hmode`` of the cost model; ``distance`` that geometric heuristic alone.
+    over all states, or up to ``hmin_factor`` times the start's value when > 0), at least
+    the geometric heuristic ``hmode`` of the cost model; ``distance`` that heuristic alone.
     """
     ny, nx = mdp.shape
     s = int(start[0]) * nx + int(start[1])
