@@ -104,7 +104,7 @@ def command(target: str, out: str | None, threshold: float | None, protocol: str
                        f"{_fmt(r['loo_median_error_m'])}, p90 {_fmt(r['loo_p90_error_m'])}")
         for h, s in r["forecast"].items():
             click.echo(f"forecast {h:>5} s {s['cases']} cases: ADE flow {_fmt(s['flow_ade_m'])}, CVM "
-                       f"{_fmt(s['cvm_ade_m'])}, blend {_fmt(s['blend_ade_m'])}; FDE flow "
+                       f"{_fmt(s['cvm_ade_m'])}, blend {_fmt(s['blend_ade_m'])}, static {_fmt(s['static_ade_m'])}; FDE flow "
                        f"{_fmt(s['flow_fde_m'])}, CVM {_fmt(s['cvm_fde_m'])}, blend {_fmt(s['blend_fde_m'])}")
         if cliff is not None:
             c = summary["cliff"]

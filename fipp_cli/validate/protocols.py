@@ -12,7 +12,9 @@
   leaks in) predicts each pedestrian's next ``H`` s from its position; compared on the
   very same cases with the constant-velocity model (CVM) and with a blend of the
   pedestrian's own velocity (weight ``exp(-lead/blend_tau_s)``) and the flow (the rest,
-  falling back to the own velocity where the field has no estimate). ADE and FDE.
+  falling back to the own velocity where the field has no estimate). ADE and FDE. A
+  ``static`` predictor (the pedestrian stays at ``p(t0)``) is reported beside them: what a
+  predictor that merely stops would score.
 
 The current velocity at ``t0`` is the backward difference of positions over
 ``velocity_window_s`` (never a central difference, which would use ``t0 + dt``).
@@ -35,7 +37,7 @@ from ..tracks import Tracks, finite_difference_velocities
 from .integrate import field_velocity, integrate_paths, known_sampler
 
 PROTOCOLS: tuple[str, ...] = ("reconstruction", "loo", "forecast")
-PREDICTORS: tuple[str, ...] = ("flow", "cvm", "blend")
+PREDICTORS: tuple[str, ...] = ("flow", "cvm", "blend", "static")
 
 #: ``builder(tracks, times) -> FlowField``: a field from a subset of the tracks, on ``times`` only.
 FieldBuilder = Callable[[Tracks, np.ndarray], FlowField]
@@ -44,7 +46,7 @@ Progress = Callable[[int, int], None]
 ROW_COLUMNS: tuple[str, ...] = (
     "protocol", "id", "t0_s", "horizon_s", "n_points",
     "flow_ade_m", "flow_fde_m", "flow_max_m",
-    "cvm_ade_m", "cvm_fde_m", "blend_ade_m", "blend_fde_m",
+    "cvm_ade_m", "cvm_fde_m", "blend_ade_m", "blend_fde_m", "static_ade_m", "static_fde_m",
 )
 _EPS = 1e-6
 
@@ -84,6 +86,8 @@ class HorizonSummary:
     flow_fde_m: float | None
     cvm_fde_m: float | None
     blend_fde_m: float | None
+    static_ade_m: float | None = None
+    static_fde_m: float | None = None
 
     @property
     def flow_beats_cvm(self) -> bool | None:
@@ -397,6 +401,7 @@ def forecast(
             d = {
                 "flow": np.linalg.norm(pred[:m] - truth, axis=-1),
                 "blend": np.linalg.norm(pred[m:] - truth, axis=-1),
+                "static": np.linalg.norm(dense.pos[cand, k0][:, None, :] - truth, axis=-1),
                 "cvm": np.linalg.norm(cvm - truth, axis=-1),
             }
             # error against lead time
@@ -446,7 +451,7 @@ def forecast(
             return float(r[c].mean()) if len(r) else None
         summaries[h] = HorizonSummary(
             h, int(len(r)), m_("flow_ade_m"), m_("cvm_ade_m"), m_("blend_ade_m"),
-            m_("flow_fde_m"), m_("cvm_fde_m"), m_("blend_fde_m"),
+            m_("flow_fde_m"), m_("cvm_fde_m"), m_("blend_fde_m"), m_("static_ade_m"), m_("static_fde_m"),
         )
     keep = lead_cnt > 0
     with np.errstate(invalid="ignore"):

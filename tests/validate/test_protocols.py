@@ -105,6 +105,7 @@ def test_forecast_sees_no_future_and_cvm_is_exact_on_straight_lines(tracks: Trac
         assert s.cvm_ade_m < 1e-9 and s.cvm_fde_m < 1e-9
         assert s.flow_fde_m == pytest.approx(np.hypot(1.0, 0.5) * h, rel=1e-6)
         assert s.cvm_ade_m <= s.blend_ade_m <= s.flow_ade_m
+        assert s.static_fde_m == pytest.approx(np.hypot(1.0, 0.5) * h, rel=1e-6)  # the empty field stops them too
         assert s.flow_beats_cvm is False
     rows = r.rows[r.rows["protocol"] == "forecast"]
     # every predictor has a number on every case: the same cases

@@ -94,8 +94,10 @@ def horizon_figure(result: ValidationResult, dest: Path) -> Path:
     c = result.lead_curve
     if len(c):
         for p, color, label in (("flow", "tab:red", "flow field"), ("cvm", "k", "constant velocity (CVM)"),
-                                ("blend", "tab:green", "blend (own velocity, then flow)")):
-            ax.plot(c["lead_s"], c[f"{p}_m"], "-", color=color, label=label)
+                                ("blend", "tab:green", "blend (own velocity, then flow)"),
+                                ("static", "tab:grey", "static (stays at p(t0))")):
+            if f"{p}_m" in c:
+                ax.plot(c["lead_s"], c[f"{p}_m"], "--" if p == "static" else "-", color=color, label=label)
         ax2 = ax.twinx()
         ax2.plot(c["lead_s"], c["cases"], ":", color="grey", lw=1)
         ax2.set_ylabel("cases (dotted)", color="grey")
