@@ -28,3 +28,18 @@ def test_flow_is_recomputed_when_its_settings_change(tmp_path: Path) -> None:
     ensure_flow(s, cfg)
     assert flow_is_current(s, cfg)
     assert not flow_is_current(s, replace_path(cfg, "extract.model", "kernel"))
+
+
+def test_outputs_follow_the_umask(tmp_path: Path) -> None:
+    import os
+    import stat
+
+    cfg = replace_path(FippConfig(), "ingest.dt_s", 0.4)
+    old = os.umask(0o022)
+    try:
+        s = open_or_ingest(DATA / "zara01_head.txt", tmp_path / "s", cfg)
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "s" / "tracks.parquet").stat().st_mode) == 0o644
+    assert stat.S_IMODE((tmp_path / "s").stat().st_mode) == 0o755
+    assert s.exists()
