@@ -19,7 +19,7 @@ import numpy as np
 
 from .config import FippConfig
 from .config.report import stage_config_hash
-from .errors import BadInputError, UsageError
+from .errors import BadInputError, FippError, UsageError
 from .session import SESSION_FILE, TRACKS_FILE, VISIBILITY_FILE, Session, file_hash, write_json_atomic
 
 Progress = Callable[[int, int], None]
@@ -134,6 +134,7 @@ class RunResult:
     query: dict[str, Any] | None
     validation_passed: bool | None
     report: dict[str, str]
+    errors: tuple[tuple[str, FippError], ...] = ()  # stages (validate, plan) that could not run, and why
 
     def summary(self) -> dict[str, Any]:
         """JSON-able summary (what ``fipp run --json`` prints per recording)."""
@@ -145,6 +146,7 @@ class RunResult:
             "validation_passed": self.validation_passed,
             "query": self.query,
             "report": self.report,
+            "errors": {name: str(exc) for name, exc in self.errors},
         }
 
 
@@ -290,7 +292,10 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
     unchanged on disk. ``start``/``goal`` give the query (else :func:`auto_query`); ``t`` the
     flow frame time of a given query (default: the last frame, as ``fipp plan``). ``bars(stage)``
     gives a progress context per stage; ``events(stage, "start"|"done", info)`` reports progress.
-    A failed validation check does not stop the job (the report shows it).
+    A failed validation check does not stop the job (the report shows it); nor does a
+    validate or plan stage that cannot run on this input (no track long enough, no flow to
+    cross, no path): its error is recorded in session.json, shown in the report and returned
+    in ``RunResult.errors``; the stage is retried on the next run.
     """
     if (start is None) != (goal is None):
         raise UsageError("give both --start and --goal, or neither (automatic query)")
@@ -299,10 +304,19 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
     target = Path(target)
     done: list[StageRun] = []
 
+    errors: list[tuple[str, FippError]] = []
+
     def finish(name: str, status: str, t0: float, outputs: list[str] | tuple[str, ...] = ()) -> None:
         sr = StageRun(name, status, time.perf_counter() - t0, tuple(outputs))
         done.append(sr)
         events(name, "done", {"status": status, "seconds": sr.seconds, "outputs": list(outputs)})
+
+    def fail(name: str, exc: FippError, ins: str, conf: str, t0: float) -> None:
+        """A stage that cannot run on this input: recorded (retried next time), reported, returned."""
+        errors.append((name, exc))
+        _record_stage(session, name, ins, conf, [], time.perf_counter() - t0, error=str(exc))
+        events(name, "failed", {"error": str(exc)})
+        finish(name, "failed", t0)
 
     # ingest
     t0 = time.perf_counter()
@@ -356,14 +370,18 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
         from .report.figures.validate import validation_figures
         from .validate import validate_session, write_validation
 
-        with bars("validate") as bar:
-            result = validate_session(session, get_field(), cfg, progress=bar)
-        figs = validation_figures(result, get_field(), session.path, None, cfg.validate.figure_tracks)
-        write_validation(session, result, None, figs, time.perf_counter() - t0)
-        outs = ["validation.parquet", *[p.name for p in figs]]
-        _record_stage(session, "validate", ins, conf, outs, time.perf_counter() - t0, passed=result.passed)
-        finish("validate", "ran", t0, outs)
-    passed = (session.info.get("validate") or {}).get("passed")
+        try:
+            with bars("validate") as bar:
+                result = validate_session(session, get_field(), cfg, progress=bar)
+        except FippError as exc:
+            fail("validate", exc, ins, conf, t0)
+        else:
+            figs = validation_figures(result, get_field(), session.path, None, cfg.validate.figure_tracks)
+            write_validation(session, result, None, figs, time.perf_counter() - t0)
+            outs = ["validation.parquet", *[p.name for p in figs]]
+            _record_stage(session, "validate", ins, conf, outs, time.perf_counter() - t0, passed=result.passed)
+            finish("validate", "ran", t0, outs)
+    passed = None if errors else (session.info.get("validate") or {}).get("passed")
 
     # plan
     t0 = time.perf_counter()
@@ -380,17 +398,23 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
         rec = stage_record(session, "plan")
         finish("plan", "skipped", t0, list(rec.get("outputs") or {}))
     else:
-        with bars("plan") as bar:
-            outs = plan_stage(session, get_field(), cfg, start, goal, t, bar)
-        _record_stage(session, "plan", ins, conf, outs, time.perf_counter() - t0)
-        finish("plan", "ran", t0, outs)
-    query = _read_json(session.file(PLAN_COMPARE_FILE)).get("query")
+        try:
+            with bars("plan") as bar:
+                outs = plan_stage(session, get_field(), cfg, start, goal, t, bar)
+        except FippError as exc:
+            fail("plan", exc, ins, conf, t0)
+        else:
+            _record_stage(session, "plan", ins, conf, outs, time.perf_counter() - t0)
+            finish("plan", "ran", t0, outs)
+    query = None
+    if "plan" not in {name for name, _ in errors} and session.file(PLAN_COMPARE_FILE).is_file():
+        query = _read_json(session.file(PLAN_COMPARE_FILE)).get("query")
 
     # report
     t0 = time.perf_counter()
     events("report", "start", {})
     info = session.info
-    upstream = {n: {k: (info.get("stages") or {}).get(n, {}).get(k) for k in ("inputs_hash", "config_hash", "outputs")}
+    upstream = {n: {k: (info.get("stages") or {}).get(n, {}).get(k) for k in ("inputs_hash", "config_hash", "outputs", "error")}
                 for n in STAGE_INPUTS["report"]}
     ins, conf = _digest(upstream), stage_config_hash(cfg.to_dict(), "report")
     if _is_current(session, "report", ins, conf):
@@ -407,7 +431,7 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
         finish("report", "ran", t0, outs)
     rec = stage_record(session, "report")
     report = {n: str(session.file(n)) for n in (rec.get("outputs") or {})}
-    return RunResult(session, tuple(done), query, passed, report)
+    return RunResult(session, tuple(done), query, passed, report, tuple(errors))
 
 
 def _read_json(path: Path) -> dict[str, Any]:

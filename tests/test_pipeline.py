@@ -120,3 +120,25 @@ def test_cli_run_several_recordings_index_and_json(tmp_path: Path) -> None:
     assert r.exit_code == 2 and "--goal" in r.output
     r = runner.invoke(cli, ["run", str(tmp_path / "nothing*.bag"), "-o", str(tmp_path / "x")])
     assert r.exit_code == 2
+
+
+def test_a_stage_that_cannot_run_is_reported_and_retried(tmp_path: Path) -> None:
+    cfg = config_from_dict({**FAST, "report": {**FAST["report"], "query_min_speed_mps": 50.0}})
+    out = tmp_path / "zara"
+    res = run(TABLE, out, cfg)
+    assert _statuses(res)["plan"] == "failed" and _statuses(res)["report"] == "ran"
+    assert [name for name, _ in res.errors] == ["plan"] and isinstance(res.errors[0][1], UsageError)
+    html = (out / "report.html").read_text()
+    assert "Planning could not run" in html and "query_min_speed_mps" in html
+    again = run(TABLE, out, cfg)
+    assert _statuses(again)["plan"] == "failed" and _statuses(again)["validate"] == "skipped"
+    r = CliRunner().invoke(cli, ["run", str(out), "--config", str(_yaml(tmp_path, cfg))])
+    assert r.exit_code == 2 and "plan:" in r.output
+
+
+def _yaml(tmp_path: Path, cfg) -> Path:
+    import yaml
+
+    p = tmp_path / "cfg.yaml"
+    p.write_text(yaml.safe_dump({k: v for k, v in cfg.to_dict().items() if k != "simulate"}))
+    return p

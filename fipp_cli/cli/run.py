@@ -99,7 +99,9 @@ def command(recordings: tuple[str, ...], out: str | None, start: str | None, goa
 
     A stage whose inputs and settings did not change since its last run is skipped (hashes
     in session.json "stages"); changing a setting reruns only the stages downstream of it.
-    A failed validation check does not stop the job; --check turns it into exit 1.
+    A failed validation check does not stop the job; --check turns it into exit 1. A
+    validate or plan stage that cannot run (no track long enough, no flow to cross, no
+    path) is shown in the report and makes the command exit 2 after writing it.
 
     Example: fipp run sample_data/single_flow.bag -o out/demo
     """
@@ -133,7 +135,11 @@ def command(recordings: tuple[str, ...], out: str | None, start: str | None, goa
         say(f"{tag}{rec}")
 
         def events(stage: str, what: str, data: dict) -> None:
-            if what == "done":
+            if what == "failed":
+                say(f"  {stage:<9}could not run: {data['error']}")
+            elif what == "done" and data["status"] == "failed":
+                pass
+            elif what == "done":
                 verb = "unchanged, skipped" if data["status"] == "skipped" else f"done in {data['seconds']:.1f} s"
                 say(f"  {stage:<9}{verb}")
             elif sys.stderr.isatty() and not as_json:
@@ -143,12 +149,16 @@ def command(recordings: tuple[str, ...], out: str | None, start: str | None, goa
             return progress_bar(f"  {stage}", enabled=not as_json)
 
         try:
-            results.append(run(rec, dest, cfg, p0, p1, t, fmt, bars, events))
+            res = run(rec, dest, cfg, p0, p1, t, fmt, bars, events)
         except FippError as exc:
             if not batch:
                 raise
             failures.append((rec, exc))
             say(f"  failed: {exc}")
+            continue
+        results.append(res)
+        for stage, exc in res.errors:  # the report was written; the recording still counts as failed
+            failures.append((rec, type(exc)(f"{stage}: {exc.message}", exc.path)))
     index = None
     if batch and results:
         index = _write_index(Path(out), results)  # type: ignore[arg-type]
@@ -163,8 +173,10 @@ def command(recordings: tuple[str, ...], out: str | None, start: str | None, goa
             click.echo(f"index    {index}")
     if failures:
         first = failures[0][1]
+        if len(paths) == 1:
+            raise first
         msg = "; ".join(f"{p.name}: {e}" for p, e in failures)
-        raise type(first)(f"{len(failures)} of {len(paths)} recordings failed: {msg}")
+        raise type(first)(f"{len({p for p, _ in failures})} of {len(paths)} recordings failed: {msg}")
     failed_check = [r for r in results if r.validation_passed is False]
     if check and failed_check:
         raise CheckFailedError(f"{len(failed_check)} of {len(results)} recordings fail the validation check: "

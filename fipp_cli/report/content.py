@@ -159,6 +159,10 @@ def _flow(data: ReportData, figures: dict[str, str]) -> Section | None:
 def _validation(data: ReportData) -> Section:
     m, val = data.metrics, data.validate
     s = Section("Validation", "validation")
+    if "validate" in data.stage_errors:
+        s.badge = ("could not run", "fail")
+        s.paragraphs.append(f"Validation could not run: {data.stage_errors['validate']}")
+        return s
     if not val:
         s.paragraphs.append("Not validated: run `fipp validate` (or `fipp run`).")
         return s
@@ -206,6 +210,10 @@ def _validation(data: ReportData) -> Section:
 def _planning(data: ReportData, figures: dict[str, str]) -> Section:
     m, pl = data.metrics, data.plans
     s = Section("Planning", "planning")
+    if "plan" in data.stage_errors:
+        s.badge = ("could not run", "fail")
+        s.paragraphs.append(f"Planning could not run: {data.stage_errors['plan']}")
+        return s
     if not pl:
         s.paragraphs.append("No plan: run `fipp plan` (or `fipp run`).")
         return s

@@ -60,6 +60,7 @@ class ReportData:
     metrics: dict[str, Any] = field(default_factory=dict)
     labels: dict[str, str] = field(default_factory=dict)
     config_source: str = "this run"
+    stage_errors: dict[str, str] = field(default_factory=dict)  # stages fipp run could not run, and why
 
     @property
     def name(self) -> str:
@@ -160,10 +161,12 @@ def collect(session: Session, cfg: FippConfig, field: FlowField | None = None,
     if field is None and session.file("flow.npz").is_file():
         field = FlowField.load(session.file("flow.npz"))
     tracks = session.read_tracks().table if session.file("tracks.parquet").is_file() else None
+    stage_errors = {n: str(r["error"]) for n, r in (info.get("stages") or {}).items() if isinstance(r, dict) and r.get("error")}
     data = ReportData(
-        session=session, info=info, config=cfg.to_dict(), field=field, tracks=tracks,
-        poses=session.read_poses(), validate=info.get("validate"), plans=_plans_of(session), versions=versions(),
-        config_source=config_source,
+        session=session, info=info, config=cfg.to_dict(), field=field, tracks=tracks, poses=session.read_poses(),
+        validate=None if "validate" in stage_errors else info.get("validate"),
+        plans=None if "plan" in stage_errors else _plans_of(session), versions=versions(),
+        config_source=config_source, stage_errors=stage_errors,
     )
     data.metrics, data.labels = compute_metrics(data)
     return data
@@ -196,6 +199,8 @@ def compute_metrics(data: ReportData) -> tuple[dict[str, Any], dict[str, str]]:
     tr = info.get("tracks") or {}
     tm = info.get("time") or {}
     labels["recording.name"] = data.name
+    for stage, why in data.stage_errors.items():
+        labels[f"{stage}.error"] = why
     labels["recording.format"] = str((info.get("source") or {}).get("format", ""))
     labels["recording.fixed_frame"] = str(info.get("fixed_frame", ""))
     m["recording.duration_s"] = _num(tm.get("duration_s"))
