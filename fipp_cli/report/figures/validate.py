@@ -74,14 +74,16 @@ def error_histogram(result: ValidationResult, dest: Path) -> Path:
         e = e[np.isfinite(e)]
         if e.size:
             vals[proto] = (e, color)
+    lo = 1e-3
     if vals:
-        hi = max(float(np.percentile(e, 99)) for e, _ in vals.values())
-        bins = np.linspace(0, max(hi, 2 * result.threshold_m), 40)
+        hi = max(float(e.max()) for e, _ in vals.values())
+        bins = np.logspace(np.log10(lo), np.log10(max(hi, 2 * result.threshold_m) * 1.01), 45)
         for proto, (e, color) in vals.items():
-            ax.hist(np.clip(e, 0, bins[-1]), bins=bins, alpha=0.55, color=color,
+            ax.hist(np.clip(e, lo, bins[-1]), bins=bins, alpha=0.55, color=color,
                     label=f"{proto} (n={e.size}, mean {e.mean():.3f} m)")
+        ax.set_xscale("log")
     ax.axvline(result.threshold_m, color="k", ls="--", lw=1, label=f"threshold {result.threshold_m:g} m")
-    ax.set_xlabel("per-track mean distance to the tracked path (m; last bin holds the rest)")
+    ax.set_xlabel("per-track mean distance to the tracked path (m, log scale; below 1 mm in the first bin)")
     ax.set_ylabel("tracks")
     ax.set_title(f"validation errors ({result.model})")
     ax.legend(fontsize=8)
