@@ -87,13 +87,17 @@ def command(target: str, start: str, goal: str, t: float | None, planner: str | 
     main, base = plan_with_baseline(problem, cfg.plan, pedestrians=peds)
     inputs = {"session": str(session.path), "flow_hash": file_hash(flow_path) if flow_path.is_file() else None,
               "flow_model": field.model}
-    written = write_outputs(session.path, problem, main, base, _config(cfg), inputs, figure=not no_figure)
+    rel = problem.time - float(field.times[0])
+    title = f"{main.planner} ({main.cost_model}) and flow-unaware A* on the flow frame at t = {rel:.1f} s"
+    written = write_outputs(session.path, problem, main, base, _config(cfg), inputs, figure=not no_figure,
+                            title=title if base is not None else title.replace(" and flow-unaware A*", ""))
     summary = main.summary()
     if as_json:
         echo_json({**summary, "frame_time_s": problem.time, "baseline": base.summary() if base else None,
                    "outputs": written})
         return
-    click.echo(f"plan     {main.planner} ({main.cost_model}) on frame {problem.frame} (t = {problem.time:.2f} s), "
+    click.echo(f"plan     {main.planner} ({main.cost_model}) on frame {problem.frame} (t = {problem.time:.2f} s, "
+               f"{rel:.1f} s into the field), "
                f"{problem.grid.nx}x{problem.grid.ny} cells of {problem.grid.resolution:g} m")
     for label, p in (("path", main), ("baseline", base)):
         if p is None:

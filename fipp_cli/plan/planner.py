@@ -376,7 +376,7 @@ def compare(main: Plan, base: Plan | None) -> dict[str, Any] | None:
 
 def write_outputs(
     out_dir: str | Path, problem: PlanProblem, main: Plan, base: Plan | None, config: dict[str, Any],
-    inputs: dict[str, Any] | None = None, figure: bool = True,
+    inputs: dict[str, Any] | None = None, figure: bool = True, title: str = "",
 ) -> dict[str, str]:
     """Write ``plan.csv`` (x, y), ``plan.json`` (summary, comparison, query, effective config),
     ``plan.png`` and, for LAO*, ``plan_policy.npz``; atomically. Returns the paths written."""
@@ -397,7 +397,8 @@ def write_outputs(
         from ..report.figures.plan import plan_figure
 
         plans = [main] + ([base] if base is not None else [])
-        plan_figure(problem, plans, out_dir / "plan.png", model=str((inputs or {}).get("flow_model", "flow")))
+        plan_figure(problem, plans, out_dir / "plan.png", title=title,
+                    model=str((inputs or {}).get("flow_model", "flow")))
         written["figure"] = str(out_dir / "plan.png")
     doc = {
         "summary": main.summary(),
