@@ -47,6 +47,8 @@ RULES: tuple[Rule, ...] = (
     Rule("*.planning_ms", "info"),
     Rule("*.seconds", "info"),
     Rule("flow.mean_direction_deg", "info"),  # an angle: wraps at +-180, judged by flow.coherence instead
+    Rule("plan.query.flow_direction_deg", "info"),  # the same; the query's start and goal are compared
+    Rule("recording.size_mb", "info"),  # the container's bytes: re-encoding is not a regression
     Rule("plan.*.path_points", "info"),  # resolution of a path, not its quality
     Rule("validate.passed", "higher"),
     Rule("*_beats_cvm", "higher"),

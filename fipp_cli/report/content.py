@@ -105,9 +105,9 @@ def _recording(data: ReportData, figures: dict[str, str]) -> Section:
     rows = [
         ["source", str(src.get("path", "n/a"))],
         ["format", f"{src.get('format', 'n/a')} ({src.get('storage', '')}, {src.get('encoding', '')})"],
-        ["size", fmt(round((src.get("size_bytes") or 0) / 1e6, 2), " MB", 2) if src.get("size_bytes") else "n/a"],
+        ["size", fmt(m.get("recording.size_mb"), " MB", 2)],
         ["fixed frame", str(info.get("fixed_frame", "n/a"))],
-        ["start / end", f"{_utc(tm.get('start_s'))} / {_utc(tm.get('end_s'))}"],
+        ["start / end", f"{_utc(m.get('recording.start_s'))} / {_utc(m.get('recording.end_s'))}"],
         ["duration", fmt(m.get("recording.duration_s"), " s", 2)],
         ["people tracked", f"{fmt(m.get('recording.people'))} ({fmt(m.get('recording.track_rows'))} positions in "
                            f"{fmt(m.get('recording.track_frames'))} frames)"],
@@ -122,7 +122,8 @@ def _recording(data: ReportData, figures: dict[str, str]) -> Section:
     topics = info.get("topics") or []
     if topics:
         s.tables.append(Table(["topic", "type", "messages"],
-                              [[t.get("name", ""), t.get("type", ""), fmt(t.get("count"))] for t in topics],
+                              [[t.get("name", ""), t.get("type", ""), fmt(m.get(f"recording.topic_messages.{t.get('name', '')}"))]
+                 for t in topics],
                               f"{len(topics)} topics in the recording"))
     if "recording" in figures:
         s.figures.append(Figure(figures["recording"], "Every track in the fixed frame (the sensor's path in black) "
@@ -222,11 +223,12 @@ def _planning(data: ReportData, figures: dict[str, str]) -> Section:
     auto = q.get("auto") or {}
     txt = (f"Query ({how}) from ({fmt(m.get('plan.query.start_x'), '', 2)}, {fmt(m.get('plan.query.start_y'), '', 2)}) m "
            f"to ({fmt(m.get('plan.query.goal_x'), '', 2)}, {fmt(m.get('plan.query.goal_y'), '', 2)}) m on the flow "
-           f"frame {q.get('frame', 'n/a')} at {fmt(m.get('plan.query.time_offset_s'), ' s', 1)} after the start.")
+           f"frame {fmt(m.get('plan.query.frame'))} at {fmt(m.get('plan.query.time_offset_s'), ' s', 1)} after the start.")
     if auto:
-        txt += (f" The dominant flow points at {fmt(auto.get('flow_direction_deg'), ' deg', 1)} through "
-                f"({fmt(auto.get('flow_centroid', [None, None])[0], '', 2)}, "
-                f"{fmt(auto.get('flow_centroid', [None, None])[1], '', 2)}) m ({auto.get('flow_cells')} cells).")
+        txt += (f" The dominant flow points at {fmt(m.get('plan.query.flow_direction_deg'), ' deg', 1)} through "
+                f"({fmt(m.get('plan.query.flow_centroid_x'), '', 2)}, {fmt(m.get('plan.query.flow_centroid_y'), '', 2)}) m "
+                f"({fmt(m.get('plan.query.flow_cells'))} cells at least "
+                f"{fmt(data.config.get('report', {}).get('query_min_speed_mps'), ' m/s', 2)}).")
     s.paragraphs.append(txt)
     rows = []
     for p in pl.get("plans") or []:
@@ -268,7 +270,7 @@ def _configuration(data: ReportData) -> Section:
         if r:
             same = r.get("config_hash") == stage_config_hash(data.config, name)
             rows.append([name, str(r.get("inputs_hash", "")), str(r.get("config_hash", "")), "yes" if same else "no",
-                         fmt(r.get("seconds"), " s", 2) if r.get("seconds") is not None else "n/a"])
+                         fmt(data.metrics.get(f"run.{name}.seconds"), " s", 2)])
     if rows:
         s.tables.append(Table(["stage", "inputs hash", "settings hash", "with the settings below", "last run took"],
                               rows, "What each stage was last computed from (fipp run skips a stage when both "

@@ -9,8 +9,9 @@
 
 Key families (docs/report.md lists them all): ``recording.*`` (what was read), ``flow.*`` (the
 field), ``validate.*`` (every protocol; ``validate.forecast.<horizon>.*`` per horizon, e.g. ``4_8s`` for 4.8 s),
-``plan.query.*`` and ``plan.<planner>.*`` (the planner and its baselines on one query) and
-``plan.<planner>_vs_shortest.*`` (differences to the flow-unaware baseline).
+``plan.query.*`` and ``plan.<planner>.*`` (the planner and its baselines on one query),
+``plan.<planner>_vs_shortest.*`` (differences to the flow-unaware baseline) and
+``run.<stage>.seconds`` (how long each stage last took).
 """
 
 from __future__ import annotations
@@ -209,6 +210,13 @@ def compute_metrics(data: ReportData) -> tuple[dict[str, Any], dict[str, str]]:
     m["recording.track_frames"] = _num(tr.get("frames"))
     m["recording.cloud_frames"] = _num((info.get("cloud") or {}).get("frames", 0))
     m["recording.topics"] = len(info.get("topics") or [])
+    src = info.get("source") or {}
+    if src.get("size_bytes") is not None:
+        m["recording.size_mb"] = _num(src["size_bytes"] / 1e6)
+    m["recording.start_s"] = _num(tm.get("start_s"))
+    m["recording.end_s"] = _num(tm.get("end_s"))
+    for t in info.get("topics") or []:
+        m[f"recording.topic_messages.{t.get('name', '')}"] = _num(t.get("count"))
     if data.tracks is not None and len(data.tracks):
         per = data.tracks.groupby("t").size()
         speed = np.hypot(data.tracks["vx"].to_numpy(), data.tracks["vy"].to_numpy())
@@ -259,6 +267,14 @@ def compute_metrics(data: ReportData) -> tuple[dict[str, Any], dict[str, str]]:
             m["plan.query.goal_x"], m["plan.query.goal_y"] = (_num(x) for x in q["goal"])
         if q.get("time_s") is not None:
             m["plan.query.time_offset_s"] = _num(float(q["time_s"]) - data.start_s)
+        if q.get("frame") is not None:
+            m["plan.query.frame"] = _num(q["frame"])
+        auto = q.get("auto") or {}
+        if auto:
+            m["plan.query.flow_direction_deg"] = _num(auto.get("flow_direction_deg"))
+            cx, cy = auto.get("flow_centroid") or (None, None)
+            m["plan.query.flow_centroid_x"], m["plan.query.flow_centroid_y"] = _num(cx), _num(cy)
+            m["plan.query.flow_cells"] = _num(auto.get("flow_cells"))
         by = {p["planner"]: p for p in pl.get("plans") or []}
         for name, p in by.items():
             for k in PLAN_KEYS:
@@ -274,6 +290,9 @@ def compute_metrics(data: ReportData) -> tuple[dict[str, Any], dict[str, str]]:
                     m[f"plan.{name}_vs_shortest.delta_{k}"] = None if a is None or b is None else _num(a - b)
         for name in pl.get("failed") or {}:
             m[f"plan.{name}.failed"] = True
+    for stage, rec in (info.get("stages") or {}).items():
+        if stage != "report" and isinstance(rec, dict) and rec.get("seconds") is not None:  # not its own time
+            m[f"run.{stage}.seconds"] = _num(rec["seconds"])
     return m, labels
 
 
