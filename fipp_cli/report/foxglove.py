@@ -163,9 +163,18 @@ def _flow_fields(u: np.ndarray, v: np.ndarray, known: np.ndarray) -> dict[str, n
             "u": np.where(known, u, nan).astype(np.float32), "v": np.where(known, v, nan).astype(np.float32)}
 
 
+_PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
+
+
 def _entity(ns: int, frame_id: str, eid: str, **prims: Any) -> dict[str, Any]:
+    """A foxglove.SceneEntity with every primitive list present (empty unless given); lifetime 0
+    (until replaced by the next message with the same id)."""
+    unknown = set(prims) - set(_PRIMITIVES) - {"metadata"}
+    if unknown:
+        raise ValueError(f"not a SceneEntity field: {', '.join(sorted(unknown))}")
     return {"timestamp": _stamp(ns), "frame_id": frame_id, "id": eid, "lifetime": {"sec": 0, "nsec": 0},
-            "frame_locked": False, "metadata": prims.pop("metadata", []), **prims}
+            "frame_locked": False, "metadata": prims.get("metadata", []),
+            **{k: prims.get(k, []) for k in _PRIMITIVES}}
 
 
 def arrows_message(field: FlowField, k: int, ns: int, frame_id: str, cfg: FippConfig) -> dict[str, Any]:

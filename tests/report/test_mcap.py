@@ -96,3 +96,21 @@ def test_paths_people_and_plan(sample_run: RunResult) -> None:
     spheres = ents["plan/query"]["spheres"]
     assert [spheres[0]["pose"]["position"]["x"], spheres[0]["pose"]["position"]["y"]] == plan_doc["query"]["start"]
     assert Counter(m[0] for m in msgs["/fipp/plan"]) == Counter({"foxglove.SceneUpdate": 1})
+
+
+def test_messages_follow_their_schemas(sample_run: RunResult) -> None:
+    jsonschema = __import__("pytest").importorskip("jsonschema")
+    with open(sample_run.session.file("fipp.mcap"), "rb") as fh:
+        reader = make_reader(fh)
+        seen: Counter = Counter()
+        for schema, channel, message in reader.iter_messages():
+            seen[channel.topic] += 1
+            if seen[channel.topic] > 3:
+                continue
+            doc = json.loads(message.data)
+            jsonschema.validate(doc, json.loads(schema.data))
+            if schema.name == "foxglove.SceneUpdate":
+                for e in doc["entities"]:
+                    assert {"arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"} <= set(e)
+                    assert e["lifetime"] == {"sec": 0, "nsec": 0}
+    assert len(seen) == 8
