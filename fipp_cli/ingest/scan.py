@@ -28,12 +28,13 @@ def pseudo_angle(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True, nogil=True)
 def scan_kernel(x, y, z, R, t, resolution, max_range, bins, rc, ground_max_z, obstacle_max_z,
-                st_index, st_range, st_sector, reach2, wbuf, obs_bits, hit_bits):
-    """Reduce one scan into packed stencil bitmaps ``obs_bits`` and ``hit_bits`` (zeroed
-    here); return the ground height used (2nd percentile of the points' heights).
+                reach2, wbuf, hit_bits):
+    """Reduce one scan to ``reach2`` (per sector, the squared ground distance of the
+    farthest return) and the packed stencil bitmap ``hit_bits`` of obstacle candidates
+    (zeroed here); return the ground height used (2nd percentile of the heights).
 
     ``x, y, z``: sensor-frame coordinates (any stride, NaN allowed); ``R, t``: sensor pose
-    in the fixed frame; ``reach2`` (bins,) and ``wbuf`` (>= n, 3) are scratch buffers.
+    in the fixed frame; ``wbuf`` (>= n, 3) is a scratch buffer.
     """
     n = x.shape[0]
     max_r2 = max_range * max_range
@@ -86,9 +87,7 @@ def scan_kernel(x, y, z, R, t, resolution, max_range, bins, rc, ground_max_z, ob
                 ground = tz - 6.0 + (b + 0.5) * 0.05
                 break
     side = 2 * rc + 1
-    nbytes = obs_bits.shape[0]
-    for j in range(nbytes):
-        obs_bits[j] = 0
+    for j in range(hit_bits.shape[0]):
         hit_bits[j] = 0
     cx = np.floor(tx / resolution)
     cy = np.floor(ty / resolution)
@@ -104,21 +103,19 @@ def scan_kernel(x, y, z, R, t, resolution, max_range, bins, rc, ground_max_z, ob
             k = iy * side + ix
             bit = np.uint8(128 >> (k & 7))
             hit_bits[k >> 3] |= bit
-            obs_bits[k >> 3] |= bit
-    for j in range(st_index.shape[0]):
-        r = st_range[j] - resolution
-        if r <= 0.0 or r * r <= reach2[st_sector[j]]:
-            k = st_index[j]
-            obs_bits[k >> 3] |= np.uint8(128 >> (k & 7))
     return ground
 
 
 @numba.njit(cache=True, nogil=True)
-def replay_kernel(bits, sx0, sy0, side, nx, ny, out_bits, count):
-    """Shift one packed stencil bitmap onto the global grid: set ``out_bits`` (packed,
-    zeroed by the caller) and add 1 to ``count`` for every set cell inside the grid."""
-    for k in range(side * side):
-        if bits[k >> 3] & (128 >> (k & 7)):
+def observed_kernel(reach2, hit_bits, st_index, st_range, st_sector, resolution, sx0, sy0, side, nx, ny,
+                    out_bits, count):
+    """Set, on the global grid, the cells of one scan that are observed: no farther than
+    the reach of their sector (one cell of tolerance), or hit. Packed into ``out_bits``
+    (zeroed by the caller); ``count`` gets 1 per observed cell."""
+    for j in range(st_index.shape[0]):
+        k = st_index[j]
+        r = st_range[j] - resolution
+        if r <= 0.0 or r * r <= reach2[st_sector[j]] or (hit_bits[k >> 3] & (128 >> (k & 7))):
             gx = sx0 + k % side
             gy = sy0 + k // side
             if 0 <= gx < nx and 0 <= gy < ny:

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..config.ingest import VisibilityConfig
 from ..flow.grid import Grid
-from .scan import Stencil, replay_kernel, scan_kernel
+from .scan import Stencil, observed_kernel, scan_kernel
 
 
 _MAX_INFLIGHT = 8
@@ -44,6 +44,7 @@ class VisibilitySpool:
         self.cfg = cfg
         self.stencil = Stencil(cfg.resolution_m, cfg.max_range_m, cfg.azimuth_bins)
         self._nb = self.stencil.nbytes
+        self._rec = cfg.azimuth_bins * 4 + self._nb  # per scan: reach2 (float32) + hit bitmap
         fd, name = tempfile.mkstemp(prefix=".fipp-tmp-scans.", suffix=".bin", dir=spool_dir)
         self._fd = fd
         self._path = Path(name)
@@ -52,7 +53,7 @@ class VisibilitySpool:
         self._poses: list[tuple[float, float, float, float, float]] = []
         self._reach2 = np.zeros(cfg.azimuth_bins)
         self._wbuf = np.zeros((0, 3))
-        self._bits = np.zeros((2, self._nb), np.uint8)
+        self._hits = np.zeros(self._nb, np.uint8)
         self._out_path: Path | None = None
         # scans are reduced on a worker thread (the kernel releases the GIL) while the
         # main thread reads and decodes the next messages; at most ``_MAX_INFLIGHT`` wait
@@ -75,14 +76,13 @@ class VisibilitySpool:
         self._poses.append((stamp_s, float(t[0]), float(t[1]), float(t[2]), float(np.arctan2(R[1, 0], R[0, 0]))))
 
     def _reduce(self, k: int, R: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> None:
-        """Worker thread: one scan -> two packed stencil bitmaps at record ``k`` of the spool."""
+        """Worker thread: one scan -> its sector reach and hit bitmap, record ``k`` of the spool."""
         if len(self._wbuf) < len(x):
             self._wbuf = np.zeros((max(len(x), 2 * len(self._wbuf)), 3))
         c, st = self.cfg, self.stencil
         scan_kernel(x, y, z, R, t, c.resolution_m, c.max_range_m, c.azimuth_bins, st.rc,
-                    c.ground_max_z_m, c.obstacle_max_z_m, st.index, st.range, st.sector,
-                    self._reach2, self._wbuf, self._bits[0], self._bits[1])
-        os.pwrite(self._fd, self._bits.tobytes(), k * 2 * self._nb)
+                    c.ground_max_z_m, c.obstacle_max_z_m, self._reach2, self._wbuf, self._hits)
+        os.pwrite(self._fd, self._reach2.astype(np.float32).tobytes() + self._hits.tobytes(), k * self._rec)
 
     def drain(self) -> None:
         """Wait for every submitted scan."""
@@ -109,7 +109,8 @@ class VisibilitySpool:
         """
         self.drain()
         n = len(self._poses)
-        side, rc = self.stencil.side, self.stencil.rc
+        st = self.stencil
+        side, rc, bins = st.side, st.rc, st.bins
         ncell = grid.nx * grid.ny
         out_nb = (ncell + 7) // 8
         fd, name = tempfile.mkstemp(prefix=".fipp-tmp-observed.", suffix=".bin", dir=self._path.parent)
@@ -122,15 +123,18 @@ class VisibilitySpool:
         row = np.zeros(out_nb, np.uint8)
         try:
             for k in range(n):
-                rec = np.frombuffer(os.pread(self._fd, 2 * self._nb, k * 2 * self._nb), np.uint8).reshape(2, self._nb)
+                raw = os.pread(self._fd, self._rec, k * self._rec)
+                reach2 = np.frombuffer(raw, np.float32, count=bins).astype(np.float64)
+                hits = np.frombuffer(raw, np.uint8, offset=4 * bins)
                 cx, cy = self._cells[k]
                 sx0, sy0 = cx - rc - gx0, cy - rc - gy0
                 row[:] = 0
-                replay_kernel(rec[0], sx0, sy0, side, grid.nx, grid.ny, row, obs_count)
+                observed_kernel(reach2, hits, st.index, st.range, st.sector, st.resolution, sx0, sy0, side,
+                                grid.nx, grid.ny, row, obs_count)
                 os.write(fd, row.tobytes())
-                if not rec[1].any():
+                if not hits.any():
                     continue
-                loc = np.flatnonzero(np.unpackbits(rec[1], count=side * side))
+                loc = np.flatnonzero(np.unpackbits(hits, count=side * side))
                 gx, gy = loc % side + sx0, loc // side + sy0
                 keep = (gx >= 0) & (gx < grid.nx) & (gy >= 0) & (gy < grid.ny)
                 cells = gy[keep] * grid.nx + gx[keep]
