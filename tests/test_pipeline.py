@@ -62,15 +62,24 @@ def test_rerun_is_a_no_op_and_changes_rerun_only_downstream(tmp_path: Path) -> N
         assert rec["inputs_hash"] and rec["config_hash"], stage
     assert info["stages"]["report"]["outputs"]["metrics.json"]
 
-
-def test_a_changed_output_file_is_recomputed(tmp_path: Path) -> None:
-    cfg = config_from_dict(FAST)
-    out = tmp_path / "zara"
-    run(TABLE, out, cfg)
+    # an output deleted (or overwritten by another command) reruns its stage and what follows
     (out / "plan.json").unlink()
     res = run(TABLE, out, cfg)
     assert {n for n, s in _statuses(res).items() if s == "ran"} == {"plan", "report"}
     assert (out / "plan.json").is_file()
+
+    # a stage that cannot run on this input is recorded, reported, retried, and fails the command
+    cfg = replace_path(cfg, "report.query_min_speed_mps", 50.0)
+    res = run(TABLE, out, cfg)
+    assert _statuses(res)["plan"] == "failed" and _statuses(res)["report"] == "ran"
+    assert [name for name, _ in res.errors] == ["plan"] and isinstance(res.errors[0][1], UsageError)
+    html = (out / "report.html").read_text()
+    assert "Planning could not run" in html and "query_min_speed_mps" in html
+    assert "plan.astar.length_m" not in json.loads((out / "metrics.json").read_text())["metrics"]
+    again = run(TABLE, out, cfg)
+    assert _statuses(again)["plan"] == "failed" and _statuses(again)["validate"] == "skipped"
+    r = CliRunner().invoke(cli, ["run", str(out), "--config", str(_yaml(tmp_path, cfg))])
+    assert r.exit_code == 2 and "plan:" in r.output
 
 
 def _uniform_field(u: float, v: float) -> FlowField:
@@ -120,20 +129,6 @@ def test_cli_run_several_recordings_index_and_json(tmp_path: Path) -> None:
     assert r.exit_code == 2 and "--goal" in r.output
     r = runner.invoke(cli, ["run", str(tmp_path / "nothing*.bag"), "-o", str(tmp_path / "x")])
     assert r.exit_code == 2
-
-
-def test_a_stage_that_cannot_run_is_reported_and_retried(tmp_path: Path) -> None:
-    cfg = config_from_dict({**FAST, "report": {**FAST["report"], "query_min_speed_mps": 50.0}})
-    out = tmp_path / "zara"
-    res = run(TABLE, out, cfg)
-    assert _statuses(res)["plan"] == "failed" and _statuses(res)["report"] == "ran"
-    assert [name for name, _ in res.errors] == ["plan"] and isinstance(res.errors[0][1], UsageError)
-    html = (out / "report.html").read_text()
-    assert "Planning could not run" in html and "query_min_speed_mps" in html
-    again = run(TABLE, out, cfg)
-    assert _statuses(again)["plan"] == "failed" and _statuses(again)["validate"] == "skipped"
-    r = CliRunner().invoke(cli, ["run", str(out), "--config", str(_yaml(tmp_path, cfg))])
-    assert r.exit_code == 2 and "plan:" in r.output
 
 
 def _yaml(tmp_path: Path, cfg) -> Path:
