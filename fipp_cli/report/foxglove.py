@@ -32,6 +32,7 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..config import FippConfig
+from ..errors import FippError
 from ..flow.field import FlowField
 from ..flow.grid import Grid
 from ..session import atomic_path
@@ -333,12 +334,12 @@ def reconstruction_paths(data: ReportData, cfg: FippConfig) -> Any:
     if recorded:
         try:
             vcfg = config_from_dict({"validate": recorded}, cfg).validate
-        except Exception:  # noqa: BLE001 - an older session's settings: fall back to the current ones
+        except FippError:  # settings of another fipp version: use the current ones
             vcfg = cfg.validate
     tracks = Tracks(data.tracks, data.info.get("fixed_frame", ""), "message")
     try:
         res = run_validation(tracks, data.field, vcfg, None, ("reconstruction",), source=str(data.session.path))
-    except Exception:  # noqa: BLE001 - no track long enough: the MCAP simply has no paths
+    except FippError:  # no track long enough to reconstruct: the MCAP simply has no paths
         return None
     return res.paths
 
