@@ -125,6 +125,13 @@ def test_cli_run_several_recordings_index_and_json(tmp_path: Path) -> None:
     assert all(s["query"]["source"] == "given" and s["query"]["start"] == [2.0, 5.0] for s in doc["sessions"])
     index = (tmp_path / "out" / "index.html").read_text()
     assert 'href="a/report.html"' in index and 'href="b/report.html"' in index
+    # the same recordings by a glob: same sessions, nothing recomputed
+    r = runner.invoke(cli, ["run", str(recs / "*.txt"), "-o", str(tmp_path / "out"), "--config",
+                            str(tmp_path / "fast.yaml"), "--start", "2,5", "--goal", "12,5", "--json"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout.strip().splitlines()[-1])
+    assert [Path(s["session"]).name for s in doc["sessions"]] == ["a", "b"]
+    assert all(st["status"] == "skipped" for s in doc["sessions"] for st in s["stages"].values())
     r = runner.invoke(cli, ["run", str(TABLE), "--start", "2,5", "-o", str(tmp_path / "x")])
     assert r.exit_code == 2 and "--goal" in r.output
     r = runner.invoke(cli, ["run", str(tmp_path / "nothing*.bag"), "-o", str(tmp_path / "x")])

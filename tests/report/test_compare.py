@@ -122,3 +122,16 @@ def test_cli_exit_codes(tmp_path: Path) -> None:
         assert "error:" in r.output
     (tmp_path / "strings.json").write_text(json.dumps({"metrics": {"a": "fast"}}))
     assert runner.invoke(cli, ["compare", str(tmp_path / "strings.json"), str(base)]).exit_code == 2
+
+
+def test_a_real_metrics_file_against_itself_and_a_worse_copy(sample_run, tmp_path: Path) -> None:
+    metrics = sample_run.session.file("metrics.json")
+    runner = CliRunner()
+    r = runner.invoke(cli, ["compare", str(metrics), str(metrics)])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(metrics.read_text())
+    doc["metrics"]["validate.reconstruction.mean_error_m"] += 0.5
+    worse = tmp_path / "worse.json"
+    worse.write_text(json.dumps(doc))
+    r = runner.invoke(cli, ["compare", str(worse), str(metrics)])
+    assert r.exit_code == 1 and "validate.reconstruction.mean_error_m" in r.output
