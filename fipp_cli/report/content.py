@@ -150,8 +150,8 @@ def _flow(data: ReportData, figures: dict[str, str]) -> Section | None:
     ]))
     for role, cap in (("flow_mean", "Time-averaged flow: speed (colour) and direction (arrows) over the frames "
                                     "where each cell was known; grey where never known."),
-                      ("flow_frames", "Flow frames evenly spread over the recording."),
-                      ("flow_frame", "The frame with the most known cells.")):
+                      ("flow_frame", "The frame with the most known cells."),
+                      ("flow_frames", "Flow frames evenly spread over the recording.")):
         if role in figures:
             s.figures.append(Figure(figures[role], cap))
     return s
