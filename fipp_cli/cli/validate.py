@@ -48,14 +48,14 @@ def command(target: str, out: str | None, threshold: float | None, protocol: str
     \b
     reconstruction  the paper's check, in-sample: every track of at least
                     validate.min_duration_s starts at its first tracked position and is
-                    moved (RK4) through the time-dependent field; its error is the mean
+                    moved (RK4 by default) through the time-dependent field; its error is the mean
                     distance to the tracked positions at the same stamps. Passes when the
                     mean over tracks is at most --threshold (exit 0; else exit 1).
     loo             the same through a field built without that pedestrian.
     forecast        from origins t0, a field built only from observations up to t0
                     predicts each pedestrian's next S seconds; compared on the same cases
-                    with the constant-velocity model (CVM) and with a blend of the own
-                    velocity and the flow. ADE and FDE per horizon.
+                    with the constant-velocity model (CVM), a blend of the own velocity
+                    and the flow, and standing still. ADE and FDE per horizon.
 
     Writes SESSION/validation.parquet (one row per track and protocol, per forecast
     case), a summary with the effective configuration into session.json, and figures
