@@ -169,6 +169,9 @@ def command(recordings: tuple[str, ...], out: str | None, start: str | None, goa
         for r in results:
             verdict = {True: "PASS", False: "FAIL", None: "n/a"}[r.validation_passed]
             click.echo(f"report   {r.report.get('report.html', r.session.path)}  (validation {verdict})")
+            if not batch and "fipp.mcap" in r.report:
+                click.echo(f"foxglove {r.report['fipp.mcap']}  (open with the recording in Foxglove)")
+                click.echo(f"metrics  {r.report.get('metrics.json', '')}")
         if index:
             click.echo(f"index    {index}")
     if failures:
