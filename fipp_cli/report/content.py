@@ -91,8 +91,9 @@ def _summary(data: ReportData) -> Section:
     if main and f"plan.{main}.length_m" in m:
         txt = f"{main} path {fmt(m[f'plan.{main}.length_m'], ' m', 2)}, flow cost {fmt(m.get(f'plan.{main}.flow_cost'), '', 2)}"
         if f"plan.{main}_vs_shortest.delta_flow_cost" in m:
-            txt += (f" ({fmt(m[f'plan.{main}_vs_shortest.delta_flow_cost'], '', 2)} against the flow-unaware shortest path, "
-                    f"{fmt(m.get(f'plan.{main}_vs_shortest.delta_length_m'), ' m', 2)} in length)")
+            dc, dl = m[f"plan.{main}_vs_shortest.delta_flow_cost"], m.get(f"plan.{main}_vs_shortest.delta_length_m")
+            txt += (f" (flow cost {'+' if (dc or 0) > 0 else ''}{fmt(dc, '', 2)} and length "
+                    f"{'+' if (dl or 0) > 0 else ''}{fmt(dl, ' m', 2)} compared with the flow-unaware shortest path)")
         bits.append(txt)
     s.paragraphs.append("; ".join(bits) + ".")
     return s
