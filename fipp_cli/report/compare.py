@@ -212,14 +212,16 @@ def compare_metrics(current: dict[str, Any], baseline: dict[str, Any], overrides
             out.changes.append(Change(key, b, c, status, rule.direction, None, None))
             continue
         delta = cv - bv
-        allowed = rule.allowed(bv)
+        allowed = None if rule.direction == "info" else rule.allowed(bv)
         if delta == 0:
             status = "ok"
         elif rule.direction == "info":
             status = "changed"
         elif rule.direction == "match":
+            assert allowed is not None
             status = "worse" if abs(delta) > allowed + 1e-12 else "changed"
         else:
+            assert allowed is not None
             worse_by = delta if rule.direction == "lower" else -delta
             if worse_by > allowed + 1e-12:
                 status = "worse"
