@@ -132,6 +132,14 @@ def test_cli_run_several_recordings_index_and_json(tmp_path: Path) -> None:
     doc = json.loads(r.stdout.strip().splitlines()[-1])
     assert [Path(s["session"]).name for s in doc["sessions"]] == ["a", "b"]
     assert all(st["status"] == "skipped" for s in doc["sessions"] for st in s["stages"].values())
+    # text mode: one progress line per stage and recording, then where the reports are
+    r = runner.invoke(cli, ["run", str(recs), "-o", str(tmp_path / "out"), "--config", str(tmp_path / "fast.yaml"),
+                            "--start", "2,5", "--goal", "12,5"])
+    assert r.exit_code == 0, r.output
+    assert r.output.count("unchanged, skipped") == 2 * len(STAGES)
+    assert "[1/2]" in r.output and "[2/2]" in r.output
+    assert f"index    {tmp_path / 'out' / 'index.html'}" in r.output
+    assert r.output.count("report   ") == 2
     r = runner.invoke(cli, ["run", str(TABLE), "--start", "2,5", "-o", str(tmp_path / "x")])
     assert r.exit_code == 2 and "--goal" in r.output
     r = runner.invoke(cli, ["run", str(tmp_path / "nothing*.bag"), "-o", str(tmp_path / "x")])
