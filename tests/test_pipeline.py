@@ -139,7 +139,8 @@ def test_cli_run_several_recordings_index_and_json(tmp_path: Path) -> None:
     assert r.output.count("unchanged, skipped") == 2 * len(STAGES)
     assert "[1/2]" in r.output and "[2/2]" in r.output
     assert f"index    {tmp_path / 'out' / 'index.html'}" in r.output
-    assert r.output.count("report   ") == 2
+    assert sum(line.startswith("report   ") and line.endswith("(validation PASS)")
+               for line in r.output.splitlines()) == 2
     r = runner.invoke(cli, ["run", str(TABLE), "--start", "2,5", "-o", str(tmp_path / "x")])
     assert r.exit_code == 2 and "--goal" in r.output
     r = runner.invoke(cli, ["run", str(tmp_path / "nothing*.bag"), "-o", str(tmp_path / "x")])
