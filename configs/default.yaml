@@ -48,6 +48,7 @@ validate:
   integrator: rk4             # rk4 or rk2 (midpoint): how pedestrians are moved through the field
   max_step_s: 0.1             # s: longest integration step (frame gaps are split into substeps)
   time_sampling: linear       # linear = interpolate between field frames (FlowField.sample); hold = latest frame at or before t
+  sampling: plain             # plain = unknown cells count as 0 m/s (FlowField.sample); normalised = only known cells contribute
   horizons_s: [4.8, 20.0]     # s: forecast horizons (ADE/FDE reported per horizon)
   forecast_stride_s: 4.0      # s between forecast origins t0
   forecast_history_s: 0.0     # s: 0 = forecast through the field frame at t0; > 0 = through the mean of the frames in [t0 - this, t0]

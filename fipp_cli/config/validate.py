@@ -19,6 +19,7 @@ class ValidateConfig:
     integrator: Literal["rk4", "rk2"] = "rk4"
     max_step_s: float = 0.1
     time_sampling: Literal["linear", "hold"] = "linear"
+    sampling: Literal["plain", "normalised"] = "plain"
     horizons_s: tuple[float, ...] = (4.8, 20.0)
     forecast_stride_s: float = 4.0
     forecast_history_s: float = 0.0

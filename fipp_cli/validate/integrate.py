@@ -17,20 +17,31 @@ from ..flow.field import FlowField
 VelocityFn = Callable[[np.ndarray, float, np.ndarray], np.ndarray]
 
 
-def field_velocity(field: FlowField, time: Literal["linear", "hold"] = "linear") -> VelocityFn:
+def field_velocity(
+    field: FlowField, time: Literal["linear", "hold"] = "linear",
+    sampling: Literal["plain", "normalised"] = "plain",
+) -> VelocityFn:
     """The velocity function of a flow field (its ``sample``; 0 outside the grid).
 
     ``time="linear"`` interpolates linearly between frames (``FlowField.sample``);
     ``"hold"`` uses the latest frame at or before ``t`` (a frame rules until the next one).
+    ``sampling="plain"`` mixes unknown cells in as 0 (``FlowField.sample``);
+    ``"normalised"`` divides by the interpolated known share (normalised convolution), so
+    only known cells contribute (0 where none is).
     """
     times = np.asarray(field.times, dtype=np.float64)
+    conf = known_sampler(field) if sampling == "normalised" else None
 
     def vel(p: np.ndarray, t: float, idx: np.ndarray) -> np.ndarray:
         if time == "hold" and len(times):
             k = max(int(np.searchsorted(times, t + 1e-12, side="right")) - 1, 0)
             t = float(times[k])
         u, v = field.sample(p[:, 0], p[:, 1], t)
-        return np.stack([u, v], axis=1)
+        out = np.stack([u, v], axis=1)
+        if conf is not None:
+            c = conf(p, t)
+            out = np.where((c > 1e-3)[:, None], out / np.maximum(c, 1e-3)[:, None], 0.0)
+        return out
 
     return vel
 

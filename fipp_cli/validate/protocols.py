@@ -258,7 +258,7 @@ def reconstruct(
 ) -> tuple[pd.DataFrame, ErrorSummary, PathSet]:
     """The paper's protocol on tracks ``sel`` (indices into ``dense``), all integrated at once."""
     pred = integrate_paths(
-        field_velocity(field, cfg.time_sampling), dense.pos[sel, dense.first[sel]], dense.times,
+        field_velocity(field, cfg.time_sampling, cfg.sampling), dense.pos[sel, dense.first[sel]], dense.times,
         dense.first[sel], dense.last[sel], cfg.integrator, cfg.max_step_s,
     )
     ade, fde, mx, cnt = _errors(pred, dense.pos[sel], dense.first[sel])
@@ -287,7 +287,7 @@ def leave_one_out(
         times = dense.times[a : b + 1]
         f = builder(others, times)
         pred = integrate_paths(
-            field_velocity(f, cfg.time_sampling), dense.pos[i : i + 1, a], times, np.array([0]), np.array([b - a]),
+            field_velocity(f, cfg.time_sampling, cfg.sampling), dense.pos[i : i + 1, a], times, np.array([0]), np.array([b - a]),
             cfg.integrator, cfg.max_step_s,
         )
         e = _errors(pred, dense.pos[i : i + 1, a : b + 1], np.array([0]))
@@ -372,7 +372,7 @@ def forecast(
             ends = np.minimum(dense.last[cand], k_end) - k0
             sub_times = times[k0 : k_end + 1]
             f = forecast_field(builder, observed_until(tracks, t0), times, t0, cfg.forecast_history_s)
-            fvel = field_velocity(f)
+            fvel = field_velocity(f, "linear", cfg.sampling)
             conf = known_sampler(f)
             m = cand.size
             v0_all = np.concatenate([v0, v0])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from fipp_cli.validate.integrate import field_velocity, integrate_paths
 
@@ -68,3 +69,19 @@ def test_particles_leaving_the_grid_stop() -> None:
     out = integrate_paths(field_velocity(f), np.array([[10.0, 0.0]]), times, np.array([0]), np.array([len(times) - 1]))
     assert np.isfinite(out).all()
     assert out[0, -1, 0] <= 20.0 + 2.0 * 0.1 + 1e-9
+
+
+def test_normalised_sampling_ignores_unknown_cells() -> None:
+    times = np.array([0.0, 1.0])
+    f = uniform_field(1.0, 0.0, times)
+    known = f.known.copy()
+    known[:, :, 40:] = False  # the right half has no estimate
+    u = np.where(known, f.u, 0.0).astype(np.float32)
+    f = type(f)(f.grid, f.times, u, f.v, known)
+    edge = np.array([[f.grid.x0 + 40 * f.grid.resolution, 0.0]])  # on the boundary between known and unknown
+    plain = field_velocity(f)(edge, 0.0, np.array([0]))
+    norm = field_velocity(f, sampling="normalised")(edge, 0.0, np.array([0]))
+    assert plain[0, 0] == pytest.approx(0.5)
+    assert norm[0, 0] == pytest.approx(1.0)
+    far = np.array([[15.0, 0.0]])
+    assert field_velocity(f, sampling="normalised")(far, 0.0, np.array([0]))[0, 0] == 0.0
