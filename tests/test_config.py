@@ -53,3 +53,10 @@ def test_yaml_tags_are_not_evaluated(tmp_path: Path) -> None:
     p.write_text("!!python/object/apply:os.system ['echo pwned']\n")
     with pytest.raises(BadInputError):
         load_config(p)
+
+
+def test_effective_config_round_trips() -> None:
+    from fipp_cli.config import config_from_dict
+
+    cfg = FippConfig()
+    assert config_from_dict(cfg.to_dict()) == cfg

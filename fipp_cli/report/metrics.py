@@ -144,9 +144,6 @@ def recorded_config(session: Session) -> tuple[FippConfig, str]:
     candidates.append(("session.json", info.get("config")))
     for source, data in candidates:
         if isinstance(data, dict) and data:
-            # the simulate section does not shape a session's results (and fixed-length tuples in
-            # it do not round-trip through config_from_dict today): today's defaults stand for it
-            data = {k: v for k, v in data.items() if k != "simulate"}
             try:
                 return config_from_dict(data), source
             except BadInputError:
