@@ -8,7 +8,7 @@ STAMP := $(VENV)/.fipp-installed
 SAMPLE ?= sample_data/single_flow.bag
 OUT ?= out/demo
 
-.PHONY: demo test setup clean
+.PHONY: demo test setup baselines clean
 
 setup: $(STAMP)
 
@@ -17,12 +17,14 @@ $(STAMP): pyproject.toml scripts/setup.sh
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(FIPP) info $(SAMPLE)
-	$(FIPP) ingest $(SAMPLE) -o $(OUT)
-	@echo "session written to $(OUT)"
+	$(FIPP) run $(SAMPLE) -o $(OUT)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# rewrite tests/regression/baselines/ from the current code (review the diff, then commit)
+baselines: $(STAMP)
+	bash scripts/update_baselines.sh
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
