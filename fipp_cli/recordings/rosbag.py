@@ -180,19 +180,6 @@ class Db3Reader(_RosbagsReader):
     def _make(self) -> Any:
         return Sqlite3Reader(self.path)
 
-    def messages(self, topics: Collection[str]) -> Iterator[Message]:
-        wanted = set(topics)
-        conns = [c for c in self._r.connections if c.topic in wanted]
-        if not conns:
-            return
-        try:
-            for conn, ts, raw in self._r.messages(conns):
-                yield Message(conn.topic, normalize_type(conn.msgtype), int(ts), self._deserialize(raw, conn.msgtype))
-        except BadInputError:
-            raise
-        except Exception as exc:
-            raise _bad(self.path, exc) from None
-
     def _span(self) -> tuple[int, int]:
         m = self._r.metadata
         if not m.message_count:
