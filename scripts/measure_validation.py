@@ -62,7 +62,11 @@ def main() -> int:
                 cfg = replace_path(cfg, "validate.loo_max_tracks", args.loo_tracks)
             for spec in args.extra:
                 key, val = spec.split("=", 1)
-                cfg = replace_path(cfg, key, json.loads(val) if val[:1] in "0123456789-[{tfn" else val)
+                try:
+                    value = json.loads(val)
+                except json.JSONDecodeError:
+                    value = val
+                cfg = replace_path(cfg, key, value)
             t0 = time.perf_counter()
             session = open_or_ingest(path, Path(args.out) / f"{name}-{model}{args.tag}", cfg, fmt)
             field = ensure_flow(session, cfg)
