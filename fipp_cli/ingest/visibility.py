@@ -8,9 +8,9 @@ tracked person at that time are the person, not an obstacle. A cell hit in at le
 ``static_min_hit_ratio`` of the frames that observed it (and in two frames at least) is a
 static obstacle.
 
-Each scan is reduced at once (compiled loop, see ``scan.py``) to two bitmaps in a
-sensor-centred stencil, which are spooled to a temporary file; the clouds themselves are
-dropped. When the stream ends, the grid is laid over everything seen and the spool is
+Each scan is reduced at once (compiled loop, see ``scan.py``) to the reach of each azimuth
+sector and a bitmap of obstacle candidates in a sensor-centred stencil, which are spooled
+to a temporary file; the clouds themselves are dropped. When the stream ends, the grid is laid over everything seen and the spool is
 replayed into global per-frame masks. Memory stays flat however long the recording.
 """
 
@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections import deque
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable
 
@@ -28,9 +26,6 @@ import numpy as np
 from ..config.ingest import VisibilityConfig
 from ..flow.grid import Grid
 from .scan import Stencil, observed_kernel, scan_kernel
-
-
-_MAX_INFLIGHT = 8
 
 
 class VisibilitySpool:
@@ -55,10 +50,6 @@ class VisibilitySpool:
         self._wbuf = np.zeros((0, 3))
         self._hits = np.zeros(self._nb, np.uint8)
         self._out_path: Path | None = None
-        # scans are reduced on a worker thread (the kernel releases the GIL) while the
-        # main thread reads and decodes the next messages; at most ``_MAX_INFLIGHT`` wait
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fipp-scan")
-        self._inflight: deque[Future] = deque()
 
     def __len__(self) -> int:
         return len(self._poses)
@@ -68,26 +59,19 @@ class VisibilitySpool:
         k = len(self._poses)
         if k >= self._max:
             raise RuntimeError("more point clouds than the recording announced")
-        while len(self._inflight) >= _MAX_INFLIGHT:
-            self._inflight.popleft().result()
-        self._inflight.append(self._pool.submit(self._reduce, k, R, t, x, y, z))
+        self._reduce(k, R, t, x, y, z)
         res = self.cfg.resolution_m
         self._cells.append((int(np.floor(t[0] / res)), int(np.floor(t[1] / res))))
         self._poses.append((stamp_s, float(t[0]), float(t[1]), float(t[2]), float(np.arctan2(R[1, 0], R[0, 0]))))
 
     def _reduce(self, k: int, R: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> None:
-        """Worker thread: one scan -> its sector reach and hit bitmap, record ``k`` of the spool."""
+        """One scan -> its sector reach and hit bitmap, record ``k`` of the spool."""
         if len(self._wbuf) < len(x):
             self._wbuf = np.zeros((max(len(x), 2 * len(self._wbuf)), 3))
         c, st = self.cfg, self.stencil
         scan_kernel(x, y, z, R, t, c.resolution_m, c.max_range_m, c.azimuth_bins, st.rc,
                     c.ground_max_z_m, c.obstacle_max_z_m, self._reach2, self._wbuf, self._hits)
         os.pwrite(self._fd, self._reach2.astype(np.float32).tobytes() + self._hits.tobytes(), k * self._rec)
-
-    def drain(self) -> None:
-        """Wait for every submitted scan."""
-        while self._inflight:
-            self._inflight.popleft().result()
 
     @property
     def poses(self) -> np.ndarray:
@@ -107,7 +91,6 @@ class VisibilitySpool:
         Returns the small arrays of visibility.npz and, for ``write_npz_streamed``, the
         per-frame ``observed`` masks as a raw file (valid until ``close()``).
         """
-        self.drain()
         n = len(self._poses)
         st = self.stencil
         side, rc, bins = st.side, st.rc, st.bins
@@ -159,11 +142,7 @@ class VisibilitySpool:
         return small, {"observed": (self._out_path, np.dtype(np.uint8), (n, out_nb))}
 
     def close(self) -> None:
-        """Stop the worker and drop the spool files."""
-        for f in self._inflight:
-            f.cancel()
-        self._pool.shutdown(wait=True)
-        self._inflight.clear()
+        """Drop the spool files."""
         try:
             os.close(self._fd)
         except OSError:
