@@ -107,21 +107,45 @@ def scan_kernel(x, y, z, R, t, resolution, max_range, bins, rc, ground_max_z, ob
 
 
 @numba.njit(cache=True, nogil=True)
-def observed_kernel(reach2, hit_bits, st_index, st_range, st_sector, resolution, sx0, sy0, side, nx, ny,
-                    out_bits, count):
-    """Set, on the global grid, the cells of one scan that are observed: no farther than
-    the reach of their sector (one cell of tolerance), or hit. Packed into ``out_bits``
-    (zeroed by the caller); ``count`` gets 1 per observed cell."""
-    for j in range(st_index.shape[0]):
-        k = st_index[j]
-        r = st_range[j] - resolution
-        if r <= 0.0 or r * r <= reach2[st_sector[j]] or (hit_bits[k >> 3] & (128 >> (k & 7))):
-            gx = sx0 + k % side
-            gy = sy0 + k // side
-            if 0 <= gx < nx and 0 <= gy < ny:
-                g = gy * nx + gx
-                out_bits[g >> 3] |= np.uint8(128 >> (g & 7))
-                count[g] += 1
+def replay_kernel(reach2, hits, st_index, st_range, st_sector, resolution, sx0, sy0, side, nx, ny, x0, y0,
+                  people_off, people_xy, clear2, out_rows, obs_count, hit_count):
+    """Lay a chunk of spooled scans onto the global grid.
+
+    Per scan ``f``: cells no farther than the reach of their sector (one cell of
+    tolerance) or hit are observed: set in ``out_rows[f]`` (packed, zeroed by the caller)
+    and counted in ``obs_count``. Hit cells farther than ``sqrt(clear2)`` from every
+    tracked person of that scan (``people_xy[people_off[f]:people_off[f+1]]``) are counted
+    in ``hit_count``.
+    """
+    m = reach2.shape[0]
+    for f in range(m):
+        ox = sx0[f]
+        oy = sy0[f]
+        row = out_rows[f]
+        hb = hits[f]
+        for j in range(st_index.shape[0]):
+            k = st_index[j]
+            r = st_range[j] - resolution
+            hit = (hb[k >> 3] & (128 >> (k & 7))) != 0
+            if hit or r <= 0.0 or r * r <= reach2[f, st_sector[j]]:
+                gx = ox + k % side
+                gy = oy + k // side
+                if 0 <= gx < nx and 0 <= gy < ny:
+                    g = gy * nx + gx
+                    row[g >> 3] |= np.uint8(128 >> (g & 7))
+                    obs_count[g] += 1
+                    if hit:
+                        cx = x0 + (gx + 0.5) * resolution
+                        cy = y0 + (gy + 0.5) * resolution
+                        free = True
+                        for q in range(people_off[f], people_off[f + 1]):
+                            dx = cx - people_xy[q, 0]
+                            dy = cy - people_xy[q, 1]
+                            if dx * dx + dy * dy <= clear2:
+                                free = False
+                                break
+                        if free:
+                            hit_count[g] += 1
 
 
 class Stencil:

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..config.ingest import VisibilityConfig
 from ..flow.grid import Grid
-from .scan import Stencil, observed_kernel, scan_kernel
+from .scan import Stencil, replay_kernel, scan_kernel
 
 
 class VisibilitySpool:
@@ -103,31 +103,24 @@ class VisibilitySpool:
         gx0 = int(round(grid.x0 / grid.resolution))
         gy0 = int(round(grid.y0 / grid.resolution))
         clear2 = self.cfg.person_clearance_m ** 2
-        row = np.zeros(out_nb, np.uint8)
+        chunk = max(1, min(n, (8 << 20) // max(out_nb, self._rec)))  # about 8 MB per read and write
         try:
-            for k in range(n):
-                raw = os.pread(self._fd, self._rec, k * self._rec)
-                reach2 = np.frombuffer(raw, np.float32, count=bins).astype(np.float64)
-                hits = np.frombuffer(raw, np.uint8, offset=4 * bins)
-                cx, cy = self._cells[k]
-                sx0, sy0 = cx - rc - gx0, cy - rc - gy0
-                row[:] = 0
-                observed_kernel(reach2, hits, st.index, st.range, st.sector, st.resolution, sx0, sy0, side,
-                                grid.nx, grid.ny, row, obs_count)
-                os.write(fd, row.tobytes())
-                if not hits.any():
-                    continue
-                loc = np.flatnonzero(np.unpackbits(hits, count=side * side))
-                gx, gy = loc % side + sx0, loc // side + sy0
-                keep = (gx >= 0) & (gx < grid.nx) & (gy >= 0) & (gy < grid.ny)
-                cells = gy[keep] * grid.nx + gx[keep]
-                people = people_at(self._poses[k][0])
-                if len(people) and len(cells):
-                    hx = grid.x0 + (cells % grid.nx + 0.5) * grid.resolution
-                    hy = grid.y0 + (cells // grid.nx + 0.5) * grid.resolution
-                    d2 = (hx[:, None] - people[None, :, 0]) ** 2 + (hy[:, None] - people[None, :, 1]) ** 2
-                    cells = cells[d2.min(axis=1) > clear2]
-                hit_count[cells] += 1
+            for k0 in range(0, n, chunk):
+                k1 = min(n, k0 + chunk)
+                m = k1 - k0
+                raw = np.frombuffer(os.pread(self._fd, m * self._rec, k0 * self._rec), np.uint8).reshape(m, self._rec)
+                reach2 = np.ascontiguousarray(raw[:, : 4 * bins]).view(np.float32).astype(np.float64)
+                hits = np.ascontiguousarray(raw[:, 4 * bins:])
+                cells = np.asarray(self._cells[k0:k1], dtype=np.int64).reshape(m, 2)
+                people = [people_at(self._poses[k][0]) for k in range(k0, k1)]
+                off = np.zeros(m + 1, np.int64)
+                off[1:] = np.cumsum([len(p) for p in people])
+                pxy = np.concatenate(people).astype(np.float64) if off[-1] else np.zeros((0, 2))
+                rows = np.zeros((m, out_nb), np.uint8)
+                replay_kernel(reach2, hits, st.index, st.range, st.sector, st.resolution,
+                              cells[:, 0] - rc - gx0, cells[:, 1] - rc - gy0, side, grid.nx, grid.ny,
+                              grid.x0, grid.y0, off, pxy, clear2, rows, obs_count, hit_count)
+                os.write(fd, rows.tobytes())
         finally:
             os.close(fd)
         ratio = np.where(obs_count > 0, hit_count / np.maximum(obs_count, 1), 0.0)
