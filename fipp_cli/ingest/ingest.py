@@ -36,7 +36,7 @@ from ..session import (
     write_parquet_atomic,
 )
 from ..tracks import Tracks, make_table
-from .frames import TfBuffer, yaw_of
+from .frames import TfBuffer
 from .topics import TopicChoice, choose_cloud, choose_tracks
 from .visibility import VisibilitySpool
 

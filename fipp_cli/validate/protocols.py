@@ -357,7 +357,6 @@ def forecast(
     lead_sum = {p: np.zeros(nb) for p in PREDICTORS}
     lead_cnt = np.zeros(nb, dtype=np.int64)
     frames: list[pd.DataFrame] = []
-    per_h: dict[float, dict[str, list[np.ndarray]]] = {h: {} for h in horizons}
     for j, k0 in enumerate(origins):
         t0 = times[k0]
         kw = int(np.searchsorted(times, t0 - cfg.velocity_window_s + _EPS, side="right")) - 1
