@@ -92,6 +92,7 @@ class _CloudStream:
     """Point clouds waiting for their transform, reduced in batches as tf arrives."""
 
     BATCH = 32
+    MAX_PENDING = 256  # beyond this, scans are placed with what tf there is (or fail clearly)
 
     def __init__(self, cfg: FippConfig, buf: TfBuffer, n_clouds: int, path: Path) -> None:
         self.cfg = cfg
@@ -109,13 +110,16 @@ class _CloudStream:
 
     def flush(self, final: bool) -> None:
         """Reduce the pending scans whose transform is known (all of them when ``final``)."""
-        if not self.pending or self.fixed is None:
+        force = final or len(self.pending) > self.MAX_PENDING
+        if not self.pending or (self.fixed is None and not force):
             return
         self.buf.finalize()
+        if self.fixed is None:  # no tracks yet: the top of the clouds' tf tree, checked at the end
+            self.fixed = self.buf.root_of(self.pending[0][1]) or self.pending[0][1]
         frames = {f for _, f, _ in self.pending}
         ready_until: dict[str, int] = {}
         for f in frames:
-            if final or f == self.fixed:
+            if force or f == self.fixed:
                 ready_until[f] = 2**62
                 continue
             try:
@@ -183,7 +187,7 @@ def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippC
                     if clouds.fixed is None and batches:
                         buf.finalize()
                         clouds.fixed = _default_fixed_frame(buf, sorted({x.frame_id.lstrip("/") for x in batches}))
-                    clouds.flush(final=False)
+                    clouds.flush(final=False)  # bounded: see _CloudStream.MAX_PENDING
             elif m.msgtype in TF_TYPES:
                 buf.add_tf_message(m.msg, static="static" in m.topic)
             elif not tf_topics:

@@ -205,3 +205,20 @@ def test_named_topic_of_another_type_is_refused(tmp_path: Path) -> None:
     cfg = replace_path(CFG, "ingest.tracks_topic", "/velodyne_points")
     with pytest.raises(UsageError, match="not a tracks type"):
         ingest(tmp_path / "rec.mcap", tmp_path / "s", cfg)
+
+
+def test_clouds_waiting_for_tf_are_bounded(tmp_path: Path) -> None:
+    from fipp_cli.ingest.frames import TfBuffer
+    from fipp_cli.ingest.ingest import _CloudStream
+
+    stream = _CloudStream(CFG, TfBuffer().finalize(), 400, tmp_path / "rec.bag")
+    stream.fixed = "map"
+    pts = np.zeros(4, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4")])
+    try:
+        with pytest.raises(TransformError, match="no transform from frame 'velodyne' to 'map'"):
+            for k in range(400):
+                stream.push(k, "velodyne", pts)
+                stream.flush(final=False)
+        assert k == _CloudStream.MAX_PENDING  # failed as soon as the wait exceeded the bound
+    finally:
+        stream.spool.close()
