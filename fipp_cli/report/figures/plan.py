@@ -55,11 +55,12 @@ def plan_figure(problem, plans: Sequence, dest: str | Path, title: str = "", mod
         ax.set_ylabel("y (m)")
         ax.set_aspect("equal")
         ax.set_title(title or f"plan on the flow frame at t = {problem.time:.2f} s", fontsize=9)
-        ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
+        # below the map, so it never hides the start, the goal or a path
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=7, frameon=False)
         fig.tight_layout()
         dest = Path(dest)
         with atomic_path(dest) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
+            fig.savefig(tmp, dpi=110, format="png", bbox_inches="tight")
     finally:
         plt.close(fig)
     return dest
