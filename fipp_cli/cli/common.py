@@ -10,6 +10,7 @@ from typing import Any, Callable, Iterator
 import click
 
 from ..config import FippConfig, load_config
+from ..recordings.registry import FORMAT_NAMES
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout (for scripts).")
 config_option = click.option(
@@ -18,6 +19,16 @@ config_option = click.option(
     type=click.Path(dir_okay=False),
     default=None,
     help="YAML file layered over the defaults (see configs/default.yaml).",
+)
+
+format_option = click.option(
+    "--format", "fmt", type=click.Choice(FORMAT_NAMES), default=None,
+    help="Input format of a recording or table (default: sniffed from its content).",
+)
+dt_option = click.option(
+    "--dt", "dt", type=float, default=None,
+    help="Seconds between consecutive frame numbers of a table without timestamps "
+         "(ETH/UCY, e.g. 0.4); HERMES defaults to 1/16.",
 )
 
 

@@ -9,9 +9,8 @@ import click
 
 from ..config import replace_path
 from ..config.extract import ExtractConfig
-from ..recordings.registry import FORMAT_NAMES
 from ..flow.extract import FLOW_FILE, extract, write_flow
-from .common import config_option, echo_json, json_option, load, progress_bar
+from .common import config_option, dt_option, echo_json, format_option, json_option, load, progress_bar
 
 _D = ExtractConfig()
 
@@ -25,10 +24,8 @@ _D = ExtractConfig()
                    "printed; kernel: smoothed pedestrian velocities (the baseline).")
 @click.option("--resolution", type=float, default=None, help=f"Grid cell size in metres (default {_D.resolution_m}).")
 @click.option("--radius", type=float, default=None, help=f"Radius of influence h in metres (default {_D.radius_m}).")
-@click.option("--format", "fmt", type=click.Choice(FORMAT_NAMES), default=None,
-              help="Input format of a RECORDING (default: sniffed).")
-@click.option("--dt", type=float, default=None,
-              help="Seconds between consecutive frame numbers of a table without timestamps (ETH/UCY: 0.4).")
+@format_option
+@dt_option
 @click.option("--figures/--no-figures", default=True, show_default=True,
               help="Write flow_frame.png and flow_mean.png into the session.")
 @config_option

@@ -5,14 +5,13 @@ from __future__ import annotations
 import click
 
 from ..ingest.info import recording_info
-from ..recordings.registry import FORMAT_NAMES
-from .common import config_option, echo_json, json_option, load
+from .common import config_option, dt_option, echo_json, format_option, json_option, load
 
 
 @click.command("info")
 @click.argument("recording", type=click.Path())
-@click.option("--format", "fmt", type=click.Choice(FORMAT_NAMES), default=None, help="Input format (default: sniffed).")
-@click.option("--dt", "dt", type=float, default=None, help="Seconds between consecutive frame numbers of a table without timestamps (ETH/UCY).")
+@format_option
+@dt_option
 @config_option
 @json_option
 def command(recording: str, fmt: str | None, dt: float | None, config_path: str | None, as_json: bool) -> None:

@@ -6,8 +6,7 @@ import click
 
 from ..config import replace_path
 from ..ingest.ingest import ingest
-from ..recordings.registry import FORMAT_NAMES
-from .common import config_option, echo_json, json_option, load, progress_bar
+from .common import config_option, dt_option, echo_json, format_option, json_option, load, progress_bar
 
 
 @click.command("ingest")
@@ -16,8 +15,8 @@ from .common import config_option, echo_json, json_option, load, progress_bar
 @click.option("--tracks-topic", default=None, help="People-track topic (default: auto-detected by type).")
 @click.option("--cloud-topic", default=None, help="PointCloud2 topic (default: auto-detected).")
 @click.option("--fixed-frame", default=None, help="Frame to place tracks in (default: root of the tf tree).")
-@click.option("--format", "fmt", type=click.Choice(FORMAT_NAMES), default=None, help="Input format (default: sniffed).")
-@click.option("--dt", type=float, default=None, help="Seconds between consecutive frame numbers of a table without timestamps (ETH/UCY, e.g. 0.4); HERMES defaults to 1/16.")
+@format_option
+@dt_option
 @click.option("--time-source", type=click.Choice(["header", "log"]), default=None, help="Message time: header.stamp (default) or the log time.")
 @config_option
 @json_option

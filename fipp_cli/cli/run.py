@@ -11,7 +11,7 @@ import click
 
 from ..config import replace_path
 from ..errors import BadInputError, CheckFailedError, FippError, UsageError
-from .common import config_option, echo_json, json_option, load, progress_bar
+from .common import config_option, dt_option, echo_json, format_option, json_option, load, progress_bar
 from .plan import _point
 
 _GLOB_CHARS = set("*?[")
@@ -78,9 +78,8 @@ def session_names(paths: list[Path]) -> list[str]:
 @click.option("--goal", default=None, metavar="X,Y", help="Goal in metres in the fixed frame (with --start).")
 @click.option("--time", "t", type=float, default=None,
               help="Plan a given query on the flow frame nearest this time (s, recording clock; default: the last).")
-@click.option("--format", "fmt", default=None, help="Input format of the recordings (default: sniffed).")
-@click.option("--dt", type=float, default=None,
-              help="Seconds between consecutive frame numbers of a table without timestamps (ETH/UCY: 0.4).")
+@format_option
+@dt_option
 @click.option("--check", is_flag=True, help="Exit 1 when a recording fails the validation check (after the report).")
 @config_option
 @json_option

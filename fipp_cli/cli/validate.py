@@ -9,7 +9,7 @@ import click
 
 from ..config import replace_path
 from ..errors import CheckFailedError
-from .common import config_option, echo_json, json_option, load, progress_bar
+from .common import config_option, dt_option, echo_json, format_option, json_option, load, progress_bar
 
 
 def _fmt(v: float | None, unit: str = " m") -> str:
@@ -33,9 +33,8 @@ def _fmt(v: float | None, unit: str = " m") -> str:
               help="Leave-one-out on at most N tracks, evenly spread (default: every track).")
 @click.option("--cliff", "cliff_path", type=click.Path(dir_okay=False), default=None,
               help="A CLiFF-map CSV (e.g. thor1_cliff.csv) to compare directions with, per cell.")
-@click.option("--format", "fmt", default=None, help="Input format of a RECORDING (default: sniffed).")
-@click.option("--dt", type=float, default=None,
-              help="Seconds between consecutive frame numbers of a table without timestamps (ETH/UCY: 0.4).")
+@format_option
+@dt_option
 @click.option("--figures/--no-figures", default=True, show_default=True,
               help="Write validation_*.png into the session.")
 @config_option
