@@ -34,54 +34,6 @@ def _less(fa: float, ha: float, fb: float, hb: float) -> bool:
 
 
 @numba.njit(cache=True, inline="always")
-def _sift_up(hf, hh, hn, pos, i):  # noqa: ANN001, ANN202 - numba
-    f = hf[i]
-    h = hh[i]
-    n = hn[i]
-    while i > 0:
-        p = (i - 1) >> 2
-        if _less(f, h, hf[p], hh[p]):
-            hf[i] = hf[p]
-            hh[i] = hh[p]
-            hn[i] = hn[p]
-            pos[hn[i]] = i
-            i = p
-        else:
-            break
-    hf[i] = f
-    hh[i] = h
-    hn[i] = n
-    pos[n] = i
-
-
-@numba.njit(cache=True, inline="always")
-def _sift_down(hf, hh, hn, pos, i, size):  # noqa: ANN001, ANN202 - numba
-    f = hf[i]
-    h = hh[i]
-    n = hn[i]
-    while True:
-        c0 = 4 * i + 1
-        if c0 >= size:
-            break
-        c = c0
-        for j in range(c0 + 1, min(c0 + 4, size)):
-            if _less(hf[j], hh[j], hf[c], hh[c]):
-                c = j
-        if _less(hf[c], hh[c], f, h):
-            hf[i] = hf[c]
-            hh[i] = hh[c]
-            hn[i] = hn[c]
-            pos[hn[i]] = i
-            i = c
-        else:
-            break
-    hf[i] = f
-    hh[i] = h
-    hn[i] = n
-    pos[n] = i
-
-
-@numba.njit(cache=True, inline="always")
 def _up(H, pos, i):  # noqa: ANN001, ANN202 - numba
     """Sift slot i up in the packed heap H (rows f, h, node)."""
     f = H[i, 0]

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .astar import _sift_down, _sift_up
+from .astar import _down, _up
 from .costs import heuristic
 
 
@@ -163,19 +163,16 @@ def hmin_kernel(succ, dcost, cost, table, nx, goal, start, factor, floor_h):  # 
     ny = N // nx
     dist = np.full(N, np.inf)
     pos = np.full(N, -1, dtype=np.int64)
-    hf = np.empty(N)
-    hh = np.zeros(N)
-    hn = np.empty(N, dtype=np.int64)
+    H = np.zeros((N, 3))  # packed heap rows (f, h = 0, node), shared with A*
     dist[goal] = 0.0
-    hf[0] = 0.0
-    hn[0] = goal
+    H[0, 2] = goal
     pos[goal] = 0
     size = 1
     bound = np.inf
     while size > 0:
-        b = hn[0]
-        if hf[0] > bound:
-            front = hf[0]
+        b = int(H[0, 2])
+        if H[0, 0] > bound:
+            front = H[0, 0]
             for a in range(N):
                 if pos[a] != -2 and front < dist[a]:
                     dist[a] = front
@@ -183,9 +180,9 @@ def hmin_kernel(succ, dcost, cost, table, nx, goal, start, factor, floor_h):  # 
         size -= 1
         pos[b] = -2
         if size > 0:
-            hf[0] = hf[size]
-            hn[0] = hn[size]
-            _sift_down(hf, hh, hn, pos, 0, size)
+            H[0, 0] = H[size, 0]
+            H[0, 2] = H[size, 2]
+            _down(H, pos, 0, size)
         db = dist[b]
         if b == start and factor > 0.0:
             bound = factor * db
@@ -207,13 +204,13 @@ def hmin_kernel(succ, dcost, cost, table, nx, goal, start, factor, floor_h):  # 
             if da < dist[a]:
                 dist[a] = da
                 if pa == -1:
-                    hf[size] = da
-                    hn[size] = a
+                    H[size, 0] = da
+                    H[size, 2] = a
                     size += 1
-                    _sift_up(hf, hh, hn, pos, size - 1)
+                    _up(H, pos, size - 1)
                 else:
-                    hf[pa] = da
-                    _sift_up(hf, hh, hn, pos, pa)
+                    H[pa, 0] = da
+                    _up(H, pos, pa)
     for a in range(N):
         if floor_h[a] > dist[a]:
             dist[a] = floor_h[a]
