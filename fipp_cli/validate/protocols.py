@@ -29,12 +29,13 @@ from typing import Any, Callable, Collection, Mapping
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
 
 from ..config.validate import ValidateConfig
 from ..errors import BadInputError, UsageError
 from ..flow.field import FlowField
 from ..tracks import Tracks, finite_difference_velocities
-from .integrate import field_velocity, integrate_paths, known_sampler
+from .integrate import VelocityFn, field_velocity, integrate_paths, known_sampler
 
 PROTOCOLS: tuple[str, ...] = ("reconstruction", "loo", "forecast")
 PREDICTORS: tuple[str, ...] = ("flow", "cvm", "blend", "static")
@@ -337,128 +338,260 @@ def forecast_field(builder: FieldBuilder, observed: Tracks, times: np.ndarray, t
     return FlowField(f.grid, np.array([t0]), u[None], v[None], known[None], f.model, f.meta)
 
 
+@dataclass(frozen=True)
+class _SeenIndex:
+    """For every track and stamp index ``k``: its nearest tracked stamps around ``k``.
+
+    ``last_at_or_before[i, k]`` is the last tracked index <= k (-1 when none yet);
+    ``first_at_or_after[i, k]`` the first tracked index >= k (``K`` when none).
+    """
+
+    last_at_or_before: NDArray[np.int64]  # (n, K)
+    first_at_or_after: NDArray[np.int64]  # (n, K)
+
+    @classmethod
+    def of(cls, dense: DenseTracks) -> "_SeenIndex":
+        n_stamps = len(dense.times)
+        stamp = np.arange(n_stamps)[None, :]
+        tracked = dense.tracked
+        last = np.maximum.accumulate(np.where(tracked, stamp, -1), axis=1)
+        first = np.minimum.accumulate(np.where(tracked, stamp, n_stamps)[:, ::-1], axis=1)[:, ::-1]
+        return cls(last, first)
+
+
+@dataclass(frozen=True)
+class _OriginCases:
+    """The pedestrians forecast from one origin, on the stamps of its longest horizon.
+
+    Stamp indices named ``*_offset`` count from the origin (0 is ``t0``) into ``window_times``.
+    """
+
+    origin: int  # index of t0 in dense.times
+    t0: float
+    tracks: NDArray[np.int64]  # (m,) indices into dense of the pedestrians forecast
+    start: NDArray[np.float64]  # (m, 2) their positions at t0
+    velocity: NDArray[np.float64]  # (m, 2) their backward-difference velocity at t0
+    window_times: NDArray[np.float64]  # (L,) dense.times from t0 to t0 + longest horizon
+    last_offset: NDArray[np.int64]  # (m,) last stamp offset each pedestrian is forecast to
+
+    @property
+    def lead(self) -> NDArray[np.float64]:
+        """Time since the origin of every window stamp (s)."""
+        return self.window_times - self.t0
+
+
+@dataclass
+class _LeadCurve:
+    """Mean error of every predictor against lead time, binned by the stamp period."""
+
+    period: float
+    sums: dict[str, NDArray[np.float64]]
+    counts: NDArray[np.int64]
+
+    @classmethod
+    def empty(cls, period: float, longest_horizon_s: float) -> "_LeadCurve":
+        n_bins = int(math.ceil(longest_horizon_s / period)) + 2
+        return cls(period, {p: np.zeros(n_bins) for p in PREDICTORS}, np.zeros(n_bins, dtype=np.int64))
+
+    def add(self, lead: NDArray[np.float64], errors: Mapping[str, NDArray[np.float64]]) -> None:
+        """Add the errors of one origin's cases at every stamp after the origin with a flow estimate."""
+        counted = np.isfinite(errors["flow"])
+        counted[:, 0] = False
+        n_bins = len(self.counts)
+        lead_bin = np.clip(np.rint(lead / self.period).astype(np.int64), 0, n_bins - 1)
+        bins = np.broadcast_to(lead_bin[None, :], counted.shape)[counted]
+        np.add.at(self.counts, bins, 1)
+        for p in PREDICTORS:
+            np.add.at(self.sums[p], bins, errors[p][counted])
+
+    def frame(self) -> pd.DataFrame:
+        """``lead_s, cases, <predictor>_m`` for the bins holding at least one case."""
+        keep = self.counts > 0
+        with np.errstate(invalid="ignore"):
+            return pd.DataFrame({
+                "lead_s": (np.arange(len(self.counts)) * self.period)[keep], "cases": self.counts[keep],
+                **{f"{p}_m": (self.sums[p] / np.maximum(self.counts, 1))[keep] for p in PREDICTORS},
+            })
+
+
 def forecast(
     tracks: Tracks, dense: DenseTracks, builder: FieldBuilder, cfg: ValidateConfig,
-    origins: np.ndarray, progress: Progress | None = None, done0: int = 0, total: int = 0,
+    origins: NDArray[np.int64], progress: Progress | None = None, done0: int = 0, total: int = 0,
 ) -> tuple[pd.DataFrame, dict[float, HorizonSummary], pd.DataFrame]:
     """Flow, CVM and blended forecasts from each origin, all pedestrians of an origin at once."""
-    times = dense.times
-    K = len(times)
-    tracked = dense.tracked
     period = _stamp_period(dense)
     horizons = sorted(set(float(h) for h in cfg.horizons_s))
-    hmax, hmin = horizons[-1], horizons[0]
-    # last tracked index <= k, for every track and k (-1 when none yet)
-    last_seen = np.maximum.accumulate(np.where(tracked, np.arange(K)[None, :], -1), axis=1)
-    # first tracked index >= k (K when none)
-    next_seen = np.minimum.accumulate(np.where(tracked, np.arange(K)[None, :], K)[:, ::-1], axis=1)[:, ::-1]
-    half = 0.5 * period + _EPS
-    nb = int(math.ceil(hmax / period)) + 2
-    lead_sum = {p: np.zeros(nb) for p in PREDICTORS}
-    lead_cnt = np.zeros(nb, dtype=np.int64)
+    half_period = 0.5 * period + _EPS  # how far an FDE stamp may lie from t0 + horizon
+    seen = _SeenIndex.of(dense)
+    curve = _LeadCurve.empty(period, horizons[-1])
     frames: list[pd.DataFrame] = []
-    for j, k0 in enumerate(origins):
-        t0 = times[k0]
-        kw = int(np.searchsorted(times, t0 - cfg.velocity_window_s + _EPS, side="right")) - 1
-        if kw < 0:
-            continue
-        kp = last_seen[:, kw]
-        end_t = times[dense.last]
-        cand = np.flatnonzero(tracked[:, k0] & (kp >= 0) & (end_t >= t0 + hmin - half))
-        if cand.size:
-            v0 = (dense.pos[cand, k0] - dense.pos[cand, kp[cand]]) / (t0 - times[kp[cand]])[:, None]
-            k_end = int(np.searchsorted(times, t0 + hmax + half, side="right")) - 1
-            ends = np.minimum(dense.last[cand], k_end) - k0
-            sub_times = times[k0 : k_end + 1]
-            f = forecast_field(builder, observed_until(tracks, t0), times, t0, cfg.forecast_history_s)
-            fvel = field_velocity(f, "linear", cfg.sampling)
-            conf = known_sampler(f)
-            m = cand.size
-            v0_all = np.concatenate([v0, v0])
-            is_blend = np.r_[np.zeros(m, bool), np.ones(m, bool)]
-
-            def vel(q: np.ndarray, t: float, idx: np.ndarray) -> np.ndarray:
-                fv = fvel(q, t, idx)
-                b = is_blend[idx]
-                if not b.any():
-                    return fv
-                w = math.exp(-(t - t0) / cfg.blend_tau_s)
-                c = conf(q[b], t)[:, None]
-                own = v0_all[idx[b]]
-                fv[b] = w * own + (1.0 - w) * (c * fv[b] + (1.0 - c) * own)
-                return fv
-
-            start = np.concatenate([dense.pos[cand, k0], dense.pos[cand, k0]])
-            pred = integrate_paths(
-                vel, start, sub_times, np.zeros(2 * m, dtype=np.int64), np.concatenate([ends, ends]),
-                cfg.integrator, cfg.max_step_s,
-            )
-            lead = sub_times - t0
-            cvm = dense.pos[cand, k0][:, None, :] + v0[:, None, :] * lead[None, :, None]
-            cvm = np.where((np.arange(len(sub_times))[None, :] <= ends[:, None])[..., None], cvm, np.nan)
-            truth = dense.pos[cand, k0 : k_end + 1]
-            d = {
-                "flow": np.linalg.norm(pred[:m] - truth, axis=-1),
-                "blend": np.linalg.norm(pred[m:] - truth, axis=-1),
-                "static": np.linalg.norm(dense.pos[cand, k0][:, None, :] - truth, axis=-1),
-                "cvm": np.linalg.norm(cvm - truth, axis=-1),
-            }
-            # error against lead time
-            ok = np.isfinite(d["flow"])
-            ok[:, 0] = False
-            b = np.clip(np.rint(lead / period).astype(np.int64), 0, nb - 1)
-            bins = np.broadcast_to(b[None, :], ok.shape)[ok]
-            np.add.at(lead_cnt, bins, 1)
-            for p in PREDICTORS:
-                np.add.at(lead_sum[p], bins, d[p][ok])
+    for j, origin in enumerate(origins):
+        window_stamp = _velocity_window_stamp(dense, int(origin), cfg)
+        if window_stamp < 0:
+            continue  # no stamp a velocity window back (and, as ever, no progress tick)
+        cases = _origin_cases(dense, seen, int(origin), window_stamp, horizons, half_period)
+        if cases is not None:
+            errors = _predictor_errors(tracks, dense, builder, cfg, cases)
+            curve.add(cases.lead, errors)
             for h in horizons:
-                # FDE stamp: the tracked stamp nearest t0 + h, at most half a period away
-                kh = int(np.searchsorted(sub_times, t0 + h + _EPS, side="right")) - 1
-                ka = last_seen[cand, k0 + kh] - k0
-                kb = np.minimum(next_seen[cand, min(k0 + kh + 1, K - 1)], k0 + len(sub_times) - 1) - k0
-                da = np.abs(sub_times[np.maximum(ka, 0)] - (t0 + h))
-                db = np.abs(sub_times[np.clip(kb, 0, len(sub_times) - 1)] - (t0 + h))
-                use_b = (kb > kh) & (kb <= ends) & (db < da) & tracked[cand, k0 + np.clip(kb, 0, len(sub_times) - 1)]
-                kf = np.where(use_b, kb, ka)
-                dist = np.where(use_b, db, da)
-                valid = (kf > 0) & (kf <= ends) & (dist <= half)
-                if not valid.any():
-                    continue
-                rows_i = np.flatnonzero(valid)
-                win = (np.arange(len(sub_times))[None, :] > 0) & (np.arange(len(sub_times))[None, :] <= kf[rows_i, None])
-                cols: dict[str, Any] = {
-                    "id": dense.ids[cand[rows_i]], "t0_s": np.full(rows_i.size, t0),
-                    "horizon_s": np.full(rows_i.size, h),
-                }
-                for p in PREDICTORS:
-                    e = d[p][rows_i]
-                    okp = win & np.isfinite(e)
-                    n_pts = okp.sum(axis=1)
-                    cols[f"{p}_ade_m"] = np.where(okp, e, 0.0).sum(axis=1) / np.maximum(n_pts, 1)
-                    cols[f"{p}_fde_m"] = e[np.arange(rows_i.size), kf[rows_i]]
-                    if p == "flow":
-                        cols["n_points"] = n_pts
-                        cols["flow_max_m"] = np.where(okp, e, -np.inf).max(axis=1)
-                frames.append(_rows("forecast", **cols))
+                rows = _horizon_rows(dense, seen, cases, errors, h, half_period)
+                if rows is not None:
+                    frames.append(rows)
         if progress is not None:
             progress(done0 + j + 1, total)
     rows = pd.concat(frames, ignore_index=True) if frames else _empty_rows()
+    return rows, _horizon_summaries(rows, horizons), curve.frame()
+
+
+def _velocity_window_stamp(dense: DenseTracks, origin: int, cfg: ValidateConfig) -> int:
+    """Index of the last stamp at least ``velocity_window_s`` before the origin (-1 when none)."""
+    t0 = dense.times[origin]
+    return int(np.searchsorted(dense.times, t0 - cfg.velocity_window_s + _EPS, side="right")) - 1
+
+
+def _origin_cases(
+    dense: DenseTracks, seen: _SeenIndex, origin: int, window_stamp: int, horizons: list[float], half_period: float,
+) -> _OriginCases | None:
+    """The pedestrians tracked at the origin, seen a velocity window before it and tracked
+    until at least the shortest horizon; None when there is none."""
+    times = dense.times
+    t0 = times[origin]
+    previous = seen.last_at_or_before[:, window_stamp]
+    track_end_t = times[dense.last]
+    chosen = np.flatnonzero(
+        dense.tracked[:, origin] & (previous >= 0) & (track_end_t >= t0 + horizons[0] - half_period)
+    )
+    if not chosen.size:
+        return None
+    velocity = (dense.pos[chosen, origin] - dense.pos[chosen, previous[chosen]]) / (t0 - times[previous[chosen]])[:, None]
+    window_end = int(np.searchsorted(times, t0 + horizons[-1] + half_period, side="right")) - 1
+    last_offset = np.minimum(dense.last[chosen], window_end) - origin
+    return _OriginCases(
+        origin=origin, t0=t0, tracks=chosen, start=dense.pos[chosen, origin], velocity=velocity,
+        window_times=times[origin : window_end + 1], last_offset=last_offset,
+    )
+
+
+def _blended_velocity(
+    flow_velocity: VelocityFn, known_share: Callable[[np.ndarray, float], np.ndarray],
+    own_velocity: NDArray[np.float64], is_blend: NDArray[np.bool_], t0: float, blend_tau_s: float,
+) -> VelocityFn:
+    """The velocity of particles moved by the flow, and of the blend particles (``is_blend``):
+    own velocity with weight ``exp(-lead/blend_tau_s)``, the rest from the flow where it is
+    known and from the own velocity where it is not."""
+
+    def velocity(q: np.ndarray, t: float, idx: np.ndarray) -> np.ndarray:
+        out = flow_velocity(q, t, idx)
+        blend = is_blend[idx]
+        if not blend.any():
+            return out
+        own_weight = math.exp(-(t - t0) / blend_tau_s)
+        known = known_share(q[blend], t)[:, None]
+        own = own_velocity[idx[blend]]
+        out[blend] = own_weight * own + (1.0 - own_weight) * (known * out[blend] + (1.0 - known) * own)
+        return out
+
+    return velocity
+
+
+def _predictor_errors(
+    tracks: Tracks, dense: DenseTracks, builder: FieldBuilder, cfg: ValidateConfig, cases: _OriginCases,
+) -> dict[str, NDArray[np.float64]]:
+    """Distance to the tracked position of every predictor, per case and window stamp (m, L)."""
+    field = forecast_field(builder, observed_until(tracks, cases.t0), dense.times, cases.t0, cfg.forecast_history_s)
+    n_cases = cases.tracks.size
+    velocity = _blended_velocity(
+        field_velocity(field, "linear", cfg.sampling), known_sampler(field),
+        np.concatenate([cases.velocity, cases.velocity]), np.r_[np.zeros(n_cases, bool), np.ones(n_cases, bool)],
+        cases.t0, cfg.blend_tau_s,
+    )
+    # the first n_cases particles follow the flow, the next n_cases the blend
+    moved = integrate_paths(
+        velocity, np.concatenate([cases.start, cases.start]), cases.window_times, np.zeros(2 * n_cases, dtype=np.int64),
+        np.concatenate([cases.last_offset, cases.last_offset]), cfg.integrator, cfg.max_step_s,
+    )
+    window = np.arange(len(cases.window_times))
+    cvm = cases.start[:, None, :] + cases.velocity[:, None, :] * cases.lead[None, :, None]
+    cvm = np.where((window[None, :] <= cases.last_offset[:, None])[..., None], cvm, np.nan)
+    truth = dense.pos[cases.tracks, cases.origin : cases.origin + len(cases.window_times)]
+    return {
+        "flow": np.linalg.norm(moved[:n_cases] - truth, axis=-1),
+        "blend": np.linalg.norm(moved[n_cases:] - truth, axis=-1),
+        "static": np.linalg.norm(cases.start[:, None, :] - truth, axis=-1),
+        "cvm": np.linalg.norm(cvm - truth, axis=-1),
+    }
+
+
+def _final_stamp(
+    dense: DenseTracks, seen: _SeenIndex, cases: _OriginCases, horizon_s: float, half_period: float,
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """The FDE stamp of every case (offset from the origin): the tracked stamp nearest
+    ``t0 + horizon_s``, and whether it is valid (after the origin, forecast, at most half a
+    period away)."""
+    window_times = cases.window_times
+    n_window = len(window_times)
+    target = cases.t0 + horizon_s
+    origin = cases.origin
+    at_target = int(np.searchsorted(window_times, target + _EPS, side="right")) - 1
+    before = seen.last_at_or_before[cases.tracks, origin + at_target] - origin
+    after = np.minimum(
+        seen.first_at_or_after[cases.tracks, min(origin + at_target + 1, len(dense.times) - 1)], origin + n_window - 1,
+    ) - origin
+    gap_before = np.abs(window_times[np.maximum(before, 0)] - target)
+    gap_after = np.abs(window_times[np.clip(after, 0, n_window - 1)] - target)
+    use_after = (
+        (after > at_target) & (after <= cases.last_offset) & (gap_after < gap_before)
+        & dense.tracked[cases.tracks, origin + np.clip(after, 0, n_window - 1)]
+    )
+    final = np.where(use_after, after, before)
+    gap = np.where(use_after, gap_after, gap_before)
+    valid = (final > 0) & (final <= cases.last_offset) & (gap <= half_period)
+    return final, valid
+
+
+def _horizon_rows(
+    dense: DenseTracks, seen: _SeenIndex, cases: _OriginCases, errors: Mapping[str, NDArray[np.float64]],
+    horizon_s: float, half_period: float,
+) -> pd.DataFrame | None:
+    """One ``forecast`` row per case with a valid FDE stamp at ``horizon_s``: ADE over the
+    stamps after the origin up to it, FDE at it (None when no case has one)."""
+    final, valid = _final_stamp(dense, seen, cases, horizon_s, half_period)
+    if not valid.any():
+        return None
+    kept = np.flatnonzero(valid)
+    window = np.arange(len(cases.window_times))[None, :]
+    up_to_final = (window > 0) & (window <= final[kept, None])
+    cols: dict[str, Any] = {
+        "id": dense.ids[cases.tracks[kept]], "t0_s": np.full(kept.size, cases.t0),
+        "horizon_s": np.full(kept.size, horizon_s),
+    }
+    for p in PREDICTORS:
+        e = errors[p][kept]
+        counted = up_to_final & np.isfinite(e)
+        n_points = counted.sum(axis=1)
+        cols[f"{p}_ade_m"] = np.where(counted, e, 0.0).sum(axis=1) / np.maximum(n_points, 1)
+        cols[f"{p}_fde_m"] = e[np.arange(kept.size), final[kept]]
+        if p == "flow":
+            cols["n_points"] = n_points
+            cols["flow_max_m"] = np.where(counted, e, -np.inf).max(axis=1)
+    return _rows("forecast", **cols)
+
+
+def _horizon_summaries(rows: pd.DataFrame, horizons: list[float]) -> dict[float, HorizonSummary]:
+    """Mean errors of every predictor at each horizon, over that horizon's rows."""
     summaries: dict[float, HorizonSummary] = {}
     for h in horizons:
-        r = rows[np.isclose(rows["horizon_s"].to_numpy(dtype=float), h)]
-        def m_(c: str) -> float | None:
-            return float(r[c].mean()) if len(r) else None
+        at_h = rows[np.isclose(rows["horizon_s"].to_numpy(dtype=float), h)]
+
+        def mean_of(column: str) -> float | None:
+            return float(at_h[column].mean()) if len(at_h) else None
+
         summaries[h] = HorizonSummary(
-            h, int(len(r)), m_("flow_ade_m"), m_("cvm_ade_m"), m_("blend_ade_m"),
-            m_("flow_fde_m"), m_("cvm_fde_m"), m_("blend_fde_m"), m_("static_ade_m"), m_("static_fde_m"),
+            h, int(len(at_h)), mean_of("flow_ade_m"), mean_of("cvm_ade_m"), mean_of("blend_ade_m"),
+            mean_of("flow_fde_m"), mean_of("cvm_fde_m"), mean_of("blend_fde_m"),
+            mean_of("static_ade_m"), mean_of("static_fde_m"),
         )
-    keep = lead_cnt > 0
-    with np.errstate(invalid="ignore"):
-        curve = pd.DataFrame({
-            "lead_s": (np.arange(nb) * period)[keep], "cases": lead_cnt[keep],
-            **{f"{p}_m": (lead_sum[p] / np.maximum(lead_cnt, 1))[keep] for p in PREDICTORS},
-        })
-    return rows, summaries, curve
+    return summaries
 
 
 # ---------------------------------------------------------------------------- entry point
