@@ -19,8 +19,8 @@ from .. import __version__
 from ..config import FippConfig
 from ..errors import BadInputError, TransformError
 from ..flow.grid import Grid
-from ..recordings.base import RecordingReader, TopicInfo
-from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, decode_tracks, stamp_ns
+from ..recordings.base import Message, RecordingReader, TopicInfo
+from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, TrackBatch, decode_tracks, stamp_ns
 from ..recordings.pointcloud import cloud_to_array
 from ..recordings.registry import detect_format
 from ..recordings.tables import read_table
@@ -141,111 +141,196 @@ class _CloudStream:
                 self.spool.add(ns / 1e9, np.ascontiguousarray(Rk), np.ascontiguousarray(tk), arr["x"], arr["y"], arr["z"])
 
 
+@dataclass(frozen=True)
+class _TopicPlan:
+    """Which topics one pass reads and what they hold."""
+
+    tracks: TopicChoice  # its topic is never None
+    cloud: TopicChoice
+    tf_topics: list[str]
+    odometry_topics: list[str]
+    n_clouds: int  # messages on the cloud topic (0 without one)
+    total: int  # track and cloud messages: what the progress bar counts
+
+    @property
+    def tracks_topic(self) -> str:
+        assert self.tracks.topic is not None
+        return self.tracks.topic
+
+    def wanted(self, with_clouds: bool) -> list[str]:
+        """The topics to stream: tracks, tf, odometry and (when reduced) the clouds."""
+        clouds = [self.cloud.topic] if with_clouds and self.cloud.topic is not None else []
+        return [self.tracks_topic, *self.tf_topics, *self.odometry_topics, *clouds]
+
+
+@dataclass(frozen=True)
+class _Visibility:
+    """The reduced point clouds: the arrays of visibility.npz (small ones, and large ones as raw files)."""
+
+    arrays: dict[str, np.ndarray]
+    streamed: dict[str, tuple[Path, np.dtype[Any], tuple[int, ...]]]
+
+
 def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippConfig, progress: Progress) -> IngestResult:
+    """One streaming pass over an open recording, then the session folder written at once."""
     icfg = cfg.ingest
     topics = reader.topics()
-    tchoice = choose_tracks(topics, icfg.tracks_topic)
-    cchoice = choose_cloud(topics, icfg.cloud_topic)
-    if tchoice.topic is None:
-        raise BadInputError(
-            "no people-track topic (hdl_people_tracking/TrackArray, spencer_tracking_msgs/TrackedPersons "
-            f"or people_msgs/People); topics: {', '.join(f'{t.name} [{t.msgtype}]' for t in topics) or 'none'}",
-            path,
-        )
-    tf_topics = [t.name for t in topics if t.msgtype in TF_TYPES]
-    odom_topics = [t.name for t in topics if t.msgtype in ODOMETRY_TYPES]
-    counts = {t.name: t.count for t in topics}
-    n_clouds = counts.get(cchoice.topic, 0) if cchoice.topic else 0
-    total = counts.get(tchoice.topic, 0) + n_clouds
+    plan = _plan_topics(topics, icfg.tracks_topic, icfg.cloud_topic, path)
     hasher = _BackgroundHash(path)
-
-    # one pass: tracks and transforms are collected, clouds reduced as their tf arrives
     buf = TfBuffer(icfg.tf_tolerance_s)
-    batches = []
-    use_log = icfg.time_source == "log"
-    clouds = _CloudStream(cfg, buf, n_clouds, path) if n_clouds else None
+    clouds = _CloudStream(cfg, buf, plan.n_clouds, path) if plan.n_clouds else None
     if clouds is not None:
         clouds.fixed = icfg.fixed_frame
-    done = 0
-    wanted = [tchoice.topic, *tf_topics, *odom_topics] + ([cchoice.topic] if clouds is not None else [])
     try:
-        for m in reader.messages(wanted):
-            if m.topic == tchoice.topic:
-                b = decode_tracks(m.msgtype, m.msg)
-                batches.append(replace(b, stamp_ns=m.log_ns) if use_log else b)
-                done += 1
-            elif clouds is not None and m.topic == cchoice.topic:
-                try:
-                    arr = cloud_to_array(m.msg)
-                except ValueError as exc:
-                    raise BadInputError(f"point cloud {len(clouds.spool) + len(clouds.pending)}: {exc}", path) from None
-                if arr.dtype.names is None or not {"x", "y", "z"} <= set(arr.dtype.names):
-                    raise BadInputError("point cloud lacks x/y/z fields", path)
-                clouds.push(m.log_ns if use_log else stamp_ns(m.msg.header), m.msg.header.frame_id.lstrip("/"), arr)
-                done += 1
-                if len(clouds.pending) >= _CloudStream.BATCH:
-                    if clouds.fixed is None and batches:
-                        buf.finalize()
-                        clouds.fixed = _default_fixed_frame(buf, sorted({x.frame_id.lstrip("/") for x in batches}))
-                    clouds.flush(final=False)  # bounded: see _CloudStream.MAX_PENDING
-            elif m.msgtype in TF_TYPES:
-                buf.add_tf_message(m.msg, static="static" in m.topic)
-            elif not tf_topics:
-                buf.add_odometry(m.msg)
-            if done % 50 == 0:
-                progress(done, total)
-        buf.finalize()
-        if not batches:
-            raise BadInputError(f"track topic {tchoice.topic} holds no messages", path)
+        batches = _stream_messages(reader, plan, buf, clouds, icfg.time_source == "log", path, progress)
         track_frames = sorted({b.frame_id.lstrip("/") for b in batches})
         fixed = icfg.fixed_frame or _default_fixed_frame(buf, track_frames)
         if clouds is not None:
-            if clouds.fixed is not None and clouds.fixed != fixed:
-                raise TransformError(
-                    f"the fixed frame changed from '{clouds.fixed}' to '{fixed}' as tf arrived; name one with --fixed-frame",
-                    path)
-            clouds.fixed = fixed
-            clouds.flush(final=True)
-        tracks = _place_tracks(batches, buf, fixed, path, cfg.ingest.track_velocity == "frame")
+            _place_remaining_clouds(clouds, fixed, path)
+        tracks = _place_tracks(batches, buf, fixed, path, icfg.track_velocity == "frame")
         tracks = _drop_short(tracks, icfg.min_track_points, path)
-
-        info = _base_info(path, reader.format, reader.storage, reader.encoding, hasher.result())
-        info["config"] = cfg.to_dict()
-        info.update(
-            fixed_frame=fixed,
-            time=_time_info(reader.start_ns / 1e9, reader.end_ns / 1e9, icfg.time_source),
-            tracks=_tracks_info(tracks, tchoice, len(batches), ",".join(track_frames), transformed=track_frames != [fixed]),
-            tf_source=buf.source,
-            topics=[_topic_dict(t) for t in topics],
-        )
-        info["stages"] = {"ingest": {"inputs_hash": info["source"]["sha256_16"], "config_hash": cfg.section_hash("ingest")}}
-        vis_arrays = None
-        vis_streamed: dict[str, tuple] = {}
-        if clouds is not None and len(clouds.spool):
-            vis_arrays, vis_streamed = clouds.spool.finish(_lay_grid(clouds.spool, tracks, cfg, path), _people_lookup(tracks))
-            info["cloud"] = {"topic": cchoice.topic, "frames": len(clouds.spool), "frame_id": clouds.frame_id,
-                             "grid_shape": [int(v) for v in vis_arrays["grid_shape"]],
-                             "resolution_m": icfg.visibility.resolution_m,
-                             "static_obstacle_cells": int(vis_arrays["obstacles"].sum())}
-        else:
-            info["cloud"] = None
-        progress(total, total)
-
-        with staged_dir(out) as tmp:
-            write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
-            if vis_arrays is not None and clouds is not None:
-                poses = pd.DataFrame(clouds.spool.poses, columns=["t", "x", "y", "z", "yaw"])
-                write_parquet_atomic(tmp / POSES_FILE, poses)
-                write_npz_streamed(tmp / VISIBILITY_FILE, vis_arrays, vis_streamed)
-            Session(tmp).write_info(info)
-        if vis_arrays is None:
-            for stale in (POSES_FILE, VISIBILITY_FILE):
-                (out / stale).unlink(missing_ok=True)
+        info = _recording_info(reader, path, cfg, hasher.result(), fixed, tracks, plan, len(batches), track_frames,
+                               buf.source, topics)
+        visibility = _finish_visibility(clouds, tracks, cfg, path)
+        info["cloud"] = _cloud_info(clouds, visibility, plan.cloud, cfg)
+        progress(plan.total, plan.total)
+        _write_recording_session(out, tracks, info, clouds, visibility)
     finally:
         if clouds is not None:
             clouds.spool.close()
         hasher.cancel()
     return IngestResult(Session(out), info)
+
+
+def _plan_topics(topics: list[TopicInfo], tracks_topic: str | None, cloud_topic: str | None, path: Path) -> _TopicPlan:
+    """The track and cloud topics (as configured, else the best candidates), tf and odometry."""
+    tracks = choose_tracks(topics, tracks_topic)
+    cloud = choose_cloud(topics, cloud_topic)
+    if tracks.topic is None:
+        raise BadInputError(
+            "no people-track topic (hdl_people_tracking/TrackArray, spencer_tracking_msgs/TrackedPersons "
+            f"or people_msgs/People); topics: {', '.join(f'{t.name} [{t.msgtype}]' for t in topics) or 'none'}",
+            path,
+        )
+    counts = {t.name: t.count for t in topics}
+    n_clouds = counts.get(cloud.topic, 0) if cloud.topic else 0
+    return _TopicPlan(
+        tracks=tracks, cloud=cloud,
+        tf_topics=[t.name for t in topics if t.msgtype in TF_TYPES],
+        odometry_topics=[t.name for t in topics if t.msgtype in ODOMETRY_TYPES],
+        n_clouds=n_clouds, total=counts.get(tracks.topic, 0) + n_clouds,
+    )
+
+
+def _stream_messages(reader: RecordingReader, plan: _TopicPlan, buf: TfBuffer, clouds: _CloudStream | None,
+                     use_log: bool, path: Path, progress: Progress) -> list[TrackBatch]:
+    """The pass: track batches collected, tf (or odometry without tf) buffered, clouds reduced
+    in batches as their transform arrives. Returns the track batches (at least one)."""
+    batches: list[TrackBatch] = []
+    done = 0
+    for m in reader.messages(plan.wanted(clouds is not None)):
+        if m.topic == plan.tracks_topic:
+            batch = decode_tracks(m.msgtype, m.msg)
+            batches.append(replace(batch, stamp_ns=m.log_ns) if use_log else batch)
+            done += 1
+        elif clouds is not None and m.topic == plan.cloud.topic:
+            _push_cloud(clouds, m, use_log, path)
+            done += 1
+            if len(clouds.pending) >= _CloudStream.BATCH:
+                _reduce_cloud_batch(clouds, buf, batches)
+        elif m.msgtype in TF_TYPES:
+            buf.add_tf_message(m.msg, static="static" in m.topic)
+        elif not plan.tf_topics:
+            buf.add_odometry(m.msg)
+        if done % 50 == 0:
+            progress(done, plan.total)
+    buf.finalize()
+    if not batches:
+        raise BadInputError(f"track topic {plan.tracks_topic} holds no messages", path)
+    return batches
+
+
+def _push_cloud(clouds: _CloudStream, m: Message, use_log: bool, path: Path) -> None:
+    """Decode one point cloud message and queue it for its transform."""
+    try:
+        arr = cloud_to_array(m.msg)
+    except ValueError as exc:
+        raise BadInputError(f"point cloud {len(clouds.spool) + len(clouds.pending)}: {exc}", path) from None
+    if arr.dtype.names is None or not {"x", "y", "z"} <= set(arr.dtype.names):
+        raise BadInputError("point cloud lacks x/y/z fields", path)
+    clouds.push(m.log_ns if use_log else stamp_ns(m.msg.header), m.msg.header.frame_id.lstrip("/"), arr)
+
+
+def _reduce_cloud_batch(clouds: _CloudStream, buf: TfBuffer, batches: list[TrackBatch]) -> None:
+    """Reduce the queued clouds whose transform is known; the first time tracks are there,
+    the fixed frame is taken from them (checked against the final one at the end)."""
+    if clouds.fixed is None and batches:
+        buf.finalize()
+        clouds.fixed = _default_fixed_frame(buf, sorted({x.frame_id.lstrip("/") for x in batches}))
+    clouds.flush(final=False)  # bounded: see _CloudStream.MAX_PENDING
+
+
+def _place_remaining_clouds(clouds: _CloudStream, fixed: str, path: Path) -> None:
+    """Reduce every cloud still queued in the final fixed frame (the same one as the batches before)."""
+    if clouds.fixed is not None and clouds.fixed != fixed:
+        raise TransformError(
+            f"the fixed frame changed from '{clouds.fixed}' to '{fixed}' as tf arrived; name one with --fixed-frame",
+            path)
+    clouds.fixed = fixed
+    clouds.flush(final=True)
+
+
+def _recording_info(reader: RecordingReader, path: Path, cfg: FippConfig, digest: str, fixed: str, tracks: Tracks,
+                    plan: _TopicPlan, messages: int, track_frames: list[str], tf_source: str,
+                    topics: list[TopicInfo]) -> dict[str, Any]:
+    """session.json of a recording (without ``cloud``): source, configuration, frame, time,
+    tracks, tf, topics and the ingest stage's hashes."""
+    info = _base_info(path, reader.format, reader.storage, reader.encoding, digest)
+    info["config"] = cfg.to_dict()
+    info.update(
+        fixed_frame=fixed,
+        time=_time_info(reader.start_ns / 1e9, reader.end_ns / 1e9, cfg.ingest.time_source),
+        tracks=_tracks_info(tracks, plan.tracks, messages, ",".join(track_frames), transformed=track_frames != [fixed]),
+        tf_source=tf_source,
+        topics=[_topic_dict(t) for t in topics],
+    )
+    info["stages"] = {"ingest": {"inputs_hash": info["source"]["sha256_16"], "config_hash": cfg.section_hash("ingest")}}
+    return info
+
+
+def _finish_visibility(clouds: _CloudStream | None, tracks: Tracks, cfg: FippConfig, path: Path) -> _Visibility | None:
+    """The observed cells and static obstacles of every reduced cloud (None without clouds)."""
+    if clouds is None or not len(clouds.spool):
+        return None
+    arrays, streamed = clouds.spool.finish(_lay_grid(clouds.spool, tracks, cfg, path), _people_lookup(tracks))
+    return _Visibility(arrays, streamed)
+
+
+def _cloud_info(clouds: _CloudStream | None, visibility: _Visibility | None, choice: TopicChoice,
+                cfg: FippConfig) -> dict[str, Any] | None:
+    """session.json's ``cloud``: topic, frames, grid and static obstacles (None without clouds)."""
+    if clouds is None or visibility is None:
+        return None
+    return {"topic": choice.topic, "frames": len(clouds.spool), "frame_id": clouds.frame_id,
+            "grid_shape": [int(v) for v in visibility.arrays["grid_shape"]],
+            "resolution_m": cfg.ingest.visibility.resolution_m,
+            "static_obstacle_cells": int(visibility.arrays["obstacles"].sum())}
+
+
+def _write_recording_session(out: Path, tracks: Tracks, info: dict[str, Any], clouds: _CloudStream | None,
+                             visibility: _Visibility | None) -> None:
+    """Tracks, robot poses and visibility (when there are clouds) and session.json, all at
+    once; a visibility left from an earlier ingest is removed."""
+    with staged_dir(out) as tmp:
+        write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
+        if visibility is not None and clouds is not None:
+            poses = pd.DataFrame(clouds.spool.poses, columns=["t", "x", "y", "z", "yaw"])
+            write_parquet_atomic(tmp / POSES_FILE, poses)
+            write_npz_streamed(tmp / VISIBILITY_FILE, visibility.arrays, visibility.streamed)
+        Session(tmp).write_info(info)
+    if visibility is None:
+        for stale in (POSES_FILE, VISIBILITY_FILE):
+            (out / stale).unlink(missing_ok=True)
 
 
 def _lay_grid(spool: VisibilitySpool, tracks: Tracks, cfg: FippConfig, path: Path) -> Grid:
