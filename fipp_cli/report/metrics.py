@@ -16,10 +16,11 @@ field), ``validate.*`` (every protocol; ``validate.forecast.<horizon>.*`` per ho
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import platform
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -58,10 +59,10 @@ class ReportData:
     validate: dict[str, Any] | None
     plans: dict[str, Any] | None  # plan_compare.json, or plan.json recast in its shape
     versions: dict[str, str]
-    metrics: dict[str, Any] = field(default_factory=dict)
-    labels: dict[str, str] = field(default_factory=dict)
+    metrics: dict[str, Any] = dataclasses.field(default_factory=dict)
+    labels: dict[str, str] = dataclasses.field(default_factory=dict)
     config_source: str = "this run"
-    stage_errors: dict[str, str] = field(default_factory=dict)  # stages fipp run could not run, and why
+    stage_errors: dict[str, str] = dataclasses.field(default_factory=dict)  # stages fipp run could not run, and why
 
     @property
     def name(self) -> str:
@@ -189,108 +190,176 @@ def _num(x: Any) -> float | int | bool | None:
     return round(v, 6) if np.isfinite(v) else None
 
 
+#: Metrics and labels of one key family, in the order they are shown.
+_Part = tuple[dict[str, Any], dict[str, str]]
+
+
 def compute_metrics(data: ReportData) -> tuple[dict[str, Any], dict[str, str]]:
     """The flat metric dict (stable dotted keys) and text labels (model, planners, frame)."""
-    m: dict[str, Any] = {}
+    parts = (
+        _recording_part(data),
+        _track_statistics_part(data.tracks),
+        _flow_part(data.field),
+        _validation_part(data.validate),
+        _plan_part(data.plans, data.start_s),
+        _stage_times_part(data.info),
+    )
+    metrics: dict[str, Any] = {}
     labels: dict[str, str] = {}
+    for part_metrics, part_labels in parts:
+        metrics.update(part_metrics)
+        labels.update(part_labels)
+    return metrics, labels
+
+
+def _recording_part(data: ReportData) -> _Part:
+    """``recording.*``: what was read (name, format, frame, duration, sizes, topics) and the
+    stages that could not run (``<stage>.error`` labels)."""
     info = data.info
-    tr = info.get("tracks") or {}
-    tm = info.get("time") or {}
-    labels["recording.name"] = data.name
+    tracks = info.get("tracks") or {}
+    time = info.get("time") or {}
+    source = info.get("source") or {}
+    labels: dict[str, str] = {"recording.name": data.name}
     for stage, why in data.stage_errors.items():
         labels[f"{stage}.error"] = why
-    labels["recording.format"] = str((info.get("source") or {}).get("format", ""))
+    labels["recording.format"] = str(source.get("format", ""))
     labels["recording.fixed_frame"] = str(info.get("fixed_frame", ""))
-    m["recording.duration_s"] = _num(tm.get("duration_s"))
-    m["recording.people"] = _num(tr.get("people"))
-    m["recording.track_rows"] = _num(tr.get("rows"))
-    m["recording.track_frames"] = _num(tr.get("frames"))
-    m["recording.cloud_frames"] = _num((info.get("cloud") or {}).get("frames", 0))
-    m["recording.topics"] = len(info.get("topics") or [])
-    src = info.get("source") or {}
-    if src.get("size_bytes") is not None:
-        m["recording.size_mb"] = _num(src["size_bytes"] / 1e6)
-    m["recording.start_s"] = _num(tm.get("start_s"))
-    m["recording.end_s"] = _num(tm.get("end_s"))
-    for t in info.get("topics") or []:
-        m[f"recording.topic_messages.{t.get('name', '')}"] = _num(t.get("count"))
-    if data.tracks is not None and len(data.tracks):
-        per = data.tracks.groupby("t").size()
-        speed = np.hypot(data.tracks["vx"].to_numpy(), data.tracks["vy"].to_numpy())
-        m["recording.people_per_frame_mean"] = _num(per.mean())
-        m["recording.people_per_frame_max"] = _num(per.max())
-        m["recording.mean_speed_mps"] = _num(np.nanmean(speed))
-    f = data.field
-    if f is not None and len(f.times):
-        labels["flow.model"] = f.model
-        g = f.grid
-        u, v, ever = f.mean()
-        sp = np.hypot(u, v)
-        m["flow.frames"] = len(f.times)
-        m["flow.grid_nx"], m["flow.grid_ny"] = g.nx, g.ny
-        m["flow.resolution_m"] = _num(g.resolution)
-        m["flow.known_share"] = _num(f.known.mean())
-        m["flow.known_ever_share"] = _num(ever.mean())
-        m["flow.mean_speed_mps"] = _num(sp[ever].mean()) if ever.any() else None
-        m["flow.p90_speed_mps"] = _num(np.percentile(sp[ever], 90)) if ever.any() else None
-        if ever.any():
-            w = sp[ever]
-            mu, mv = float((u[ever] * w).sum()), float((v[ever] * w).sum())
-            m["flow.mean_direction_deg"] = _num(np.degrees(np.arctan2(mv, mu)))
-            m["flow.coherence"] = _num(np.hypot(u[ever].sum(), v[ever].sum()) / max(float(w.sum()), 1e-12))
-    val = data.validate
-    if val:
-        labels["validate.model"] = str(val.get("model", ""))
-        m["validate.passed"] = val.get("passed")
-        m["validate.threshold_m"] = _num(val.get("threshold_m"))
-        for k in ERROR_KEYS:
-            m[f"validate.reconstruction.{k}"] = _num(val.get(k))
-        m["validate.reconstruction.mean_final_error_m"] = _num(val.get("mean_final_error_m"))
-        if val.get("loo_tracks") is not None:
-            for k in ERROR_KEYS:
-                m[f"validate.loo.{k}"] = _num(val.get("loo_tracks" if k == "tracks" else f"loo_{k}"))
-        if "forecast" in (val.get("protocols") or []):
-            m["validate.forecast_origins"] = _num(val.get("forecast_origins"))
-            for h, s in (val.get("forecast") or {}).items():
-                for k in FORECAST_KEYS:
-                    m[f"validate.forecast.{horizon_key(h)}.{k}"] = _num(s.get(k))
-    pl = data.plans
-    if pl:
-        q = pl.get("query") or {}
-        labels["plan.main"] = str(pl.get("main", ""))
-        labels["plan.query_source"] = str(q.get("source", ""))
-        if q.get("start") and q.get("goal"):
-            m["plan.query.start_x"], m["plan.query.start_y"] = (_num(x) for x in q["start"])
-            m["plan.query.goal_x"], m["plan.query.goal_y"] = (_num(x) for x in q["goal"])
-        if q.get("time_s") is not None:
-            m["plan.query.time_offset_s"] = _num(float(q["time_s"]) - data.start_s)
-        if q.get("frame") is not None:
-            m["plan.query.frame"] = _num(q["frame"])
-        auto = q.get("auto") or {}
-        if auto:
-            m["plan.query.flow_direction_deg"] = _num(auto.get("flow_direction_deg"))
-            cx, cy = auto.get("flow_centroid") or (None, None)
-            m["plan.query.flow_centroid_x"], m["plan.query.flow_centroid_y"] = _num(cx), _num(cy)
-            m["plan.query.flow_cells"] = _num(auto.get("flow_cells"))
-        by = {p["planner"]: p for p in pl.get("plans") or []}
-        for name, p in by.items():
-            for k in PLAN_KEYS:
-                if k in p:
-                    m[f"plan.{name}.{k}"] = _num(p[k])
-        base = by.get("shortest")
-        if base is not None:
-            for name, p in by.items():
-                if name == "shortest":
-                    continue
-                for k in DELTA_KEYS:
-                    a, b = p.get(k), base.get(k)
-                    m[f"plan.{name}_vs_shortest.delta_{k}"] = None if a is None or b is None else _num(a - b)
-        for name in pl.get("failed") or {}:
-            m[f"plan.{name}.failed"] = True
-    for stage, rec in (info.get("stages") or {}).items():
-        if stage != "report" and isinstance(rec, dict) and rec.get("seconds") is not None:  # not its own time
-            m[f"run.{stage}.seconds"] = _num(rec["seconds"])
+    m: dict[str, Any] = {
+        "recording.duration_s": _num(time.get("duration_s")),
+        "recording.people": _num(tracks.get("people")),
+        "recording.track_rows": _num(tracks.get("rows")),
+        "recording.track_frames": _num(tracks.get("frames")),
+        "recording.cloud_frames": _num((info.get("cloud") or {}).get("frames", 0)),
+        "recording.topics": len(info.get("topics") or []),
+    }
+    if source.get("size_bytes") is not None:
+        m["recording.size_mb"] = _num(source["size_bytes"] / 1e6)
+    m["recording.start_s"] = _num(time.get("start_s"))
+    m["recording.end_s"] = _num(time.get("end_s"))
+    for topic in info.get("topics") or []:
+        m[f"recording.topic_messages.{topic.get('name', '')}"] = _num(topic.get("count"))
     return m, labels
+
+
+def _track_statistics_part(tracks: pd.DataFrame | None) -> _Part:
+    """``recording.people_per_frame_*`` and ``recording.mean_speed_mps`` from the track table."""
+    if tracks is None or not len(tracks):
+        return {}, {}
+    per_frame = tracks.groupby("t").size()
+    speed = np.hypot(tracks["vx"].to_numpy(), tracks["vy"].to_numpy())
+    return {
+        "recording.people_per_frame_mean": _num(per_frame.mean()),
+        "recording.people_per_frame_max": _num(per_frame.max()),
+        "recording.mean_speed_mps": _num(np.nanmean(speed)),
+    }, {}
+
+
+def _flow_part(flow: FlowField | None) -> _Part:
+    """``flow.*``: the field's grid, how much of it is known, its speeds and main direction."""
+    if flow is None or not len(flow.times):
+        return {}, {}
+    grid = flow.grid
+    u, v, ever = flow.mean()
+    speed = np.hypot(u, v)
+    m: dict[str, Any] = {
+        "flow.frames": len(flow.times),
+        "flow.grid_nx": grid.nx, "flow.grid_ny": grid.ny,
+        "flow.resolution_m": _num(grid.resolution),
+        "flow.known_share": _num(flow.known.mean()),
+        "flow.known_ever_share": _num(ever.mean()),
+        "flow.mean_speed_mps": _num(speed[ever].mean()) if ever.any() else None,
+        "flow.p90_speed_mps": _num(np.percentile(speed[ever], 90)) if ever.any() else None,
+    }
+    if ever.any():
+        weight = speed[ever]
+        mean_u, mean_v = float((u[ever] * weight).sum()), float((v[ever] * weight).sum())
+        m["flow.mean_direction_deg"] = _num(np.degrees(np.arctan2(mean_v, mean_u)))
+        m["flow.coherence"] = _num(np.hypot(u[ever].sum(), v[ever].sum()) / max(float(weight.sum()), 1e-12))
+    return m, {"flow.model": flow.model}
+
+
+def _validation_part(val: dict[str, Any] | None) -> _Part:
+    """``validate.*``: the pass/fail check, reconstruction and leave-one-out errors, and
+    the forecast errors per horizon (when those protocols ran)."""
+    if not val:
+        return {}, {}
+    m: dict[str, Any] = {"validate.passed": val.get("passed"), "validate.threshold_m": _num(val.get("threshold_m"))}
+    for k in ERROR_KEYS:
+        m[f"validate.reconstruction.{k}"] = _num(val.get(k))
+    m["validate.reconstruction.mean_final_error_m"] = _num(val.get("mean_final_error_m"))
+    if val.get("loo_tracks") is not None:
+        for k in ERROR_KEYS:
+            m[f"validate.loo.{k}"] = _num(val.get("loo_tracks" if k == "tracks" else f"loo_{k}"))
+    if "forecast" in (val.get("protocols") or []):
+        m["validate.forecast_origins"] = _num(val.get("forecast_origins"))
+        for horizon, summary in (val.get("forecast") or {}).items():
+            for k in FORECAST_KEYS:
+                m[f"validate.forecast.{horizon_key(horizon)}.{k}"] = _num(summary.get(k))
+    return m, {"validate.model": str(val.get("model", ""))}
+
+
+def _plan_part(plans: dict[str, Any] | None, start_s: float) -> _Part:
+    """``plan.query.*``, ``plan.<planner>.*`` and ``plan.<planner>_vs_shortest.*``."""
+    if not plans:
+        return {}, {}
+    query = plans.get("query") or {}
+    labels = {"plan.main": str(plans.get("main", "")), "plan.query_source": str(query.get("source", ""))}
+    by_planner = {p["planner"]: p for p in plans.get("plans") or []}
+    m = _query_metrics(query, start_s)
+    m.update(_planner_metrics(by_planner))
+    m.update(_versus_shortest_metrics(by_planner))
+    for name in plans.get("failed") or {}:
+        m[f"plan.{name}.failed"] = True
+    return m, labels
+
+
+def _query_metrics(query: dict[str, Any], start_s: float) -> dict[str, Any]:
+    """``plan.query.*``: start, goal, time (from the recording's start), frame and, for an
+    automatic query, the flow it was placed on."""
+    m: dict[str, Any] = {}
+    if query.get("start") and query.get("goal"):
+        m["plan.query.start_x"], m["plan.query.start_y"] = (_num(x) for x in query["start"])
+        m["plan.query.goal_x"], m["plan.query.goal_y"] = (_num(x) for x in query["goal"])
+    if query.get("time_s") is not None:
+        m["plan.query.time_offset_s"] = _num(float(query["time_s"]) - start_s)
+    if query.get("frame") is not None:
+        m["plan.query.frame"] = _num(query["frame"])
+    auto = query.get("auto") or {}
+    if auto:
+        m["plan.query.flow_direction_deg"] = _num(auto.get("flow_direction_deg"))
+        cx, cy = auto.get("flow_centroid") or (None, None)
+        m["plan.query.flow_centroid_x"], m["plan.query.flow_centroid_y"] = _num(cx), _num(cy)
+        m["plan.query.flow_cells"] = _num(auto.get("flow_cells"))
+    return m
+
+
+def _planner_metrics(by_planner: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """``plan.<planner>.<key>`` for every planner and every :data:`PLAN_KEYS` it reported."""
+    return {f"plan.{name}.{k}": _num(p[k]) for name, p in by_planner.items() for k in PLAN_KEYS if k in p}
+
+
+def _versus_shortest_metrics(by_planner: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """``plan.<planner>_vs_shortest.delta_<key>``: each planner minus the flow-unaware baseline."""
+    shortest = by_planner.get("shortest")
+    if shortest is None:
+        return {}
+    m: dict[str, Any] = {}
+    for name, p in by_planner.items():
+        if name == "shortest":
+            continue
+        for k in DELTA_KEYS:
+            a, b = p.get(k), shortest.get(k)
+            m[f"plan.{name}_vs_shortest.delta_{k}"] = None if a is None or b is None else _num(a - b)
+    return m
+
+
+def _stage_times_part(info: dict[str, Any]) -> _Part:
+    """``run.<stage>.seconds``: how long each stage last took (not the report's own time)."""
+    m: dict[str, Any] = {}
+    for stage, rec in (info.get("stages") or {}).items():
+        if stage != "report" and isinstance(rec, dict) and rec.get("seconds") is not None:
+            m[f"run.{stage}.seconds"] = _num(rec["seconds"])
+    return m, {}
 
 
 def metrics_document(data: ReportData) -> dict[str, Any]:
