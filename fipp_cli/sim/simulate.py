@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .. import __version__
 from ..config.simulate import SimulateConfig
@@ -39,8 +40,8 @@ from ..recordings.pointcloud import array_to_cloud
 from ..recordings.tables import read_table
 from ..recordings.writers import RecordingWriter
 from .crowd import CrowdState, ReplayCrowd, SocialForceCrowd
-from .lidar import Lidar, World, capsule, cast, person_reflectivity
-from .scenarios import Area, area_for, groups_for, robot_path_for
+from .lidar import BodyTemplate, Lidar, Scan, World, capsule, cast, person_reflectivity
+from .scenarios import Area, RobotPath, area_for, groups_for, robot_path_for
 from .tracker import Detections, Tracker, TrackOutput, detect_from_hits, detect_without_sensor
 
 TOPIC_CLOUD = "/velodyne_points"
@@ -168,101 +169,205 @@ def _setup(cfg: SimulateConfig, times: np.ndarray, rng: np.random.Generator) -> 
     return area, robot, crowd
 
 
+@dataclass(frozen=True)
+class _Clock:
+    """The frames of the recording: their times from 0 (s), spacing and the first stamp (ns)."""
+
+    times: NDArray[np.float64]
+    dt: float
+    start_ns: int
+
+    @classmethod
+    def of(cls, cfg: SimulateConfig) -> "_Clock":
+        n_frames = max(1, int(round(cfg.duration_s * cfg.rate_hz)))
+        dt = 1.0 / cfg.rate_hz
+        times: NDArray[np.float64] = np.arange(n_frames, dtype=np.float64) * dt
+        return cls(times, dt, int(round(cfg.start_time_s * 1e9)))
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.times)
+
+    def stamp_ns(self, t: float) -> int:
+        """The stamp of the frame at ``t`` (s from the start)."""
+        return self.start_ns + int(round(t * 1e9))
+
+
+@dataclass(frozen=True)
+class _Rig:
+    """The robot's sensors: the LiDAR and the world it sees (None with ``lidar.model: none``),
+    the tracker, and where the sensor sits on the robot."""
+
+    body: BodyTemplate
+    lidar: Lidar | None
+    world: World | None
+    cloud_every: int  # a cloud is published every this many frames
+    tracker: Tracker
+    mount: NDArray[np.float64]  # sensor position in base_link (m)
+
+    @classmethod
+    def of(cls, cfg: SimulateConfig, area: Area) -> "_Rig":
+        use_lidar = cfg.lidar.model != "none"
+        crowd = cfg.crowd
+        body = capsule(crowd.body_radius_m, crowd.body_height_m)
+        lidar = Lidar(cfg.lidar) if use_lidar else None
+        world = World(area, crowd.wall_height_m) if use_lidar else None
+        cloud_rate = cfg.lidar.cloud_rate_hz or cfg.rate_hz
+        cloud_every = max(1, int(round(cfg.rate_hz / cloud_rate)))
+        return cls(body, lidar, world, cloud_every, Tracker(cfg.tracker), np.array(cfg.robot.mount_xyz_m, dtype=np.float64))
+
+
+@dataclass(frozen=True)
+class _Pose:
+    """The robot at one frame: base_link in map and the sensor's origin in map."""
+
+    x: float
+    y: float
+    yaw: float
+    rotation: NDArray[np.float64]  # 3x3, base_link (and sensor) -> map
+    sensor_origin: NDArray[np.float64]  # (3,)
+
+    @classmethod
+    def at(cls, robot: RobotPath, t: float, mount: NDArray[np.float64]) -> "_Pose":
+        x, y, yaw = robot.pose(t)
+        rotation = _rot(yaw)
+        return cls(x, y, yaw, rotation, np.array([x, y, 0.0]) + rotation @ mount)
+
+
+@dataclass
+class _Tally:
+    """Messages written per topic, and what the summary averages over frames."""
+
+    messages: dict[str, int] = field(default_factory=lambda: {
+        TOPIC_TF_STATIC: 0, TOPIC_CONFIG: 0, TOPIC_TF: 0, TOPIC_CLOUD: 0, TOPIC_TRUTH: 0, TOPIC_TRACKS: 0})
+    pedestrians: set[int] = field(default_factory=set)
+    present: int = 0
+    tracked: int = 0
+    cloud_points: int = 0
+
+    def write(self, w: RecordingWriter, topic: str, msgtype: str, log_ns: int, msg: Any) -> None:
+        """Write one message and count it."""
+        w.write(topic, msgtype, log_ns, msg)
+        self.messages[topic] += 1
+
+
 def simulate(cfg: SimulateConfig, out: str | Path, progress: Progress | None = None) -> SimulateResult:
     """Simulate ``cfg`` and write the recording to ``out`` (atomically)."""
     cfg.validate()
     out = Path(out)
     if out.exists():
         raise BadInputError("output exists already; remove it or choose another path", out)
-    n_frames = max(1, int(round(cfg.duration_s * cfg.rate_hz)))
-    dt = 1.0 / cfg.rate_hz
-    times = np.arange(n_frames) * dt
+    clock = _Clock.of(cfg)
     crowd_rng, lidar_rng, track_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(cfg.seed).spawn(3))
-    area, robot, crowd = _setup(cfg, times, crowd_rng)
-
-    use_lidar = cfg.lidar.model != "none"
-    cc = cfg.crowd
-    body = capsule(cc.body_radius_m, cc.body_height_m)
-    lidar = Lidar(cfg.lidar) if use_lidar else None
-    world = World(area, cc.wall_height_m) if use_lidar else None
-    cloud_rate = cfg.lidar.cloud_rate_hz or cfg.rate_hz
-    cloud_every = max(1, int(round(cfg.rate_hz / cloud_rate)))
-    tracker = Tracker(cfg.tracker)
-    mount = np.array(cfg.robot.mount_xyz_m, dtype=np.float64)
-    start_ns = int(round(cfg.start_time_s * 1e9))
-    substeps = cc.substeps
-    counts = {TOPIC_TF_STATIC: 0, TOPIC_CONFIG: 0, TOPIC_TF: 0, TOPIC_CLOUD: 0, TOPIC_TRUTH: 0, TOPIC_TRACKS: 0}
-    seen_ids: set[int] = set()
-    n_points = n_tracked = n_present = 0
-    cfg_json = json.dumps({"fipp_version": __version__, "simulate": dataclasses.asdict(cfg)}, sort_keys=True)
-    gt_z = 0.5 * cc.body_height_m
-
+    area, robot, crowd = _setup(cfg, clock.times, crowd_rng)
+    rig = _Rig.of(cfg, area)
+    tally = _Tally()
     with RecordingWriter(out, cfg.format) as w:
-        w.write(TOPIC_CONFIG, STRING_TYPE, start_ns, w.types[STRING_TYPE](data=cfg_json))
-        w.write(TOPIC_TF_STATIC, TF_TYPE, start_ns, _tf(w, start_ns, BASE, SENSOR, tuple(mount), 0.0))
-        counts[TOPIC_CONFIG] += 1
-        counts[TOPIC_TF_STATIC] += 1
-        for k, t in enumerate(times):
-            ns = start_ns + int(round(t * 1e9))
-            bx, by, byaw = robot.pose(float(t))
-            R = _rot(byaw)
-            s_origin = np.array([bx, by, 0.0]) + R @ mount
-            state: CrowdState = crowd.state_at(k) if isinstance(crowd, ReplayCrowd) else crowd.state()
-            n_present += len(state.ids)
-            seen_ids.update(state.ids.tolist())
-            w.write(TOPIC_TF, TF_TYPE, ns, _tf(w, ns, MAP, BASE, (bx, by, 0.0), byaw))
-            counts[TOPIC_TF] += 1
-            # sensing
-            out_R, out_o = (R, s_origin) if cfg.tracker.frame == SENSOR else (np.eye(3), np.zeros(3))
-            if use_lidar:
-                assert lidar is not None and world is not None
-                key = tuple(np.round([s_origin[0], s_origin[1], s_origin[2], byaw], 9).tolist())
-                hits = cast(world, body, s_origin.astype(np.float32), lidar.world_dirs(byaw), state.pos, key,
-                            cfg.lidar.rings)
-                scan = lidar.measure(hits, lidar_rng, person_reflectivity(state.ids))
-                if k % cloud_every == 0:
-                    cloud = array_to_cloud(w.types, w.header(ns, SENSOR, k), scan.points, scan.intensity)
-                    w.write(TOPIC_CLOUD, CLOUD_TYPE, ns, cloud)
-                    counts[TOPIC_CLOUD] += 1
-                    n_points += len(scan.points)
-                pts_map = scan.points.astype(np.float64) @ R.T + s_origin
-                box_pts = pts_map if cfg.tracker.frame == MAP else scan.points.astype(np.float64)
-                det: Detections = detect_from_hits(
-                    state.ids, scan.person, pts_map, box_pts, cfg.tracker.min_hits, s_origin[:2],
-                    cfg.tracker.detection_range_m, track_rng, cfg.tracker.position_noise_m)
-            else:
-                det = detect_without_sensor(state.ids, state.pos, gt_z, s_origin[:2],
-                                            cfg.tracker.detection_range_m, track_rng, cfg.tracker.position_noise_m)
-            tr = tracker.step(float(t), dt if k else 0.0, det)
-            n_tracked += len(tr.ids)
-            # ground truth, map frame
-            m = len(state.ids)
-            gpos = np.concatenate([state.pos, np.full((m, 1), gt_z)], -1)
-            gvel = np.concatenate([state.vel, np.zeros((m, 1))], -1)
-            zeros = np.zeros((m, 3, 3))
-            w.write(TOPIC_TRUTH, TRACK_TYPE, ns, _track_array(
-                w, ns, MAP, state.ids, gpos, gvel, zeros, zeros, float(t) - state.born, None, k))
-            counts[TOPIC_TRUTH] += 1
-            pub = _to_frame(out_R, out_o, tr)
-            w.write(TOPIC_TRACKS, TRACK_TYPE, ns + int(round(cfg.tracker.latency_s * 1e9)), _track_array(
-                w, ns, cfg.tracker.frame, pub.ids, pub.pos, pub.vel, pub.pos_cov, pub.vel_cov, pub.age,
-                (pub.box_min, pub.box_max, pub.centroid), k))
-            counts[TOPIC_TRACKS] += 1
-            # advance the crowd to the next frame
-            if isinstance(crowd, SocialForceCrowd):
-                h = dt / substeps
-                for j in range(substeps):
-                    tj = float(t) + j * h
-                    crowd.step(tj, h, robot.pose(tj)[:2])
+        _write_preamble(w, cfg, clock.start_ns, rig.mount, tally)
+        for k, t in enumerate(clock.times):
+            state = _crowd_state(crowd, k)
+            _write_frame(w, cfg, rig, robot, state, k, float(t), clock, lidar_rng, track_rng, tally)
+            _advance_crowd(crowd, robot, float(t), clock.dt, cfg.crowd.substeps)
             if progress is not None:
-                progress(k + 1, n_frames)
+                progress(k + 1, clock.n_frames)
+    return _result(cfg, out, clock, rig, tally)
 
-    if not use_lidar:
+
+def _write_preamble(w: RecordingWriter, cfg: SimulateConfig, start_ns: int, mount: NDArray[np.float64],
+                    tally: _Tally) -> None:
+    """What is written once at the start: the effective configuration and base_link->velodyne."""
+    cfg_json = json.dumps({"fipp_version": __version__, "simulate": dataclasses.asdict(cfg)}, sort_keys=True)
+    tally.write(w, TOPIC_CONFIG, STRING_TYPE, start_ns, w.types[STRING_TYPE](data=cfg_json))
+    tally.write(w, TOPIC_TF_STATIC, TF_TYPE, start_ns, _tf(w, start_ns, BASE, SENSOR, tuple(mount), 0.0))
+
+
+def _crowd_state(crowd: SocialForceCrowd | ReplayCrowd, frame: int) -> CrowdState:
+    """The pedestrians present at ``frame``: replayed ones by frame, simulated ones as they are now."""
+    return crowd.state_at(frame) if isinstance(crowd, ReplayCrowd) else crowd.state()
+
+
+def _write_frame(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, robot: RobotPath, state: CrowdState, k: int,
+                 t: float, clock: _Clock, lidar_rng: np.random.Generator, track_rng: np.random.Generator,
+                 tally: _Tally) -> None:
+    """One frame's messages: the robot's tf, the cloud (on cloud frames), the ground truth
+    and the tracker's output (published ``latency_s`` late)."""
+    ns = clock.stamp_ns(t)
+    pose = _Pose.at(robot, t, rig.mount)
+    tally.present += len(state.ids)
+    tally.pedestrians.update(state.ids.tolist())
+    tally.write(w, TOPIC_TF, TF_TYPE, ns, _tf(w, ns, MAP, BASE, (pose.x, pose.y, 0.0), pose.yaw))
+    detections = _sense(w, cfg, rig, pose, state, k, ns, lidar_rng, track_rng, tally)
+    tracks = rig.tracker.step(t, clock.dt if k else 0.0, detections)
+    tally.tracked += len(tracks.ids)
+    tally.write(w, TOPIC_TRUTH, TRACK_TYPE, ns, _ground_truth(w, ns, state, 0.5 * cfg.crowd.body_height_m, t, k))
+    if cfg.tracker.frame == SENSOR:
+        published = _to_frame(pose.rotation, pose.sensor_origin, tracks)
+    else:
+        published = _to_frame(np.eye(3), np.zeros(3), tracks)
+    tally.write(w, TOPIC_TRACKS, TRACK_TYPE, ns + int(round(cfg.tracker.latency_s * 1e9)), _track_array(
+        w, ns, cfg.tracker.frame, published.ids, published.pos, published.vel, published.pos_cov, published.vel_cov,
+        published.age, (published.box_min, published.box_max, published.centroid), k))
+
+
+def _sense(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, pose: _Pose, state: CrowdState, k: int, ns: int,
+           lidar_rng: np.random.Generator, track_rng: np.random.Generator, tally: _Tally) -> Detections:
+    """The tracker's detections of this frame: from the LiDAR returns on each person (the
+    cloud written on cloud frames), or from the true positions in range without a LiDAR."""
+    tcfg = cfg.tracker
+    origin = pose.sensor_origin
+    if rig.lidar is None or rig.world is None:
+        return detect_without_sensor(state.ids, state.pos, 0.5 * cfg.crowd.body_height_m, origin[:2],
+                                     tcfg.detection_range_m, track_rng, tcfg.position_noise_m)
+    scan = _scan(rig.lidar, rig.world, rig.body, pose, state, cfg.lidar.rings, lidar_rng)
+    if k % rig.cloud_every == 0:
+        cloud = array_to_cloud(w.types, w.header(ns, SENSOR, k), scan.points, scan.intensity)
+        tally.write(w, TOPIC_CLOUD, CLOUD_TYPE, ns, cloud)
+        tally.cloud_points += len(scan.points)
+    points_map = scan.points.astype(np.float64) @ pose.rotation.T + origin
+    box_points = points_map if tcfg.frame == MAP else scan.points.astype(np.float64)
+    return detect_from_hits(state.ids, scan.person, points_map, box_points, tcfg.min_hits, origin[:2],
+                            tcfg.detection_range_m, track_rng, tcfg.position_noise_m)
+
+
+def _scan(lidar: Lidar, world: World, body: BodyTemplate, pose: _Pose, state: CrowdState, rings: int,
+          rng: np.random.Generator) -> Scan:
+    """One revolution from the sensor's pose through the walls and the pedestrians (sensor frame)."""
+    origin = pose.sensor_origin
+    # the cast's cache key: the sensor pose, rounded so equal poses share their static rays
+    key = tuple(np.round([origin[0], origin[1], origin[2], pose.yaw], 9).tolist())
+    hits = cast(world, body, origin.astype(np.float32), lidar.world_dirs(pose.yaw), state.pos, key, rings)
+    return lidar.measure(hits, rng, person_reflectivity(state.ids))
+
+
+def _ground_truth(w: RecordingWriter, ns: int, state: CrowdState, z: float, t: float, k: int) -> Any:
+    """The true pedestrians as a TrackArray in map (at height ``z``, no covariance, no cluster)."""
+    n = len(state.ids)
+    pos = np.concatenate([state.pos, np.full((n, 1), z)], -1)
+    vel = np.concatenate([state.vel, np.zeros((n, 1))], -1)
+    zeros = np.zeros((n, 3, 3))
+    return _track_array(w, ns, MAP, state.ids, pos, vel, zeros, zeros, t - state.born, None, k)
+
+
+def _advance_crowd(crowd: SocialForceCrowd | ReplayCrowd, robot: RobotPath, t: float, dt: float, substeps: int) -> None:
+    """Move a simulated crowd to the next frame in ``substeps`` steps (a replay needs none)."""
+    if not isinstance(crowd, SocialForceCrowd):
+        return
+    h = dt / substeps
+    for j in range(substeps):
+        tj = t + j * h
+        crowd.step(tj, h, robot.pose(tj)[:2])
+
+
+def _result(cfg: SimulateConfig, out: Path, clock: _Clock, rig: _Rig, tally: _Tally) -> SimulateResult:
+    """The summary of what was written (the cloud topic counted only when there is a LiDAR)."""
+    counts = dict(tally.messages)
+    if rig.lidar is None:
         counts.pop(TOPIC_CLOUD)
+    n_frames = clock.n_frames
     return SimulateResult(
-        path=str(out), format=cfg.format, scenario=cfg.scenario, duration_s=float(n_frames * dt),
-        frames=n_frames, clouds=counts.get(TOPIC_CLOUD, 0), messages=counts, pedestrians=len(seen_ids),
-        mean_present=n_present / n_frames, mean_tracked=n_tracked / n_frames,
-        mean_points_per_cloud=(n_points / counts[TOPIC_CLOUD]) if counts.get(TOPIC_CLOUD) else 0.0,
+        path=str(out), format=cfg.format, scenario=cfg.scenario, duration_s=float(n_frames * clock.dt),
+        frames=n_frames, clouds=counts.get(TOPIC_CLOUD, 0), messages=counts, pedestrians=len(tally.pedestrians),
+        mean_present=tally.present / n_frames, mean_tracked=tally.tracked / n_frames,
+        mean_points_per_cloud=(tally.cloud_points / counts[TOPIC_CLOUD]) if counts.get(TOPIC_CLOUD) else 0.0,
         size_bytes=_size(out), config=dataclasses.asdict(cfg),
     )
