@@ -1,20 +1,8 @@
-"""The session folder every stage reads and writes.
+"""The session folder every stage reads and writes, and its atomic writers.
 
-Layout (all written atomically: a temporary file in the same folder, then rename):
-
-- ``session.json``: what was ingested, from where, in which frame, with which
-  configuration, and a record per stage of the hashes of its inputs and settings;
-- ``tracks.parquet``: the track table (see ``fipp_cli.tracks``; on disk the ``id`` column
-  is named ``track_id``: ``t`` s, ``frame``, ``track_id``, ``x``, ``y`` m, ``vx``, ``vy`` m/s);
-- ``poses.parquet``: sensor pose per point-cloud frame (``t, x, y, yaw``), when clouds exist;
-- ``visibility.npz``, when clouds exist: ``grid_origin`` (x0, y0), ``grid_resolution``,
-  ``grid_shape`` (ny, nx) (see ``fipp_cli.flow.grid.Grid``); ``stamps`` (n,) s of the cloud
-  frames; ``observed`` (n, ceil(ny*nx/8)) uint8, each row ``np.packbits`` of that frame's
-  observed-cell mask (row-major, ``np.unpackbits(row)[:ny*nx].reshape(ny, nx)``);
-  ``observed_ever`` (ny, nx) bool; ``obstacles`` (ny, nx) bool, static obstacles (not
-  inflated); ``obstacle_ratio`` (ny, nx) float32, the share of frames observing a cell
-  in which it was hit above the ground by something that was not a tracked person;
-- later stages add ``flow.npz``, ``validation.parquet``, ``plan.json`` and so on.
+What the folder holds, file by file: ``fipp_cli.layout``; the schema of ``session.json`` and
+of the visibility map: ``fipp_cli.schema``. Every file is written atomically (a temporary
+file in the same folder, then rename), so a reader never sees half a file.
 """
 
 from __future__ import annotations
@@ -26,19 +14,17 @@ import json
 import os
 import shutil
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
 import pandas as pd
 
+from . import layout
 from .errors import BadInputError
+from .schema import SessionInfo, StageRecord, VisibilityMap
 from .tracks import Tracks, validate_table
-
-SESSION_FILE = "session.json"
-TRACKS_FILE = "tracks.parquet"
-POSES_FILE = "poses.parquet"
-VISIBILITY_FILE = "visibility.npz"
 
 
 @contextlib.contextmanager
@@ -46,7 +32,7 @@ def atomic_path(dest: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``dest``; rename it onto ``dest`` only on success."""
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".fipp-tmp-{dest.name}.", dir=dest.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f"{layout.TMP_PREFIX}{dest.name}.", dir=dest.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -116,7 +102,7 @@ def staged_dir(dest: str | Path) -> Iterator[Path]:
     """
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".fipp-tmp-{dest.name}.", dir=dest.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f"{layout.TMP_PREFIX}{dest.name}.", dir=dest.parent))
     try:
         yield tmp
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
@@ -124,7 +110,7 @@ def staged_dir(dest: str | Path) -> Iterator[Path]:
             os.replace(tmp, dest)
             return
         names = sorted(p.name for p in tmp.iterdir())
-        for name in [n for n in names if n != SESSION_FILE] + [n for n in names if n == SESSION_FILE]:
+        for name in [n for n in names if n != layout.SESSION] + [n for n in names if n == layout.SESSION]:
             os.replace(tmp / name, dest / name)
         tmp.rmdir()
     finally:
@@ -175,59 +161,83 @@ class Session:
         self.path = Path(path)
 
     def file(self, name: str) -> Path:
+        """The path of one of the folder's files (names in ``fipp_cli.layout``)."""
         return self.path / name
 
     def exists(self) -> bool:
-        return (self.path / SESSION_FILE).is_file()
+        return (self.path / layout.SESSION).is_file()
 
     def require(self) -> "Session":
         """Raise BadInputError unless this is a complete ingested session."""
         if not self.path.is_dir():
             raise BadInputError("no such session folder", self.path)
         if not self.exists():
-            raise BadInputError(f"not a fipp session (no {SESSION_FILE}); run 'fipp ingest' first", self.path)
+            raise BadInputError(f"not a fipp session (no {layout.SESSION}); run 'fipp ingest' first", self.path)
         return self
 
     @property
-    def info(self) -> dict[str, Any]:
-        """Contents of session.json."""
-        p = self.file(SESSION_FILE)
+    def info(self) -> SessionInfo:
+        """``session.json``, checked against its schema (SchemaError, exit 2, when it does not fit)."""
+        p = self.file(layout.SESSION)
         try:
-            return json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise BadInputError(f"cannot read session metadata: {exc}", p) from None
+            raw = p.read_bytes()
+        except OSError as exc:
+            raise BadInputError(f"cannot read session metadata: {exc.strerror or exc}", p) from None
+        return SessionInfo.from_json(_parse_json(raw, p), str(p))
 
-    def write_info(self, info: dict[str, Any]) -> None:
-        write_json_atomic(self.file(SESSION_FILE), info)
+    def write_info(self, info: SessionInfo) -> None:
+        write_json_atomic(self.file(layout.SESSION), info.to_json())
 
-    def update_info(self, **sections: Any) -> None:
-        """Merge top-level sections into session.json."""
-        info = self.info
-        info.update(sections)
+    def record_stage(self, name: str, record: StageRecord) -> SessionInfo:
+        """Replace stage ``name``'s record in session.json; return the new metadata."""
+        info = self.info.with_stage(name, record)
         self.write_info(info)
+        return info
 
     def read_tracks(self) -> Tracks:
         """Load tracks.parquet with its frame and velocity source."""
-        p = self.file(TRACKS_FILE)
+        p = self.file(layout.TRACKS)
         try:
             df = pd.read_parquet(p).rename(columns={"track_id": "id"})
         except (OSError, ValueError) as exc:
             raise BadInputError(f"cannot read tracks: {exc}", p) from None
         validate_table(df, str(p))
         info = self.info
-        return Tracks(df, info.get("fixed_frame", ""), info.get("tracks", {}).get("velocity_source", "message"))
+        return Tracks(df, info.fixed_frame, info.tracks.velocity_source)
 
     def read_poses(self) -> pd.DataFrame | None:
-        p = self.file(POSES_FILE)
-        return pd.read_parquet(p) if p.is_file() else None
-
-    def read_visibility(self) -> "dict[str, np.ndarray] | None":
-        """visibility.npz as a dict of arrays (None when the session has no clouds)."""
-        p = self.file(VISIBILITY_FILE)
+        """poses.parquet (sensor pose per cloud frame), None when the session has no clouds."""
+        p = self.file(layout.POSES)
         if not p.is_file():
             return None
-        with np.load(p, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
+        try:
+            return pd.read_parquet(p)
+        except (OSError, ValueError) as exc:
+            raise BadInputError(f"cannot read sensor poses: {exc}", p) from None
+
+    def read_visibility(self) -> VisibilityMap | None:
+        """visibility.npz, checked (None when the session has no clouds)."""
+        p = self.file(layout.VISIBILITY)
+        if not p.is_file():
+            return None
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise BadInputError(f"cannot read the visibility map: {type(exc).__name__}: {exc}"[:300], p) from None
+        return VisibilityMap.from_arrays(arrays, str(p))
+
+
+def _parse_json(raw: bytes, path: Path) -> Any:
+    """JSON from bytes, every failure a BadInputError naming the file."""
+    try:
+        return json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise BadInputError("not UTF-8 text (not a fipp session.json)", path) from None
+    except json.JSONDecodeError as exc:
+        raise BadInputError(f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}", path) from None
+    except RecursionError:
+        raise BadInputError("JSON nested too deeply", path) from None
 
 
 def npz_bytes(**arrays: np.ndarray) -> bytes:

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from contextlib import contextmanager
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterator, Mapping
 
 import click
 
-from ..config import FippConfig, load_config
+from ..config import FippConfig, config_from_dict, load_config
+from ..errors import UsageError
 from ..recordings.registry import FORMAT_NAMES
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout (for scripts).")
@@ -37,6 +39,48 @@ def load(config_path: str | None) -> FippConfig:
     return load_config(config_path)
 
 
+#: A command's declarative table: option parameter name -> dotted setting, or (setting, converter).
+OptionTable = Mapping[str, "str | tuple[str, Callable[[Any], Any]]"]
+
+
+def configure(config_path: str | None, table: OptionTable, values: Mapping[str, Any]) -> FippConfig:
+    """Defaults, the --config file, then every option of ``table`` that was given (not None)."""
+    changes: dict[str, Any] = {}
+    for option, target in table.items():
+        value = values.get(option)
+        if value is None or value == ():
+            continue
+        setting, convert = (target, None) if isinstance(target, str) else target
+        node = changes
+        *parents, leaf = setting.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = convert(value) if convert is not None else value
+    cfg = load(config_path)
+    return config_from_dict(changes, cfg) if changes else cfg
+
+
+def default(setting: str) -> Any:
+    """The default of a dotted setting, from the configuration dataclasses (for --help texts)."""
+    node: Any = FippConfig()
+    for part in setting.split("."):
+        node = getattr(node, part)
+    if isinstance(node, tuple):
+        return ", ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in node)
+    return f"{node:g}" if isinstance(node, float) else node
+
+
+def parse_point(text: str, name: str) -> tuple[float, float]:
+    """``X,Y`` in metres, as given to --start and --goal."""
+    try:
+        x, y = (float(p) for p in text.split(","))
+    except ValueError:
+        raise UsageError(f"--{name} must be X,Y in metres (for example 3.5,-2), got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise UsageError(f"--{name} must be finite, got {text!r}")
+    return x, y
+
+
 def echo_json(obj: Any) -> None:
     """One JSON object on stdout."""
     click.echo(json.dumps(obj, allow_nan=False, default=str))
@@ -62,3 +106,12 @@ def progress_bar(label: str, enabled: bool = True) -> Iterator[Callable[[int, in
     finally:
         if state["bar"] is not None:
             state["bar"].__exit__(None, None, None)
+
+
+def stage_bars(enabled: bool = True, prefix: str = "") -> Callable[[str], Any]:
+    """Progress bars per stage for ``run_stages`` (drawn on stderr, only on a terminal)."""
+
+    def bars(stage: str) -> Any:
+        return progress_bar(f"{prefix}{stage}", enabled=enabled)
+
+    return bars

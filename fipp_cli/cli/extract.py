@@ -2,28 +2,40 @@
 
 from __future__ import annotations
 
-import time
-from pathlib import Path
-
 import click
 
-from ..config import replace_path
-from ..config.extract import ExtractConfig
-from ..flow.extract import FLOW_FILE, extract, write_flow
-from .common import config_option, dt_option, echo_json, format_option, json_option, load, progress_bar
+from .common import (
+    config_option,
+    configure,
+    default,
+    dt_option,
+    echo_json,
+    format_option,
+    json_option,
+    stage_bars,
+)
+from .render import extract_lines
 
-_D = ExtractConfig()
+#: option -> setting
+SETTINGS = {
+    "model": "extract.model",
+    "resolution": "extract.resolution_m",
+    "radius": "extract.radius_m",
+    "dt": "ingest.dt_s",
+}
 
 
 @click.command("extract")
 @click.argument("target", metavar="SESSION|RECORDING", type=click.Path())
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False), default=None,
-              help="Session folder to ingest a RECORDING into (default: beside it).")
+              help="Session folder to ingest a RECORDING into (default ./<name>.fipp); not for a session.")
 @click.option("--model", type=click.Choice(["paper", "langevin", "kernel"]), default=None,
-              help="langevin: calibrated Active-Langevin field in m/s (default); paper: the equation as "
-                   "printed; kernel: smoothed pedestrian velocities (the baseline).")
-@click.option("--resolution", type=float, default=None, help=f"Grid cell size in metres (default {_D.resolution_m}).")
-@click.option("--radius", type=float, default=None, help=f"Radius of influence h in metres (default {_D.radius_m}).")
+              help="langevin: calibrated Active-Langevin field in m/s; paper: the equation as printed; kernel: "
+                   f"smoothed pedestrian velocities (the baseline). Default {default('extract.model')}.")
+@click.option("--resolution", type=float, default=None,
+              help=f"Grid cell size in metres (default {default('extract.resolution_m')}).")
+@click.option("--radius", type=float, default=None,
+              help=f"Radius of influence h in metres (default {default('extract.radius_m')}).")
 @format_option
 @dt_option
 @click.option("--figures/--no-figures", default=True, show_default=True,
@@ -46,46 +58,21 @@ def command(target: str, out: str | None, model: str | None, resolution: float |
       fipp extract SESSION
       fipp extract crowds_zara01.txt --dt 0.4 -o zara --model paper --json
     """
-    from ..pipeline import open_or_ingest
+    from ..flow.stage import ExtractRequest
+    from ..pipeline import run_stages
 
-    cfg = load(config_path)
-    for key, val in (("extract.model", model), ("extract.resolution_m", resolution),
-                     ("extract.radius_m", radius), ("ingest.dt_s", dt)):
-        if val is not None:
-            cfg = replace_path(cfg, key, val)
-    t0 = time.perf_counter()
-    with progress_bar("ingest", enabled=not as_json) as bar:
-        session = open_or_ingest(target, out, cfg, fmt, bar)
-    t1 = time.perf_counter()
-    with progress_bar("extract", enabled=not as_json) as bar:
-        field = extract(session, cfg, bar)
-    t2 = time.perf_counter()
-    write_flow(session, field)
-    fig_paths: list[Path] = []
-    if figures:
-        from ..report.figures.field import field_figures
-
-        fig_paths = field_figures(field, session.path)
-    t3 = time.perf_counter()
-    g = field.grid
+    cfg = configure(config_path, SETTINGS, locals())
+    res = run_stages(target, cfg, until="extract", out=out, fmt=fmt, force={"extract"},
+                     params={"extract": ExtractRequest(figures)}, bars=stage_bars(not as_json))
     summary = {
-        "session": str(session.path),
-        "output": str(session.file(FLOW_FILE)),
-        "model": field.model,
-        "frames": int(len(field.times)),
-        "grid_shape": [g.ny, g.nx],
-        "resolution_m": g.resolution,
-        "radius_m": cfg.extract.radius_m,
-        "known_share": round(float(field.known.mean()), 4) if field.known.size else 0.0,
-        "figures": [str(p) for p in fig_paths],
-        "timings_s": {"ingest": round(t1 - t0, 3), "extract": round(t2 - t1, 3), "write": round(t3 - t2, 3)},
+        "session": str(res.session.path),
+        "output": str(res.session.file(res.outputs["extract"].outputs[0])),
+        **{k: v for k, v in res.summary_of("extract").items() if k not in ("output", "config")},
+        "figures": [str(res.session.file(n)) for n in res.outputs["extract"].outputs[1:]],
+        "timings_s": {s.name: round(s.seconds, 3) for s in res.stages},
     }
     if as_json:
         echo_json(summary)
         return
-    click.echo(f"flow     {summary['output']}")
-    click.echo(f"model    {field.model}, {summary['frames']} frames on a {g.ny} x {g.nx} grid of {g.resolution} m "
-               f"(h = {cfg.extract.radius_m} m)")
-    if fig_paths:
-        click.echo(f"figures  {', '.join(p.name for p in fig_paths)}")
-    click.echo(f"time     {t2 - t1:.2f} s extract, {t3 - t2:.2f} s write")
+    for line in extract_lines(summary):
+        click.echo(line)

@@ -4,9 +4,25 @@ from __future__ import annotations
 
 import click
 
-from ..config import replace_path
-from ..ingest.ingest import ingest
-from .common import config_option, dt_option, echo_json, format_option, json_option, load, progress_bar
+from .common import (
+    config_option,
+    configure,
+    dt_option,
+    echo_json,
+    format_option,
+    json_option,
+    stage_bars,
+)
+from .render import ingest_lines
+
+#: option -> setting
+SETTINGS = {
+    "tracks_topic": "ingest.tracks_topic",
+    "cloud_topic": "ingest.cloud_topic",
+    "fixed_frame": "ingest.fixed_frame",
+    "dt": "ingest.dt_s",
+    "time_source": "ingest.time_source",
+}
 
 
 @click.command("ingest")
@@ -17,7 +33,8 @@ from .common import config_option, dt_option, echo_json, format_option, json_opt
 @click.option("--fixed-frame", default=None, help="Frame to place tracks in (default: root of the tf tree).")
 @format_option
 @dt_option
-@click.option("--time-source", type=click.Choice(["header", "log"]), default=None, help="Message time: header.stamp (default) or the log time.")
+@click.option("--time-source", type=click.Choice(["header", "log"]), default=None,
+              help="Message time: header.stamp (default) or the log time.")
 @config_option
 @json_option
 def command(recording: str, out: str, tracks_topic: str | None, cloud_topic: str | None, fixed_frame: str | None,
@@ -30,33 +47,26 @@ def command(recording: str, out: str, tracks_topic: str | None, cloud_topic: str
     with what was read and the effective configuration. Clouds are streamed, never
     stored. A missing transform is an error, never an identity.
     """
-    cfg = load(config_path)
-    for key, val in (("tracks_topic", tracks_topic), ("cloud_topic", cloud_topic), ("fixed_frame", fixed_frame),
-                     ("dt_s", dt), ("time_source", time_source)):
-        if val is not None:
-            cfg = replace_path(cfg, f"ingest.{key}", val)
-    with progress_bar("ingest", enabled=not as_json) as bar:
-        res = ingest(recording, out, cfg, fmt, bar)
-    info = res.info
+    from ..pipeline import run_stages
+
+    cfg = configure(config_path, SETTINGS, locals())
+    res = run_stages(recording, cfg, until="ingest", out=out, fmt=fmt, force={"ingest"},
+                     bars=stage_bars(not as_json))
+    info = res.session.info
     summary = {
         "session": str(res.session.path),
-        "format": info["source"]["format"],
-        "fixed_frame": info["fixed_frame"],
-        "duration_s": info["time"]["duration_s"],
-        "tracks_topic": info["tracks"]["topic"],
-        "people": info["tracks"]["people"],
-        "rows": info["tracks"]["rows"],
-        "velocity_source": info["tracks"]["velocity_source"],
-        "cloud_topic": (info["cloud"] or {}).get("topic"),
-        "cloud_frames": (info["cloud"] or {}).get("frames", 0),
+        "format": info.source.format,
+        "fixed_frame": info.fixed_frame,
+        "duration_s": info.time.duration_s,
+        "tracks_topic": info.tracks.topic,
+        "people": info.tracks.people,
+        "rows": info.tracks.rows,
+        "velocity_source": info.tracks.velocity_source,
+        "cloud_topic": info.cloud.topic if info.cloud else None,
+        "cloud_frames": info.cloud.frames if info.cloud else 0,
     }
     if as_json:
         echo_json(summary)
         return
-    click.echo(f"session  {summary['session']}")
-    click.echo(f"tracks   {summary['people']} people, {summary['rows']} positions in '{summary['fixed_frame']}' "
-               f"from {summary['tracks_topic'] or 'table'} (velocities: {summary['velocity_source']})")
-    if summary["cloud_topic"]:
-        click.echo(f"clouds   {summary['cloud_frames']} frames from {summary['cloud_topic']} -> visibility.npz")
-    else:
-        click.echo("clouds   none (no visibility map; later stages use the tracks' extent)")
+    for line in ingest_lines(summary):
+        click.echo(line)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 
 from ..errors import BadInputError
-from .common import config_option, echo_json, json_option, load, progress_bar
+from .common import config_option, echo_json, json_option, load, stage_bars
+from .render import report_lines
 
 
 @click.command("report")
@@ -32,8 +33,9 @@ def command(session_dir: str, no_mcap: bool, config_path: str | None, as_json: b
     as missing. See docs/report.md.
     """
     from ..config import replace_path
-    from ..report import write_report
+    from ..pipeline import run_stages
     from ..report.metrics import recorded_config
+    from ..report.stage import ReportRequest
     from ..session import Session
 
     session = Session(session_dir)
@@ -46,11 +48,11 @@ def command(session_dir: str, no_mcap: bool, config_path: str | None, as_json: b
         source = f"as recorded in {source}" if source != "defaults" else "the defaults (no stage recorded one)"
     if no_mcap:
         cfg = replace_path(cfg, "report.mcap", False)
-    with progress_bar("report", enabled=not as_json) as bar:
-        written = write_report(session, cfg, progress=bar, config_source=source)
-    out = {k: str(v) for k, v in written.items()}
+    res = run_stages(session, cfg, until="report", upstream=False, force={"report"},
+                     params={"report": ReportRequest(source)}, bars=stage_bars(not as_json))
+    out = {k: str(v) for k, v in res.outputs["report"].result.items()}
     if as_json:
         echo_json({"session": str(session.path), "outputs": out})
         return
-    click.echo(f"report   {out['html']}")
-    click.echo(f"also     {', '.join(p.name for k, p in written.items() if k != 'html')}")
+    for line in report_lines(out):
+        click.echo(line)

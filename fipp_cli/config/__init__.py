@@ -9,7 +9,6 @@ effective configuration.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import types
 import typing
@@ -55,11 +54,6 @@ class FippConfig:
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dict (tuples become lists)."""
         return json.loads(json.dumps(dataclasses.asdict(self)))
-
-    def section_hash(self, name: str) -> str:
-        """Stable hash of one section, for skipping unchanged stages."""
-        blob = json.dumps(self.to_dict()[name], sort_keys=True).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
 
 
 def _coerce(value: Any, annotation: Any, where: str) -> Any:

@@ -3,10 +3,8 @@ the report's figures and the Foxglove MCAP."""
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import dataclass
-from typing import Any, Literal, Mapping
+from typing import Literal
 
 
 @dataclass(frozen=True)
@@ -16,7 +14,7 @@ class ReportConfig:
     ``compare_planners`` run on the same query as ``plan.planner`` (and its flow-unaware
     baseline, ``plan.baseline``) so the report can show the planner against the baselines.
     The automatic query (when ``fipp run`` gets no ``--start/--goal``) crosses the dominant
-    flow: see ``fipp_cli.pipeline.auto_query`` and docs/report.md.
+    flow: see ``fipp_cli.plan.stage.auto_query`` and docs/report.md.
     """
 
     compare_planners: tuple[Literal["astar", "lao", "shortest", "rollout"], ...] = ("rollout",)
@@ -42,31 +40,3 @@ class ReportConfig:
             raise ValueError("mcap_arrows_per_axis must be in 2..200")
         if self.mcap_min_arrow_speed_mps < 0:
             raise ValueError("mcap_min_arrow_speed_mps must be >= 0")
-
-
-#: The settings each stage of ``fipp run`` depends on (its own section, and what it reuses).
-STAGE_SETTINGS: dict[str, tuple[str, ...]] = {
-    "ingest": ("ingest",),
-    "extract": ("extract",),
-    "validate": ("validate", "extract"),  # leave-one-out and forecast rebuild fields with the extract settings
-    "plan": ("plan", "report.compare_planners"),
-    "report": ("*",),  # the report shows the whole effective configuration
-}
-
-
-def stage_config_hash(config: Mapping[str, Any], stage: str) -> str:
-    """Hash of the settings ``stage`` depends on (``FippConfig.to_dict()`` as ``config``).
-
-    For a single section it equals ``FippConfig.section_hash(section)``.
-    """
-    parts: list[Any] = []
-    for name in STAGE_SETTINGS[stage]:
-        if name == "*":
-            parts.append(config)
-            continue
-        node: Any = config
-        for key in name.split("."):
-            node = node[key]
-        parts.append(node)
-    blob = json.dumps(parts[0] if len(parts) == 1 else parts, sort_keys=True).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]

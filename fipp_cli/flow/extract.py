@@ -9,7 +9,6 @@ only the output frames are held in memory.
 
 from __future__ import annotations
 
-import hashlib
 import time
 from typing import Any, Callable
 
@@ -18,29 +17,27 @@ import numpy as np
 from ..config import FippConfig
 from ..config.extract import ExtractConfig
 from ..errors import BadInputError, UsageError
-from ..session import TRACKS_FILE, VISIBILITY_FILE, Session, file_hash
+from .. import layout
+from ..schema import VisibilityMap
+from ..session import Session
 from ..tracks import Tracks, finite_difference_velocities
 from .field import FlowField
 from .grid import Grid
 from .models import MODELS, neighbours
 
-FLOW_FILE = "flow.npz"
 Progress = Callable[[int, int], None]
 
 
-def grid_for(tracks: Tracks, cfg: ExtractConfig, visibility: dict | None = None) -> Grid:
-    """The flow grid: over the area ever observed (``visibility['observed_ever']``), or,
+def grid_for(tracks: Tracks, cfg: ExtractConfig, visibility: VisibilityMap | None = None) -> Grid:
+    """The flow grid: over the area ever observed (``visibility.observed_ever``), or,
     without a visibility map (tables), over the tracks' extent plus ``margin_m``.
 
     Raises BadInputError when there is nothing to lay a grid over, UsageError when the
     grid would exceed ``max_cells``."""
     box = None
-    if visibility is not None and "observed_ever" in visibility:
-        vgrid = Grid.from_arrays(visibility)
-        ever = np.asarray(visibility["observed_ever"], dtype=bool)
-        if ever.shape != vgrid.shape:
-            raise BadInputError(f"observed_ever has shape {ever.shape}, grid_shape says {vgrid.shape}", VISIBILITY_FILE)
-        rows, cols = np.nonzero(ever)
+    if visibility is not None:
+        vgrid = visibility.grid
+        rows, cols = np.nonzero(visibility.observed_ever)
         if len(rows):
             r = vgrid.resolution
             box = (vgrid.x0 + cols.min() * r, vgrid.x0 + (cols.max() + 1) * r,
@@ -49,7 +46,7 @@ def grid_for(tracks: Tracks, cfg: ExtractConfig, visibility: dict | None = None)
         xy = tracks.table[["x", "y"]].to_numpy(dtype=np.float64)
         xy = xy[np.isfinite(xy).all(axis=1)]
         if len(xy) == 0:
-            raise BadInputError("no tracked positions to lay a flow grid over", TRACKS_FILE)
+            raise BadInputError("no tracked positions to lay a flow grid over", layout.TRACKS)
         m = cfg.margin_m
         box = (xy[:, 0].min() - m, xy[:, 0].max() + m, xy[:, 1].min() - m, xy[:, 1].max() + m)
     grid = Grid.covering(*box, cfg.resolution_m)
@@ -64,21 +61,21 @@ def grid_for(tracks: Tracks, cfg: ExtractConfig, visibility: dict | None = None)
 class _View:
     """Per-frame observed-cell masks of the visibility map, resampled to the flow grid."""
 
-    def __init__(self, visibility: dict | None, grid: Grid) -> None:
+    def __init__(self, visibility: VisibilityMap | None, grid: Grid) -> None:
         self.all = np.ones(grid.nx * grid.ny, dtype=bool)
         self.stamps: np.ndarray | None = None
-        if visibility is None or "observed" not in visibility or "stamps" not in visibility:
+        if visibility is None:
             return
-        vgrid = Grid.from_arrays(visibility)
+        vgrid = visibility.grid
         xs, ys = grid.mesh()
         iy, ix, inside = vgrid.index(xs.ravel(), ys.ravel())
         self.flat = np.where(inside, iy * vgrid.nx + ix, 0)
         self.inside = inside
         self.nv = vgrid.nx * vgrid.ny
-        self.stamps = np.asarray(visibility["stamps"], dtype=np.float64)
-        self.observed = np.asarray(visibility["observed"], dtype=np.uint8)
+        self.stamps = visibility.stamps
+        self.observed = visibility.observed
         if len(self.stamps) != len(self.observed):
-            raise BadInputError("visibility stamps and observed rows differ in number", VISIBILITY_FILE)
+            raise BadInputError("visibility stamps and observed rows differ in number", layout.VISIBILITY)
         self._cache: tuple[int, np.ndarray] | None = None
 
     def mask(self, t: float) -> np.ndarray:
@@ -117,7 +114,7 @@ def compute_field(
     tracks: Tracks,
     grid: Grid,
     cfg: ExtractConfig,
-    visibility: dict | None = None,
+    visibility: VisibilityMap | None = None,
     times: np.ndarray | None = None,
     progress: Progress | None = None,
 ) -> FlowField:
@@ -125,7 +122,7 @@ def compute_field(
 
     ``times`` chooses the stored frames (default: every distinct stamp, thinned to
     ``cfg.output_rate_hz``); a stored frame at ``t`` is the state after all stamps <= t.
-    ``visibility`` (visibility.npz arrays) tells which cells are seen empty in each frame
+    ``visibility`` (the visibility map) tells which cells are seen empty in each frame
     (zeroed by ``paper`` and ``empty_cells: zero``); without it every cell counts as seen.
     """
     model = MODELS[cfg.model]
@@ -241,46 +238,17 @@ def _section(cfg: ExtractConfig) -> dict[str, Any]:
 
 
 def extract(session: Session, cfg: FippConfig, progress: Progress | None = None) -> FlowField:
-    """Read a session's tracks (and visibility map) and compute its flow field."""
+    """Read a session's tracks (and visibility map) and compute its flow field (nothing written)."""
     session.require()
     t0 = time.perf_counter()
     tracks = session.read_tracks()
     vis = session.read_visibility()
     grid = grid_for(tracks, cfg.extract, vis)
     field = compute_field(tracks, grid, cfg.extract, vis, progress=progress)
-    tracks_hash = file_hash(session.file(TRACKS_FILE))
-    vis_path = session.file(VISIBILITY_FILE)
-    vis_hash = file_hash(vis_path) if vis_path.is_file() else None
-    cfg_hash = cfg.section_hash("extract")
-    inputs = hashlib.sha256(f"{tracks_hash}:{vis_hash}:{cfg_hash}".encode()).hexdigest()[:16]
-    field.meta.update(
-        {
-            "config": cfg.to_dict(),
-            "tracks_hash": tracks_hash,
-            "visibility_hash": vis_hash,
-            "config_hash": cfg_hash,
-            "inputs_hash": inputs,
-            "seconds": round(time.perf_counter() - t0, 3),
-        }
-    )
+    field.meta.update({"config": cfg.to_dict(), "seconds": round(time.perf_counter() - t0, 3)})
     return field
 
 
 def write_flow(session: Session, field: FlowField) -> None:
-    """Write ``SESSION/flow.npz`` atomically and record the stage in session.json."""
-    path = session.file(FLOW_FILE)
-    field.save(path)
-    g = field.grid
-    session.update_info(
-        extract={
-            "model": field.model,
-            "output": FLOW_FILE,
-            "frames": int(len(field.times)),
-            "grid": {"origin": [g.x0, g.y0], "resolution": g.resolution, "shape": [g.ny, g.nx]},
-            "config": field.meta.get("extract", {}),
-            "tracks_hash": field.meta.get("tracks_hash"),
-            "visibility_hash": field.meta.get("visibility_hash"),
-            "config_hash": field.meta.get("config_hash"),
-            "inputs_hash": field.meta.get("inputs_hash"),
-        }
-    )
+    """Write ``SESSION/flow.npz`` atomically (the runner records the stage in session.json)."""
+    field.save(session.file(layout.FLOW))

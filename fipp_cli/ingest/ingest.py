@@ -24,10 +24,11 @@ from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, TrackBatch, decode_t
 from ..recordings.pointcloud import cloud_to_array
 from ..recordings.registry import detect_format
 from ..recordings.tables import read_table
+from ..layout import POSES as POSES_FILE
+from ..layout import TRACKS as TRACKS_FILE
+from ..layout import VISIBILITY as VISIBILITY_FILE
+from ..schema import SCHEMA_VERSION, SessionInfo
 from ..session import (
-    POSES_FILE,
-    TRACKS_FILE,
-    VISIBILITY_FILE,
     Session,
     file_hash,
     staged_dir,
@@ -49,7 +50,7 @@ class IngestResult:
     """What ingest wrote: the session and its metadata."""
 
     session: Session
-    info: dict[str, Any]
+    info: SessionInfo
 
 
 def _noop(done: int, total: int) -> None:
@@ -76,13 +77,13 @@ def ingest(path: str | Path, out: str | Path, cfg: FippConfig, fmt: str | None =
             cloud=None,
             tf_source="none",
         )
-        info["stages"] = {"ingest": {"inputs_hash": info["source"]["sha256_16"], "config_hash": cfg.section_hash("ingest")}}
+        checked = SessionInfo.from_json(info)
         with staged_dir(out) as tmp:
             write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
-            Session(tmp).write_info(info)
+            Session(tmp).write_info(checked)
         for stale in (POSES_FILE, VISIBILITY_FILE):
             (out / stale).unlink(missing_ok=True)
-        return IngestResult(Session(out), info)
+        return IngestResult(Session(out), checked)
     assert form.opener is not None
     with form.opener(path) as reader:
         return _ingest_recording(reader, path, out, cfg, progress)
@@ -199,7 +200,7 @@ def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippC
         if clouds is not None:
             clouds.spool.close()
         hasher.cancel()
-    return IngestResult(Session(out), info)
+    return IngestResult(Session(out), SessionInfo.from_json(info))
 
 
 def _plan_topics(topics: list[TopicInfo], tracks_topic: str | None, cloud_topic: str | None, path: Path) -> _TopicPlan:
@@ -294,7 +295,6 @@ def _recording_info(reader: RecordingReader, path: Path, cfg: FippConfig, digest
         tf_source=tf_source,
         topics=[_topic_dict(t) for t in topics],
     )
-    info["stages"] = {"ingest": {"inputs_hash": info["source"]["sha256_16"], "config_hash": cfg.section_hash("ingest")}}
     return info
 
 
@@ -327,7 +327,7 @@ def _write_recording_session(out: Path, tracks: Tracks, info: dict[str, Any], cl
             poses = pd.DataFrame(clouds.spool.poses, columns=["t", "x", "y", "z", "yaw"])
             write_parquet_atomic(tmp / POSES_FILE, poses)
             write_npz_streamed(tmp / VISIBILITY_FILE, visibility.arrays, visibility.streamed)
-        Session(tmp).write_info(info)
+        Session(tmp).write_info(SessionInfo.from_json(info))
     if visibility is None:
         for stale in (POSES_FILE, VISIBILITY_FILE):
             (out / stale).unlink(missing_ok=True)
@@ -475,6 +475,7 @@ def _drop_short(tracks: Tracks, min_points: int, path: Path) -> Tracks:
 
 def _base_info(path: Path, fmt: str, storage: str, encoding: str, digest: str) -> dict[str, Any]:
     return {
+        "schema_version": SCHEMA_VERSION,
         "fipp_version": __version__,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "source": {"path": str(path.resolve()), "format": fmt, "storage": storage, "encoding": encoding,

@@ -143,9 +143,3 @@ class VisibilitySpool:
         self._path.unlink(missing_ok=True)
         if self._out_path is not None:
             self._out_path.unlink(missing_ok=True)
-
-
-def observed_mask(vis: dict[str, np.ndarray], k: int) -> np.ndarray:
-    """Frame ``k``'s observed-cell mask (ny, nx) from visibility.npz arrays."""
-    ny, nx = (int(v) for v in vis["grid_shape"])
-    return np.unpackbits(vis["observed"][k])[: ny * nx].reshape(ny, nx).astype(bool)

@@ -21,6 +21,7 @@ from ..config.plan import PlanConfig
 from ..errors import BadInputError
 from ..flow.field import FlowField
 from ..flow.grid import Grid
+from ..schema import VisibilityMap
 from ..session import atomic_path, write_json_atomic, write_npz_atomic
 from . import costs as C
 from .astar import astar
@@ -93,8 +94,8 @@ def _finite(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
-def obstacles_on_grid(grid: Grid, visibility: dict[str, np.ndarray] | None, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Static obstacles of ``visibility.npz`` on ``grid``: (obstacles, inflated by ``radius``).
+def obstacles_on_grid(grid: Grid, visibility: VisibilityMap | None, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Static obstacles of the visibility map on ``grid``: (obstacles, inflated by ``radius``).
 
     The Euclidean distance transform of the visibility map's free cells gives each cell's
     distance (m, centre to centre) to the nearest obstacle cell; a grid cell is blocked when
@@ -103,15 +104,10 @@ def obstacles_on_grid(grid: Grid, visibility: dict[str, np.ndarray] | None, radi
     """
     obst = np.zeros(grid.shape, dtype=bool)
     blocked = np.zeros(grid.shape, dtype=bool)
-    if visibility is None or "obstacles" not in visibility:
+    if visibility is None:
         return obst, blocked
-    try:
-        vgrid = Grid.from_arrays(visibility)
-    except (KeyError, ValueError, TypeError) as exc:
-        raise BadInputError(f"visibility map lacks its grid: {exc}", "visibility.npz") from None
-    vob = np.asarray(visibility["obstacles"], dtype=bool)
-    if vob.shape != vgrid.shape:
-        raise BadInputError(f"obstacles have shape {vob.shape}, grid says {vgrid.shape}", "visibility.npz")
+    vgrid = visibility.grid
+    vob = visibility.obstacles
     if not vob.any():
         return obst, blocked
     dist = ndimage.distance_transform_edt(~vob) * vgrid.resolution
@@ -134,7 +130,7 @@ def obstacles_on_grid(grid: Grid, visibility: dict[str, np.ndarray] | None, radi
 
 def build_problem(
     field_: FlowField, start: tuple[float, float], goal: tuple[float, float], cfg: PlanConfig,
-    t: float | None = None, visibility: dict[str, np.ndarray] | None = None, where: str = "flow field",
+    t: float | None = None, visibility: VisibilityMap | None = None, where: str = "flow field",
 ) -> PlanProblem:
     """Freeze the frame nearest ``t`` (default the last), lay obstacles, check start and goal."""
     if len(field_.times) == 0:

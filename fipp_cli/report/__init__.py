@@ -15,8 +15,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..flow.field import FlowField
     from ..session import Session
 
-REPORT_HTML = "report.html"
-REPORT_MD = "report.md"
+from ..layout import REPORT_HTML, REPORT_MD
+
+__all__ = ["REPORT_HTML", "REPORT_MD", "write_report"]
 
 
 def write_report(session: "Session", cfg: "FippConfig", field: "FlowField | None" = None,
@@ -26,8 +27,6 @@ def write_report(session: "Session", cfg: "FippConfig", field: "FlowField | None
     Reads what the stages left in the session (whatever subset exists); draws the figures the
     stages did not (flow figures when missing, the recording overview, a few flow frames).
     """
-    import datetime as _dt
-
     from ..session import write_json_atomic
     from .figures.field import field_figures
     from .figures.overview import FRAMES_PNG, RECORDING_PNG, flow_frames_figure, recording_figure
@@ -43,7 +42,7 @@ def write_report(session: "Session", cfg: "FippConfig", field: "FlowField | None
     written: dict[str, Path] = {}
     figures: dict[str, str] = {}
     if data.tracks is not None and len(data.tracks):
-        recording_figure(data.tracks, data.poses, str(data.info.get("fixed_frame", "")), session.file(RECORDING_PNG))
+        recording_figure(data.tracks, data.poses, data.info.fixed_frame, session.file(RECORDING_PNG))
         figures["recording"] = RECORDING_PNG
         written["figure_recording"] = session.file(RECORDING_PNG)
     tick(1, steps)
@@ -72,11 +71,6 @@ def write_report(session: "Session", cfg: "FippConfig", field: "FlowField | None
         paths = reconstruction_paths(data, cfg)
         written["mcap"] = write_mcap(data, cfg, session.file(MCAP_FILE), doc, paths)
     tick(6, steps)
-    session.update_info(report={
-        "outputs": {k: p.name for k, p in written.items()},
-        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "config": cfg.to_dict()["report"],
-    })
     return written
 
 

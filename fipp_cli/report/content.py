@@ -12,7 +12,7 @@ from typing import Any
 
 import yaml
 
-from ..config.report import stage_config_hash
+from ..stages import STAGES, settings_hash
 from .metrics import ReportData, horizon_of_key
 
 
@@ -101,13 +101,13 @@ def _summary(data: ReportData) -> Section:
 
 def _recording(data: ReportData, figures: dict[str, str]) -> Section:
     info, m = data.info, data.metrics
-    src, tm, tr, cl = (info.get(k) or {} for k in ("source", "time", "tracks", "cloud"))
+    src, tr, cl = info.source, info.tracks, info.cloud
     s = Section("Recording", "recording")
     rows = [
-        ["source", str(src.get("path", "n/a"))],
-        ["format", f"{src.get('format', 'n/a')} ({src.get('storage', '')}, {src.get('encoding', '')})"],
+        ["source", src.path],
+        ["format", f"{src.format} ({src.storage}, {src.encoding})"],
         ["size", fmt(m.get("recording.size_mb"), " MB", 2)],
-        ["fixed frame", str(info.get("fixed_frame", "n/a"))],
+        ["fixed frame", info.fixed_frame],
         ["start / end", f"{_utc(m.get('recording.start_s'))} / {_utc(m.get('recording.end_s'))}"],
         ["duration", fmt(m.get("recording.duration_s"), " s", 2)],
         ["people tracked", f"{fmt(m.get('recording.people'))} ({fmt(m.get('recording.track_rows'))} positions in "
@@ -115,16 +115,15 @@ def _recording(data: ReportData, figures: dict[str, str]) -> Section:
         ["people per frame", f"mean {fmt(m.get('recording.people_per_frame_mean'), '', 1)}, max "
                              f"{fmt(m.get('recording.people_per_frame_max'))}"],
         ["mean walking speed", fmt(m.get("recording.mean_speed_mps"), " m/s", 2)],
-        ["track topic", f"{tr.get('topic') or 'table'} (velocities: {tr.get('velocity_source', 'n/a')})"],
-        ["point clouds", f"{cl.get('topic')}: {fmt(m.get('recording.cloud_frames'))} frames" if cl else "none"],
-        ["transforms", str(info.get("tf_source", "n/a"))],
+        ["track topic", f"{tr.topic or 'table'} (velocities: {tr.velocity_source})"],
+        ["point clouds", f"{cl.topic}: {fmt(m.get('recording.cloud_frames'))} frames" if cl else "none"],
+        ["transforms", info.tf_source],
     ]
     s.tables.append(Table(["", ""], rows))
-    topics = info.get("topics") or []
+    topics = info.topics
     if topics:
         s.tables.append(Table(["topic", "type", "messages"],
-                              [[t.get("name", ""), t.get("type", ""), fmt(m.get(f"recording.topic_messages.{t.get('name', '')}"))]
-                 for t in topics],
+                              [[t.name, t.type, fmt(m.get(f"recording.topic_messages.{t.name}"))] for t in topics],
                               f"{len(topics)} topics in the recording"))
     if "recording" in figures:
         s.figures.append(Figure(figures["recording"], "Every track in the fixed frame (the sensor's path in black) "
@@ -263,15 +262,14 @@ def _planning(data: ReportData, figures: dict[str, str]) -> Section:
 
 def _configuration(data: ReportData) -> Section:
     s = Section("Configuration and versions", "configuration")
-    stages = data.info.get("stages") or {}
     s.paragraphs.append(f"Effective configuration: {data.config_source}.")
     rows = []
-    for name in ("ingest", "extract", "validate", "plan", "report"):
-        r = stages.get(name)
-        if r:
-            same = r.get("config_hash") == stage_config_hash(data.config, name)
-            rows.append([name, str(r.get("inputs_hash", "")), str(r.get("config_hash", "")), "yes" if same else "no",
-                         fmt(data.metrics.get(f"run.{name}.seconds"), " s", 2)])
+    for st in STAGES:
+        r = data.info.stage(st.name)
+        if r is not None:
+            same = r.config_hash == settings_hash(data.config, st.settings)
+            rows.append([st.name, r.inputs_hash, r.config_hash, "yes" if same else "no",
+                         fmt(data.metrics.get(f"run.{st.name}.seconds"), " s", 2)])
     if rows:
         s.tables.append(Table(["stage", "inputs hash", "settings hash", "with the settings below", "last run took"],
                               rows, "What each stage was last computed from (fipp run skips a stage when both "

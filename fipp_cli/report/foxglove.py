@@ -263,8 +263,8 @@ Item = tuple[int, int, str, Callable[[], dict[str, Any]]]
 
 def _items(data: ReportData, cfg: FippConfig, paths: Any) -> Iterator[Item]:
     """(log time ns, tie-break, topic, message builder) of every message."""
-    frame_id = data.info.get("fixed_frame") or "map"
-    t_start = _ns(data.start_s) if data.info.get("time") else None
+    frame_id = data.info.fixed_frame or "map"
+    t_start: int | None = _ns(data.start_s)
     f = data.field
     if f is not None and len(f.times):
         t_start = _ns(f.times[0]) if t_start is None else min(t_start, _ns(f.times[0]))
@@ -278,9 +278,9 @@ def _items(data: ReportData, cfg: FippConfig, paths: Any) -> Iterator[Item]:
     if t_start is None:
         t_start = 0
     vis = data.session.read_visibility()
-    if vis is not None and "obstacles" in vis:
-        vg = Grid.from_arrays(vis)
-        obst = np.asarray(vis["obstacles"], dtype=np.uint8)
+    if vis is not None:
+        vg = vis.grid
+        obst = vis.obstacles.astype(np.uint8)
         yield t_start, 0, "/fipp/obstacles", lambda: grid_message(vg, t_start, frame_id, {"obstacle": obst})
     if paths is not None:
         yield t_start, 2, "/fipp/tracked_paths", lambda: paths_message(paths.ids, paths.tracked, t_start, frame_id,
@@ -336,7 +336,7 @@ def reconstruction_paths(data: ReportData, cfg: FippConfig) -> Any:
             vcfg = config_from_dict({"validate": recorded}, cfg).validate
         except FippError:  # settings of another fipp version: use the current ones
             vcfg = cfg.validate
-    tracks = Tracks(data.tracks, data.info.get("fixed_frame", ""), "message")
+    tracks = Tracks(data.tracks, data.info.fixed_frame, "message")
     try:
         res = run_validation(tracks, data.field, vcfg, None, ("reconstruction",), source=str(data.session.path))
     except FippError:  # no track long enough to reconstruct: the MCAP simply has no paths
@@ -371,7 +371,7 @@ def write_mcap(data: ReportData, cfg: FippConfig, dest: str | Path, metrics_doc:
         plan_t = ((data.plans or {}).get("query") or {}).get("time_s")
         w.add_metadata("fipp", {
             "fipp_version": __version__, "session": str(data.session.path), "recording": data.name,
-            "fixed_frame": data.info.get("fixed_frame") or "map", "flow_model": data.field.model if data.field else "",
+            "fixed_frame": data.info.fixed_frame or "map", "flow_model": data.field.model if data.field else "",
             "plan_frame_time_s": "" if plan_t is None else f"{float(plan_t):.6f}",
         })
         if metrics_doc is not None:

@@ -32,6 +32,7 @@ from .. import __version__
 from ..config import FippConfig
 from ..errors import BadInputError
 from ..flow.field import FlowField
+from ..schema import SessionInfo
 from ..session import Session
 
 SCHEMA = "fipp-metrics/1"
@@ -51,7 +52,7 @@ class ReportData:
     """What the report shows, read from the session's files (nothing recomputed but summaries)."""
 
     session: Session
-    info: dict[str, Any]
+    info: SessionInfo
     config: dict[str, Any]
     field: FlowField | None
     tracks: pd.DataFrame | None
@@ -66,12 +67,12 @@ class ReportData:
 
     @property
     def name(self) -> str:
-        src = (self.info.get("source") or {}).get("path")
+        src = self.info.source.path
         return Path(src).name if src else self.session.path.name
 
     @property
     def start_s(self) -> float:
-        return float((self.info.get("time") or {}).get("start_s") or 0.0)
+        return self.info.time.start_s
 
 
 def versions() -> dict[str, str]:
@@ -134,7 +135,7 @@ def recorded_config(session: Session) -> tuple[FippConfig, str]:
     for name in ("plan_compare.json", "plan.json"):
         doc = _read_json(session.file(name)) if session.file(name).is_file() else None
         candidates.append((name, (doc or {}).get("config")))
-    candidates.append(("session.json (validate)", (info.get("validate") or {}).get("config")))
+    candidates.append(("session.json (validate)", info.summary("validate").get("config")))
     if session.file("flow.npz").is_file():
         try:
             with np.load(session.file("flow.npz"), allow_pickle=False) as z:
@@ -142,7 +143,7 @@ def recorded_config(session: Session) -> tuple[FippConfig, str]:
         except (OSError, ValueError):
             meta = {}
         candidates.append(("flow.npz", meta.get("config")))
-    candidates.append(("session.json", info.get("config")))
+    candidates.append(("session.json", info.config))
     for source, data in candidates:
         if isinstance(data, dict) and data:
             try:
@@ -160,10 +161,10 @@ def collect(session: Session, cfg: FippConfig, field: FlowField | None = None,
     if field is None and session.file("flow.npz").is_file():
         field = FlowField.load(session.file("flow.npz"))
     tracks = session.read_tracks().table if session.file("tracks.parquet").is_file() else None
-    stage_errors = {n: str(r["error"]) for n, r in (info.get("stages") or {}).items() if isinstance(r, dict) and r.get("error")}
+    stage_errors = {n: r.error for n, r in info.stages.items() if r.error is not None}
     data = ReportData(
         session=session, info=info, config=cfg.to_dict(), field=field, tracks=tracks, poses=session.read_poses(),
-        validate=None if "validate" in stage_errors else info.get("validate"),
+        validate=info.summary("validate") or None,
         plans=None if "plan" in stage_errors else _plans_of(session), versions=versions(),
         config_source=config_source, stage_errors=stage_errors,
     )
@@ -216,29 +217,25 @@ def _recording_part(data: ReportData) -> _Part:
     """``recording.*``: what was read (name, format, frame, duration, sizes, topics) and the
     stages that could not run (``<stage>.error`` labels)."""
     info = data.info
-    tracks = info.get("tracks") or {}
-    time = info.get("time") or {}
-    source = info.get("source") or {}
     labels: dict[str, str] = {"recording.name": data.name}
     for stage, why in data.stage_errors.items():
         labels[f"{stage}.error"] = why
-    labels["recording.format"] = str(source.get("format", ""))
-    labels["recording.fixed_frame"] = str(info.get("fixed_frame", ""))
-    m: dict[str, Any] = {
-        "recording.duration_s": _num(time.get("duration_s")),
-        "recording.people": _num(tracks.get("people")),
-        "recording.track_rows": _num(tracks.get("rows")),
-        "recording.track_frames": _num(tracks.get("frames")),
-        "recording.cloud_frames": _num((info.get("cloud") or {}).get("frames", 0)),
-        "recording.topics": len(info.get("topics") or []),
+    labels["recording.format"] = info.source.format
+    labels["recording.fixed_frame"] = info.fixed_frame
+    metrics: dict[str, Any] = {
+        "recording.duration_s": _num(info.time.duration_s),
+        "recording.people": _num(info.tracks.people),
+        "recording.track_rows": _num(info.tracks.rows),
+        "recording.track_frames": _num(info.tracks.frames),
+        "recording.cloud_frames": _num(info.cloud.frames if info.cloud else 0),
+        "recording.topics": len(info.topics),
     }
-    if source.get("size_bytes") is not None:
-        m["recording.size_mb"] = _num(source["size_bytes"] / 1e6)
-    m["recording.start_s"] = _num(time.get("start_s"))
-    m["recording.end_s"] = _num(time.get("end_s"))
-    for topic in info.get("topics") or []:
-        m[f"recording.topic_messages.{topic.get('name', '')}"] = _num(topic.get("count"))
-    return m, labels
+    metrics["recording.size_mb"] = _num(info.source.size_bytes / 1e6)
+    metrics["recording.start_s"] = _num(info.time.start_s)
+    metrics["recording.end_s"] = _num(info.time.end_s)
+    for topic in info.topics:
+        metrics[f"recording.topic_messages.{topic.name}"] = _num(topic.count)
+    return metrics, labels
 
 
 def _track_statistics_part(tracks: pd.DataFrame | None) -> _Part:
@@ -261,7 +258,7 @@ def _flow_part(flow: FlowField | None) -> _Part:
     grid = flow.grid
     u, v, ever = flow.mean()
     speed = np.hypot(u, v)
-    m: dict[str, Any] = {
+    metrics: dict[str, Any] = {
         "flow.frames": len(flow.times),
         "flow.grid_nx": grid.nx, "flow.grid_ny": grid.ny,
         "flow.resolution_m": _num(grid.resolution),
@@ -273,9 +270,9 @@ def _flow_part(flow: FlowField | None) -> _Part:
     if ever.any():
         weight = speed[ever]
         mean_u, mean_v = float((u[ever] * weight).sum()), float((v[ever] * weight).sum())
-        m["flow.mean_direction_deg"] = _num(np.degrees(np.arctan2(mean_v, mean_u)))
-        m["flow.coherence"] = _num(np.hypot(u[ever].sum(), v[ever].sum()) / max(float(weight.sum()), 1e-12))
-    return m, {"flow.model": flow.model}
+        metrics["flow.mean_direction_deg"] = _num(np.degrees(np.arctan2(mean_v, mean_u)))
+        metrics["flow.coherence"] = _num(np.hypot(u[ever].sum(), v[ever].sum()) / max(float(weight.sum()), 1e-12))
+    return metrics, {"flow.model": flow.model}
 
 
 def _validation_part(val: dict[str, Any] | None) -> _Part:
@@ -283,19 +280,19 @@ def _validation_part(val: dict[str, Any] | None) -> _Part:
     the forecast errors per horizon (when those protocols ran)."""
     if not val:
         return {}, {}
-    m: dict[str, Any] = {"validate.passed": val.get("passed"), "validate.threshold_m": _num(val.get("threshold_m"))}
-    for k in ERROR_KEYS:
-        m[f"validate.reconstruction.{k}"] = _num(val.get(k))
-    m["validate.reconstruction.mean_final_error_m"] = _num(val.get("mean_final_error_m"))
+    metrics: dict[str, Any] = {"validate.passed": val.get("passed"), "validate.threshold_m": _num(val.get("threshold_m"))}
+    for key in ERROR_KEYS:
+        metrics[f"validate.reconstruction.{key}"] = _num(val.get(key))
+    metrics["validate.reconstruction.mean_final_error_m"] = _num(val.get("mean_final_error_m"))
     if val.get("loo_tracks") is not None:
-        for k in ERROR_KEYS:
-            m[f"validate.loo.{k}"] = _num(val.get("loo_tracks" if k == "tracks" else f"loo_{k}"))
+        for key in ERROR_KEYS:
+            metrics[f"validate.loo.{key}"] = _num(val.get("loo_tracks" if key == "tracks" else f"loo_{key}"))
     if "forecast" in (val.get("protocols") or []):
-        m["validate.forecast_origins"] = _num(val.get("forecast_origins"))
+        metrics["validate.forecast_origins"] = _num(val.get("forecast_origins"))
         for horizon, summary in (val.get("forecast") or {}).items():
-            for k in FORECAST_KEYS:
-                m[f"validate.forecast.{horizon_key(horizon)}.{k}"] = _num(summary.get(k))
-    return m, {"validate.model": str(val.get("model", ""))}
+            for key in FORECAST_KEYS:
+                metrics[f"validate.forecast.{horizon_key(horizon)}.{key}"] = _num(summary.get(key))
+    return metrics, {"validate.model": str(val.get("model", ""))}
 
 
 def _plan_part(plans: dict[str, Any] | None, start_s: float) -> _Part:
@@ -304,38 +301,38 @@ def _plan_part(plans: dict[str, Any] | None, start_s: float) -> _Part:
         return {}, {}
     query = plans.get("query") or {}
     labels = {"plan.main": str(plans.get("main", "")), "plan.query_source": str(query.get("source", ""))}
-    by_planner = {p["planner"]: p for p in plans.get("plans") or []}
-    m = _query_metrics(query, start_s)
-    m.update(_planner_metrics(by_planner))
-    m.update(_versus_shortest_metrics(by_planner))
+    by_planner = {plan["planner"]: plan for plan in plans.get("plans") or []}
+    metrics = _query_metrics(query, start_s)
+    metrics.update(_planner_metrics(by_planner))
+    metrics.update(_versus_shortest_metrics(by_planner))
     for name in plans.get("failed") or {}:
-        m[f"plan.{name}.failed"] = True
-    return m, labels
+        metrics[f"plan.{name}.failed"] = True
+    return metrics, labels
 
 
 def _query_metrics(query: dict[str, Any], start_s: float) -> dict[str, Any]:
     """``plan.query.*``: start, goal, time (from the recording's start), frame and, for an
     automatic query, the flow it was placed on."""
-    m: dict[str, Any] = {}
+    metrics: dict[str, Any] = {}
     if query.get("start") and query.get("goal"):
-        m["plan.query.start_x"], m["plan.query.start_y"] = (_num(x) for x in query["start"])
-        m["plan.query.goal_x"], m["plan.query.goal_y"] = (_num(x) for x in query["goal"])
+        metrics["plan.query.start_x"], metrics["plan.query.start_y"] = (_num(v) for v in query["start"])
+        metrics["plan.query.goal_x"], metrics["plan.query.goal_y"] = (_num(v) for v in query["goal"])
     if query.get("time_s") is not None:
-        m["plan.query.time_offset_s"] = _num(float(query["time_s"]) - start_s)
+        metrics["plan.query.time_offset_s"] = _num(float(query["time_s"]) - start_s)
     if query.get("frame") is not None:
-        m["plan.query.frame"] = _num(query["frame"])
+        metrics["plan.query.frame"] = _num(query["frame"])
     auto = query.get("auto") or {}
     if auto:
-        m["plan.query.flow_direction_deg"] = _num(auto.get("flow_direction_deg"))
-        cx, cy = auto.get("flow_centroid") or (None, None)
-        m["plan.query.flow_centroid_x"], m["plan.query.flow_centroid_y"] = _num(cx), _num(cy)
-        m["plan.query.flow_cells"] = _num(auto.get("flow_cells"))
-    return m
+        metrics["plan.query.flow_direction_deg"] = _num(auto.get("flow_direction_deg"))
+        centroid_x, centroid_y = auto.get("flow_centroid") or (None, None)
+        metrics["plan.query.flow_centroid_x"], metrics["plan.query.flow_centroid_y"] = _num(centroid_x), _num(centroid_y)
+        metrics["plan.query.flow_cells"] = _num(auto.get("flow_cells"))
+    return metrics
 
 
 def _planner_metrics(by_planner: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """``plan.<planner>.<key>`` for every planner and every :data:`PLAN_KEYS` it reported."""
-    return {f"plan.{name}.{k}": _num(p[k]) for name, p in by_planner.items() for k in PLAN_KEYS if k in p}
+    return {f"plan.{name}.{key}": _num(plan[key]) for name, plan in by_planner.items() for key in PLAN_KEYS if key in plan}
 
 
 def _versus_shortest_metrics(by_planner: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -343,23 +340,24 @@ def _versus_shortest_metrics(by_planner: dict[str, dict[str, Any]]) -> dict[str,
     shortest = by_planner.get("shortest")
     if shortest is None:
         return {}
-    m: dict[str, Any] = {}
-    for name, p in by_planner.items():
+    metrics: dict[str, Any] = {}
+    for name, plan in by_planner.items():
         if name == "shortest":
             continue
-        for k in DELTA_KEYS:
-            a, b = p.get(k), shortest.get(k)
-            m[f"plan.{name}_vs_shortest.delta_{k}"] = None if a is None or b is None else _num(a - b)
-    return m
+        for key in DELTA_KEYS:
+            value, baseline = plan.get(key), shortest.get(key)
+            metrics[f"plan.{name}_vs_shortest.delta_{key}"] = (
+                None if value is None or baseline is None else _num(value - baseline))
+    return metrics
 
 
-def _stage_times_part(info: dict[str, Any]) -> _Part:
+def _stage_times_part(info: SessionInfo) -> _Part:
     """``run.<stage>.seconds``: how long each stage last took (not the report's own time)."""
-    m: dict[str, Any] = {}
-    for stage, rec in (info.get("stages") or {}).items():
-        if stage != "report" and isinstance(rec, dict) and rec.get("seconds") is not None:
-            m[f"run.{stage}.seconds"] = _num(rec["seconds"])
-    return m, {}
+    metrics: dict[str, Any] = {}
+    for stage, rec in info.stages.items():
+        if stage != "report" and rec.seconds is not None:
+            metrics[f"run.{stage}.seconds"] = _num(rec.seconds)
+    return metrics, {}
 
 
 def metrics_document(data: ReportData) -> dict[str, Any]:

@@ -2,22 +2,64 @@
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Collection
 
 import numpy as np
 
+from .. import layout
 from ..config import FippConfig
 from ..flow.field import FlowField
-from ..session import Session, write_parquet_atomic
+from ..stages import StageContext, StageOutput
+from ..schema import VisibilityMap
+from ..session import Session, file_hash, write_parquet_atomic
 from ..tracks import Tracks
 from .cliff import CliffComparison, compare_cliff, read_cliff, track_directions_vs_cliff
 from .protocols import PROTOCOLS, FieldBuilder, Progress, ValidationResult, run_validation
 
-VALIDATION_FILE = "validation.parquet"
+VALIDATION_FILE = layout.VALIDATION
 
 
-def extract_builder(field: FlowField, cfg: FippConfig, visibility: dict | None) -> FieldBuilder:
+@dataclass(frozen=True)
+class ValidateRequest:
+    """What ``fipp validate`` asks beyond the settings: which protocols, a CLiFF-map to compare
+    with (and its hash, so a changed map reruns the stage), whether to draw the figures."""
+
+    protocols: tuple[str, ...] = PROTOCOLS
+    cliff_path: str | None = None
+    cliff_hash: str | None = None
+    figures: bool = True
+
+    @classmethod
+    def make(cls, protocols: Collection[str] = PROTOCOLS, cliff_path: str | Path | None = None,
+             figures: bool = True) -> "ValidateRequest":
+        cliff = None if cliff_path is None else str(cliff_path)
+        digest = file_hash(cliff) if cliff is not None and Path(cliff).is_file() else None
+        return cls(tuple(protocols), cliff, digest, figures)
+
+
+def compute(ctx: StageContext) -> StageOutput:
+    """Run the protocols, write validation.parquet and the figures; the summary is recorded."""
+    from ..report.figures.validate import validation_figures
+
+    t0 = time.perf_counter()
+    request = ctx.params if isinstance(ctx.params, ValidateRequest) else ValidateRequest()
+    field = ctx.field()
+    result = validate_session(ctx.session, field, ctx.cfg, request.protocols, ctx.progress)
+    cliff = cliff_ref = None
+    if request.cliff_path is not None:
+        cliff = cliff_for(field, request.cliff_path, ctx.cfg)
+        cliff_ref = cliff_reference(ctx.session.read_tracks(), request.cliff_path, ctx.cfg)
+    figures = (validation_figures(result, field, ctx.session.path, cliff, ctx.cfg.validate.figure_tracks)
+               if request.figures else None)
+    summary = write_validation(ctx.session, result, cliff, figures, time.perf_counter() - t0, cliff_ref)
+    outputs = (VALIDATION_FILE, *[p.name for p in figures or []])
+    return StageOutput(outputs, summary, result)
+
+
+def extract_builder(field: FlowField, cfg: FippConfig, visibility: VisibilityMap | None) -> FieldBuilder:
     """Fields of subsets of the tracks on ``field``'s grid, with the extract settings."""
     from ..flow.extract import compute_field
 
@@ -51,7 +93,7 @@ def write_validation(
     figures: list[Path] | None = None, seconds: float | None = None,
     cliff_ref: CliffComparison | None = None,
 ) -> dict[str, Any]:
-    """Write ``SESSION/validation.parquet`` and the summary into session.json; return the summary."""
+    """Write ``SESSION/validation.parquet``; return the summary the runner records."""
     write_parquet_atomic(session.file(VALIDATION_FILE), result.rows)
     summary = result.summary()
     summary["output"] = VALIDATION_FILE
@@ -63,7 +105,6 @@ def write_validation(
         summary["figures"] = [p.name for p in figures]
     if seconds is not None:
         summary["seconds"] = round(seconds, 3)
-    session.update_info(validate=summary)
     return summary
 
 

@@ -14,7 +14,6 @@ from fipp_cli.config import FippConfig, replace_path
 from fipp_cli.errors import BadInputError, TransformError, UsageError
 from fipp_cli.flow.grid import Grid
 from fipp_cli.ingest.ingest import ingest
-from fipp_cli.ingest.visibility import observed_mask
 from tests.recfactory import PEOPLE_V, make_recording
 
 CFG = FippConfig()
@@ -103,15 +102,16 @@ def test_visibility_map_sees_the_wall_not_the_people(tmp_path: Path) -> None:
     truth = make_recording(tmp_path / "rec.bag", "bag", frames=15)
     res = ingest(tmp_path / "rec.bag", tmp_path / "s", CFG)
     vis = res.session.read_visibility()
-    g = Grid.from_arrays(vis)
+    assert vis is not None
+    g = vis.grid
     iy, ix, inside = g.index(np.array([6.5, 2.0]), np.array([4.0, -1.0]))
     assert inside.all()
-    assert vis["obstacles"][iy[0], ix[0]]  # the wall
-    assert not vis["obstacles"][iy[1], ix[1]]  # a person walked here
+    assert vis.obstacles[iy[0], ix[0]]  # the wall
+    assert not vis.obstacles[iy[1], ix[1]]  # a person walked here
     people_cells = g.index(truth.people_xy[..., 0].ravel(), truth.people_xy[..., 1].ravel())
-    assert not vis["obstacles"][people_cells[0], people_cells[1]].any()
-    assert vis["observed"].shape[0] == 15
-    first = observed_mask(vis, 0)
+    assert not vis.obstacles[people_cells[0], people_cells[1]].any()
+    assert vis.observed.shape[0] == 15
+    first = vis.observed_at(0)
     iy0, ix0, _ = g.index(np.array([1.0]), np.array([0.0]))
     assert first[iy0[0], ix0[0]]  # free space next to the robot is observed
     far = g.index(np.array([g.x0 + 0.1]), np.array([g.y0 + 0.1]))

@@ -1,0 +1,102 @@
+"""Text rendering of command results: lists of lines, apart from the commands that print them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Mapping
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..pipeline.batch import BatchResult
+    from ..plan.stage import PlanOutcome
+
+
+def _m(v: float | None, unit: str = " m") -> str:
+    return "n/a" if v is None else f"{v:.3f}{unit}"
+
+
+def extract_lines(s: Mapping[str, Any]) -> list[str]:
+    """``fipp extract``: where the field went, its model and grid, the figures, the time."""
+    ny, nx = s["grid_shape"]
+    lines = [f"flow     {s['output']}",
+             f"model    {s['model']}, {s['frames']} frames on a {ny} x {nx} grid of {s['resolution_m']} m "
+             f"(h = {s['radius_m']} m)"]
+    if s["figures"]:
+        lines.append(f"figures  {', '.join(Path(p).name for p in s['figures'])}")
+    t = s["timings_s"]
+    lines.append(f"time     {t.get('extract', 0.0):.2f} s extract (ingest {t.get('ingest', 0.0):.2f} s)")
+    return lines
+
+
+def validate_lines(s: Mapping[str, Any]) -> list[str]:
+    """``fipp validate``: every protocol's errors, the verdict, the figures and the output."""
+    verdict = {True: "PASS", False: "FAIL", None: "n/a"}[s["passed"]]
+    lines = [f"session         {s['session']} (model {s['model']})",
+             f"reconstruction  {s['tracks']} tracks: mean {_m(s['mean_error_m'])}, median "
+             f"{_m(s['median_error_m'])}, p90 {_m(s['p90_error_m'])}  [{verdict} at {s['threshold_m']:g} m]"]
+    if s["loo_tracks"] is not None:
+        lines.append(f"leave-one-out   {s['loo_tracks']} tracks: mean {_m(s['loo_mean_error_m'])}, median "
+                     f"{_m(s['loo_median_error_m'])}, p90 {_m(s['loo_p90_error_m'])}")
+    for h, f in s["forecast"].items():
+        lines.append(f"forecast {h:>5} s {f['cases']} cases: ADE flow {_m(f['flow_ade_m'])}, CVM "
+                     f"{_m(f['cvm_ade_m'])}, blend {_m(f['blend_ade_m'])}, static {_m(f['static_ade_m'])}; FDE flow "
+                     f"{_m(f['flow_fde_m'])}, CVM {_m(f['cvm_fde_m'])}, blend {_m(f['blend_fde_m'])}")
+    if "cliff" in s:
+        c, ref = s["cliff"], s.get("cliff_tracks_reference", {})
+        lines.append(f"CLiFF-map       {c['cells_compared']} of {c['cliff_cells']} cells: mean angle "
+                     f"{_m(c.get('mean_angle_deg'), ' deg')}, median {_m(c.get('median_angle_deg'), ' deg')} "
+                     f"(nearest component: mean {_m(c.get('nearest_component_mean_deg'), ' deg')}); the tracks "
+                     f"themselves: mean {_m(ref.get('mean_angle_deg'), ' deg')}")
+    if s.get("figures"):
+        lines.append(f"figures         {', '.join(s['figures'])}")
+    lines.append(f"output          {Path(s['session']) / s['output']}")
+    return lines
+
+
+def plan_lines(outcome: "PlanOutcome") -> list[str]:
+    """``fipp plan``: the frame planned on, the path and its baseline, the files written."""
+    problem, main = outcome.problem, outcome.main
+    g = problem.grid
+    lines = [f"plan     {main.planner} ({main.cost_model}) on frame {problem.frame} (t = {problem.time:.2f} s, "
+             f"{outcome.relative_time:.1f} s into the field), {g.nx}x{g.ny} cells of {g.resolution:g} m"]
+    for label, p in (("path", main), ("baseline", outcome.baseline)):
+        if p is None:
+            continue
+        m = p.metrics
+        dmin = "n/a" if m["min_pedestrian_distance_m"] is None else f"{m['min_pedestrian_distance_m']:.2f} m"
+        lines.append(f"{label:8s} {p.planner}: {m['length_m']:.2f} m, flow cost {m['flow_cost']:.2f}, "
+                     f"against the flow {m['counterflow_m']:.2f} m, nearest pedestrian {dmin} "
+                     f"({m['pedestrian_source']}), {p.planning_ms:.1f} ms, {p.expanded} expanded")
+    lines.append(f"wrote    {', '.join(outcome.written.values())}")
+    return lines
+
+
+def ingest_lines(s: Mapping[str, Any]) -> list[str]:
+    """``fipp ingest``: the session, where the tracks came from, the clouds."""
+    lines = [f"session  {s['session']}",
+             f"tracks   {s['people']} people, {s['rows']} positions in '{s['fixed_frame']}' "
+             f"from {s['tracks_topic'] or 'table'} (velocities: {s['velocity_source']})"]
+    if s["cloud_topic"]:
+        lines.append(f"clouds   {s['cloud_frames']} frames from {s['cloud_topic']} -> visibility.npz")
+    else:
+        lines.append("clouds   none (no visibility map; later stages use the tracks' extent)")
+    return lines
+
+
+def report_lines(outputs: Mapping[str, str]) -> list[str]:
+    """``fipp report``: the page and the other files."""
+    return [f"report   {outputs['html']}",
+            f"also     {', '.join(Path(p).name for k, p in outputs.items() if k != 'html')}"]
+
+
+def batch_lines(batch: "BatchResult") -> list[str]:
+    """``fipp run``: one line per report (with the validation verdict), the MCAP, the index."""
+    lines = []
+    for r in batch.results:
+        verdict = {True: "PASS", False: "FAIL", None: "n/a"}[r.validation_passed]
+        lines.append(f"report   {r.report.get('report.html', r.session.path)}  (validation {verdict})")
+        if not batch.is_batch and "fipp.mcap" in r.report:
+            lines.append(f"foxglove {r.report['fipp.mcap']}  (open with the recording in Foxglove)")
+            lines.append(f"metrics  {r.report.get('metrics.json', '')}")
+    if batch.index is not None:
+        lines.append(f"index    {batch.index}")
+    return lines

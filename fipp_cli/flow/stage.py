@@ -1,0 +1,48 @@
+"""The extract stage: a session's tracks (and visibility map) -> ``flow.npz`` and its figures."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from .. import layout
+from ..stages import StageContext, StageOutput
+from .extract import extract, write_flow
+from .field import FlowField
+
+
+@dataclass(frozen=True)
+class ExtractRequest:
+    """What ``fipp extract`` asks beyond the settings: whether to draw the figures."""
+
+    figures: bool = True
+
+
+def flow_summary(field: FlowField, radius_m: float) -> dict[str, Any]:
+    """What session.json records of a flow field (the report and ``fipp extract`` show it)."""
+    g = field.grid
+    return {
+        "model": field.model,
+        "output": layout.FLOW,
+        "frames": int(len(field.times)),
+        "grid": {"origin": [g.x0, g.y0], "resolution": g.resolution, "shape": [g.ny, g.nx]},
+        "grid_shape": [g.ny, g.nx],
+        "resolution_m": g.resolution,
+        "radius_m": radius_m,
+        "known_share": round(float(field.known.mean()), 4) if field.known.size else 0.0,
+        "config": field.meta.get("extract", {}),
+    }
+
+
+def compute(ctx: StageContext) -> StageOutput:
+    """Extract the field, write flow.npz (and flow_frame.png, flow_mean.png); result: the field."""
+    request = ctx.params if isinstance(ctx.params, ExtractRequest) else ExtractRequest()
+    field = extract(ctx.session, ctx.cfg, ctx.progress)
+    write_flow(ctx.session, field)
+    ctx.shared["field"] = field
+    outputs = [layout.FLOW]
+    if request.figures:
+        from ..report.figures.field import field_figures
+
+        outputs += [p.name for p in field_figures(field, ctx.session.path)]
+    return StageOutput(tuple(outputs), flow_summary(field, ctx.cfg.extract.radius_m), field)

@@ -1,0 +1,162 @@
+"""``fipp run`` over many recordings: which recordings, where each session goes, the index page.
+
+``run_batch`` runs the whole job on every recording, one session each; a recording that
+fails is recorded and does not stop the others.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from .. import layout
+from ..config import FippConfig
+from ..errors import BadInputError, CheckFailedError, FippError, UsageError
+from .runner import RunResult, StageBars, StageEvents
+
+_GLOB_CHARS = set("*?[")
+
+
+def _is_recording(p: Path) -> bool:
+    from ..recordings.registry import detect_format
+
+    if p.is_dir() and (p / layout.SESSION).is_file():
+        return True
+    try:
+        detect_format(p)
+        return True
+    except FippError:
+        return False
+
+
+def expand_inputs(args: tuple[str, ...]) -> tuple[list[Path], bool]:
+    """The recordings named by ``args`` (files, ROS2 bag folders, sessions, folders of them, globs),
+    and whether they form a batch (several, or a folder/glob expanded) rather than one recording."""
+    found: list[Path] = []
+    batch = len(args) > 1
+    for a in args:
+        p = Path(a)
+        if not p.exists() and _GLOB_CHARS & set(a):
+            hits = [h for h in (Path(h) for h in sorted(glob.glob(a))) if _is_recording(h)]
+            if not hits:
+                raise UsageError(f"no recording matches {a!r}")
+            found += hits
+            batch = True
+        elif p.is_dir() and not _is_recording(p):
+            hits = [c for c in sorted(p.iterdir()) if not c.name.startswith(".") and _is_recording(c)]
+            if not hits:
+                raise BadInputError("folder holds no recording (bag, MCAP, ROS2 bag folder, table or session)", p)
+            found += hits
+            batch = True
+        elif not p.exists():
+            raise BadInputError("no such file or folder", p)
+        else:
+            found.append(p)
+    unique = list(dict.fromkeys(q.resolve() for q in found))
+    return [Path(q) for q in unique], batch or len(unique) > 1
+
+
+def session_names(paths: list[Path]) -> list[str]:
+    """One folder name per recording (its name without extension; duplicates numbered)."""
+    names: list[str] = []
+    for p in paths:
+        base = Path(p.name).stem or "session"
+        name, i = base, 2
+        while name in names:
+            name, i = f"{base}_{i}", i + 1
+        names.append(name)
+    return names
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Every recording's run, the failures (recording, error), and the index page of a batch."""
+
+    recordings: tuple[Path, ...]
+    results: tuple[RunResult, ...]
+    failures: tuple[tuple[Path, FippError], ...]
+    index: Path | None
+    is_batch: bool
+
+    def summary(self) -> dict[str, Any]:
+        """What ``fipp run --json`` prints."""
+        return {"sessions": [r.summary() for r in self.results], "index": str(self.index) if self.index else None,
+                "failed": [{"recording": str(p), "error": str(e), "exit_code": e.exit_code} for p, e in self.failures]}
+
+    def raise_for_failures(self, check: bool = False) -> None:
+        """The exit status as an error: the failed recordings (exit 2), else, with ``check``, the
+        recordings that fail the validation check (exit 1)."""
+        if self.failures:
+            first = self.failures[0][1]
+            if len(self.recordings) == 1:
+                raise first
+            msg = "; ".join(f"{p.name}: {e}" for p, e in self.failures)
+            raise type(first)(f"{len({p for p, _ in self.failures})} of {len(self.recordings)} recordings failed: "
+                              f"{msg}")
+        failed_check = [r for r in self.results if r.validation_passed is False]
+        if check and failed_check:
+            raise CheckFailedError(f"{len(failed_check)} of {len(self.results)} recordings fail the validation "
+                                   "check: " + ", ".join(str(r.session.path) for r in failed_check))
+
+
+def run_batch(recordings: tuple[str, ...], out: str | Path | None, cfg: FippConfig,
+              start: tuple[float, float] | None = None, goal: tuple[float, float] | None = None,
+              t: float | None = None, fmt: str | None = None,
+              bars: Callable[[int], StageBars] | None = None,
+              events: Callable[[int, Path], StageEvents] | None = None,
+              on_recording: Callable[[int, int, Path, bool], None] | None = None,
+              on_failure: Callable[[Path, FippError], None] | None = None) -> BatchResult:
+    """The whole job on every recording: one session each (``OUT/<name>/`` and ``OUT/index.html``
+    for a batch). ``bars(i)``/``events(i, recording)`` give recording ``i``'s progress bars and
+    event sink; ``on_recording(i, n, path, is_batch)`` is told when recording ``i`` of ``n`` starts,
+    ``on_failure(path, error)`` when one fails as a whole."""
+    from . import run
+
+    if (start is None) != (goal is None):
+        raise UsageError("give both --start and --goal, or neither (automatic query)")
+    paths, is_batch = expand_inputs(recordings)
+    if is_batch and out is None:
+        raise UsageError("several recordings need -o OUT (one session folder per recording goes inside)")
+    outs: list[Path | None] = ([Path(out) / n for n in session_names(paths)] if is_batch and out is not None
+                               else [Path(out) if out is not None else None])
+    results: list[RunResult] = []
+    failures: list[tuple[Path, FippError]] = []
+    for i, (rec, dest) in enumerate(zip(paths, outs)):
+        if on_recording is not None:
+            on_recording(i, len(paths), rec, is_batch)
+        try:
+            res = run(rec, dest, cfg, start, goal, t, fmt, bars(i) if bars else None,
+                      events(i, rec) if events else None)
+        except FippError as exc:
+            if not is_batch:
+                raise
+            failures.append((rec, exc))
+            if on_failure is not None:
+                on_failure(rec, exc)
+            continue
+        results.append(res)
+        for stage, exc in res.errors:  # the report was written; the recording still counts as failed
+            failures.append((rec, type(exc)(f"{stage}: {exc.message}", exc.path)))
+    index = write_index(Path(out), results) if is_batch and results and out is not None else None
+    return BatchResult(tuple(paths), tuple(results), tuple(failures), index, is_batch)
+
+
+def write_index(out: Path, results: list[RunResult]) -> Path:
+    """OUT/index.html linking every recording's report, with its main metrics."""
+    from ..report.html import write_index as write_index_html
+
+    entries = []
+    for r in results:
+        m = r.session.file(layout.METRICS)
+        doc: dict[str, Any] = {}
+        if m.is_file():
+            try:
+                doc = json.loads(m.read_text())
+            except (OSError, ValueError):
+                doc = {}
+        entries.append({"name": doc.get("recording", r.session.path.name), "report": r.session.file(layout.REPORT_HTML),
+                        "metrics": doc.get("metrics", {}), "labels": doc.get("labels", {})})
+    return write_index_html(entries, out / "index.html")

@@ -1,0 +1,254 @@
+"""Run stages up to a target: one hash, one skip rule, one record per stage, one event stream.
+
+``run_stages`` is what every command calls: ``fipp extract`` is
+``run_stages(recording, cfg, until="extract", force={"extract"})`` plus its own printing;
+``fipp run`` is ``run_stages(recording, cfg, until="report", keep_going=True)``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Collection, Iterator, Mapping
+
+from .. import layout
+from ..config import FippConfig
+from ..errors import BadInputError, FippError
+from ..schema import StageRecord
+from ..session import Session, file_hash
+from ..stages import Progress, Stage, StageContext, StageOutput, digest, plan_until, settings_hash, stage
+
+StageBars = Callable[[str], "contextlib.AbstractContextManager[Progress]"]
+
+
+@dataclass(frozen=True)
+class StageEvent:
+    """One event of a run: a stage ``start``\\ s, is ``done`` (status ``ran`` or ``skipped``) or ``failed``."""
+
+    stage: str
+    kind: str
+    status: str | None = None
+    seconds: float = 0.0
+    outputs: tuple[str, ...] = ()
+    error: str | None = None
+
+
+StageEvents = Callable[[StageEvent], None]
+
+
+@dataclass(frozen=True)
+class StageRun:
+    """What the runner did with one stage: ``ran``, ``skipped`` (current) or ``failed``; seconds; outputs."""
+
+    name: str
+    status: str
+    seconds: float
+    outputs: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """The stages run on one recording or session, and what they returned."""
+
+    session: Session
+    stages: tuple[StageRun, ...]
+    outputs: Mapping[str, StageOutput]  # the stages that ran in this call
+    errors: tuple[tuple[str, FippError], ...] = ()  # may_fail stages that could not run (keep_going), and why
+
+    def status(self, name: str) -> str | None:
+        return next((s.status for s in self.stages if s.name == name), None)
+
+    def summary_of(self, name: str) -> dict[str, Any]:
+        """The stage's summary: returned by this run, else as recorded (empty when it failed)."""
+        if name in self.outputs:
+            return dict(self.outputs[name].summary)
+        return self.session.info.summary(name)
+
+    @property
+    def validation_passed(self) -> bool | None:
+        if any(n == "validate" for n, _ in self.errors):
+            return None
+        passed = self.summary_of("validate").get("passed")
+        return passed if isinstance(passed, bool) else None
+
+    @property
+    def query(self) -> dict[str, Any] | None:
+        if any(n == "plan" for n, _ in self.errors):
+            return None
+        q = self.summary_of("plan").get("query")
+        return q if isinstance(q, dict) else None
+
+    @property
+    def report(self) -> dict[str, str]:
+        rec = self.session.info.stage("report")
+        return {} if rec is None else {n: str(self.session.file(n)) for n in rec.outputs}
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-able summary (what ``fipp run --json`` prints per recording)."""
+        return {
+            "session": str(self.session.path),
+            "source": self.session.info.source.path,
+            "stages": {s.name: {"status": s.status, "seconds": round(s.seconds, 3)} for s in self.stages},
+            "validation_passed": self.validation_passed,
+            "query": self.query,
+            "report": self.report,
+            "errors": {name: str(exc) for name, exc in self.errors},
+        }
+
+
+def default_session_dir(recording: str | Path) -> Path:
+    """Where a session for a recording goes when no -o is given: ``./<name>.fipp``."""
+    p = Path(recording)
+    name = p.name.rstrip("/") or "session"
+    return Path.cwd() / f"{Path(name).stem}.fipp"
+
+
+def is_session_dir(path: Path) -> bool:
+    return path.is_dir() and (path / layout.SESSION).is_file()
+
+
+def _file_digest(session: Session, name: str) -> str | None:
+    p = session.file(name)
+    return file_hash(p) if p.is_file() else None
+
+
+def stage_hashes(session: Session, st: Stage, cfg: FippConfig, params: Any = None,
+                 source_hash: str | None = None) -> tuple[str, str]:
+    """(inputs hash, settings hash) of ``st`` on ``session`` as it is now (ingest: of the
+    recording whose ``file_hash`` is ``source_hash``)."""
+    conf = settings_hash(cfg.to_dict(), st.settings)
+    if st.name == "ingest":
+        return digest(source_hash, params), conf
+    files = {name: _file_digest(session, name) for name in st.reads}
+    upstream: dict[str, Any] = {}
+    if st.hash_upstream:
+        info = session.info
+        for name in st.upstream:
+            rec = info.stage(name)
+            upstream[name] = None if rec is None else [rec.inputs_hash, rec.config_hash, rec.outputs, rec.error]
+    return digest(files, upstream, params), conf
+
+
+def record_is_current(session: Session, rec: StageRecord | None, inputs_hash: str, config_hash: str) -> bool:
+    """The skip rule: same inputs and settings, no error, and every output on disk as recorded."""
+    if rec is None or rec.error is not None or rec.inputs_hash != inputs_hash or rec.config_hash != config_hash:
+        return False
+    return bool(rec.outputs) and all(_file_digest(session, n) == h for n, h in rec.outputs.items())
+
+
+def is_current(session: Session, name: str, cfg: FippConfig, params: Any = None) -> bool:
+    """True when stage ``name`` of ``session`` would be skipped with these settings and parameters."""
+    st = stage(name)
+    if not session.exists():
+        return False
+    source_hash = None
+    if name == "ingest":
+        source = Path(session.info.source.path)
+        if not source.exists():
+            return True  # the recording moved away: the session is all there is
+        source_hash = file_hash(source)
+    ins, conf = stage_hashes(session, st, cfg, params, source_hash)
+    return record_is_current(session, session.info.stage(name), ins, conf)
+
+
+@contextlib.contextmanager
+def _no_bar(label: str) -> Iterator[Progress]:
+    yield lambda done, total: None
+
+
+def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "report", out: str | Path | None = None,
+               fmt: str | None = None, params: Mapping[str, Any] | None = None, force: Collection[str] = (),
+               upstream: bool = True, keep_going: bool = False, bars: StageBars | None = None,
+               events: StageEvents | None = None) -> RunResult:
+    """Run ``until`` and (with ``upstream``) every stage it needs on a recording or session.
+
+    ``target`` is a recording (ingested into ``out``, default ``./<name>.fipp``, unless that
+    folder holds a current session of it) or a session folder. A stage is skipped when
+    current (:func:`record_is_current`) unless named in ``force``. ``params`` maps a stage to
+    its request parameters (hashed into its inputs). With ``keep_going``, a FippError of a
+    ``may_fail`` stage is recorded in session.json, reported as a ``failed`` event, returned
+    in ``RunResult.errors``, and the run goes on; otherwise it propagates.
+    """
+    params = dict(params or {})
+    bars = bars or _no_bar
+    emit = events or (lambda event: None)
+    session, source = _resolve(target, out)
+    shared: dict[str, Any] = {}
+    runs: list[StageRun] = []
+    outputs: dict[str, StageOutput] = {}
+    errors: list[tuple[str, FippError]] = []
+    todo = plan_until(until) if upstream else (stage(until),)
+    for st in todo:
+        t0 = time.perf_counter()
+        emit(StageEvent(st.name, "start"))
+        if st.name == "ingest" and source is None:  # a session given as is
+            runs.append(StageRun(st.name, "skipped", 0.0, ()))
+            emit(StageEvent(st.name, "done", "skipped"))
+            continue
+        p = params.get(st.name)
+        if st.name == "ingest":
+            p = {"format": fmt} if fmt else None
+            rec = _readable_record(session, st.name)
+            source_hash = file_hash(source) if rec is not None and source is not None else None  # only to compare
+        else:
+            rec, source_hash = session.info.stage(st.name), None
+        ins, conf = stage_hashes(session, st, cfg, p, source_hash)
+        if st.name not in force and record_is_current(session, rec, ins, conf):
+            outs = tuple(rec.outputs) if rec is not None else ()
+            runs.append(StageRun(st.name, "skipped", time.perf_counter() - t0, outs))
+            emit(StageEvent(st.name, "done", "skipped", runs[-1].seconds, outs))
+            continue
+        ctx = StageContext(session, cfg, p, source=source if st.name == "ingest" else None,
+                           fmt=fmt if st.name == "ingest" else None, shared=shared)
+        try:
+            with bars(st.name) as bar:
+                ctx.progress = bar
+                result = st.compute()(ctx)
+        except FippError as exc:
+            if not (keep_going and st.may_fail):
+                raise
+            seconds = time.perf_counter() - t0
+            session.record_stage(st.name, StageRecord(ins, conf, {}, seconds, str(exc)))
+            errors.append((st.name, exc))
+            runs.append(StageRun(st.name, "failed", seconds))
+            emit(StageEvent(st.name, "failed", "failed", seconds, error=str(exc)))
+            continue
+        seconds = time.perf_counter() - t0
+        if st.name == "ingest":  # the bytes ingest read, hashed while it read them
+            ins, conf = stage_hashes(session, st, cfg, p, session.info.source.sha256_16)
+        record = StageRecord(ins, conf, {n: _file_digest(session, n) for n in result.outputs}, seconds, None,
+                             result.summary)
+        session.record_stage(st.name, record)
+        outputs[st.name] = result
+        runs.append(StageRun(st.name, "ran", seconds, result.outputs))
+        emit(StageEvent(st.name, "done", "ran", seconds, result.outputs))
+    return RunResult(session, tuple(runs), outputs, tuple(errors))
+
+
+def _resolve(target: str | Path | Session, out: str | Path | None) -> tuple[Session, Path | None]:
+    """The session to work in, and the recording to ingest (None for a session given as is)."""
+    if isinstance(target, Session):
+        return target.require(), None
+    path = Path(target)
+    if is_session_dir(path):
+        if out is not None and Path(out).resolve() != path.resolve():
+            raise BadInputError("is a session already; -o only applies when the input is a recording", path)
+        session = Session(path).require()
+        session.info  # a session.json that does not fit the schema fails here, naming the key  # noqa: B018
+        return session, None
+    if not path.exists():
+        raise BadInputError("no such file or folder", path)
+    return Session(Path(out) if out is not None else default_session_dir(path)), path
+
+
+def _readable_record(session: Session, name: str) -> StageRecord | None:
+    """The record of ``name`` in a session folder about to be (re)written: None when the folder
+    holds no session, or one that cannot be read (ingest then writes it anew)."""
+    if not session.exists():
+        return None
+    try:
+        return session.info.stage(name)
+    except FippError:
+        return None

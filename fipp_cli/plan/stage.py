@@ -1,0 +1,226 @@
+"""The plan stage: plan a query (given, or crossing the dominant flow) with the chosen planner,
+its flow-unaware baseline and the report's comparison planners; write ``plan.*`` and
+``plan_compare.*``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import layout
+from ..config import FippConfig
+from ..errors import BadInputError, UsageError
+from ..flow.field import FlowField
+from ..flow.grid import Grid
+from ..stages import StageContext, StageOutput
+from ..schema import VisibilityMap
+from ..session import Session, file_hash, write_json_atomic
+from .planner import NoPathError, Plan, PlanProblem, build_problem, obstacles_on_grid, plan, plan_with_baseline, write_outputs
+from .rollout import Pedestrians
+
+
+@dataclass(frozen=True)
+class Query:
+    """A planning query: start and goal (m, fixed frame), the flow frame time, and how it was chosen."""
+
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    time: float | None
+    source: str  # "given" or "auto"
+    detail: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"start": list(self.start), "goal": list(self.goal), "time_s": self.time, "source": self.source,
+                **({"auto": self.detail} if self.detail else {})}
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """What a command asks of the plan stage: the query (start and goal in metres, the flow
+    frame time; None for the automatic query), whether to compare with
+    ``report.compare_planners`` (``fipp run``) and whether to draw ``plan.png``."""
+
+    start: tuple[float, float] | None = None
+    goal: tuple[float, float] | None = None
+    time: float | None = None
+    compare: bool = True
+    figure: bool = True
+
+    def __post_init__(self) -> None:
+        if (self.start is None) != (self.goal is None):
+            raise UsageError("give both --start and --goal, or neither (automatic query)")
+        if self.time is not None and not np.isfinite(self.time):
+            raise UsageError(f"--time must be a finite time in seconds, got {self.time}")
+
+
+@dataclass(frozen=True)
+class PlanOutcome:
+    """What the plan stage computed: the problem, the main plan, its baseline, every plan."""
+
+    problem: PlanProblem
+    main: Plan
+    baseline: Plan | None
+    plans: tuple[Plan, ...]
+    written: dict[str, str]
+    query: Query
+    relative_time: float  # seconds from the field's first frame to the frame planned on
+
+
+def compute(ctx: StageContext) -> StageOutput:
+    """Plan the request's query; write plan.csv/json/png (and plan_compare.json/png)."""
+    request = ctx.params if isinstance(ctx.params, PlanRequest) else PlanRequest()
+    outcome = plan_query(ctx.session, ctx.field(), ctx.cfg, request, ctx.progress)
+    names = [Path(p).name for p in outcome.written.values()]
+    summary: dict[str, Any] = {
+        "query": {**outcome.query.to_dict(), "frame": outcome.problem.frame, "time_s": outcome.problem.time},
+        "main": outcome.main.planner,
+        "plans": [p.summary() for p in outcome.plans],
+    }
+    return StageOutput(tuple(names), summary, outcome)
+
+
+def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: PlanRequest,
+               progress: Any = None) -> PlanOutcome:
+    """Plan ``request`` on ``session``'s field with ``plan.planner`` and its flow-unaware baseline
+    (and, with ``request.compare``, ``report.compare_planners``); write the files."""
+    where = str(session.file(layout.FLOW))
+    vis = session.read_visibility()
+    if request.start is not None and request.goal is not None:
+        query = Query((float(request.start[0]), float(request.start[1])),
+                      (float(request.goal[0]), float(request.goal[1])), request.time, "given")
+    else:
+        query = auto_query(field, vis, cfg, where)
+    problem = build_problem(field, query.start, query.goal, cfg.plan, query.time, vis, where=where)
+    peds = Pedestrians(session.read_tracks()) if session.file(layout.TRACKS).is_file() else None
+    names = list(dict.fromkeys(cfg.report.compare_planners)) if request.compare else []
+    total = 2 + len(names)
+    tick = progress or (lambda done, total: None)
+    tick(0, total)
+    main, base = plan_with_baseline(problem, cfg.plan, pedestrians=peds)
+    tick(2, total)
+    flow_path = session.file(layout.FLOW)
+    inputs = {"session": str(session.path), "flow_hash": file_hash(flow_path) if flow_path.is_file() else None,
+              "flow_model": field.model}
+    rel = problem.time - float(field.times[0])
+    title = ""
+    if not request.compare:
+        title = f"{main.planner} ({main.cost_model}) and flow-unaware A* on the flow frame at t = {rel:.1f} s"
+        title = title if base is not None else title.replace(" and flow-unaware A*", "")
+    written = write_outputs(session.path, problem, main, base, cfg.to_dict(), inputs, figure=request.figure,
+                            title=title)
+    plans = [main] + ([base] if base is not None else [])
+    if request.compare:
+        failed: dict[str, str] = {}
+        for i, name in enumerate(names):
+            if name not in {p.planner for p in plans}:
+                try:
+                    plans.append(plan(problem, cfg.plan, name, None, peds))
+                except NoPathError as exc:
+                    failed[name] = exc.message
+            tick(3 + i, total)
+        _write_comparison(session, field, problem, query, plans, failed, inputs, cfg)
+        written["compare_json"] = str(session.file(layout.PLAN_COMPARE_JSON))
+        written["compare_figure"] = str(session.file(layout.PLAN_COMPARE_PNG))
+    return PlanOutcome(problem, main, base, tuple(plans), written, query, rel)
+
+
+def _write_comparison(session: Session, field: FlowField, problem: PlanProblem, query: Query, plans: list[Plan],
+                      failed: dict[str, str], inputs: dict[str, Any], cfg: FippConfig) -> None:
+    """plan_compare.json and plan_compare.png: every planner on the same query."""
+    from ..report.figures.plan import plan_figure
+
+    main = plans[0]
+    plan_figure(problem, plans, session.file(layout.PLAN_COMPARE_PNG),
+                f"{main.planner} and baselines on the flow frame at t = {problem.time - float(field.times[0]):.1f} s")
+    doc = {
+        "query": {**query.to_dict(), "frame": problem.frame, "time_s": problem.time},
+        "main": main.planner,
+        "plans": [{"role": "main" if i == 0 else "baseline", **p.summary()} for i, p in enumerate(plans)],
+        "paths": {p.planner: np.round(p.xy, 4).tolist() for p in plans},
+        "failed": failed,
+        "inputs": inputs,
+        "config": cfg.to_dict(),
+    }
+    write_json_atomic(session.file(layout.PLAN_COMPARE_JSON), doc)
+
+
+def auto_query(field: FlowField, visibility: VisibilityMap | None, cfg: FippConfig, where: str = "flow field") -> Query:
+    """A query crossing the dominant flow of the time-averaged field (docs/report.md).
+
+    The crowd flow is the cells of the time-averaged field at least ``report.query_min_speed_mps``
+    fast. Its dominant axis ``d`` is the principal eigenvector of ``sum f f^T / |f|`` over those
+    cells (speed-weighted directions; opposing lanes share one axis), pointing along the mean
+    flow. Through the speed-weighted centroid ``c``, start and goal lie on the perpendicular
+    ``n``: at the 5th and 95th percentiles of the flow cells' offsets along ``n``, widened by
+    ``report.query_margin_m``, each pulled back towards ``c`` (one cell at a time) until it is
+    on a cell the sensor saw and outside the inflated static obstacles. The plan uses the field
+    frame with the most known cells. Raises UsageError when there is no such flow or the
+    crossing is shorter than ``report.query_min_length_m``.
+    """
+    rc = cfg.report
+    g = field.grid
+    if len(field.times) == 0:
+        raise BadInputError("flow field has no frames", where)
+    u, v, known = field.mean()
+    speed = np.hypot(u, v)
+    moving = known & (speed >= rc.query_min_speed_mps)
+    if int(moving.sum()) < 3:
+        raise UsageError(
+            f"no crowd flow of at least report.query_min_speed_mps = {rc.query_min_speed_mps:g} m/s in the "
+            "time-averaged field to cross; give --start X,Y and --goal X,Y", where)
+    xs, ys = g.mesh()
+    fu, fv, w = u[moving].astype(np.float64), v[moving].astype(np.float64), speed[moving].astype(np.float64)
+    tensor = np.array([[np.sum(fu * fu / w), np.sum(fu * fv / w)], [np.sum(fu * fv / w), np.sum(fv * fv / w)]])
+    vals, vecs = np.linalg.eigh(tensor)
+    d = vecs[:, int(np.argmax(vals))]
+    mean_f = np.array([fu.sum(), fv.sum()])
+    if float(d @ mean_f) < 0 or (abs(float(d @ mean_f)) < 1e-9 and (d[0] < 0 or (d[0] == 0 and d[1] < 0))):
+        d = -d
+    n = np.array([-d[1], d[0]])
+    pts = np.stack([xs[moving], ys[moving]], axis=1)
+    c = (pts * w[:, None]).sum(axis=0) / w.sum()
+    off = (pts - c) @ n
+    lo = float(np.percentile(off, 5)) - rc.query_margin_m
+    hi = float(np.percentile(off, 95)) + rc.query_margin_m
+    _, blocked = obstacles_on_grid(g, visibility, cfg.plan.robot_radius_m)
+    seen = _seen_on_grid(g, visibility)
+
+    def pull(s: float) -> tuple[float, float]:
+        step = g.resolution if s > 0 else -g.resolution
+        while abs(s) >= g.resolution:
+            x, y = c + s * n
+            iy, ix, inside = g.index(np.array([x]), np.array([y]))
+            if inside[0] and seen[iy[0], ix[0]] and not blocked[iy[0], ix[0]]:
+                return float(x), float(y)
+            s -= step
+        raise UsageError(f"no free, observed cell on the crossing of the dominant flow through ({c[0]:.2f}, "
+                         f"{c[1]:.2f}) m; give --start X,Y and --goal X,Y", where)
+
+    start, goal = pull(lo), pull(hi)
+    length = float(np.hypot(goal[0] - start[0], goal[1] - start[1]))
+    if length < rc.query_min_length_m:
+        raise UsageError(f"the crossing of the dominant flow is only {length:.2f} m long (report.query_min_length_m "
+                         f"= {rc.query_min_length_m:g}); give --start X,Y and --goal X,Y", where)
+    k = int(np.argmax(field.known.reshape(len(field.times), -1).sum(axis=1)))
+    angle = float(np.degrees(np.arctan2(d[1], d[0])))
+    detail = {"flow_direction_deg": round(angle, 3), "flow_centroid": [round(float(c[0]), 4), round(float(c[1]), 4)],
+              "flow_cells": int(moving.sum()), "frame": k}
+    return Query((round(start[0], 4), round(start[1], 4)), (round(goal[0], 4), round(goal[1], 4)),
+                 float(field.times[k]), "auto", detail)
+
+
+def _seen_on_grid(grid: Grid, visibility: VisibilityMap | None) -> NDArray[np.bool_]:
+    """Cells of ``grid`` the sensor ever observed (every cell without a visibility map)."""
+    if visibility is None:
+        return np.ones(grid.shape, dtype=bool)
+    vg = visibility.grid
+    ever = visibility.observed_ever
+    xs, ys = grid.mesh()
+    iy, ix, inside = vg.index(xs, ys)
+    return np.where(inside, ever[np.clip(iy, 0, vg.ny - 1), np.clip(ix, 0, vg.nx - 1)], False)
