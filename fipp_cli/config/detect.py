@@ -86,14 +86,14 @@ class CloudDetectConfig:
 class LaserDetectConfig:
     """2D laser scans -> leg segments -> person detections."""
 
-    jump_m: float = 0.1  # a segment ends where consecutive ranges differ by more than this ...
-    jump_ratio: float = 0.03  # ... plus this share of the range (beams spread with range)
+    jump_m: float = 0.08  # a segment ends where consecutive ranges differ by more than this ...
+    jump_ratio: float = 0.01  # ... plus this share of the range (beams spread with range)
     max_range_m: float = 15.0  # beyond, legs get < 3 beams at 0.25 deg
-    min_points: int = 3  # beams in a leg segment
-    leg_min_width_m: float = 0.04  # segment width (first to last point)
+    min_points: int = 2  # beams in a leg segment (a far or half-hidden leg gets 2)
+    leg_min_width_m: float = 0.02  # segment width (first to last point)
     leg_max_width_m: float = 0.3
     leg_max_depth_m: float = 0.15  # a leg is short in range too: range spread within the segment
-    pair_max_m: float = 0.5  # two legs closer than this (centre to centre) are one person
+    pair_max_m: float = 0.6  # two legs closer than this (centre to centre) are one person
     single_leg_is_person: bool = True  # an unpaired leg (the other occluded) is a person detection, scored lower
     leg_centre_offset_m: float = 0.04  # move a leg's centroid away from the sensor (visible arc in front of its axis)
     background_cell_m: float = 0.15
@@ -124,11 +124,11 @@ class LaserDetectConfig:
 class TrackingConfig:
     """Detections -> tracks: constant-velocity Kalman filter, GNN assignment, RTS smoothing."""
 
-    accel_sigma_mps2: float = 1.5  # process noise: white acceleration (m/s^2)
-    meas_sigma_m: float = 0.1  # measurement noise of a detection's x and y (m)
+    accel_sigma_mps2: float = 3.0  # process noise: white acceleration (m/s^2); people turn and dodge
+    meas_sigma_m: float = 0.15  # measurement noise of a detection's x and y (m)
     init_speed_sigma_mps: float = 1.0  # velocity uncertainty of a new track
     gate_chi2: float = 9.21  # Mahalanobis gate (chi-square, 2 dof, 99 %)
-    gate_max_m: float = 1.0  # and never farther than this (m)
+    gate_max_m: float = 1.2  # and never farther than this (m)
     confirm_hits: int = 3  # a tentative track becomes a track after this many detections ...
     tentative_max_gap_s: float = 0.25  # ... with no gap longer than this (else it is dropped)
     max_coast_s: float = 1.0  # a confirmed track unseen for longer ends

@@ -303,7 +303,7 @@ class LegSpec:
 
 def leg_world(spec: LegSpec) -> tuple[list[LaserScan2D], pd.DataFrame]:
     """People as two legs (radius 0.05-0.08 m, stance 0.15-0.3 m apart across the heading,
-    swinging +-0.25 m along it with the gait), a 2D laser at the origin (or driving)."""
+    swinging up to +-0.2 m along it with the gait, more when faster), a 2D laser at the origin (or driving)."""
     rng = np.random.default_rng(spec.seed)
     steps = int(round(spec.seconds * spec.rate_hz))
     dt = 1.0 / spec.rate_hz
@@ -328,7 +328,7 @@ def leg_world(spec: LegSpec) -> tuple[list[LaserScan2D], pd.DataFrame]:
         hd = np.arctan2(v[:, 1], v[:, 0])
         speed = np.hypot(v[:, 0], v[:, 1]) / (2 * dt)
         phase = phase0 + 2 * np.pi * 0.9 * k * dt * (speed > 0.1)
-        along = 0.25 * np.sin(phase)
+        along = (0.1 + 0.1 * np.minimum(speed, 1.8) / 1.8) * np.sin(phase)  # shin height: <= 0.4 m apart along
         fwd = np.c_[np.cos(hd), np.sin(hd)]
         side = np.c_[-np.sin(hd), np.cos(hd)]
         legs = np.concatenate([xy[k] + side * stance[:, None] / 2 + fwd * along[:, None],
