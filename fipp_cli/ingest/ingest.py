@@ -229,20 +229,20 @@ def _stream_messages(reader: RecordingReader, plan: _TopicPlan, buf: TfBuffer, c
     in batches as their transform arrives. Returns the track batches (at least one)."""
     batches: list[TrackBatch] = []
     done = 0
-    for m in reader.messages(plan.wanted(clouds is not None)):
-        if m.topic == plan.tracks_topic:
-            batch = decode_tracks(m.msgtype, m.msg)
-            batches.append(replace(batch, stamp_ns=m.log_ns) if use_log else batch)
+    for message in reader.messages(plan.wanted(clouds is not None)):
+        if message.topic == plan.tracks_topic:
+            batch = decode_tracks(message.msgtype, message.msg)
+            batches.append(replace(batch, stamp_ns=message.log_ns) if use_log else batch)
             done += 1
-        elif clouds is not None and m.topic == plan.cloud.topic:
-            _push_cloud(clouds, m, use_log, path)
+        elif clouds is not None and message.topic == plan.cloud.topic:
+            _push_cloud(clouds, message, use_log, path)
             done += 1
             if len(clouds.pending) >= _CloudStream.BATCH:
                 _reduce_cloud_batch(clouds, buf, batches)
-        elif m.msgtype in TF_TYPES:
-            buf.add_tf_message(m.msg, static="static" in m.topic)
+        elif message.msgtype in TF_TYPES:
+            buf.add_tf_message(message.msg, static="static" in message.topic)
         elif not plan.tf_topics:
-            buf.add_odometry(m.msg)
+            buf.add_odometry(message.msg)
         if done % 50 == 0:
             progress(done, plan.total)
     buf.finalize()
@@ -251,15 +251,15 @@ def _stream_messages(reader: RecordingReader, plan: _TopicPlan, buf: TfBuffer, c
     return batches
 
 
-def _push_cloud(clouds: _CloudStream, m: Message, use_log: bool, path: Path) -> None:
+def _push_cloud(clouds: _CloudStream, message: Message, use_log: bool, path: Path) -> None:
     """Decode one point cloud message and queue it for its transform."""
     try:
-        arr = cloud_to_array(m.msg)
+        cloud = cloud_to_array(message.msg)
     except ValueError as exc:
         raise BadInputError(f"point cloud {len(clouds.spool) + len(clouds.pending)}: {exc}", path) from None
-    if arr.dtype.names is None or not {"x", "y", "z"} <= set(arr.dtype.names):
+    if cloud.dtype.names is None or not {"x", "y", "z"} <= set(cloud.dtype.names):
         raise BadInputError("point cloud lacks x/y/z fields", path)
-    clouds.push(m.log_ns if use_log else stamp_ns(m.msg.header), m.msg.header.frame_id.lstrip("/"), arr)
+    clouds.push(message.log_ns if use_log else stamp_ns(message.msg.header), message.msg.header.frame_id.lstrip("/"), cloud)
 
 
 def _reduce_cloud_batch(clouds: _CloudStream, buf: TfBuffer, batches: list[TrackBatch]) -> None:

@@ -196,7 +196,7 @@ class _Clock:
 @dataclass(frozen=True)
 class _Rig:
     """The robot's sensors: the LiDAR and the world it sees (None with ``lidar.model: none``),
-    the tracker, and where the sensor sits on the robot."""
+    the tracker, where the sensor sits on the robot, and the random streams of LiDAR and tracker."""
 
     body: BodyTemplate
     lidar: Lidar | None
@@ -204,9 +204,12 @@ class _Rig:
     cloud_every: int  # a cloud is published every this many frames
     tracker: Tracker
     mount: NDArray[np.float64]  # sensor position in base_link (m)
+    lidar_rng: np.random.Generator
+    track_rng: np.random.Generator
 
     @classmethod
-    def of(cls, cfg: SimulateConfig, area: Area) -> "_Rig":
+    def of(cls, cfg: SimulateConfig, area: Area, lidar_rng: np.random.Generator,
+           track_rng: np.random.Generator) -> "_Rig":
         use_lidar = cfg.lidar.model != "none"
         crowd = cfg.crowd
         body = capsule(crowd.body_radius_m, crowd.body_height_m)
@@ -214,7 +217,8 @@ class _Rig:
         world = World(area, crowd.wall_height_m) if use_lidar else None
         cloud_rate = cfg.lidar.cloud_rate_hz or cfg.rate_hz
         cloud_every = max(1, int(round(cfg.rate_hz / cloud_rate)))
-        return cls(body, lidar, world, cloud_every, Tracker(cfg.tracker), np.array(cfg.robot.mount_xyz_m, dtype=np.float64))
+        return cls(body, lidar, world, cloud_every, Tracker(cfg.tracker), np.array(cfg.robot.mount_xyz_m, dtype=np.float64),
+                   lidar_rng, track_rng)
 
 
 @dataclass(frozen=True)
@@ -260,16 +264,16 @@ def simulate(cfg: SimulateConfig, out: str | Path, progress: Progress | None = N
     clock = _Clock.of(cfg)
     crowd_rng, lidar_rng, track_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(cfg.seed).spawn(3))
     area, robot, crowd = _setup(cfg, clock.times, crowd_rng)
-    rig = _Rig.of(cfg, area)
+    rig = _Rig.of(cfg, area, lidar_rng, track_rng)
     tally = _Tally()
     with RecordingWriter(out, cfg.format) as w:
         _write_preamble(w, cfg, clock.start_ns, rig.mount, tally)
-        for k, t in enumerate(clock.times):
-            state = _crowd_state(crowd, k)
-            _write_frame(w, cfg, rig, robot, state, k, float(t), clock, lidar_rng, track_rng, tally)
+        for frame, t in enumerate(clock.times):
+            state = _crowd_state(crowd, frame)
+            _write_frame(w, cfg, rig, robot, state, frame, float(t), clock, tally)
             _advance_crowd(crowd, robot, float(t), clock.dt, cfg.crowd.substeps)
             if progress is not None:
-                progress(k + 1, clock.n_frames)
+                progress(frame + 1, clock.n_frames)
     return _result(cfg, out, clock, rig, tally)
 
 
@@ -286,9 +290,8 @@ def _crowd_state(crowd: SocialForceCrowd | ReplayCrowd, frame: int) -> CrowdStat
     return crowd.state_at(frame) if isinstance(crowd, ReplayCrowd) else crowd.state()
 
 
-def _write_frame(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, robot: RobotPath, state: CrowdState, k: int,
-                 t: float, clock: _Clock, lidar_rng: np.random.Generator, track_rng: np.random.Generator,
-                 tally: _Tally) -> None:
+def _write_frame(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, robot: RobotPath, state: CrowdState, frame: int,
+                 t: float, clock: _Clock, tally: _Tally) -> None:
     """One frame's messages: the robot's tf, the cloud (on cloud frames), the ground truth
     and the tracker's output (published ``latency_s`` late)."""
     ns = clock.stamp_ns(t)
@@ -296,37 +299,37 @@ def _write_frame(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, robot: Robo
     tally.present += len(state.ids)
     tally.pedestrians.update(state.ids.tolist())
     tally.write(w, TOPIC_TF, TF_TYPE, ns, _tf(w, ns, MAP, BASE, (pose.x, pose.y, 0.0), pose.yaw))
-    detections = _sense(w, cfg, rig, pose, state, k, ns, lidar_rng, track_rng, tally)
-    tracks = rig.tracker.step(t, clock.dt if k else 0.0, detections)
+    detections = _sense(w, cfg, rig, pose, state, frame, ns, tally)
+    tracks = rig.tracker.step(t, clock.dt if frame else 0.0, detections)
     tally.tracked += len(tracks.ids)
-    tally.write(w, TOPIC_TRUTH, TRACK_TYPE, ns, _ground_truth(w, ns, state, 0.5 * cfg.crowd.body_height_m, t, k))
+    tally.write(w, TOPIC_TRUTH, TRACK_TYPE, ns, _ground_truth(w, ns, state, 0.5 * cfg.crowd.body_height_m, t, frame))
     if cfg.tracker.frame == SENSOR:
         published = _to_frame(pose.rotation, pose.sensor_origin, tracks)
     else:
         published = _to_frame(np.eye(3), np.zeros(3), tracks)
     tally.write(w, TOPIC_TRACKS, TRACK_TYPE, ns + int(round(cfg.tracker.latency_s * 1e9)), _track_array(
         w, ns, cfg.tracker.frame, published.ids, published.pos, published.vel, published.pos_cov, published.vel_cov,
-        published.age, (published.box_min, published.box_max, published.centroid), k))
+        published.age, (published.box_min, published.box_max, published.centroid), frame))
 
 
-def _sense(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, pose: _Pose, state: CrowdState, k: int, ns: int,
-           lidar_rng: np.random.Generator, track_rng: np.random.Generator, tally: _Tally) -> Detections:
+def _sense(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, pose: _Pose, state: CrowdState, frame: int, ns: int,
+           tally: _Tally) -> Detections:
     """The tracker's detections of this frame: from the LiDAR returns on each person (the
     cloud written on cloud frames), or from the true positions in range without a LiDAR."""
     tcfg = cfg.tracker
     origin = pose.sensor_origin
     if rig.lidar is None or rig.world is None:
         return detect_without_sensor(state.ids, state.pos, 0.5 * cfg.crowd.body_height_m, origin[:2],
-                                     tcfg.detection_range_m, track_rng, tcfg.position_noise_m)
-    scan = _scan(rig.lidar, rig.world, rig.body, pose, state, cfg.lidar.rings, lidar_rng)
-    if k % rig.cloud_every == 0:
-        cloud = array_to_cloud(w.types, w.header(ns, SENSOR, k), scan.points, scan.intensity)
+                                     tcfg.detection_range_m, rig.track_rng, tcfg.position_noise_m)
+    scan = _scan(rig.lidar, rig.world, rig.body, pose, state, cfg.lidar.rings, rig.lidar_rng)
+    if frame % rig.cloud_every == 0:
+        cloud = array_to_cloud(w.types, w.header(ns, SENSOR, frame), scan.points, scan.intensity)
         tally.write(w, TOPIC_CLOUD, CLOUD_TYPE, ns, cloud)
         tally.cloud_points += len(scan.points)
     points_map = scan.points.astype(np.float64) @ pose.rotation.T + origin
     box_points = points_map if tcfg.frame == MAP else scan.points.astype(np.float64)
     return detect_from_hits(state.ids, scan.person, points_map, box_points, tcfg.min_hits, origin[:2],
-                            tcfg.detection_range_m, track_rng, tcfg.position_noise_m)
+                            tcfg.detection_range_m, rig.track_rng, tcfg.position_noise_m)
 
 
 def _scan(lidar: Lidar, world: World, body: BodyTemplate, pose: _Pose, state: CrowdState, rings: int,
@@ -339,23 +342,23 @@ def _scan(lidar: Lidar, world: World, body: BodyTemplate, pose: _Pose, state: Cr
     return lidar.measure(hits, rng, person_reflectivity(state.ids))
 
 
-def _ground_truth(w: RecordingWriter, ns: int, state: CrowdState, z: float, t: float, k: int) -> Any:
+def _ground_truth(w: RecordingWriter, ns: int, state: CrowdState, z: float, t: float, frame: int) -> Any:
     """The true pedestrians as a TrackArray in map (at height ``z``, no covariance, no cluster)."""
     n = len(state.ids)
     pos = np.concatenate([state.pos, np.full((n, 1), z)], -1)
     vel = np.concatenate([state.vel, np.zeros((n, 1))], -1)
     zeros = np.zeros((n, 3, 3))
-    return _track_array(w, ns, MAP, state.ids, pos, vel, zeros, zeros, t - state.born, None, k)
+    return _track_array(w, ns, MAP, state.ids, pos, vel, zeros, zeros, t - state.born, None, frame)
 
 
 def _advance_crowd(crowd: SocialForceCrowd | ReplayCrowd, robot: RobotPath, t: float, dt: float, substeps: int) -> None:
     """Move a simulated crowd to the next frame in ``substeps`` steps (a replay needs none)."""
     if not isinstance(crowd, SocialForceCrowd):
         return
-    h = dt / substeps
-    for j in range(substeps):
-        tj = t + j * h
-        crowd.step(tj, h, robot.pose(tj)[:2])
+    step_s = dt / substeps
+    for step in range(substeps):
+        step_t = t + step * step_s
+        crowd.step(step_t, step_s, robot.pose(step_t)[:2])
 
 
 def _result(cfg: SimulateConfig, out: Path, clock: _Clock, rig: _Rig, tally: _Tally) -> SimulateResult:

@@ -425,7 +425,7 @@ def forecast(
     seen = _SeenIndex.of(dense)
     curve = _LeadCurve.empty(period, horizons[-1])
     frames: list[pd.DataFrame] = []
-    for j, origin in enumerate(origins):
+    for n_done, origin in enumerate(origins, start=1):
         window_stamp = _velocity_window_stamp(dense, int(origin), cfg)
         if window_stamp < 0:
             continue  # no stamp a velocity window back (and, as ever, no progress tick)
@@ -433,12 +433,12 @@ def forecast(
         if cases is not None:
             errors = _predictor_errors(tracks, dense, builder, cfg, cases)
             curve.add(cases.lead, errors)
-            for h in horizons:
-                rows = _horizon_rows(dense, seen, cases, errors, h, half_period)
+            for horizon_s in horizons:
+                rows = _horizon_rows(dense, seen, cases, errors, horizon_s, half_period)
                 if rows is not None:
                     frames.append(rows)
         if progress is not None:
-            progress(done0 + j + 1, total)
+            progress(done0 + n_done, total)
     rows = pd.concat(frames, ignore_index=True) if frames else _empty_rows()
     return rows, _horizon_summaries(rows, horizons), curve.frame()
 
@@ -565,15 +565,15 @@ def _horizon_rows(
         "id": dense.ids[cases.tracks[kept]], "t0_s": np.full(kept.size, cases.t0),
         "horizon_s": np.full(kept.size, horizon_s),
     }
-    for p in PREDICTORS:
-        e = errors[p][kept]
-        counted = up_to_final & np.isfinite(e)
+    for predictor in PREDICTORS:
+        error = errors[predictor][kept]
+        counted = up_to_final & np.isfinite(error)
         n_points = counted.sum(axis=1)
-        cols[f"{p}_ade_m"] = np.where(counted, e, 0.0).sum(axis=1) / np.maximum(n_points, 1)
-        cols[f"{p}_fde_m"] = e[np.arange(kept.size), final[kept]]
-        if p == "flow":
+        cols[f"{predictor}_ade_m"] = np.where(counted, error, 0.0).sum(axis=1) / np.maximum(n_points, 1)
+        cols[f"{predictor}_fde_m"] = error[np.arange(kept.size), final[kept]]
+        if predictor == "flow":
             cols["n_points"] = n_points
-            cols["flow_max_m"] = np.where(counted, e, -np.inf).max(axis=1)
+            cols["flow_max_m"] = np.where(counted, error, -np.inf).max(axis=1)
     return _rows("forecast", **cols)
 
 
