@@ -85,9 +85,14 @@ def ground_heights(pts: np.ndarray, sensor_xy: tuple[float, float], cfg: CloudDe
     zmin = np.full(w * w, np.inf)
     np.minimum.at(zmin, cell, pts[:, 2])
     have = np.flatnonzero(np.isfinite(zmin))
-    cx = (have // w - half + 0.5) * g + sensor_xy[0]
-    cy = (have % w - half + 0.5) * g + sensor_xy[1]
-    cz = zmin[have]
+    # the sample of a cell is its lowest point itself (not the cell centre: on a slope the
+    # lowest point sits at the downhill edge)
+    lowest = np.flatnonzero(pts[:, 2] == zmin[cell])
+    sx = np.zeros(w * w)
+    sy = np.zeros(w * w)
+    sx[cell[lowest]] = pts[lowest, 0]
+    sy[cell[lowest]] = pts[lowest, 1]
+    cx, cy, cz = sx[have], sy[have], zmin[have]
     A = np.c_[cx - sensor_xy[0], cy - sensor_xy[1], np.ones(len(have))]
     keep = np.ones(len(have), bool)
     coef = np.array([0.0, 0.0, np.median(cz)]) if len(have) else np.zeros(3)

@@ -112,6 +112,11 @@ def _forward(det: pd.DataFrame, cfg: TrackingConfig) -> tuple[dict[str, np.ndarr
     for f, t in enumerate(frames):
         z = z_all[starts[f]:ends[f]]
         rows = np.arange(starts[f], ends[f])
+        # death before association: unseen for too long at this frame's time
+        gap = t - last
+        alive = np.where(confirmed_now, gap <= cfg.max_coast_s, gap <= cfg.tentative_max_gap_s)
+        if not alive.all():
+            X, P, uid, hits, last, confirmed_now, step = (a[alive] for a in (X, P, uid, hits, last, confirmed_now, step))
         if len(X):
             dt = float(t - t_prev)
             F = _transition(dt)
@@ -164,10 +169,6 @@ def _forward(det: pd.DataFrame, cfg: TrackingConfig) -> tuple[dict[str, np.ndarr
         if newly.any():
             confirmed.append(uid[newly])
             confirmed_now |= newly
-        gap = t - last
-        alive = np.where(confirmed_now, gap <= cfg.max_coast_s, gap <= cfg.tentative_max_gap_s)
-        if not alive.all():
-            X, P, uid, hits, last, confirmed_now, step = (a[alive] for a in (X, P, uid, hits, last, confirmed_now, step))
         t_prev = t
     conf = np.concatenate(confirmed) if confirmed else np.zeros(0, np.int64)
     return hist.arrays(), conf

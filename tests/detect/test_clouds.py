@@ -1,0 +1,143 @@
+"""Point-cloud detection + tracking on the independent cylinder world (tests/detect/world.py).
+
+Seeds here (21, 22, 23) are not among those the thresholds were chosen on (1, 2, 3)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fipp_cli.config.detect import CloudDetectConfig, DetectConfig, TrackingConfig
+from fipp_cli.detect import CloudScan, detect_clouds, score_tracks, track
+from fipp_cli.detect.clouds import ground_heights
+from fipp_cli.errors import BadInputError
+
+from .world import WorldSpec, clouds, make_world
+
+CFG = DetectConfig()
+
+
+@pytest.fixture(scope="module")
+def static_run():
+    spec = WorldSpec(people=20, seconds=8.0, motion="static", sensor_height=1.1, tilt_deg=(1.5, -2.0), seed=21)
+    world = make_world(spec)
+    scans, truth = clouds(world)
+    det = detect_clouds(lambda: iter(scans), CFG)
+    return world, scans, truth, det, track(det, CFG)
+
+
+@pytest.fixture(scope="module")
+def moving_run():
+    spec = WorldSpec(people=35, seconds=8.0, motion="moving", sensor_height=0.7, tilt_deg=(-2.0, 2.5),
+                     slope=(0.02, -0.015), seed=22)
+    world = make_world(spec)
+    scans, truth = clouds(world)
+    det = detect_clouds(lambda: iter(scans), CFG)
+    return world, scans, truth, det, track(det, CFG)
+
+
+def test_static_sensor_meets_targets(static_run):
+    *_, truth, det, tracks = static_run
+    s = score_tracks(tracks, truth)
+    assert s.mota >= 0.85 and s.idf1 >= 0.80 and s.motp_m <= 0.15, s
+
+
+def test_moving_tilted_sensor_on_a_slope_meets_targets(moving_run):
+    *_, truth, det, tracks = moving_run
+    s = score_tracks(tracks, truth)
+    assert s.mota >= 0.80 and s.idf1 >= 0.75 and s.motp_m <= 0.15, s
+
+
+@pytest.mark.parametrize("run", ["static_run", "moving_run"])
+def test_bin_and_pillars_never_detected_or_tracked(run, request):
+    world, _, _, det, tracks = request.getfixturevalue(run)
+    spec = world.spec
+    statics = np.array([*spec.pillars, (*spec.bin_xy, spec.bin_radius)])
+    people = det.people()
+    for x, y, r in statics:
+        assert (np.hypot(tracks["x"] - x, tracks["y"] - y) > r + 0.3).all()
+        assert (np.hypot(people["x"] - x, people["y"] - y) > r + 0.3).all()
+
+
+def test_without_background_the_bin_is_a_person_cluster(static_run):
+    """The background test is what removes the bin (it is person-sized by the cluster
+    tests alone); ratio 1.0 with min_observed above the scan count disables it."""
+    world, scans, *_ = static_run
+    off = DetectConfig(cloud=CloudDetectConfig(background_min_observed=10_000, person_min_height_m=0.8))
+    det = detect_clouds(lambda: iter(scans[:10]), off)
+    bx, by = world.spec.bin_xy
+    near = det.table[np.hypot(det.table["x"] - bx, det.table["y"] - by) < 0.6]
+    assert near["is_person"].any()
+
+
+def test_detection_table_columns_and_types(static_run):
+    *_, det, _ = static_run
+    assert list(det.table.columns) == ["t", "x", "y", "n_points", "size", "height", "score", "is_person"]
+    assert det.table["is_person"].dtype == bool and det.table["n_points"].dtype == np.int64
+    assert len(det.scan_times) == det.stats.scans == 80
+    assert ((det.table["score"] >= 0) & (det.table["score"] <= 1)).all()
+
+
+def test_track_table_velocities_follow_truth(static_run):
+    world, _, truth, _, tracks = static_run
+    assert list(tracks.columns) == ["t", "frame", "id", "x", "y", "vx", "vy"]
+    # match rows to the nearest true person of the same frame and compare velocities
+    dt = 1.0 / world.spec.rate_hz
+    k = np.round((tracks["t"].to_numpy() - world.times[0]) / dt).astype(int)
+    pos = world.people_xy[k]  # (n, P, 2)
+    d = np.hypot(pos[..., 0] - tracks["x"].to_numpy()[:, None], pos[..., 1] - tracks["y"].to_numpy()[:, None])
+    j = d.argmin(1)
+    inner = (k > 0) & (k < len(world.times) - 1)
+    v_true = (world.people_xy[np.minimum(k + 1, len(world.times) - 1), j] - world.people_xy[np.maximum(k - 1, 0), j]) / (2 * dt)
+    err = np.hypot(v_true[inner, 0] - tracks["vx"].to_numpy()[inner], v_true[inner, 1] - tracks["vy"].to_numpy()[inner])
+    assert np.median(err) < 0.25
+
+
+def test_one_pass_iterable_matches_two_pass(static_run):
+    _, scans, _, det, _ = static_run
+    once = detect_clouds(iter(scans), CFG)
+    a, b = det.people(), once.people()
+    assert abs(len(a) - len(b)) <= 0.03 * len(a)
+
+
+def test_ground_follows_tilt_and_slope():
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-20, 20, (20000, 2))
+    z = 0.05 * xy[:, 0] - 0.03 * xy[:, 1] + 0.3 + rng.normal(0, 0.02, len(xy))
+    box = (np.abs(xy[:, 0] - 5) < 0.3) & (np.abs(xy[:, 1] - 5) < 0.3)  # an obstacle
+    z[box] += 1.0
+    h = ground_heights(np.c_[xy, z], (0.0, 0.0), CloudDetectConfig())
+    cfg = CloudDetectConfig()
+    assert (h[~box] < cfg.obstacle_min_height_m).all() and (h[~box] > -0.2).all()
+    assert np.abs(np.median(h[~box])) < 0.06
+    assert (h[box] > 0.85).all()
+
+
+def test_empty_and_nonfinite_scans_are_dropped_with_counts():
+    pts = np.array([[1.0, 2.0, np.nan], [np.inf, 0, 0], [3.0, 0.0, 0.1]])
+    scans = [CloudScan(0.0, np.zeros((0, 3)), (0, 0, 1, 0)), CloudScan(0.1, pts, (0, 0, 1, 0)),
+             CloudScan(0.2, pts, (np.nan, 0, 1, 0)), CloudScan(float("nan"), pts, (0, 0, 1, 0))]
+    det = detect_clouds(lambda: iter(scans), CFG)
+    assert det.stats.empty_scans == 1
+    assert det.stats.points_dropped_nonfinite == 2
+    assert det.stats.scans_dropped == 2
+    assert det.stats.scans == 2
+    assert len(det.table) == 0
+    assert len(track(det, CFG)) == 0
+
+
+def test_bad_point_array_is_a_clear_error():
+    with pytest.raises(BadInputError, match="t=0.5"):
+        detect_clouds([CloudScan(0.5, np.zeros((10, 2)), (0, 0, 1, 0))], CFG)
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError):
+        CloudDetectConfig(person_min_height_m=2.5, person_max_height_m=2.0).validate()
+    with pytest.raises(ValueError):
+        TrackingConfig(gate_max_m=0).validate()
+    DetectConfig().validate()
+    assert dataclasses.is_dataclass(DetectConfig) and DetectConfig.__dataclass_params__.frozen  # type: ignore[attr-defined]
