@@ -423,6 +423,15 @@ class VisibilityMap:
         }
 
     @classmethod
+    def static(cls, grid: "Grid", obstacles: NDArray[np.bool_]) -> "VisibilityMap":
+        """A map with no cloud frames: every cell observed, ``obstacles`` (on ``grid``) static."""
+        obstacles = np.asarray(obstacles, dtype=bool)
+        if obstacles.shape != grid.shape:
+            raise ValueError(f"obstacles have shape {obstacles.shape}, the grid {grid.shape}")
+        return cls((grid.x0, grid.y0), grid.resolution, grid.shape, np.zeros(0), np.zeros((0, (grid.nx * grid.ny + 7) // 8), np.uint8),
+                   np.ones(grid.shape, bool), obstacles, obstacles.astype(np.float32))
+
+    @classmethod
     def from_arrays(cls, z: Mapping[str, NDArray[Any]], path: str = layout.VISIBILITY) -> "VisibilityMap":
         """Check the arrays of a ``visibility.npz``; raise SchemaError naming the first misfit."""
         need = ("grid_origin", "grid_resolution", "grid_shape", "stamps", "observed", "observed_ever", "obstacles")

@@ -4,6 +4,7 @@ setting reruns exactly the stages downstream of it; the automatic query crosses 
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,9 @@ from fipp_cli.config import config_from_dict, replace_path
 from fipp_cli.errors import UsageError
 from fipp_cli.flow.field import FlowField
 from fipp_cli.flow.grid import Grid
-from fipp_cli.pipeline import STAGES, auto_query, run
+from fipp_cli.pipeline import STAGE_NAMES, run
+from fipp_cli.plan.stage import auto_query
+from fipp_cli.session import file_hash
 
 DATA = Path(__file__).resolve().parent / "data"
 TABLE = DATA / "zara01_head.txt"
@@ -31,55 +34,88 @@ def _mtimes(folder: Path) -> dict[str, int]:
     return {p.name: p.stat().st_mtime_ns for p in folder.iterdir() if p.is_file()}
 
 
-def test_rerun_is_a_no_op_and_changes_rerun_only_downstream(tmp_path: Path) -> None:
-    cfg = config_from_dict(FAST)
-    out = tmp_path / "zara"
-    first = run(TABLE, out, cfg)
-    assert _statuses(first) == dict.fromkeys(STAGES, "ran")
-    before = _mtimes(out)
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One full run on the zara01 head; each test works on its own copy of the session."""
+    out = tmp_path_factory.mktemp("first") / "zara"
+    res = run(TABLE, out, config_from_dict(FAST))
+    assert _statuses(res) == dict.fromkeys(STAGE_NAMES, "ran")
+    return out
 
-    again = run(TABLE, out, cfg)
-    assert _statuses(again) == dict.fromkeys(STAGES, "skipped")
-    after = _mtimes(out)
+
+@pytest.fixture()
+def session(first_run: Path, tmp_path: Path) -> Path:
+    out = tmp_path / "zara"
+    shutil.copytree(first_run, out)
+    return out
+
+
+def test_rerun_is_a_no_op(session: Path) -> None:
+    before = _mtimes(session)
+    again = run(TABLE, session, config_from_dict(FAST))
+    assert _statuses(again) == dict.fromkeys(STAGE_NAMES, "skipped")
+    after = _mtimes(session)
     assert {k: v for k, v in after.items() if k != "session.json"} == \
         {k: v for k, v in before.items() if k != "session.json"}
 
-    cases = [
-        ("report.flow_frames", 2, {"report"}),
-        ("plan.flow_weight", 1.0, {"plan", "report"}),
-        ("validate.threshold_m", 0.5, {"validate", "report"}),
-        ("extract.radius_m", 1.2, {"extract", "validate", "plan", "report"}),
-        ("ingest.min_track_points", 3, set(STAGES)),
-    ]
-    for key, value, rerun in cases:
-        cfg = replace_path(cfg, key, value)
-        res = run(TABLE, out, cfg)
-        assert {n for n, s in _statuses(res).items() if s == "ran"} == rerun, key
-        assert _statuses(run(TABLE, out, cfg)) == dict.fromkeys(STAGES, "skipped"), key
-    info = json.loads((out / "session.json").read_text())
-    for stage in STAGES:
+
+@pytest.mark.parametrize("key, value, rerun", [
+    ("report.flow_frames", 2, {"report"}),
+    ("plan.flow_weight", 1.0, {"plan", "report"}),
+    ("validate.threshold_m", 0.5, {"validate", "report"}),
+    ("extract.radius_m", 1.2, {"extract", "validate", "plan", "report"}),
+    ("ingest.min_track_points", 3, set(STAGE_NAMES)),
+])
+def test_a_changed_setting_reruns_exactly_the_stages_downstream(session: Path, key: str, value: object,
+                                                                 rerun: set[str]) -> None:
+    cfg = replace_path(config_from_dict(FAST), key, value)
+    res = run(TABLE, session, cfg)
+    assert {n for n, s in _statuses(res).items() if s == "ran"} == rerun
+    assert _statuses(run(TABLE, session, cfg)) == dict.fromkeys(STAGE_NAMES, "skipped")
+
+
+def test_every_stage_records_its_hashes_outputs_and_time(session: Path) -> None:
+    info = json.loads((session / "session.json").read_text())
+    assert info["schema_version"] == 2
+    for stage in STAGE_NAMES:
         rec = info["stages"][stage]
-        assert rec["inputs_hash"] and rec["config_hash"], stage
+        assert len(rec["inputs_hash"]) == 16 and len(rec["config_hash"]) == 16, stage
+        assert rec["outputs"] and all(file_hash(session / n) == h for n, h in rec["outputs"].items()), stage
+        assert rec["seconds"] >= 0, stage
+    assert set(info["stages"]["ingest"]["outputs"]) == {"tracks.parquet"}  # a table: no clouds
+    assert info["stages"]["validate"]["summary"]["passed"] in (True, False)
     assert info["stages"]["report"]["outputs"]["metrics.json"]
 
-    # an output deleted (or overwritten by another command) reruns its stage and what follows
-    (out / "plan.json").unlink()
-    res = run(TABLE, out, cfg)
-    assert {n for n, s in _statuses(res).items() if s == "ran"} == {"plan", "report"}
-    assert (out / "plan.json").is_file()
 
-    # a stage that cannot run on this input is recorded, reported, retried, and fails the command
-    cfg = replace_path(cfg, "report.query_min_speed_mps", 50.0)
-    res = run(TABLE, out, cfg)
+def test_a_deleted_output_reruns_its_stage_and_what_follows(session: Path) -> None:
+    (session / "plan.json").unlink()
+    res = run(TABLE, session, config_from_dict(FAST))
+    assert {n for n, s in _statuses(res).items() if s == "ran"} == {"plan", "report"}
+    assert (session / "plan.json").is_file()
+
+
+def test_a_replaced_output_is_not_taken_as_current(session: Path, tmp_path: Path) -> None:
+    other = tmp_path / "other"
+    run(TABLE, other, replace_path(config_from_dict(FAST), "extract.radius_m", 1.2))
+    shutil.copy(other / "flow.npz", session / "flow.npz")
+    res = run(TABLE, session, config_from_dict(FAST))
+    assert {n for n, s in _statuses(res).items() if s == "ran"} == {"extract", "validate", "plan", "report"}
+
+
+def test_a_stage_that_cannot_run_is_recorded_reported_and_retried(session: Path, tmp_path: Path) -> None:
+    cfg = replace_path(config_from_dict(FAST), "report.query_min_speed_mps", 50.0)
+    res = run(TABLE, session, cfg)
     assert _statuses(res)["plan"] == "failed" and _statuses(res)["report"] == "ran"
     assert [name for name, _ in res.errors] == ["plan"] and isinstance(res.errors[0][1], UsageError)
-    html = (out / "report.html").read_text()
+    info = json.loads((session / "session.json").read_text())
+    assert "query_min_speed_mps" in info["stages"]["plan"]["error"] and info["stages"]["plan"]["outputs"] == {}
+    html = (session / "report.html").read_text()
     assert "Planning could not run" in html and "query_min_speed_mps" in html
-    assert "plan.astar.length_m" not in json.loads((out / "metrics.json").read_text())["metrics"]
-    again = run(TABLE, out, cfg)
+    assert "plan.astar.length_m" not in json.loads((session / "metrics.json").read_text())["metrics"]
+    again = run(TABLE, session, cfg)
     assert _statuses(again)["plan"] == "failed" and _statuses(again)["validate"] == "skipped"
-    r = CliRunner().invoke(cli, ["run", str(out), "--config", str(_yaml(tmp_path, cfg))])
-    assert r.exit_code == 2 and "plan:" in r.output
+    r = CliRunner().invoke(cli, ["run", str(session), "--config", str(_yaml(tmp_path, cfg))])
+    assert r.exit_code == 2 and "plan:" in r.output and "query_min_speed_mps" in r.output
 
 
 def _uniform_field(u: float, v: float) -> FlowField:
@@ -136,7 +172,7 @@ def test_cli_run_several_recordings_index_and_json(tmp_path: Path) -> None:
     r = runner.invoke(cli, ["run", str(recs), "-o", str(tmp_path / "out"), "--config", str(tmp_path / "fast.yaml"),
                             "--start", "2,5", "--goal", "12,5"])
     assert r.exit_code == 0, r.output
-    assert r.output.count("unchanged, skipped") == 2 * len(STAGES)
+    assert r.output.count("unchanged, skipped") == 2 * len(STAGE_NAMES)
     assert "[1/2]" in r.output and "[2/2]" in r.output
     assert f"index    {tmp_path / 'out' / 'index.html'}" in r.output
     assert sum(line.startswith("report   ") and line.endswith("(validation PASS)")

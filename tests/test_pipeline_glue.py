@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from fipp_cli.config import FippConfig, replace_path
-from fipp_cli.pipeline import ensure_flow, flow_is_current, open_or_ingest
+from fipp_cli.pipeline import ensure_flow, is_current, open_or_ingest
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -24,10 +24,11 @@ def test_session_is_reused_until_input_or_settings_change(tmp_path: Path) -> Non
 def test_flow_is_recomputed_when_its_settings_change(tmp_path: Path) -> None:
     cfg = replace_path(FippConfig(), "ingest.dt_s", 0.4)
     s = open_or_ingest(DATA / "zara01_head.txt", tmp_path / "s", cfg)
-    assert not flow_is_current(s, cfg)
+    assert not is_current(s, "extract", cfg)
     ensure_flow(s, cfg)
-    assert flow_is_current(s, cfg)
-    assert not flow_is_current(s, replace_path(cfg, "extract.model", "kernel"))
+    assert is_current(s, "extract", cfg)
+    assert not is_current(s, "extract", replace_path(cfg, "extract.model", "kernel"))
+    assert is_current(s, "ingest", cfg)
 
 
 def test_outputs_follow_the_umask(tmp_path: Path) -> None:

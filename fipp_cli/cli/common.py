@@ -51,11 +51,15 @@ def configure(config_path: str | None, table: OptionTable, values: Mapping[str, 
         if value is None or value == ():
             continue
         setting, convert = (target, None) if isinstance(target, str) else target
+        if convert is not None:
+            value = convert(value)
+            if value is None:  # e.g. a flag that was not given
+                continue
         node = changes
         *parents, leaf = setting.split(".")
         for part in parents:
             node = node.setdefault(part, {})
-        node[leaf] = convert(value) if convert is not None else value
+        node[leaf] = value
     cfg = load(config_path)
     return config_from_dict(changes, cfg) if changes else cfg
 

@@ -23,7 +23,7 @@ def test_extract_session_json(zara_session) -> None:
     assert out["model"] == "kernel" and out["resolution_m"] == 0.5 and out["radius_m"] == 1.5
     f = FlowField.load(out["output"])
     assert out["frames"] == len(f.times) and out["grid_shape"] == [f.grid.ny, f.grid.nx]
-    rec = zara_session.info["extract"]
+    rec = zara_session.info.summary("extract")
     assert rec["config"]["radius_m"] == 1.5 and rec["config"]["resolution_m"] == 0.5
     assert not (zara_session.path / "flow_mean.png").exists()
 

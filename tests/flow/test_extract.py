@@ -13,6 +13,10 @@ from fipp_cli.config.extract import ExtractConfig
 from fipp_cli.flow.extract import compute_field, extract, grid_for, write_flow
 from fipp_cli.flow.field import FlowField
 from fipp_cli.flow.grid import Grid
+from fipp_cli.flow.stage import ExtractRequest
+from fipp_cli.pipeline import run_stages
+from fipp_cli.schema import VisibilityMap
+from fipp_cli.session import file_hash
 from fipp_cli.tracks import Tracks
 
 
@@ -98,7 +102,8 @@ def test_visibility_decides_grid_and_empty_cells(zara_tracks: Tracks) -> None:
     ever[:, : vg.nx // 2] = True  # left half observed
     stamps = zara_tracks.times[:1]
     obs = np.packbits(ever.ravel())[None, :]
-    vis = {**vg.to_arrays(), "stamps": stamps, "observed": obs, "observed_ever": ever}
+    vis = VisibilityMap.from_arrays({**vg.to_arrays(), "stamps": stamps, "observed": obs, "observed_ever": ever,
+                                     "obstacles": np.zeros(vg.shape, bool)})
     cfg = ExtractConfig(model="kernel", empty_cells="zero", memory_s=0.0)
     grid = grid_for(zara_tracks, cfg, vis)
     assert grid.extent[1] <= vg.x0 + vg.nx // 2 * 0.5 + grid.resolution  # aligned to its own cells
@@ -114,16 +119,19 @@ def test_visibility_decides_grid_and_empty_cells(zara_tracks: Tracks) -> None:
     assert hold.known[:, left].mean() < 0.5  # hold: nothing new where nobody is
 
 
-def test_extract_and_write_flow_records_stage(zara_session) -> None:
+def test_extract_stage_writes_the_field_and_records_it(zara_session) -> None:
     cfg = FippConfig(extract=ExtractConfig(model="kernel"))
     f = extract(zara_session, cfg)
     write_flow(zara_session, f)
     g = FlowField.load(zara_session.file("flow.npz"))
     np.testing.assert_array_equal(g.u, f.u)
-    info = zara_session.info["extract"]
-    assert info["model"] == "kernel"
-    assert info["config"] == cfg.to_dict()["extract"]
-    assert info["config_hash"] == cfg.section_hash("extract") and len(info["tracks_hash"]) == 16
+    assert zara_session.info.stage("extract") is None  # write_flow alone records nothing
+    res = run_stages(zara_session, cfg, until="extract", params={"extract": ExtractRequest(figures=False)})
+    rec = zara_session.info.stage("extract")
+    assert rec is not None and rec.summary["model"] == "kernel"
+    assert rec.summary["config"] == cfg.to_dict()["extract"]
+    assert rec.outputs == {"flow.npz": file_hash(zara_session.file("flow.npz"))}
+    np.testing.assert_array_equal(res.outputs["extract"].result.u, f.u)
     meta = json.loads(str(np.load(zara_session.file("flow.npz"))["meta_json"]))
     assert meta["config"]["extract"]["model"] == "kernel"
 

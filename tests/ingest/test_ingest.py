@@ -27,15 +27,15 @@ def _people(session) -> pd.DataFrame:
 def test_tracks_from_moving_sensor_land_in_map(tmp_path: Path, fmt: str) -> None:
     truth = make_recording(tmp_path / "rec", fmt, frames=12)
     res = ingest(tmp_path / "rec", tmp_path / "s", CFG)
-    assert res.info["fixed_frame"] == "map"
-    assert res.info["tracks"]["transformed"] is True
+    assert res.info.fixed_frame == "map"
+    assert res.info.tracks.transformed is True
     df = _people(res.session)
     assert len(df) == 36 and df["id"].nunique() == 3
     for pid in (1, 2, 3):
         p = df[df["id"] == pid].sort_values("t")
         np.testing.assert_allclose(p[["x", "y"]].to_numpy(), truth.people_xy[:, pid - 1], atol=1e-6)
         np.testing.assert_allclose(p[["vx", "vy"]].to_numpy(), np.tile(PEOPLE_V[pid - 1], (12, 1)), atol=1e-6)
-    assert res.info["tracks"]["velocity_source"] == "message"
+    assert res.info.tracks.velocity_source == "message"
 
 
 def test_velocities_relative_to_a_moving_frame_get_its_motion_added(tmp_path: Path) -> None:
@@ -59,7 +59,7 @@ def test_velocities_relative_to_a_moving_frame_get_its_motion_added(tmp_path: Pa
 def test_every_track_family(tmp_path: Path, kind: str, msgtype: str) -> None:
     truth = make_recording(tmp_path / "rec.mcap", "mcap", track_type=kind, tracks_frame="map", clouds=False, frames=6)
     res = ingest(tmp_path / "rec.mcap", tmp_path / "s", CFG)
-    assert res.info["tracks"]["type"] == msgtype
+    assert res.info.tracks.type == msgtype
     df = _people(res.session)
     p = df[df["id"] == 2].sort_values("t")
     np.testing.assert_allclose(p[["x", "y"]].to_numpy(), truth.people_xy[:, 1], atol=1e-9)
@@ -68,7 +68,7 @@ def test_every_track_family(tmp_path: Path, kind: str, msgtype: str) -> None:
 def test_odometry_when_there_is_no_tf(tmp_path: Path) -> None:
     truth = make_recording(tmp_path / "rec.bag", "bag", tf="odom", frames=8)
     res = ingest(tmp_path / "rec.bag", tmp_path / "s", CFG)
-    assert res.info["tf_source"] == "odometry"
+    assert res.info.tf_source == "odometry"
     df = _people(res.session)
     p = df[df["id"] == 1].sort_values("t")
     np.testing.assert_allclose(p[["x", "y"]].to_numpy(), truth.people_xy[:, 0], atol=1e-6)
@@ -86,8 +86,8 @@ def test_missing_transform_is_an_error_never_identity(tmp_path: Path) -> None:
 def test_without_tf_tracks_stay_in_their_own_frame(tmp_path: Path) -> None:
     make_recording(tmp_path / "rec.bag", "bag", tf="none", tracks_frame="velodyne", clouds=False, frames=5)
     res = ingest(tmp_path / "rec.bag", tmp_path / "s", CFG)
-    assert res.info["fixed_frame"] == "velodyne"
-    assert res.info["tracks"]["transformed"] is False
+    assert res.info.fixed_frame == "velodyne"
+    assert res.info.tracks.transformed is False
 
 
 def test_finite_differences_when_messages_carry_no_velocity(tmp_path: Path) -> None:
@@ -95,7 +95,7 @@ def test_finite_differences_when_messages_carry_no_velocity(tmp_path: Path) -> N
                    frames=6, with_velocity=False)
     res = ingest(tmp_path / "rec.mcap", tmp_path / "s", CFG)
     # people_msgs always has a velocity field; zeros are what the message said
-    assert res.info["tracks"]["velocity_source"] == "message"
+    assert res.info.tracks.velocity_source == "message"
 
 
 def test_visibility_map_sees_the_wall_not_the_people(tmp_path: Path) -> None:
@@ -124,10 +124,10 @@ def test_visibility_map_sees_the_wall_not_the_people(tmp_path: Path) -> None:
 def test_ground_truth_topic_is_not_chosen_over_tracker(tmp_path: Path) -> None:
     make_recording(tmp_path / "rec.mcap", "mcap", extra_track_topic=True, clouds=False, frames=4)
     res = ingest(tmp_path / "rec.mcap", tmp_path / "s", CFG)
-    assert res.info["tracks"]["topic"] == "/tracks"
+    assert res.info.tracks.topic == "/tracks"
     cfg = replace_path(CFG, "ingest.tracks_topic", "/fipp/ground_truth")
     res2 = ingest(tmp_path / "rec.mcap", tmp_path / "s2", cfg)
-    assert res2.info["tracks"]["topic"] == "/fipp/ground_truth"
+    assert res2.info.tracks.topic == "/fipp/ground_truth"
 
 
 def test_unknown_topic_names_the_known_ones(tmp_path: Path) -> None:
@@ -151,7 +151,7 @@ def test_log_time_option(tmp_path: Path) -> None:
     make_recording(tmp_path / "rec.mcap", "mcap", tracks_frame="map", clouds=False, frames=3)
     cfg = replace_path(CFG, "ingest.time_source", "log")
     res = ingest(tmp_path / "rec.mcap", tmp_path / "s", cfg)
-    assert res.info["time"]["source"] == "log"
+    assert res.info.time.source == "log"
     assert res.session.read_tracks().table["t"].nunique() == 3
 
 
@@ -170,7 +170,7 @@ def test_session_metadata_and_reingest_replaces(tmp_path: Path) -> None:
     tbl.write_text("t,id,x,y\n0,1,0,0\n1,1,1,0\n")
     ingest(tbl, tmp_path / "s", CFG)
     assert not (tmp_path / "s" / "visibility.npz").exists()
-    assert res.session.info["source"]["format"] == "csv"
+    assert res.session.info.source.format == "csv"
 
 
 def test_recording_without_definitions_uses_bundled_types(tmp_path: Path) -> None:

@@ -6,6 +6,7 @@ import numpy as np
 
 from fipp_cli.flow.field import FlowField
 from fipp_cli.flow.grid import Grid
+from fipp_cli.schema import VisibilityMap
 
 
 def make_field(u: np.ndarray, v: np.ndarray, res: float = 0.5, x0: float = 0.0, y0: float = 0.0,
@@ -25,6 +26,6 @@ def lanes(ny: int = 40, nx: int = 60, speed: float = 1.2) -> FlowField:
     return make_field(u, np.zeros((ny, nx)))
 
 
-def visibility_for(field: FlowField, obstacles: np.ndarray) -> dict[str, np.ndarray]:
-    """A visibility.npz-like dict with static obstacles on the field's own grid."""
-    return {**field.grid.to_arrays(), "obstacles": obstacles.astype(bool)}
+def visibility_for(field: FlowField, obstacles: np.ndarray) -> VisibilityMap:
+    """A visibility map with static obstacles on the field's own grid."""
+    return VisibilityMap.static(field.grid, obstacles)

@@ -7,8 +7,10 @@ import pytest
 
 from fipp_cli.config.plan import PlanConfig, RolloutConfig
 from fipp_cli.errors import BadInputError
+from fipp_cli.flow.grid import Grid
 from fipp_cli.plan.planner import NoPathError, build_problem, obstacles_on_grid, plan, plan_with_baseline, compare
 from fipp_cli.plan.rollout import Pedestrians, RolloutPlanner
+from fipp_cli.schema import VisibilityMap
 from fipp_cli.tracks import Tracks, make_table
 
 from .conftest import lanes, make_field, visibility_for
@@ -53,8 +55,7 @@ def test_obstacles_are_inflated_by_the_robot_radius() -> None:
     assert o[10, 10]
     assert blocked[10, 12] and blocked[12, 10] and not blocked[10, 13] and not blocked[13, 10]
     # a coarser visibility map is resampled onto the field's grid
-    coarse = {"grid_origin": np.array([0.0, 0.0]), "grid_resolution": np.array(1.0), "grid_shape": np.array([5, 5]),
-              "obstacles": np.eye(5, dtype=bool)}
+    coarse = VisibilityMap.static(Grid(0.0, 0.0, 1.0, 5, 5), np.eye(5, dtype=bool))
     o2, b2 = obstacles_on_grid(f.grid, coarse, 0.0)
     assert o2[2, 2] and o2[6, 6] and not o2[2, 10] and (b2 == o2).all()
 

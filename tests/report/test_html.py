@@ -28,9 +28,9 @@ def test_html_has_every_section_and_figure(sample_run: RunResult) -> None:
     text = s.file("report.html").read_text()
     for title in ("Summary", "Recording", "Flow field", "Validation", "Planning", "Configuration and versions"):
         assert f">{title}<" in text
-    for topic in s.info["topics"]:
-        assert topic["name"] in text
-    for name in s.info["validate"]["figures"] + ["flow_mean.png", "report_flow_frames.png", "plan_compare.png",
+    for topic in s.info.topics:
+        assert topic.name in text
+    for name in s.info.summary("validate")["figures"] + ["flow_mean.png", "report_flow_frames.png", "plan_compare.png",
                                                  "report_recording.png"]:
         assert f"<code>{name}</code>" in text
     for proto in ("reconstruction (in-sample)", "leave-one-out", "ADE CVM"):
@@ -45,11 +45,11 @@ def test_report_numbers_come_from_metrics(sample_run: RunResult) -> None:
     doc = json.loads(s.file("metrics.json").read_text())
     m = read_metrics(s.file("metrics.json"))
     assert doc["schema"] == "fipp-metrics/1" and doc["config"]["validate"]["loo_max_tracks"] == 3
-    val = s.info["validate"]
+    val = s.info.summary("validate")
     assert m["validate.reconstruction.mean_error_m"] == round(val["mean_error_m"], 6)
     assert m["validate.loo.tracks"] == val["loo_tracks"] == 3
     assert m["validate.passed"] == val["passed"]
-    assert m["recording.people"] == s.info["tracks"]["people"]
+    assert m["recording.people"] == s.info.tracks.people
     plans = json.loads(s.file("plan_compare.json").read_text())
     for p in plans["plans"]:
         assert m[f"plan.{p['planner']}.flow_cost"] == round(p["flow_cost"], 6)

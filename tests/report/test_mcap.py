@@ -33,8 +33,8 @@ def test_channels_schemas_frame_and_clock(sample_run: RunResult) -> None:
     s = sample_run.session
     summary, msgs, meta, attachments = _read(s.file("fipp.mcap"))
     info = s.info
-    frame = info["fixed_frame"]
-    t0, t1 = info["time"]["start_s"], info["time"]["end_s"]
+    frame = info.fixed_frame
+    t0, t1 = info.time.start_s, info.time.end_s
     want = {"/fipp/flow": "foxglove.Grid", "/fipp/flow_mean": "foxglove.Grid", "/fipp/obstacles": "foxglove.Grid",
             "/fipp/flow_arrows": "foxglove.SceneUpdate", "/fipp/tracked_paths": "foxglove.SceneUpdate",
             "/fipp/predicted_paths": "foxglove.SceneUpdate", "/fipp/people": "foxglove.SceneUpdate",
@@ -83,7 +83,7 @@ def test_paths_people_and_plan(sample_run: RunResult) -> None:
     _, msgs, _, _ = _read(s.file("fipp.mcap"))
     tracked = msgs["/fipp/tracked_paths"][0][3]["entities"]
     predicted = msgs["/fipp/predicted_paths"][0][3]["entities"]
-    n_validated = s.info["validate"]["tracks"]
+    n_validated = s.info.summary("validate")["tracks"]
     assert len(tracked) == len(predicted) == n_validated
     assert all(len(e["lines"][0]["points"]) >= 2 for e in tracked)
     people = msgs["/fipp/people"]

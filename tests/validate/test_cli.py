@@ -29,7 +29,7 @@ def test_pass_writes_outputs_and_json(session_dir: Path) -> None:
     s = Session(session_dir)
     rows = pd.read_parquet(s.file("validation.parquet"))
     assert set(rows["protocol"]) == {"reconstruction"} and rows["id"].is_unique
-    info = s.info["validate"]
+    info = s.info.summary("validate")
     assert info["passed"] is True and info["threshold_m"] == 100.0
     assert info["config"]["validate"]["threshold_m"] == 100.0 and info["config"]["extract"]["model"] == "kernel"
     assert (session_dir / "validation_paths.png").stat().st_size > 1000
