@@ -41,7 +41,6 @@ class WorldSpec:
     slope: tuple[float, float] = (0.0, 0.0)  # ground z = a x + b y
     motion: str = "static"  # "static" | "moving"
     robot_speed: float = 1.0
-    yaw_rate: float = 0.25  # rad/s while moving
     pillars: tuple[tuple[float, float, float], ...] = ((4.0, 3.0, 0.25), (-5.0, -4.0, 0.3), (6.0, -6.0, 0.2))
     bin_xy: tuple[float, float] = (-3.0, 4.0)
     bin_radius: float = 0.25
@@ -172,14 +171,18 @@ def make_world(spec: WorldSpec) -> World:
     xy = _walk(rng, spec.people, steps, dt, half, radius, obstacles)
     sensor = np.zeros((steps, 4))
     if spec.motion == "moving":
-        x = y = yaw = 0.0
-        x, y = -8.0, -8.0
-        yaw = np.pi / 4
-        for k in range(steps):
-            sensor[k] = (x, y, 0.0, yaw)
-            x += spec.robot_speed * np.cos(yaw) * dt
-            y += spec.robot_speed * np.sin(yaw) * dt
-            yaw += spec.yaw_rate * np.sin(0.3 * k * dt) * dt * 2
+        # a weaving loop around the room's centre, clear of the pillars, the bin and the walls
+        rad0 = min(10.5, half - 3.5)
+        ang = np.zeros(steps)
+        for k in range(1, steps):
+            rad = rad0 + 1.0 * np.sin(0.5 * times[k - 1])
+            ang[k] = ang[k - 1] + spec.robot_speed * dt / rad
+        rad = rad0 + 1.0 * np.sin(0.5 * times)
+        sensor[:, 0] = rad * np.cos(ang)
+        sensor[:, 1] = rad * np.sin(ang)
+        vx = np.gradient(sensor[:, 0], dt) if steps > 1 else np.zeros(steps)
+        vy = np.gradient(sensor[:, 1], dt) if steps > 1 else np.ones(steps)
+        sensor[:, 3] = np.arctan2(vy, vx)
     a, b = spec.slope
     sensor[:, 2] = a * sensor[:, 0] + b * sensor[:, 1] + spec.sensor_height
     return World(spec, times, xy, radius, height, sensor)

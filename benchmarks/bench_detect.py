@@ -1,0 +1,113 @@
+"""People detection + tracking from simulated VLP-16 clouds: quality and speed.
+
+The world is the independent cylinder world of ``tests/detect/world.py`` (not fipp's
+simulator): a 10 Hz VLP-16 (16 rings, 0.2 deg azimuth, ~28k points per scan after
+dropouts and sky), 15-50 people, pillars and a bin, static and moving sensor, varied
+sensor height and an unknown mount tilt, flat or sloped ground. Seeds 101.. are not the
+seeds the thresholds were chosen on (1, 2, 3).
+
+For each setting the scans are cast first (not timed), then ``detect_clouds`` (both
+passes) + ``track`` are timed and scored with ``score_tracks``. ``x_real_time`` is
+recording seconds per wall-clock second of detection + tracking.
+
+Also measured (``--clustering``, on by default): the grid connected-components
+clustering (``scipy.ndimage.label``) against open3d's DBSCAN on the same points, time
+per scan and the resulting tracking scores.
+
+Last line: one JSON object with the worst case over the settings:
+``{"mota", "idf1", "motp_m", "x_real_time"}``.
+Usage: python benchmarks/bench_detect.py [--seconds 30] [--no-clustering]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fipp_cli.config.detect import DetectConfig  # noqa: E402
+from fipp_cli.detect import clouds as clouds_mod  # noqa: E402
+from fipp_cli.detect import detect_clouds, score_tracks, track  # noqa: E402
+from tests.detect.world import WorldSpec, clouds, make_world  # noqa: E402
+
+SETTINGS = [
+    dict(name="static-15", motion="static", people=15, sensor_height=0.9, tilt_deg=(0.0, 0.0), slope=(0.0, 0.0), seed=101),
+    dict(name="static-50", motion="static", people=50, sensor_height=1.2, tilt_deg=(2.0, -1.5), slope=(0.02, 0.0), seed=102),
+    dict(name="moving-15", motion="moving", people=15, sensor_height=0.6, tilt_deg=(-1.0, 3.0), slope=(0.0, 0.02), seed=103),
+    dict(name="moving-50", motion="moving", people=50, sensor_height=0.9, tilt_deg=(2.5, 2.0), slope=(-0.02, 0.01), seed=104),
+]
+
+
+def dbscan_cluster(xy: np.ndarray, cell_m: float) -> tuple[np.ndarray, int]:
+    """open3d DBSCAN on the same 2D points (z = 0); eps = 1.5 raster cells, like the
+    reach of 8-connected cells."""
+    import open3d as o3d
+
+    if len(xy) == 0:
+        return np.zeros(0, np.int64), 0
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.c_[xy, np.zeros(len(xy))]))
+    lab = np.asarray(pc.cluster_dbscan(eps=1.5 * cell_m, min_points=1))
+    return lab.astype(np.int64), int(lab.max() + 1) if len(lab) else 0
+
+
+def run(scans, truth, seconds: float, cfg: DetectConfig) -> dict:
+    t0 = time.perf_counter()
+    det = detect_clouds(lambda: iter(scans), cfg)
+    t1 = time.perf_counter()
+    tracks = track(det, cfg)
+    t2 = time.perf_counter()
+    s = score_tracks(tracks, truth)
+    return {"mota": s.mota, "idf1": s.idf1, "motp_m": s.motp_m, "id_switches": s.id_switches,
+            "false_positives": s.false_positives, "misses": s.misses, "truth_objects": s.truth_objects,
+            "detect_ms_per_scan": 1e3 * (t1 - t0) / len(scans), "track_ms_per_scan": 1e3 * (t2 - t1) / len(scans),
+            "x_real_time": seconds / (t2 - t0)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=30.0, help="recording length per setting (s)")
+    ap.add_argument("--no-clustering", action="store_true", help="skip the ndimage.label vs DBSCAN measurement")
+    args = ap.parse_args()
+    cfg = DetectConfig()
+    results = {}
+    for st in SETTINGS:
+        spec = WorldSpec(people=st["people"], seconds=args.seconds, motion=st["motion"], sensor_height=st["sensor_height"],
+                         tilt_deg=st["tilt_deg"], slope=st["slope"], seed=st["seed"])
+        scans, truth = clouds(make_world(spec))
+        pts = np.mean([len(s.points) for s in scans])
+        r = run(scans, truth, args.seconds, cfg)
+        r["points_per_scan"] = float(pts)
+        results[st["name"]] = r
+        print(f"{st['name']:>10}: {pts:7.0f} pts/scan  MOTA {r['mota']:.3f}  IDF1 {r['idf1']:.3f}  MOTP {r['motp_m']:.3f} m  "
+              f"IDsw {r['id_switches']}  FP {r['false_positives']}  miss {r['misses']}/{r['truth_objects']}  "
+              f"detect {r['detect_ms_per_scan']:.1f} ms/scan  track {r['track_ms_per_scan']:.2f} ms/scan  "
+              f"{r['x_real_time']:.1f}x real time", flush=True)
+        if not args.no_clustering and st["name"] == "moving-50":
+            grid_cluster = clouds_mod.cluster
+            try:
+                clouds_mod.cluster = dbscan_cluster  # type: ignore[assignment]
+                d = run(scans, truth, args.seconds, cfg)
+            finally:
+                clouds_mod.cluster = grid_cluster  # type: ignore[assignment]
+            print(f"clustering on {st['name']}: ndimage.label detect {r['detect_ms_per_scan']:.1f} ms/scan "
+                  f"(MOTA {r['mota']:.3f}, IDF1 {r['idf1']:.3f}); open3d DBSCAN detect {d['detect_ms_per_scan']:.1f} "
+                  f"ms/scan (MOTA {d['mota']:.3f}, IDF1 {d['idf1']:.3f})", flush=True)
+    worst = {
+        "mota": min(r["mota"] for r in results.values()),
+        "idf1": min(r["idf1"] for r in results.values()),
+        "motp_m": max(r["motp_m"] for r in results.values()),
+        "x_real_time": min(r["x_real_time"] for r in results.values()),
+    }
+    print("worst case over " + ", ".join(results) + ":")
+    print(json.dumps({k: round(v, 4) for k, v in worst.items()}))
+
+
+if __name__ == "__main__":
+    main()
