@@ -7,7 +7,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
-from click.testing import CliRunner
+from click.testing import CliRunner, Result
 
 from fipp_cli.cli.main import cli
 from fipp_cli.flow.field import FlowField
@@ -42,12 +42,43 @@ def test_extract_table_ingests_first_and_draws(tmp_path: Path) -> None:
         assert z["u"].dtype == np.float32 and z["times"].shape[0] == out["frames"]
 
 
+def assert_one_line_error(res: Result, exit_code: int, *parts: str) -> None:
+    """The command failed with ``exit_code``, printed nothing on stdout, and said why in one
+    stderr line holding every one of ``parts`` (the file and the cause)."""
+    assert res.exit_code == exit_code, res.output
+    assert res.stdout == ""
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fipp: error: "), res.stderr
+    for part in parts:
+        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
+
+
 def test_bad_option_is_exit_2(zara_session) -> None:
     res = CliRunner().invoke(cli, ["extract", str(zara_session.path), "--radius", "-1"])
-    assert res.exit_code == 2
-    assert "radius_m must be > 0" in res.output
+    assert_one_line_error(res, 2, "config.extract", "radius_m must be > 0")
+    assert not (zara_session.path / "flow.npz").exists()  # refused before any work
 
 
 def test_missing_session_is_exit_2(tmp_path: Path) -> None:
-    res = CliRunner().invoke(cli, ["extract", str(tmp_path / "nope")])
-    assert res.exit_code == 2
+    missing = tmp_path / "nope"
+    res = CliRunner().invoke(cli, ["extract", str(missing)])
+    assert_one_line_error(res, 2, f"{missing}: no such file or folder")
+    assert not missing.exists()
+
+
+def test_unreadable_session_json_names_it(tmp_path: Path) -> None:
+    folder = tmp_path / "broken"
+    folder.mkdir()
+    (folder / "session.json").write_text("{nope")
+    res = CliRunner().invoke(cli, ["extract", str(folder)])
+    assert_one_line_error(res, 2, f"{folder / 'session.json'}: not valid JSON")
+    assert sorted(p.name for p in folder.iterdir()) == ["session.json"]
+
+
+def test_table_that_is_not_numbers_names_it(tmp_path: Path) -> None:
+    table = tmp_path / "garbage.txt"
+    table.write_text("this is not a table\n1 2\n")
+    out_dir = tmp_path / "sess"
+    res = CliRunner().invoke(cli, ["extract", str(table), "--format", "eth-ucy", "--dt", "0.4", "-o", str(out_dir)])
+    assert_one_line_error(res, 2, f"{table}: not a numeric table")
+    assert not out_dir.exists()  # no half-made session

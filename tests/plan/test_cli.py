@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from click.testing import CliRunner
+from click.testing import CliRunner, Result
 
 from fipp_cli.cli.main import cli
 
@@ -54,13 +54,39 @@ def test_other_planners_run(session: Path, planner: str) -> None:
     assert (session / "plan_policy.npz").is_file() == (planner == "lao")
 
 
+def assert_one_line_error(res: Result, exit_code: int, *parts: str) -> None:
+    """The command failed with ``exit_code``, printed nothing on stdout, and said why in one
+    stderr line holding every one of ``parts`` (the file and the cause)."""
+    assert res.exit_code == exit_code, res.output
+    assert res.stdout == ""
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fipp: error: "), res.stderr
+    for part in parts:
+        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
+
+
 def test_bad_queries_exit_2_with_the_cause(session: Path) -> None:
+    before = {name: (session / name).read_bytes() for name in ("plan.json", "plan.csv")}
     r = CliRunner().invoke(cli, ["plan", str(session), "--start", "0,3", "--goal", "150,6"])
-    assert r.exit_code == 2 and "outside the grid" in r.output and "flow.npz" in r.output
+    assert_one_line_error(r, 2, f"{session / 'flow.npz'}: ", "goal (150, 6) m lies outside the grid")
     r = CliRunner().invoke(cli, ["plan", str(session), "--start", "0;3", "--goal", "1,1"])
-    assert r.exit_code == 2 and "--start must be X,Y" in r.output
-    r = CliRunner().invoke(cli, ["plan", str(session / "nope"), "--start", "0,3", "--goal", "1,1"])
-    assert r.exit_code == 2
+    assert_one_line_error(r, 2, "--start must be X,Y", "'0;3'")
+    missing = session / "nope"
+    r = CliRunner().invoke(cli, ["plan", str(missing), "--start", "0,3", "--goal", "1,1"])
+    assert_one_line_error(r, 2, f"{missing}: no such file or folder")
+    assert not missing.exists()
+    # a refused query leaves the last plan as it was
+    assert {name: (session / name).read_bytes() for name in before} == before
+
+
+def test_unusable_table_names_the_file_and_the_cause(tmp_path: Path) -> None:
+    garbage = tmp_path / "garbage.txt"
+    garbage.write_text("this is not a table\n1 2\n")
+    out = tmp_path / "g.fipp"
+    r = CliRunner().invoke(cli, ["plan", str(garbage), "--format", "eth-ucy", "--dt", "0.4", "-o", str(out),
+                                 "--start", "0,3", "--goal", "1,1"])
+    assert_one_line_error(r, 2, f"{garbage}: not a numeric table")
+    assert not out.exists()
 
 
 def test_help_explains(session: Path) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from click.testing import CliRunner
+from click.testing import CliRunner, Result
 
 from fipp_cli.cli.main import cli
 from fipp_cli.session import Session
@@ -52,12 +52,44 @@ def test_fail_exits_1_after_writing_and_json_has_the_keys(session_dir: Path) -> 
     assert "exceeds the threshold" in res.stderr
 
 
+def assert_one_line_error(res: Result, exit_code: int, *parts: str) -> None:
+    """The command failed with ``exit_code``, printed nothing on stdout, and said why in one
+    stderr line holding every one of ``parts`` (the file and the cause)."""
+    assert res.exit_code == exit_code, res.output
+    assert res.stdout == ""
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fipp: error: "), res.stderr
+    for part in parts:
+        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
+
+
 def test_bad_input_exits_2(tmp_path: Path) -> None:
-    res = CliRunner().invoke(cli, ["validate", str(tmp_path / "nothing")])
-    assert res.exit_code == 2
+    missing = tmp_path / "nothing"
+    res = CliRunner().invoke(cli, ["validate", str(missing)])
+    assert_one_line_error(res, 2, f"{missing}: no such file or folder")
+    out = tmp_path / "s"
     res = CliRunner().invoke(cli, ["validate", str(DATA / "zara01_head.txt"), "--dt", "0.4", "-o",
-                                   str(tmp_path / "s"), "--threshold", "-1"])
-    assert res.exit_code == 2
+                                   str(out), "--threshold", "-1"])
+    assert_one_line_error(res, 2, "config.validate", "threshold_m must be > 0")
+    assert not out.exists()  # refused before ingesting anything
+
+
+def test_unusable_inputs_name_the_file_and_the_cause(tmp_path: Path) -> None:
+    folder = tmp_path / "empty"
+    folder.mkdir()
+    res = CliRunner().invoke(cli, ["validate", str(folder)])
+    assert_one_line_error(res, 2, f"{folder}: ", "not a ROS2 bag", "metadata.yaml")
+    garbage = tmp_path / "garbage.txt"
+    garbage.write_text("this is not a table\n1 2\n")
+    res = CliRunner().invoke(cli, ["validate", str(garbage), "--format", "eth-ucy", "--dt", "0.4",
+                                   "-o", str(tmp_path / "g")])
+    assert_one_line_error(res, 2, f"{garbage}: not a numeric table")
+    one_row = tmp_path / "one_row.txt"
+    one_row.write_text("0 1 1.0 2.0\n")
+    res = CliRunner().invoke(cli, ["validate", str(one_row), "--format", "eth-ucy", "--dt", "0.4",
+                                   "-o", str(tmp_path / "o")])
+    assert_one_line_error(res, 2, f"{one_row}: no track has at least 2 positions")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "garbage.txt", "one_row.txt"]  # no session left
 
 
 def test_help_explains_the_protocols() -> None:
