@@ -48,3 +48,5 @@ REPORT_FLOW_FRAMES_PNG = "report_flow_frames.png"
 
 #: Prefix of every temporary file or folder fipp writes before renaming it into place.
 TMP_PREFIX = ".fipp-tmp-"
+PLAN_POLICY = "plan_policy.npz"
+INDEX_HTML = "index.html"

@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
 
+from .. import layout
+
 if TYPE_CHECKING:  # pragma: no cover
     from ..pipeline.batch import BatchResult
     from ..plan.stage import PlanOutcome
@@ -93,10 +95,10 @@ def batch_lines(batch: "BatchResult") -> list[str]:
     lines = []
     for r in batch.results:
         verdict = {True: "PASS", False: "FAIL", None: "n/a"}[r.validation_passed]
-        lines.append(f"report   {r.report.get('report.html', r.session.path)}  (validation {verdict})")
-        if not batch.is_batch and "fipp.mcap" in r.report:
-            lines.append(f"foxglove {r.report['fipp.mcap']}  (open with the recording in Foxglove)")
-            lines.append(f"metrics  {r.report.get('metrics.json', '')}")
+        lines.append(f"report   {r.report.get(layout.REPORT_HTML, r.session.path)}  (validation {verdict})")
+        if not batch.is_batch and layout.MCAP in r.report:
+            lines.append(f"foxglove {r.report[layout.MCAP]}  (open with the recording in Foxglove)")
+            lines.append(f"metrics  {r.report.get(layout.METRICS, '')}")
     if batch.index is not None:
         lines.append(f"index    {batch.index}")
     return lines

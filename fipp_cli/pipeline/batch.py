@@ -159,4 +159,4 @@ def write_index(out: Path, results: list[RunResult]) -> Path:
                 doc = {}
         entries.append({"name": doc.get("recording", r.session.path.name), "report": r.session.file(layout.REPORT_HTML),
                         "metrics": doc.get("metrics", {}), "labels": doc.get("labels", {})})
-    return write_index_html(entries, out / "index.html")
+    return write_index_html(entries, out / layout.INDEX_HTML)

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 
+from .. import layout
 from ..config.plan import PlanConfig
 from ..errors import BadInputError
 from ..flow.field import FlowField
@@ -379,23 +380,23 @@ def write_outputs(
     out_dir = Path(out_dir)
     written: dict[str, str] = {}
     df = pd.DataFrame({"x": main.xy[:, 0], "y": main.xy[:, 1]})
-    with atomic_path(out_dir / "plan.csv") as tmp:
+    with atomic_path(out_dir / layout.PLAN_CSV) as tmp:
         df.to_csv(tmp, index=False, float_format="%.4f")
-    written["csv"] = str(out_dir / "plan.csv")
+    written["csv"] = str(out_dir / layout.PLAN_CSV)
     if main.policy is not None:
         m = C.moves(int(config.get("plan", {}).get("connectivity", 8)))
-        write_npz_atomic(out_dir / "plan_policy.npz", policy=main.policy.astype(np.int16),
+        write_npz_atomic(out_dir / layout.PLAN_POLICY, policy=main.policy.astype(np.int16),
                          moves=m.table[:, :2], **problem.grid.to_arrays())
-        written["policy"] = str(out_dir / "plan_policy.npz")
-    elif (out_dir / "plan_policy.npz").is_file():  # a stale policy of an earlier LAO* plan
-        (out_dir / "plan_policy.npz").unlink()
+        written["policy"] = str(out_dir / layout.PLAN_POLICY)
+    elif (out_dir / layout.PLAN_POLICY).is_file():  # a stale policy of an earlier LAO* plan
+        (out_dir / layout.PLAN_POLICY).unlink()
     if figure:
         from ..report.figures.plan import plan_figure
 
         plans = [main] + ([base] if base is not None else [])
-        plan_figure(problem, plans, out_dir / "plan.png", title=title,
+        plan_figure(problem, plans, out_dir / layout.PLAN_PNG, title=title,
                     model=str((inputs or {}).get("flow_model", "flow")))
-        written["figure"] = str(out_dir / "plan.png")
+        written["figure"] = str(out_dir / layout.PLAN_PNG)
     doc = {
         "summary": main.summary(),
         "comparison": compare(main, base),
@@ -407,11 +408,11 @@ def write_outputs(
             "blocked_cells": int(problem.blocked.sum()),
         },
         "inputs": inputs or {},
-        "outputs": dict(written, json=str(out_dir / "plan.json")),
+        "outputs": dict(written, json=str(out_dir / layout.PLAN_JSON)),
         "config": config,
     }
-    write_json_atomic(out_dir / "plan.json", doc)
-    written["json"] = str(out_dir / "plan.json")
+    write_json_atomic(out_dir / layout.PLAN_JSON, doc)
+    written["json"] = str(out_dir / layout.PLAN_JSON)
     return written
 
 

@@ -15,6 +15,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..flow.field import FlowField
     from ..session import Session
 
+from .. import layout
 from ..layout import REPORT_HTML, REPORT_MD
 
 __all__ = ["REPORT_HTML", "REPORT_MD", "write_report"]
@@ -47,17 +48,17 @@ def write_report(session: "Session", cfg: "FippConfig", field: "FlowField | None
         written["figure_recording"] = session.file(RECORDING_PNG)
     tick(1, steps)
     if data.field is not None and len(data.field.times):
-        if not (session.file("flow_mean.png").is_file() and session.file("flow_frame.png").is_file()):
+        if not (session.file(layout.FLOW_MEAN_PNG).is_file() and session.file(layout.FLOW_FRAME_PNG).is_file()):
             field_figures(data.field, session.path)
-        figures["flow_mean"] = "flow_mean.png"
-        figures["flow_frame"] = "flow_frame.png"
+        figures["flow_mean"] = layout.FLOW_MEAN_PNG
+        figures["flow_frame"] = layout.FLOW_FRAME_PNG
         flow_frames_figure(data.field, cfg.report.flow_frames, session.file(FRAMES_PNG))
         figures["flow_frames"] = FRAMES_PNG
         written["figure_flow_frames"] = session.file(FRAMES_PNG)
     tick(2, steps)
     if data.plans:
-        from_compare = "inputs" in data.plans and session.file("plan_compare.png").is_file()
-        name = "plan_compare.png" if from_compare else "plan.png"
+        from_compare = "inputs" in data.plans and session.file(layout.PLAN_COMPARE_PNG).is_file()
+        name = layout.PLAN_COMPARE_PNG if from_compare else layout.PLAN_PNG
         if session.file(name).is_file():
             figures["plan"] = name
     doc = metrics_document(data)

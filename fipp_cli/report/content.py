@@ -12,6 +12,7 @@ from typing import Any
 
 import yaml
 
+from .. import layout
 from ..stages import STAGES, settings_hash
 from .metrics import ReportData, horizon_of_key
 
@@ -197,10 +198,10 @@ def _validation(data: ReportData) -> Section:
                               f"Forecast from {fmt(m.get('validate.forecast_origins'))} origins: average and final "
                               "displacement errors, all predictors on the same cases"))
     captions = {
-        "validation_paths.png": "Tracked (blue) and reconstructed (red) paths over the time-averaged field.",
-        "validation_errors.png": "Per-track mean errors: reconstruction and leave-one-out, with the threshold.",
-        "validation_horizon.png": "Mean forecast error against lead time: flow, CVM and blend.",
-        "validation_cliff.png": "CLiFF-map dominant directions against the mean flow.",
+        layout.VALIDATION_PATHS_PNG: "Tracked (blue) and reconstructed (red) paths over the time-averaged field.",
+        layout.VALIDATION_ERRORS_PNG: "Per-track mean errors: reconstruction and leave-one-out, with the threshold.",
+        layout.VALIDATION_HORIZON_PNG: "Mean forecast error against lead time: flow, CVM and blend.",
+        layout.VALIDATION_CLIFF_PNG: "CLiFF-map dominant directions against the mean flow.",
     }
     for name in val.get("figures") or []:
         if data.session.file(name).is_file():

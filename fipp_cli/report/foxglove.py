@@ -30,6 +30,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from .. import layout
 from .. import __version__
 from ..config import FippConfig
 from ..errors import FippError
@@ -38,7 +39,7 @@ from ..flow.grid import Grid
 from ..session import atomic_path
 from .metrics import ReportData
 
-MCAP_FILE = "fipp.mcap"
+MCAP_FILE = layout.MCAP
 PROFILE = ""  # not a ROS profile: foxglove JSON schemas
 MAX_PEOPLE_RATE_HZ = 10.0
 
@@ -376,7 +377,7 @@ def write_mcap(data: ReportData, cfg: FippConfig, dest: str | Path, metrics_doc:
         })
         if metrics_doc is not None:
             t0 = items[0][0] if items else 0
-            w.add_attachment(create_time=t0, log_time=t0, name="metrics.json", media_type="application/json",
+            w.add_attachment(create_time=t0, log_time=t0, name=layout.METRICS, media_type="application/json",
                              data=json.dumps(metrics_doc, indent=1, allow_nan=False).encode())
         w.finish()
     return dest

@@ -10,6 +10,7 @@ import re
 from pathlib import Path
 from typing import Any, Sequence
 
+from .. import layout
 from .. import __version__
 from ..session import write_bytes_atomic
 from .content import Section, Table, build_sections, fmt
@@ -47,7 +48,7 @@ footer { color:var(--muted); font-size:12px; text-align:center; padding:14px; }
 """
 
 _NUMERIC = re.compile(r"-?\d[\d.,]*( ?(m|s|ms|m/s|MB|deg))?")
-WIDE_FIGURES = {"report_recording.png", "report_flow_frames.png", "plan_compare.png", "plan.png"}
+WIDE_FIGURES = {layout.REPORT_RECORDING_PNG, layout.REPORT_FLOW_FRAMES_PNG, layout.PLAN_COMPARE_PNG, layout.PLAN_PNG}
 
 
 def _cell(text: str, tag: str = "td") -> str:

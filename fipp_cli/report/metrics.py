@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .. import layout
 from .. import __version__
 from ..config import FippConfig
 from ..errors import BadInputError
@@ -36,7 +37,7 @@ from ..schema import SessionInfo
 from ..session import Session
 
 SCHEMA = "fipp-metrics/1"
-METRICS_FILE = "metrics.json"
+METRICS_FILE = layout.METRICS
 PLAN_KEYS = ("cost", "length_m", "flow_cost", "fipp_cost", "counterflow_m", "min_pedestrian_distance_m",
              "path_points", "expanded", "planning_ms")
 DELTA_KEYS = ("length_m", "flow_cost", "fipp_cost", "counterflow_m", "min_pedestrian_distance_m")
@@ -97,11 +98,11 @@ def _read_json(path: Path) -> dict[str, Any] | None:
 
 def _plans_of(session: Session) -> dict[str, Any] | None:
     """plan_compare.json (``fipp run``), else plan.json (``fipp plan``) in the same shape."""
-    doc = _read_json(session.file("plan_compare.json"))
-    single = _read_json(session.file("plan.json"))
+    doc = _read_json(session.file(layout.PLAN_COMPARE_JSON))
+    single = _read_json(session.file(layout.PLAN_JSON))
     if doc is not None and single is not None:
         # a later `fipp plan` on another query replaces the comparison: trust the newer one
-        if session.file("plan.json").stat().st_mtime > session.file("plan_compare.json").stat().st_mtime + 1e-3:
+        if session.file(layout.PLAN_JSON).stat().st_mtime > session.file(layout.PLAN_COMPARE_JSON).stat().st_mtime + 1e-3:
             doc = None
     if doc is not None:
         return doc
@@ -112,7 +113,7 @@ def _plans_of(session: Session) -> dict[str, Any] | None:
     if base:
         plans.append({"role": "baseline", **base})
     paths: dict[str, Any] = {}
-    csv = session.file("plan.csv")
+    csv = session.file(layout.PLAN_CSV)
     if csv.is_file():
         xy = pd.read_csv(csv)
         paths[single["summary"]["planner"]] = np.round(xy[["x", "y"]].to_numpy(), 4).tolist()
@@ -132,18 +133,18 @@ def recorded_config(session: Session) -> tuple[FippConfig, str]:
     session.require()
     info = session.info
     candidates: list[tuple[str, Any]] = []
-    for name in ("plan_compare.json", "plan.json"):
+    for name in (layout.PLAN_COMPARE_JSON, layout.PLAN_JSON):
         doc = _read_json(session.file(name)) if session.file(name).is_file() else None
         candidates.append((name, (doc or {}).get("config")))
     candidates.append(("session.json (validate)", info.summary("validate").get("config")))
-    if session.file("flow.npz").is_file():
+    if session.file(layout.FLOW).is_file():
         try:
-            with np.load(session.file("flow.npz"), allow_pickle=False) as z:
+            with np.load(session.file(layout.FLOW), allow_pickle=False) as z:
                 meta = json.loads(str(z["meta_json"])) if "meta_json" in z.files else {}
         except (OSError, ValueError):
             meta = {}
-        candidates.append(("flow.npz", meta.get("config")))
-    candidates.append(("session.json", info.config))
+        candidates.append((layout.FLOW, meta.get("config")))
+    candidates.append((layout.SESSION, info.config))
     for source, data in candidates:
         if isinstance(data, dict) and data:
             try:
@@ -158,9 +159,9 @@ def collect(session: Session, cfg: FippConfig, field: FlowField | None = None,
     """Read what the stages wrote into ``session`` and compute the report's metrics."""
     session.require()
     info = session.info
-    if field is None and session.file("flow.npz").is_file():
-        field = FlowField.load(session.file("flow.npz"))
-    tracks = session.read_tracks().table if session.file("tracks.parquet").is_file() else None
+    if field is None and session.file(layout.FLOW).is_file():
+        field = FlowField.load(session.file(layout.FLOW))
+    tracks = session.read_tracks().table if session.file(layout.TRACKS).is_file() else None
     stage_errors = {n: r.error for n, r in info.stages.items() if r.error is not None}
     data = ReportData(
         session=session, info=info, config=cfg.to_dict(), field=field, tracks=tracks, poses=session.read_poses(),

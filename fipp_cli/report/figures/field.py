@@ -12,6 +12,7 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ... import layout
 from ...flow.field import FlowField
 from ...session import atomic_path
 
@@ -78,7 +79,7 @@ def field_figures(field: FlowField, out_dir: str | Path, frame: int | None = Non
         moving = field.known & ((field.u != 0) | (field.v != 0))
         frame = int(np.argmax(moving.reshape(len(field.times), -1).sum(axis=1)))
     paths = []
-    for name, fr in (("flow_frame.png", frame), ("flow_mean.png", None)):
+    for name, fr in ((layout.FLOW_FRAME_PNG, frame), (layout.FLOW_MEAN_PNG, None)):
         fig, ax = plt.subplots(figsize=(7, 6))
         draw_field(ax, field, fr)
         paths.append(_save(fig, out_dir / name))

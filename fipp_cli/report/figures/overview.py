@@ -13,12 +13,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from ... import layout
 from ...flow.field import FlowField
 from ...session import atomic_path
 from .field import draw_field
 
-RECORDING_PNG = "report_recording.png"
-FRAMES_PNG = "report_flow_frames.png"
+RECORDING_PNG = layout.REPORT_RECORDING_PNG
+FRAMES_PNG = layout.REPORT_FLOW_FRAMES_PNG
 
 
 def _save(fig: plt.Figure, dest: Path) -> Path:

@@ -9,15 +9,16 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ... import layout
 from ...flow.field import FlowField
 from ...session import atomic_path
 from ...validate.cliff import CliffComparison
 from ...validate.protocols import ValidationResult
 
-PATHS_PNG = "validation_paths.png"
-HIST_PNG = "validation_errors.png"
-HORIZON_PNG = "validation_horizon.png"
-CLIFF_PNG = "validation_cliff.png"
+PATHS_PNG = layout.VALIDATION_PATHS_PNG
+HIST_PNG = layout.VALIDATION_ERRORS_PNG
+HORIZON_PNG = layout.VALIDATION_HORIZON_PNG
+CLIFF_PNG = layout.VALIDATION_CLIFF_PNG
 
 
 def _save(fig: Any, dest: Path) -> Path:
