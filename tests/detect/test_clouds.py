@@ -62,15 +62,24 @@ def test_bin_and_pillars_never_detected_or_tracked(run, request):
         assert (np.hypot(people["x"] - x, people["y"] - y) > r + 0.3).all()
 
 
-def test_without_background_the_bin_is_a_person_cluster(static_run):
-    """The background test is what removes the bin (it is person-sized by the cluster
-    tests alone); ratio 1.0 with min_observed above the scan count disables it."""
-    world, scans, *_ = static_run
-    off = DetectConfig(cloud=CloudDetectConfig(background_min_observed=10_000, person_min_height_m=0.8))
-    det = detect_clouds(lambda: iter(scans[:10]), off)
-    bx, by = world.spec.bin_xy
-    near = det.table[np.hypot(det.table["x"] - bx, det.table["y"] - by) < 0.6]
-    assert near["is_person"].any()
+def test_a_person_sized_static_object_is_removed_by_the_background_not_the_person_test():
+    """A 1.6 m tall, 0.25 m radius static post passes every person test on its own (with
+    the background disabled by a min_observed above the scan count); with the background
+    it is never a detection nor a track."""
+    spec = WorldSpec(people=10, seconds=4.0, bin_xy=(-3.0, 4.0), bin_height=1.6, seed=23)
+    world = make_world(spec)
+    scans, _ = clouds(world)
+    off = DetectConfig(cloud=CloudDetectConfig(background_min_observed=10_000))
+    det_off = detect_clouds(lambda: iter(scans), off)
+    det_on = detect_clouds(lambda: iter(scans), CFG)
+    bx, by = spec.bin_xy
+
+    def near(df):
+        return df[np.hypot(df["x"] - bx, df["y"] - by) < 0.6]
+
+    assert near(det_off.people())["t"].nunique() >= 0.9 * len(scans)
+    assert len(near(det_on.people())) == 0
+    assert len(near(track(det_on, CFG))) == 0
 
 
 def test_detection_table_columns_and_types(static_run):
