@@ -60,8 +60,10 @@ def main() -> None:
     cfg = ExtractConfig(velocities="tracks", fill_gaps_s=0.0, output_rate_hz=None)
     grid = Grid(0.0, 0.0, cfg.resolution_m, 200, 200)
     tracks = crowd(rng, 200 * cfg.resolution_m)
-    print(f"grid {grid.ny}x{grid.nx} of {grid.resolution} m, {N_PED} pedestrians, {N_FRAMES} frames, model {cfg.model}, "
-          f"radius {cfg.radius_m} m, one thread")
+    print(
+        f"grid {grid.ny}x{grid.nx} of {grid.resolution} m, {N_PED} pedestrians, {N_FRAMES} frames, model {cfg.model}, "
+        f"radius {cfg.radius_m} m, one thread"
+    )
     compute_field(tracks, grid, cfg)  # warm-up
     # best of several runs, CPU time (the machine may be shared), wall time alongside
     cpu_runs, wall_runs = [], []
@@ -74,8 +76,10 @@ def main() -> None:
     ms_frame_wall = min(wall_runs) / N_FRAMES * 1e3
     # the model step alone (neighbour pairs + model), all frames, best of 5
     frames = [tracks.table[tracks.table["frame"] == f] for f in range(N_FRAMES)]
-    arrays = [(np.ascontiguousarray(f[["x", "y"]].to_numpy()), np.ascontiguousarray(f[["vx", "vy"]].to_numpy()))
-              for f in frames]
+    arrays = [
+        (np.ascontiguousarray(f[["x", "y"]].to_numpy()), np.ascontiguousarray(f[["vx", "vy"]].to_numpy()))
+        for f in frames
+    ]
     step = []
     for _ in range(5):
         c0 = time.process_time()
@@ -92,21 +96,37 @@ def main() -> None:
         loop_out.append(reference_loop(grid, pos, vel, cfg))
         loop_times.append(time.process_time() - c0)
     ms_loop = min(loop_times) * 1e3
-    for (pos, vel), (ref, ref_sup) in zip(arrays[:n_loop], loop_out):
+    for (pos, vel), (ref, ref_sup) in zip(arrays[:n_loop], loop_out, strict=False):
         got, sup = MODELS[cfg.model](neighbours(grid, pos, vel, cfg.radius_m), cfg).dense(grid.nx * grid.ny)
         worst = max(worst, float(np.abs(got - ref).max()))
         assert (sup == ref_sup).all(), "support masks differ"
     assert worst <= 1e-9, f"vectorised and loop outputs differ by {worst}"
     assert np.isfinite(field.u).all()
     ratio = ms_loop / ms_model
-    print(f"vectorised model step: {ms_model:.3f} ms/frame; whole compute_field: {ms_frame:.3f} ms/frame "
-          f"CPU (best of 5 runs; wall {ms_frame_wall:.3f} ms/frame)")
+    print(
+        f"vectorised model step: {ms_model:.3f} ms/frame; whole compute_field: {ms_frame:.3f} ms/frame "
+        f"CPU (best of 5 runs; wall {ms_frame_wall:.3f} ms/frame)"
+    )
     print(f"per-cell Python loop: {ms_loop:.1f} ms/frame CPU (best of {n_loop} frames); max |difference| {worst:.2e}")
-    print(f"ratio (loop / vectorised model step): {ratio:.0f}x; (loop / whole compute_field): {ms_loop / ms_frame:.0f}x")
-    print(json.dumps({"ratio_vs_loop": round(ms_loop / ms_frame, 1), "ms_per_frame": round(ms_frame, 3),
-                      "ms_per_frame_wall": round(ms_frame_wall, 3), "timer": "process_time",
-                      "ms_per_frame_model_step": round(ms_model, 3), "ms_per_frame_loop": round(ms_loop, 1),
-                      "max_abs_diff": worst, "grid": [grid.ny, grid.nx], "pedestrians": N_PED, "threads": 1}))
+    print(
+        f"ratio (loop / vectorised model step): {ratio:.0f}x; (loop / whole compute_field): {ms_loop / ms_frame:.0f}x"
+    )
+    print(
+        json.dumps(
+            {
+                "ratio_vs_loop": round(ms_loop / ms_frame, 1),
+                "ms_per_frame": round(ms_frame, 3),
+                "ms_per_frame_wall": round(ms_frame_wall, 3),
+                "timer": "process_time",
+                "ms_per_frame_model_step": round(ms_model, 3),
+                "ms_per_frame_loop": round(ms_loop, 1),
+                "max_abs_diff": worst,
+                "grid": [grid.ny, grid.nx],
+                "pedestrians": N_PED,
+                "threads": 1,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from fipp_cli.sim.lidar import Lidar, World, capsule, cast, cast_naive, person_r
 from fipp_cli.sim.scenarios import area_for, groups_for
 from fipp_cli.sim.simulate import simulate
 
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--frames", type=int, default=100)

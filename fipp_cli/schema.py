@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
-from typing import TYPE_CHECKING
 
 from . import layout
 from .errors import BadInputError
@@ -110,10 +110,10 @@ class _Node:
             raise self._fail(key, "true or false", value)
         return value
 
-    def node(self, key: str) -> "_Node":
+    def node(self, key: str) -> _Node:
         return _Node(self._get(key, False), self._at(key), self.path)
 
-    def opt_node(self, key: str) -> "_Node | None":
+    def opt_node(self, key: str) -> _Node | None:
         value = self._get(key, True)
         return None if value is None else _Node(value, self._at(key), self.path)
 
@@ -163,7 +163,7 @@ class SourceInfo:
     sha256_16: str
 
     @classmethod
-    def from_node(cls, n: _Node) -> "SourceInfo":
+    def from_node(cls, n: _Node) -> SourceInfo:
         return cls(n.req_str("path"), n.req_str("format"), n.req_str("storage"), n.req_str("encoding"),
                    n.req_int("size_bytes"), n.req_str("sha256_16"))
 
@@ -178,7 +178,7 @@ class TimeSpan:
     source: str
 
     @classmethod
-    def from_node(cls, n: _Node) -> "TimeSpan":
+    def from_node(cls, n: _Node) -> TimeSpan:
         return cls(n.req_num("start_s"), n.req_num("end_s"), n.req_num("duration_s"), n.req_str("source"))
 
 
@@ -198,7 +198,7 @@ class TracksInfo:
     velocity_source: str
 
     @classmethod
-    def from_node(cls, n: _Node) -> "TracksInfo":
+    def from_node(cls, n: _Node) -> TracksInfo:
         return cls(n.str("topic", True), n.str("type", True), n.req_str("why"), n.int("messages", True),
                    n.req_int("rows"), n.req_int("people"), n.req_int("frames"), n.str("source_frame", True),
                    n.bool("transformed"), n.req_str("velocity_source"))
@@ -216,7 +216,7 @@ class CloudInfo:
     static_obstacle_cells: int
 
     @classmethod
-    def from_node(cls, n: _Node) -> "CloudInfo":
+    def from_node(cls, n: _Node) -> CloudInfo:
         shape = n.items("grid_shape")
         if len(shape) != 2 or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in shape):
             raise SchemaError(f"{n.where}.grid_shape: expected two positive integers", n.path)
@@ -233,7 +233,7 @@ class TopicInfo:
     count: int
 
     @classmethod
-    def from_node(cls, n: _Node) -> "TopicInfo":
+    def from_node(cls, n: _Node) -> TopicInfo:
         return cls(n.req_str("name"), n.req_str("type"), n.req_int("count"))
 
 
@@ -253,7 +253,7 @@ class StageRecord:
     summary: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_node(cls, n: _Node) -> "StageRecord":
+    def from_node(cls, n: _Node) -> StageRecord:
         outs = n.obj_dict("outputs")
         for name, digest in outs.items():
             if digest is not None and not isinstance(digest, str):
@@ -300,7 +300,7 @@ class SessionInfo:
         rec = self.stages.get(name)
         return dict(rec.summary) if rec is not None and rec.error is None else {}
 
-    def with_stage(self, name: str, record: StageRecord) -> "SessionInfo":
+    def with_stage(self, name: str, record: StageRecord) -> SessionInfo:
         """A copy with stage ``name``'s record replaced."""
         return dataclasses.replace(self, stages={**self.stages, name: record})
 
@@ -323,7 +323,7 @@ class SessionInfo:
         }
 
     @classmethod
-    def from_json(cls, obj: Any, path: str = layout.SESSION) -> "SessionInfo":
+    def from_json(cls, obj: Any, path: str = layout.SESSION) -> SessionInfo:
         """Check ``obj`` (parsed JSON) against the schema; raise SchemaError naming the first misfit."""
         top = _Node(obj, "", path)
         version = top.raw("schema_version")
@@ -347,7 +347,9 @@ class SessionInfo:
             time=TimeSpan.from_node(top.node("time")),
             tracks=TracksInfo.from_node(top.node("tracks")),
             tf_source=top.req_str("tf_source"),
-            topics=tuple(TopicInfo.from_node(_Node(t, f"topics[{i}]", path)) for i, t in enumerate(top.items("topics"))),
+            topics=tuple(
+                TopicInfo.from_node(_Node(t, f"topics[{i}]", path)) for i, t in enumerate(top.items("topics"))
+            ),
             cloud=None if cloud_node is None else CloudInfo.from_node(cloud_node),
             stages=stages,
         )
@@ -394,7 +396,7 @@ class VisibilityMap:
         return self.shape[0]
 
     @property
-    def grid(self) -> "Grid":
+    def grid(self) -> Grid:
         """The map's grid geometry."""
         from .flow.grid import Grid
 
@@ -423,16 +425,24 @@ class VisibilityMap:
         }
 
     @classmethod
-    def static(cls, grid: "Grid", obstacles: NDArray[np.bool_]) -> "VisibilityMap":
+    def static(cls, grid: Grid, obstacles: NDArray[np.bool_]) -> VisibilityMap:
         """A map with no cloud frames: every cell observed, ``obstacles`` (on ``grid``) static."""
         obstacles = np.asarray(obstacles, dtype=bool)
         if obstacles.shape != grid.shape:
             raise ValueError(f"obstacles have shape {obstacles.shape}, the grid {grid.shape}")
-        return cls((grid.x0, grid.y0), grid.resolution, grid.shape, np.zeros(0), np.zeros((0, (grid.nx * grid.ny + 7) // 8), np.uint8),
-                   np.ones(grid.shape, bool), obstacles, obstacles.astype(np.float32))
+        return cls(
+            (grid.x0, grid.y0),
+            grid.resolution,
+            grid.shape,
+            np.zeros(0),
+            np.zeros((0, (grid.nx * grid.ny + 7) // 8), np.uint8),
+            np.ones(grid.shape, bool),
+            obstacles,
+            obstacles.astype(np.float32),
+        )
 
     @classmethod
-    def from_arrays(cls, z: Mapping[str, NDArray[Any]], path: str = layout.VISIBILITY) -> "VisibilityMap":
+    def from_arrays(cls, z: Mapping[str, NDArray[Any]], path: str = layout.VISIBILITY) -> VisibilityMap:
         """Check the arrays of a ``visibility.npz``; raise SchemaError naming the first misfit."""
         need = ("grid_origin", "grid_resolution", "grid_shape", "stamps", "observed", "observed_ever", "obstacles")
         missing = [k for k in need if k not in z]
@@ -452,8 +462,11 @@ class VisibilityMap:
         observed = np.asarray(z["observed"])
         row_bytes = (ny * nx + 7) // 8
         if observed.dtype != np.uint8 or observed.ndim != 2 or observed.shape != (len(stamps), row_bytes):
-            raise SchemaError(f"observed: expected uint8 of shape ({len(stamps)}, {row_bytes}), got "
-                              f"{observed.dtype} {observed.shape}", path)
+            raise SchemaError(
+                f"observed: expected uint8 of shape ({len(stamps)}, {row_bytes}), got "
+                f"{observed.dtype} {observed.shape}",
+                path,
+            )
         grids = {}
         for name in ("observed_ever", "obstacles", "obstacle_ratio"):
             if name not in z:
@@ -463,7 +476,13 @@ class VisibilityMap:
                 raise SchemaError(f"{name}: expected shape ({ny}, {nx}), got {arr.shape}", path)
             grids[name] = arr
         ratio = grids.get("obstacle_ratio")
-        return cls((float(origin[0]), float(origin[1])), float(res[0]), (ny, nx), stamps,
-                   observed.astype(np.uint8, copy=False), grids["observed_ever"].astype(bool),
-                   grids["obstacles"].astype(bool),
-                   np.zeros((ny, nx), np.float32) if ratio is None else ratio.astype(np.float32))
+        return cls(
+            (float(origin[0]), float(origin[1])),
+            float(res[0]),
+            (ny, nx),
+            stamps,
+            observed.astype(np.uint8, copy=False),
+            grids["observed_ever"].astype(bool),
+            grids["obstacles"].astype(bool),
+            np.zeros((ny, nx), np.float32) if ratio is None else ratio.astype(np.float32),
+        )

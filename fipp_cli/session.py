@@ -15,8 +15,9 @@ import os
 import shutil
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -167,7 +168,7 @@ class Session:
     def exists(self) -> bool:
         return (self.path / layout.SESSION).is_file()
 
-    def require(self) -> "Session":
+    def require(self) -> Session:
         """Raise BadInputError unless this is a complete ingested session."""
         if not self.path.is_dir():
             raise BadInputError("no such session folder", self.path)

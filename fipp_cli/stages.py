@@ -14,9 +14,10 @@ import dataclasses
 import hashlib
 import importlib
 import json
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from . import layout
 from .errors import UsageError
@@ -44,15 +45,15 @@ class StageContext:
     """What a stage's compute gets: the session, the configuration, its request parameters,
     a progress callback and objects shared between the stages of one run (the flow field)."""
 
-    session: "Session"
-    cfg: "FippConfig"
+    session: Session
+    cfg: FippConfig
     params: Any = None
     progress: Progress = lambda done, total: None
     source: Path | None = None  # the recording (ingest only)
     fmt: str | None = None  # its --format override (ingest only)
     shared: dict[str, Any] = field(default_factory=dict)
 
-    def field(self) -> "FlowField":
+    def field(self) -> FlowField:
         """The session's flow field: the one extract computed in this run, else loaded once."""
         if "field" not in self.shared:
             from .flow.field import FlowField
@@ -87,7 +88,7 @@ class Stage:
 
     def compute(self) -> Compute:
         """The stage's compute function (its module is imported on first use)."""
-        fn: Compute = getattr(importlib.import_module(self.module), "compute")
+        fn: Compute = importlib.import_module(self.module).compute
         return fn
 
 

@@ -51,7 +51,9 @@ class Tracks:
         return len(self.table)
 
 
-def make_table(t, ids, x, y, vx=None, vy=None, given: VelocitySource = "message") -> tuple[pd.DataFrame, VelocitySource]:
+def make_table(
+    t, ids, x, y, vx=None, vy=None, given: VelocitySource = "message"
+) -> tuple[pd.DataFrame, VelocitySource]:
     """Build a clean, sorted track table; velocities by finite differences when not given.
 
     Rows with non-finite positions or times are dropped; duplicate (t, id) rows keep the

@@ -22,13 +22,13 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fipp_cli.config.extract import ExtractConfig  # noqa: E402
-from fipp_cli.flow.extract import compute_field, grid_for  # noqa: E402
-from fipp_cli.recordings.tables import read_table  # noqa: E402
-from fipp_cli.tracks import finite_difference_velocities  # noqa: E402
+from fipp_cli.config.extract import ExtractConfig
+from fipp_cli.flow.extract import compute_field, grid_for
+from fipp_cli.recordings.tables import read_table
+from fipp_cli.tracks import finite_difference_velocities
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from measure_flow_reconstruction import SETS  # noqa: E402
+from measure_flow_reconstruction import SETS
 
 
 def main() -> None:
@@ -59,8 +59,13 @@ def main() -> None:
         g = float((dv * F).sum() / max((F * F).sum(), 1e-12))
         r2 = 1.0 - float(((dv - g * F) ** 2).sum() / max((dv ** 2).sum(), 1e-12))
         # the friction/propulsion part alone, and the influence part alone
-        out[name] = {"gain_s": round(g, 4), "r2": round(r2, 4), "rows": int(len(idx)),
-                     "mean_|F|": round(float(np.hypot(*F.T).mean()), 3), "mean_|dv|": round(float(np.hypot(*dv.T).mean()), 3)}
+        out[name] = {
+            "gain_s": round(g, 4),
+            "r2": round(r2, 4),
+            "rows": int(len(idx)),
+            "mean_|F|": round(float(np.hypot(*F.T).mean()), 3),
+            "mean_|dv|": round(float(np.hypot(*dv.T).mean()), 3),
+        }
         print(json.dumps({"set": name, **out[name]}), flush=True)
     print(json.dumps({"changes": changes, "per_set": out}))
 

@@ -27,12 +27,12 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fipp_cli.config.extract import ExtractConfig  # noqa: E402
-from fipp_cli.flow.extract import compute_field, grid_for  # noqa: E402
-from fipp_cli.flow.field import FlowField  # noqa: E402
-from fipp_cli.recordings.tables import read_table  # noqa: E402
-from fipp_cli.session import Session  # noqa: E402
-from fipp_cli.tracks import Tracks  # noqa: E402
+from fipp_cli.config.extract import ExtractConfig
+from fipp_cli.flow.extract import compute_field, grid_for
+from fipp_cli.flow.field import FlowField
+from fipp_cli.recordings.tables import read_table
+from fipp_cli.session import Session
+from fipp_cli.tracks import Tracks
 
 DATA = Path("/work/shared/data")
 SETS = {

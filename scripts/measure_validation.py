@@ -85,23 +85,30 @@ def main() -> int:
     print()
     print("| set | model | tracks | mean | median | p90 | pass | LOO tracks | LOO mean | LOO median | LOO p90 |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    f3 = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
+    def f3(v: float | None) -> str:
+        return "n/a" if v is None else f"{v:.3f}"
+
     for r in results:
         print(f"| {r['set']} | {r['model']} | {r['tracks']} | {f3(r['mean_error_m'])} | {f3(r['median_error_m'])} | "
               f"{f3(r['p90_error_m'])} | {'yes' if r['passed'] else 'no'} | {r['loo_tracks']} | "
               f"{f3(r['loo_mean_error_m'])} | {f3(r['loo_median_error_m'])} | {f3(r['loo_p90_error_m'])} |")
     print()
-    print("| set | model | H (s) | cases | ADE flow | ADE CVM | ADE blend | ADE static | FDE flow | FDE CVM | FDE blend "
-          "| FDE static | best ADE |")
+    print(
+        "| set | model | H (s) | cases | ADE flow | ADE CVM | ADE blend | ADE static | FDE flow | FDE CVM | FDE blend "
+        "| FDE static | best ADE |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in results:
         for h, s in r["forecast"].items():
             cand = {k: s[f"{k}_ade_m"] for k in ("flow", "cvm", "blend", "static") if s.get(f"{k}_ade_m") is not None}
             best = min(cand, key=cand.get) if cand else "n/a"
-            print(f"| {r['set']} | {r['model']} | {h} | {s['cases']} | {f3(s['flow_ade_m'])} | {f3(s['cvm_ade_m'])} | "
-                  f"{f3(s['blend_ade_m'])} | {f3(s.get('static_ade_m'))} | {f3(s['flow_fde_m'])} | {f3(s['cvm_fde_m'])} | "
-                  f"{f3(s['blend_fde_m'])} | {f3(s.get('static_fde_m'))} | "
-                  f"{best} |")
+            print(
+                f"| {r['set']} | {r['model']} | {h} | {s['cases']} | {f3(s['flow_ade_m'])} | {f3(s['cvm_ade_m'])} | "
+                f"{f3(s['blend_ade_m'])} | {f3(s.get('static_ade_m'))} | {f3(s['flow_fde_m'])} | "
+                f"{f3(s['cvm_fde_m'])} | "
+                f"{f3(s['blend_fde_m'])} | {f3(s.get('static_fde_m'))} | "
+                f"{best} |"
+            )
     for r in results:
         if "cliff" in r:
             print(f"\nCLiFF {r['set']} {r['model']}: {json.dumps(r['cliff'])}")

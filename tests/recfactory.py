@@ -50,8 +50,12 @@ def make_recording(path: Path, fmt: str = "bag", *, track_type: str = "hdl", tra
         Q = T["geometry_msgs/msg/Quaternion"]
 
         def tf_msg(parent: str, child: str, ns: int, xyz) -> object:
-            tr = T["geometry_msgs/msg/Transform"](translation=V3(x=xyz[0], y=xyz[1], z=xyz[2]), rotation=Q(x=0, y=0, z=0, w=1))
-            ts_ = T["geometry_msgs/msg/TransformStamped"](header=w.header(ns, parent), child_frame_id=child, transform=tr)
+            tr = T["geometry_msgs/msg/Transform"](
+                translation=V3(x=xyz[0], y=xyz[1], z=xyz[2]), rotation=Q(x=0, y=0, z=0, w=1)
+            )
+            ts_ = T["geometry_msgs/msg/TransformStamped"](
+                header=w.header(ns, parent), child_frame_id=child, transform=tr
+            )
             return T["tf2_msgs/msg/TFMessage"](transforms=[ts_])
 
         if tf == "tf":
@@ -62,12 +66,18 @@ def make_recording(path: Path, fmt: str = "bag", *, track_type: str = "hdl", tra
                 w.write("/tf", "tf2_msgs/msg/TFMessage", ns, tf_msg("map", "base_link", ns, (rx[k], 0, 0)))
             elif tf == "odom":
                 pose = T["geometry_msgs/msg/PoseWithCovariance"](
-                    pose=T["geometry_msgs/msg/Pose"](position=P(x=rx[k], y=0, z=MOUNT_Z), orientation=Q(x=0, y=0, z=0, w=1)),
-                    covariance=np.zeros(36))
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=P(x=rx[k], y=0, z=MOUNT_Z), orientation=Q(x=0, y=0, z=0, w=1)
+                    ),
+                    covariance=np.zeros(36),
+                )
                 tw = T["geometry_msgs/msg/TwistWithCovariance"](
                     twist=T["geometry_msgs/msg/Twist"](linear=V3(x=robot_speed, y=0, z=0), angular=V3(x=0, y=0, z=0)),
-                    covariance=np.zeros(36))
-                odom = T["nav_msgs/msg/Odometry"](header=w.header(ns, "map"), child_frame_id="velodyne", pose=pose, twist=tw)
+                    covariance=np.zeros(36),
+                )
+                odom = T["nav_msgs/msg/Odometry"](
+                    header=w.header(ns, "map"), child_frame_id="velodyne", pose=pose, twist=tw
+                )
                 w.write("/odom", "nav_msgs/msg/Odometry", ns, odom)
             if tracks_frame == "velodyne":
                 off = np.array([rx[k], 0.0])
@@ -85,13 +95,18 @@ def make_recording(path: Path, fmt: str = "bag", *, track_type: str = "hdl", tra
                 w.write("/fipp/ground_truth", gt[0], ns, gt[1])
             if clouds:
                 pts = _cloud_points(people[k], rx[k])
-                w.write("/velodyne_points", "sensor_msgs/msg/PointCloud2", ns,
-                        array_to_cloud(T, w.header(ns, "velodyne"), pts, np.ones(len(pts))))
+                w.write(
+                    "/velodyne_points",
+                    "sensor_msgs/msg/PointCloud2",
+                    ns,
+                    array_to_cloud(T, w.header(ns, "velodyne"), pts, np.ones(len(pts))),
+                )
     return Truth(ts, people, PEOPLE_V, rx)
 
 
-def _track_msg(w: RecordingWriter, kind: str, ns: int, frame: str, pos: np.ndarray, vel: np.ndarray, z: float,
-               with_velocity: bool) -> tuple[str, object]:
+def _track_msg(
+    w: RecordingWriter, kind: str, ns: int, frame: str, pos: np.ndarray, vel: np.ndarray, z: float, with_velocity: bool
+) -> tuple[str, object]:
     T = w.types
     P = T["geometry_msgs/msg/Point"]
     V3 = T["geometry_msgs/msg/Vector3"]
@@ -99,30 +114,76 @@ def _track_msg(w: RecordingWriter, kind: str, ns: int, frame: str, pos: np.ndarr
     n = len(pos)
     vv = vel if with_velocity else np.zeros_like(vel)
     if kind == "hdl":
-        tracks = [T["hdl_people_tracking/msg/Track"](
-            id=i + 1, age=0.0, pos=P(x=pos[i, 0], y=pos[i, 1], z=z), vel=V3(x=vv[i, 0], y=vv[i, 1], z=0),
-            pos_cov=np.zeros(9), vel_cov=np.zeros(9), associated=[]) for i in range(n)]
-        return "hdl_people_tracking/msg/TrackArray", T["hdl_people_tracking/msg/TrackArray"](header=w.header(ns, frame), tracks=tracks)
+        tracks = [
+            T["hdl_people_tracking/msg/Track"](
+                id=i + 1,
+                age=0.0,
+                pos=P(x=pos[i, 0], y=pos[i, 1], z=z),
+                vel=V3(x=vv[i, 0], y=vv[i, 1], z=0),
+                pos_cov=np.zeros(9),
+                vel_cov=np.zeros(9),
+                associated=[],
+            )
+            for i in range(n)
+        ]
+        return "hdl_people_tracking/msg/TrackArray", T["hdl_people_tracking/msg/TrackArray"](
+            header=w.header(ns, frame), tracks=tracks
+        )
     if kind == "hdl2":
-        tracks = [T["hdl_people_tracking_msgs/msg/Track"](
-            id=i + 1, age=0.0, pos=P(x=pos[i, 0], y=pos[i, 1], z=z), vel=V3(x=vv[i, 0], y=vv[i, 1], z=0),
-            pos_cov=np.zeros(9), vel_cov=np.zeros(9), associated=[]) for i in range(n)]
-        return "hdl_people_tracking_msgs/msg/TrackArray", T["hdl_people_tracking_msgs/msg/TrackArray"](header=w.header(ns, frame), tracks=tracks)
+        tracks = [
+            T["hdl_people_tracking_msgs/msg/Track"](
+                id=i + 1,
+                age=0.0,
+                pos=P(x=pos[i, 0], y=pos[i, 1], z=z),
+                vel=V3(x=vv[i, 0], y=vv[i, 1], z=0),
+                pos_cov=np.zeros(9),
+                vel_cov=np.zeros(9),
+                associated=[],
+            )
+            for i in range(n)
+        ]
+        return "hdl_people_tracking_msgs/msg/TrackArray", T["hdl_people_tracking_msgs/msg/TrackArray"](
+            header=w.header(ns, frame), tracks=tracks
+        )
     if kind == "spencer":
         dur = T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
-        tracks = [T["spencer_tracking_msgs/msg/TrackedPerson"](
-            track_id=i + 1, is_occluded=False, is_matched=True, detection_id=i, age=dur,
-            pose=T["geometry_msgs/msg/PoseWithCovariance"](
-                pose=T["geometry_msgs/msg/Pose"](position=P(x=pos[i, 0], y=pos[i, 1], z=z), orientation=Q(x=0, y=0, z=0, w=1)),
-                covariance=np.zeros(36)),
-            twist=T["geometry_msgs/msg/TwistWithCovariance"](
-                twist=T["geometry_msgs/msg/Twist"](linear=V3(x=vv[i, 0], y=vv[i, 1], z=0), angular=V3(x=0, y=0, z=0)),
-                covariance=np.zeros(36))) for i in range(n)]
-        return "spencer_tracking_msgs/msg/TrackedPersons", T["spencer_tracking_msgs/msg/TrackedPersons"](header=w.header(ns, frame), tracks=tracks)
+        tracks = [
+            T["spencer_tracking_msgs/msg/TrackedPerson"](
+                track_id=i + 1,
+                is_occluded=False,
+                is_matched=True,
+                detection_id=i,
+                age=dur,
+                pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                    pose=T["geometry_msgs/msg/Pose"](
+                        position=P(x=pos[i, 0], y=pos[i, 1], z=z), orientation=Q(x=0, y=0, z=0, w=1)
+                    ),
+                    covariance=np.zeros(36),
+                ),
+                twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                    twist=T["geometry_msgs/msg/Twist"](
+                        linear=V3(x=vv[i, 0], y=vv[i, 1], z=0), angular=V3(x=0, y=0, z=0)
+                    ),
+                    covariance=np.zeros(36),
+                ),
+            )
+            for i in range(n)
+        ]
+        return "spencer_tracking_msgs/msg/TrackedPersons", T["spencer_tracking_msgs/msg/TrackedPersons"](
+            header=w.header(ns, frame), tracks=tracks
+        )
     if kind == "people":
-        people = [T["people_msgs/msg/Person"](name=str(i + 1), position=P(x=pos[i, 0], y=pos[i, 1], z=z),
-                                              velocity=P(x=vv[i, 0], y=vv[i, 1], z=0), reliability=1.0, tagnames=[], tags=[])
-                  for i in range(n)]
+        people = [
+            T["people_msgs/msg/Person"](
+                name=str(i + 1),
+                position=P(x=pos[i, 0], y=pos[i, 1], z=z),
+                velocity=P(x=vv[i, 0], y=vv[i, 1], z=0),
+                reliability=1.0,
+                tagnames=[],
+                tags=[],
+            )
+            for i in range(n)
+        ]
         return "people_msgs/msg/People", T["people_msgs/msg/People"](header=w.header(ns, frame), people=people)
     raise ValueError(kind)
 

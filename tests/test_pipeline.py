@@ -122,7 +122,7 @@ def _uniform_field(u: float, v: float) -> FlowField:
     grid = Grid(-10.0, -6.0, 0.25, 80, 48)  # x -10..10, y -6..6
     T = 3
     known = np.zeros((T, grid.ny, grid.nx), dtype=bool)
-    xs, ys = grid.mesh()
+    _xs, ys = grid.mesh()
     band = np.abs(ys - 1.0) < 2.0  # the crowd walks in a 4 m band around y = 1
     known[:] = band
     U = np.where(known, u, 0).astype(np.float32)

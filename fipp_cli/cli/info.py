@@ -44,9 +44,13 @@ def command(recording: str, fmt: str | None, dt: float | None, config_path: str 
         click.echo(f"  {'topic'.ljust(w)}  {'type'.ljust(wt)}  {'count':>7}  {'rate':>8}  frame_id")
         for t in info["topics"]:
             rate = f"{t['rate_hz']:.2f} Hz" if t["rate_hz"] else "-"
-            click.echo(f"  {t['name'].ljust(w)}  {t['type'].ljust(wt)}  {t['count']:>7}  {rate:>8}  {t['frame_id'] or '-'}")
+            click.echo(
+                f"  {t['name'].ljust(w)}  {t['type'].ljust(wt)}  {t['count']:>7}  {rate:>8}  {t['frame_id'] or '-'}"
+            )
     else:
-        click.echo(f"  rows      {info['rows']} positions of {info['people']} people in {info['frames']} frames "
-                   f"(velocities: {info['velocity_source']})")
+        click.echo(
+            f"  rows      {info['rows']} positions of {info['people']} people in {info['frames']} frames "
+            f"(velocities: {info['velocity_source']})"
+        )
     click.echo(f"  tracks    {info['tracks_topic'] or '-'}  ({info['tracks_why']})")
     click.echo(f"  clouds    {info['cloud_topic'] or '-'}  ({info['cloud_why']})")

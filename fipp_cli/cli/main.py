@@ -46,7 +46,7 @@ class FippGroup(click.Group):
             where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
             click.echo(f"fipp: error: {where}{exc.strerror or exc}", err=True)
             ctx.exit(EXIT_BAD_INPUT)
-        except Exception as exc:  # noqa: BLE001 - the last line of defence
+        except Exception as exc:
             if debug:
                 traceback.print_exc()
             click.echo(

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any
 
 from .. import layout
 
@@ -54,7 +55,7 @@ def validate_lines(s: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def plan_lines(outcome: "PlanOutcome") -> list[str]:
+def plan_lines(outcome: PlanOutcome) -> list[str]:
     """``fipp plan``: the frame planned on, the path and its baseline, the files written."""
     problem, main = outcome.problem, outcome.main
     g = problem.grid
@@ -90,7 +91,7 @@ def report_lines(outputs: Mapping[str, str]) -> list[str]:
             f"also     {', '.join(Path(p).name for k, p in outputs.items() if k != 'html')}"]
 
 
-def batch_lines(batch: "BatchResult") -> list[str]:
+def batch_lines(batch: BatchResult) -> list[str]:
     """``fipp run``: one line per report (with the validation verdict), the MCAP, the index."""
     lines = []
     for r in batch.results:

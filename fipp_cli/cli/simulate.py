@@ -41,27 +41,70 @@ _SETTINGS: dict[str, str] = {
               help="Crowd layout (default single-flow). replay needs --trajectories and --table-format.")
 @click.option("--trajectories", type=click.Path(dir_okay=False), default=None,
               help="replay: trajectory table to move the pedestrians along (ETH/UCY, HERMES, THOR, CSV).")
-@click.option("--table-format", type=click.Choice(TABLE_FORMATS), default=None, help="replay: format of --trajectories.")
-@click.option("--dt", type=float, default=None,
-              help="replay: seconds between consecutive frame numbers of the table (needed for ETH/UCY, e.g. 0.4).")
-@click.option("--start", type=float, default=None, help="replay: seconds after the table's first time to start at (default 0).")
+@click.option(
+    "--table-format", type=click.Choice(TABLE_FORMATS), default=None, help="replay: format of --trajectories."
+)
+@click.option(
+    "--dt",
+    type=float,
+    default=None,
+    help="replay: seconds between consecutive frame numbers of the table (needed for ETH/UCY, e.g. 0.4).",
+)
+@click.option(
+    "--start", type=float, default=None, help="replay: seconds after the table's first time to start at (default 0)."
+)
 @click.option("--duration", type=float, default=None, help="Seconds to simulate (default 30).")
-@click.option("--rate", type=float, default=None, help="Frames per second: LiDAR revolutions, tf, tracks, ground truth (default 10).")
-@click.option("--cloud-rate", type=float, default=None,
-              help="Point clouds written per second (default: every frame). The tracker still sees every frame.")
-@click.option("--pedestrians", type=int, default=None, help="Generated scenarios: people in the area at any time (default 40).")
-@click.option("--seed", type=int, default=None, help="Random seed; the same seed and settings give the same recording (default 0).")
-@click.option("--lidar", type=click.Choice(["vlp16", "none"]), default=None,
-              help="vlp16: 16 rings over -15..+15 deg; none: no clouds, tracks of everyone within range.")
-@click.option("--azimuth-step", type=float, default=None, help="Degrees between LiDAR columns (default 0.2, VLP-16 at 10 Hz).")
+@click.option(
+    "--rate",
+    type=float,
+    default=None,
+    help="Frames per second: LiDAR revolutions, tf, tracks, ground truth (default 10).",
+)
+@click.option(
+    "--cloud-rate",
+    type=float,
+    default=None,
+    help="Point clouds written per second (default: every frame). The tracker still sees every frame.",
+)
+@click.option(
+    "--pedestrians", type=int, default=None, help="Generated scenarios: people in the area at any time (default 40)."
+)
+@click.option(
+    "--seed",
+    type=int,
+    default=None,
+    help="Random seed; the same seed and settings give the same recording (default 0).",
+)
+@click.option(
+    "--lidar",
+    type=click.Choice(["vlp16", "none"]),
+    default=None,
+    help="vlp16: 16 rings over -15..+15 deg; none: no clouds, tracks of everyone within range.",
+)
+@click.option(
+    "--azimuth-step", type=float, default=None, help="Degrees between LiDAR columns (default 0.2, VLP-16 at 10 Hz)."
+)
 @click.option("--range", "max_range", type=float, default=None, help="Maximum LiDAR range in metres (default 100).")
-@click.option("--robot", type=click.Choice(["static", "moving"]), default=None,
-              help="static: the robot stands among the crowd; moving: it drives a rounded-rectangle loop at 0.6 m/s.")
-@click.option("--tracks-frame", type=click.Choice(["velodyne", "map"]), default=None,
-              help="Frame of the tracker's output (default velodyne, like a tracker on the robot; needs tf to place).")
-@click.option("--format", "fmt", type=click.Choice(CONTAINER_FORMATS), default=None,
-              help="Container (default bag): bag = ROS1 LZ4 bag, ros2 = ROS2 bag folder with mcap storage, "
-                   "ros2-sqlite3, mcap = bare MCAP (cdr), mcap-ros1 = bare MCAP (ros1 encoding).")
+@click.option(
+    "--robot",
+    type=click.Choice(["static", "moving"]),
+    default=None,
+    help="static: the robot stands among the crowd; moving: it drives a rounded-rectangle loop at 0.6 m/s.",
+)
+@click.option(
+    "--tracks-frame",
+    type=click.Choice(["velodyne", "map"]),
+    default=None,
+    help="Frame of the tracker's output (default velodyne, like a tracker on the robot; needs tf to place).",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(CONTAINER_FORMATS),
+    default=None,
+    help="Container (default bag): bag = ROS1 LZ4 bag, ros2 = ROS2 bag folder with mcap storage, "
+    "ros2-sqlite3, mcap = bare MCAP (cdr), mcap-ros1 = bare MCAP (ros1 encoding).",
+)
 @config_option
 @json_option
 def command(output: str, config_path: str | None, as_json: bool, **options: Any) -> None:
@@ -106,9 +149,13 @@ def command(output: str, config_path: str | None, as_json: bool, **options: Any)
         echo_json(result.to_dict())
         return
     click.echo(f"{result.path}")
-    click.echo(f"  format       {result.format}, scenario {result.scenario}, {result.duration_s:g} s, {result.frames} frames")
-    click.echo(f"  pedestrians  {result.pedestrians} in all, {result.mean_present:.1f} present and "
-               f"{result.mean_tracked:.1f} tracked per frame on average")
+    click.echo(
+        f"  format       {result.format}, scenario {result.scenario}, {result.duration_s:g} s, {result.frames} frames"
+    )
+    click.echo(
+        f"  pedestrians  {result.pedestrians} in all, {result.mean_present:.1f} present and "
+        f"{result.mean_tracked:.1f} tracked per frame on average"
+    )
     if result.clouds:
         click.echo(f"  clouds       {result.clouds}, {result.mean_points_per_cloud:.0f} points each on average")
     for topic, n in result.messages.items():
@@ -128,7 +175,9 @@ def _pick_format(path: str, given: str | None, configured: str) -> str:
         fits = ("ros2", "ros2-sqlite3")
     if given is not None:
         if given not in fits:
-            raise UsageError(f"--format {given} does not fit the output name {path} "
-                             "(.bag for bag, .mcap for mcap/mcap-ros1, a folder name for ros2/ros2-sqlite3)")
+            raise UsageError(
+                f"--format {given} does not fit the output name {path} "
+                "(.bag for bag, .mcap for mcap/mcap-ros1, a folder name for ros2/ros2-sqlite3)"
+            )
         return given
     return configured if configured in fits else fits[0]

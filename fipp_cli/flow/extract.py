@@ -3,21 +3,23 @@
 Per frame: pedestrians are mapped to grid cells, the chosen model (``fipp_cli.flow.models``)
 gives a velocity at every cell with someone within ``h`` (fresh, in view or not: the tracker
 sees them), visible cells with nobody near are zeroed (``paper``, or ``empty_cells: zero``)
-or held, and a cell without a fresh estimate keeps its last one for ``memory_s`` seconds. Frames are processed in time order, streaming, so
+or held, and a cell without a fresh estimate keeps its last one for ``memory_s`` seconds. Frames are
+processed in time order, streaming, so
 only the output frames are held in memory.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
+from .. import layout
 from ..config import FippConfig
 from ..config.extract import ExtractConfig
 from ..errors import BadInputError, UsageError
-from .. import layout
 from ..schema import VisibilityMap
 from ..session import Session
 from ..tracks import Tracks, finite_difference_velocities
@@ -40,8 +42,12 @@ def grid_for(tracks: Tracks, cfg: ExtractConfig, visibility: VisibilityMap | Non
         rows, cols = np.nonzero(visibility.observed_ever)
         if len(rows):
             r = vgrid.resolution
-            box = (vgrid.x0 + cols.min() * r, vgrid.x0 + (cols.max() + 1) * r,
-                   vgrid.y0 + rows.min() * r, vgrid.y0 + (rows.max() + 1) * r)
+            box = (
+                vgrid.x0 + cols.min() * r,
+                vgrid.x0 + (cols.max() + 1) * r,
+                vgrid.y0 + rows.min() * r,
+                vgrid.y0 + (rows.max() + 1) * r,
+            )
     if box is None:
         xy = tracks.table[["x", "y"]].to_numpy(dtype=np.float64)
         xy = xy[np.isfinite(xy).all(axis=1)]
@@ -211,7 +217,7 @@ def _rows(tracks: Tracks, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray, n
         ids = tab["id"].to_numpy()
         cut = np.flatnonzero(np.diff(ids)) + 1
         extra_t, extra_p, extra_v = [], [], []
-        for a, b in zip(np.r_[0, cut], np.r_[cut, len(t)]):  # one numpy pass per track
+        for a, b in zip(np.r_[0, cut], np.r_[cut, len(t)], strict=False):  # one numpy pass per track
             tt = t[a:b]
             if len(tt) < 2:
                 continue

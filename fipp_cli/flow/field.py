@@ -127,7 +127,7 @@ class FlowField:
         )
 
     @classmethod
-    def load(cls, path: str | Path) -> "FlowField":
+    def load(cls, path: str | Path) -> FlowField:
         """Read a ``flow.npz`` written by :meth:`save`."""
         path = Path(path)
         try:

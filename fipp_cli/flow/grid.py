@@ -52,7 +52,7 @@ class Grid:
         return bool(inside[0])
 
     @classmethod
-    def covering(cls, xmin: float, xmax: float, ymin: float, ymax: float, resolution: float) -> "Grid":
+    def covering(cls, xmin: float, xmax: float, ymin: float, ymax: float, resolution: float) -> Grid:
         """The smallest grid of this resolution, aligned to multiples of it, covering the box."""
         x0 = np.floor(xmin / resolution) * resolution
         y0 = np.floor(ymin / resolution) * resolution
@@ -69,7 +69,7 @@ class Grid:
         }
 
     @classmethod
-    def from_arrays(cls, z: "dict[str, np.ndarray]") -> "Grid":
+    def from_arrays(cls, z: dict[str, np.ndarray]) -> Grid:
         ny, nx = (int(v) for v in z["grid_shape"])
         x0, y0 = (float(v) for v in z["grid_origin"])
         return cls(x0, y0, float(z["grid_resolution"]), nx, ny)

@@ -92,7 +92,7 @@ class TfBuffer:
         if self.source == "none":
             self.source = "odometry"
 
-    def finalize(self) -> "TfBuffer":
+    def finalize(self) -> TfBuffer:
         """Sort the transforms collected so far into interpolable edges (call again after more ``add``)."""
         if not self._dirty:
             return self
@@ -144,7 +144,8 @@ class TfBuffer:
                     q.append(n)
         if target not in prev:
             known = ", ".join(sorted(self._adj)) or "none"
-            raise TransformError(f"no transform from frame '{source}' to '{target}' in the recording (frames with tf: {known})")
+            raise TransformError(
+                f"no transform from frame '{source}' to '{target}' in the recording (frames with tf: {known})")
         path = []
         f = target
         while prev[f] is not None:

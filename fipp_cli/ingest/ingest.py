@@ -8,9 +8,10 @@ one at a time into the visibility accumulator. Clouds are never stored.
 from __future__ import annotations
 
 import datetime as _dt
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -19,22 +20,22 @@ from .. import __version__
 from ..config import FippConfig
 from ..errors import BadInputError, TransformError
 from ..flow.grid import Grid
+from ..layout import POSES as POSES_FILE
+from ..layout import TRACKS as TRACKS_FILE
+from ..layout import VISIBILITY as VISIBILITY_FILE
 from ..recordings.base import Message, RecordingReader, TopicInfo
 from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, TrackBatch, decode_tracks, stamp_ns
 from ..recordings.pointcloud import cloud_to_array
 from ..recordings.registry import detect_format
 from ..recordings.tables import read_table
-from ..layout import POSES as POSES_FILE
-from ..layout import TRACKS as TRACKS_FILE
-from ..layout import VISIBILITY as VISIBILITY_FILE
 from ..schema import SCHEMA_VERSION, SessionInfo
 from ..session import (
     Session,
     file_hash,
     staged_dir,
-    write_tracks_atomic,
     write_npz_streamed,
     write_parquet_atomic,
+    write_tracks_atomic,
 )
 from ..tracks import Tracks, make_table
 from .frames import TfBuffer
@@ -124,7 +125,8 @@ class _CloudStream:
                 ready_until[f] = 2**62
                 continue
             try:
-                ready_until[f] = 2**62 if self.buf.is_static_path(self.fixed, f) else self.buf.coverage(self.fixed, f)[1]
+                static = self.buf.is_static_path(self.fixed, f)
+                ready_until[f] = 2**62 if static else self.buf.coverage(self.fixed, f)[1]
             except TransformError:
                 ready_until[f] = -(2**62)  # not connected (yet): wait, or fail when final
         take = [p for p in self.pending if p[0] <= ready_until[p[1]]]
@@ -138,8 +140,10 @@ class _CloudStream:
                 R, t = self.buf.lookup(self.fixed, f, stamps)
             except TransformError as exc:
                 raise TransformError(f"cannot place point clouds in '{self.fixed}': {exc.message}", self.path) from None
-            for (ns, _, arr), Rk, tk in zip(sel, R, t):
-                self.spool.add(ns / 1e9, np.ascontiguousarray(Rk), np.ascontiguousarray(tk), arr["x"], arr["y"], arr["z"])
+            for (ns, _, arr), Rk, tk in zip(sel, R, t, strict=False):
+                self.spool.add(
+                    ns / 1e9, np.ascontiguousarray(Rk), np.ascontiguousarray(tk), arr["x"], arr["y"], arr["z"]
+                )
 
 
 @dataclass(frozen=True)
@@ -172,7 +176,9 @@ class _Visibility:
     streamed: dict[str, tuple[Path, np.dtype[Any], tuple[int, ...]]]
 
 
-def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippConfig, progress: Progress) -> IngestResult:
+def _ingest_recording(
+    reader: RecordingReader, path: Path, out: Path, cfg: FippConfig, progress: Progress
+) -> IngestResult:
     """One streaming pass over an open recording, then the session folder written at once."""
     icfg = cfg.ingest
     topics = reader.topics()
@@ -190,8 +196,9 @@ def _ingest_recording(reader: RecordingReader, path: Path, out: Path, cfg: FippC
             _place_remaining_clouds(clouds, fixed, path)
         tracks = _place_tracks(batches, buf, fixed, path, icfg.track_velocity == "frame")
         tracks = _drop_short(tracks, icfg.min_track_points, path)
-        info = _recording_info(reader, path, cfg, hasher.result(), fixed, tracks, plan, len(batches), track_frames,
-                               buf.source, topics)
+        info = _recording_info(
+            reader, path, cfg, hasher.result(), fixed, tracks, plan, len(batches), track_frames, buf.source, topics
+        )
         visibility = _finish_visibility(clouds, tracks, cfg, path)
         info["cloud"] = _cloud_info(clouds, visibility, plan.cloud, cfg)
         progress(plan.total, plan.total)
@@ -216,15 +223,24 @@ def _plan_topics(topics: list[TopicInfo], tracks_topic: str | None, cloud_topic:
     counts = {t.name: t.count for t in topics}
     n_clouds = counts.get(cloud.topic, 0) if cloud.topic else 0
     return _TopicPlan(
-        tracks=tracks, cloud=cloud,
+        tracks=tracks,
+        cloud=cloud,
         tf_topics=[t.name for t in topics if t.msgtype in TF_TYPES],
         odometry_topics=[t.name for t in topics if t.msgtype in ODOMETRY_TYPES],
-        n_clouds=n_clouds, total=counts.get(tracks.topic, 0) + n_clouds,
+        n_clouds=n_clouds,
+        total=counts.get(tracks.topic, 0) + n_clouds,
     )
 
 
-def _stream_messages(reader: RecordingReader, plan: _TopicPlan, buf: TfBuffer, clouds: _CloudStream | None,
-                     use_log: bool, path: Path, progress: Progress) -> list[TrackBatch]:
+def _stream_messages(
+    reader: RecordingReader,
+    plan: _TopicPlan,
+    buf: TfBuffer,
+    clouds: _CloudStream | None,
+    use_log: bool,
+    path: Path,
+    progress: Progress,
+) -> list[TrackBatch]:
     """The pass: track batches collected, tf (or odometry without tf) buffered, clouds reduced
     in batches as their transform arrives. Returns the track batches (at least one)."""
     batches: list[TrackBatch] = []
@@ -259,7 +275,9 @@ def _push_cloud(clouds: _CloudStream, message: Message, use_log: bool, path: Pat
         raise BadInputError(f"point cloud {len(clouds.spool) + len(clouds.pending)}: {exc}", path) from None
     if cloud.dtype.names is None or not {"x", "y", "z"} <= set(cloud.dtype.names):
         raise BadInputError("point cloud lacks x/y/z fields", path)
-    clouds.push(message.log_ns if use_log else stamp_ns(message.msg.header), message.msg.header.frame_id.lstrip("/"), cloud)
+    clouds.push(
+        message.log_ns if use_log else stamp_ns(message.msg.header), message.msg.header.frame_id.lstrip("/"), cloud
+    )
 
 
 def _reduce_cloud_batch(clouds: _CloudStream, buf: TfBuffer, batches: list[TrackBatch]) -> None:
@@ -276,14 +294,25 @@ def _place_remaining_clouds(clouds: _CloudStream, fixed: str, path: Path) -> Non
     if clouds.fixed is not None and clouds.fixed != fixed:
         raise TransformError(
             f"the fixed frame changed from '{clouds.fixed}' to '{fixed}' as tf arrived; name one with --fixed-frame",
-            path)
+            path,
+        )
     clouds.fixed = fixed
     clouds.flush(final=True)
 
 
-def _recording_info(reader: RecordingReader, path: Path, cfg: FippConfig, digest: str, fixed: str, tracks: Tracks,
-                    plan: _TopicPlan, messages: int, track_frames: list[str], tf_source: str,
-                    topics: list[TopicInfo]) -> dict[str, Any]:
+def _recording_info(
+    reader: RecordingReader,
+    path: Path,
+    cfg: FippConfig,
+    digest: str,
+    fixed: str,
+    tracks: Tracks,
+    plan: _TopicPlan,
+    messages: int,
+    track_frames: list[str],
+    tf_source: str,
+    topics: list[TopicInfo],
+) -> dict[str, Any]:
     """session.json of a recording (without ``cloud``): source, configuration, frame, time,
     tracks, tf, topics and the ingest stage's hashes."""
     info = _base_info(path, reader.format, reader.storage, reader.encoding, digest)
@@ -306,19 +335,25 @@ def _finish_visibility(clouds: _CloudStream | None, tracks: Tracks, cfg: FippCon
     return _Visibility(arrays, streamed)
 
 
-def _cloud_info(clouds: _CloudStream | None, visibility: _Visibility | None, choice: TopicChoice,
-                cfg: FippConfig) -> dict[str, Any] | None:
+def _cloud_info(
+    clouds: _CloudStream | None, visibility: _Visibility | None, choice: TopicChoice, cfg: FippConfig
+) -> dict[str, Any] | None:
     """session.json's ``cloud``: topic, frames, grid and static obstacles (None without clouds)."""
     if clouds is None or visibility is None:
         return None
-    return {"topic": choice.topic, "frames": len(clouds.spool), "frame_id": clouds.frame_id,
-            "grid_shape": [int(v) for v in visibility.arrays["grid_shape"]],
-            "resolution_m": cfg.ingest.visibility.resolution_m,
-            "static_obstacle_cells": int(visibility.arrays["obstacles"].sum())}
+    return {
+        "topic": choice.topic,
+        "frames": len(clouds.spool),
+        "frame_id": clouds.frame_id,
+        "grid_shape": [int(v) for v in visibility.arrays["grid_shape"]],
+        "resolution_m": cfg.ingest.visibility.resolution_m,
+        "static_obstacle_cells": int(visibility.arrays["obstacles"].sum()),
+    }
 
 
-def _write_recording_session(out: Path, tracks: Tracks, info: dict[str, Any], clouds: _CloudStream | None,
-                             visibility: _Visibility | None) -> None:
+def _write_recording_session(
+    out: Path, tracks: Tracks, info: dict[str, Any], clouds: _CloudStream | None, visibility: _Visibility | None
+) -> None:
     """Tracks, robot poses and visibility (when there are clouds) and session.json, all at
     once; a visibility left from an earlier ingest is removed."""
     with staged_dir(out) as tmp:
@@ -339,12 +374,19 @@ def _lay_grid(spool: VisibilitySpool, tracks: Tracks, cfg: FippConfig, path: Pat
     tt = tracks.table
     xmin, xmax, ymin, ymax = spool.extent()
     m = vcfg.margin_m
-    grid = Grid.covering(min(xmin, tt["x"].min() - m), max(xmax, tt["x"].max() + m),
-                         min(ymin, tt["y"].min() - m), max(ymax, tt["y"].max() + m), vcfg.resolution_m)
+    grid = Grid.covering(
+        min(xmin, tt["x"].min() - m),
+        max(xmax, tt["x"].max() + m),
+        min(ymin, tt["y"].min() - m),
+        max(ymax, tt["y"].max() + m),
+        vcfg.resolution_m,
+    )
     if grid.nx * grid.ny > MAX_GRID_CELLS:
         raise BadInputError(
             f"the visibility grid would have {grid.nx}x{grid.ny} cells; raise "
-            "ingest.visibility.resolution_m or lower max_range_m", path)
+            "ingest.visibility.resolution_m or lower max_range_m",
+            path,
+        )
     return grid
 
 
@@ -365,7 +407,7 @@ def _people_lookup(tracks: Tracks) -> Callable[[float], np.ndarray]:
             j -= 1
         if abs(times[j] - t) > 0.25:
             return np.zeros((0, 2))
-        return xy[start[j]:end[j]]
+        return xy[start[j] : end[j]]
 
     return at
 
@@ -478,8 +520,14 @@ def _base_info(path: Path, fmt: str, storage: str, encoding: str, digest: str) -
         "schema_version": SCHEMA_VERSION,
         "fipp_version": __version__,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "source": {"path": str(path.resolve()), "format": fmt, "storage": storage, "encoding": encoding,
-                   "size_bytes": _size(path), "sha256_16": digest},
+        "source": {
+            "path": str(path.resolve()),
+            "format": fmt,
+            "storage": storage,
+            "encoding": encoding,
+            "size_bytes": _size(path),
+            "sha256_16": digest,
+        },
     }
 
 
@@ -493,7 +541,9 @@ def _time_info(start_s: float, end_s: float, source: str) -> dict[str, Any]:
     return {"start_s": float(start_s), "end_s": float(end_s), "duration_s": float(end_s - start_s), "source": source}
 
 
-def _tracks_info(tracks: Tracks, choice: TopicChoice | None, messages: int | None, frame: str, transformed: bool) -> dict[str, Any]:
+def _tracks_info(
+    tracks: Tracks, choice: TopicChoice | None, messages: int | None, frame: str, transformed: bool
+) -> dict[str, Any]:
     df = tracks.table
     return {
         "topic": choice.topic if choice else None,

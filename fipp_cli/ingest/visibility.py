@@ -10,7 +10,8 @@ static obstacle.
 
 Each scan is reduced at once (compiled loop, see ``scan.py``) to the reach of each azimuth
 sector and a bitmap of obstacle candidates in a sensor-centred stencil, which are spooled
-to a temporary file; the clouds themselves are dropped. When the stream ends, the grid is laid over everything seen and the spool is
+to a temporary file; the clouds themselves are dropped. When the stream ends, the grid is laid over everything
+seen and the spool is
 replayed into global per-frame masks. Memory stays flat however long the recording.
 """
 
@@ -18,8 +19,8 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -69,8 +70,22 @@ class VisibilitySpool:
         if len(self._wbuf) < len(x):
             self._wbuf = np.zeros((max(len(x), 2 * len(self._wbuf)), 3))
         c, st = self.cfg, self.stencil
-        scan_kernel(x, y, z, R, t, c.resolution_m, c.max_range_m, c.azimuth_bins, st.rc,
-                    c.ground_max_z_m, c.obstacle_max_z_m, self._reach2, self._wbuf, self._hits)
+        scan_kernel(
+            x,
+            y,
+            z,
+            R,
+            t,
+            c.resolution_m,
+            c.max_range_m,
+            c.azimuth_bins,
+            st.rc,
+            c.ground_max_z_m,
+            c.obstacle_max_z_m,
+            self._reach2,
+            self._wbuf,
+            self._hits,
+        )
         os.pwrite(self._fd, self._reach2.astype(np.float32).tobytes() + self._hits.tobytes(), k * self._rec)
 
     @property
@@ -82,10 +97,16 @@ class VisibilitySpool:
         """(xmin, xmax, ymin, ymax) covered by the stencils of every scan."""
         cells = np.asarray(self._cells, dtype=np.int64).reshape(-1, 2)
         res, rc = self.cfg.resolution_m, self.stencil.rc
-        return ((cells[:, 0].min() - rc) * res, (cells[:, 0].max() + rc + 1) * res,
-                (cells[:, 1].min() - rc) * res, (cells[:, 1].max() + rc + 1) * res)
+        return (
+            (cells[:, 0].min() - rc) * res,
+            (cells[:, 0].max() + rc + 1) * res,
+            (cells[:, 1].min() - rc) * res,
+            (cells[:, 1].max() + rc + 1) * res,
+        )
 
-    def finish(self, grid: Grid, people_at: Callable[[float], np.ndarray]) -> tuple[dict[str, np.ndarray], dict[str, tuple]]:
+    def finish(
+        self, grid: Grid, people_at: Callable[[float], np.ndarray]
+    ) -> tuple[dict[str, np.ndarray], dict[str, tuple]]:
         """Replay the spool onto ``grid``; ``people_at(t)`` gives tracked (m, 2) positions.
 
         Returns the small arrays of visibility.npz and, for ``write_npz_streamed``, the
@@ -102,7 +123,7 @@ class VisibilitySpool:
         hit_count = np.zeros(ncell, np.int32)
         gx0 = int(round(grid.x0 / grid.resolution))
         gy0 = int(round(grid.y0 / grid.resolution))
-        clear2 = self.cfg.person_clearance_m ** 2
+        clear2 = self.cfg.person_clearance_m**2
         chunk = max(1, min(n, (8 << 20) // max(out_nb, self._rec)))  # about 8 MB per read and write
         try:
             for k0 in range(0, n, chunk):
@@ -110,16 +131,34 @@ class VisibilitySpool:
                 m = k1 - k0
                 raw = np.frombuffer(os.pread(self._fd, m * self._rec, k0 * self._rec), np.uint8).reshape(m, self._rec)
                 reach2 = np.ascontiguousarray(raw[:, : 4 * bins]).view(np.float32).astype(np.float64)
-                hits = np.ascontiguousarray(raw[:, 4 * bins:])
+                hits = np.ascontiguousarray(raw[:, 4 * bins :])
                 cells = np.asarray(self._cells[k0:k1], dtype=np.int64).reshape(m, 2)
                 people = [people_at(self._poses[k][0]) for k in range(k0, k1)]
                 off = np.zeros(m + 1, np.int64)
                 off[1:] = np.cumsum([len(p) for p in people])
                 pxy = np.concatenate(people).astype(np.float64) if off[-1] else np.zeros((0, 2))
                 rows = np.zeros((m, out_nb), np.uint8)
-                replay_kernel(reach2, hits, st.index, st.range, st.sector, st.resolution,
-                              cells[:, 0] - rc - gx0, cells[:, 1] - rc - gy0, side, grid.nx, grid.ny,
-                              grid.x0, grid.y0, off, pxy, clear2, rows, obs_count, hit_count)
+                replay_kernel(
+                    reach2,
+                    hits,
+                    st.index,
+                    st.range,
+                    st.sector,
+                    st.resolution,
+                    cells[:, 0] - rc - gx0,
+                    cells[:, 1] - rc - gy0,
+                    side,
+                    grid.nx,
+                    grid.ny,
+                    grid.x0,
+                    grid.y0,
+                    off,
+                    pxy,
+                    clear2,
+                    rows,
+                    obs_count,
+                    hit_count,
+                )
                 os.write(fd, rows.tobytes())
         finally:
             os.close(fd)

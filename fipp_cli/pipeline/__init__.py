@@ -74,7 +74,7 @@ def open_or_ingest(target: str | Path, out: str | Path | None, cfg: FippConfig, 
     return run_stages(target, cfg, until="ingest", out=out, fmt=fmt, bars=bars).session
 
 
-def ensure_flow(session: Session, cfg: FippConfig, bars: StageBars | None = None) -> "FlowField":
+def ensure_flow(session: Session, cfg: FippConfig, bars: StageBars | None = None) -> FlowField:
     """The session's flow field: loaded when current, else extracted and written."""
     res = run_stages(session, cfg, until="extract", bars=bars)
     if "extract" in res.outputs:

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import glob
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from .. import layout
 from ..config import FippConfig
@@ -124,7 +125,7 @@ def run_batch(recordings: tuple[str, ...], out: str | Path | None, cfg: FippConf
                                else [Path(out) if out is not None else None])
     results: list[RunResult] = []
     failures: list[tuple[Path, FippError]] = []
-    for i, (rec, dest) in enumerate(zip(paths, outs)):
+    for i, (rec, dest) in enumerate(zip(paths, outs, strict=False)):
         if on_recording is not None:
             on_recording(i, len(paths), rec, is_batch)
         try:

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import time
+from collections.abc import Callable, Collection, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Collection, Iterator, Mapping
+from typing import Any
 
 from .. import layout
 from ..config import FippConfig
@@ -236,7 +237,7 @@ def _resolve(target: str | Path | Session, out: str | Path | None) -> tuple[Sess
         if out is not None and Path(out).resolve() != path.resolve():
             raise BadInputError("is a session already; -o only applies when the input is a recording", path)
         session = Session(path).require()
-        session.info  # a session.json that does not fit the schema fails here, naming the key  # noqa: B018
+        _ = session.info  # a session.json that does not fit the schema fails here, naming the key
         return session, None
     if not path.exists():
         raise BadInputError("no such file or folder", path)

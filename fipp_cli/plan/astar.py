@@ -34,7 +34,7 @@ def _less(fa: float, ha: float, fb: float, hb: float) -> bool:
 
 
 @numba.njit(cache=True, inline="always")
-def _up(H, pos, i):  # noqa: ANN001, ANN202 - numba
+def _up(H, pos, i):
     """Sift slot i up in the packed heap H (rows f, h, node)."""
     f = H[i, 0]
     h = H[i, 1]
@@ -56,7 +56,7 @@ def _up(H, pos, i):  # noqa: ANN001, ANN202 - numba
 
 
 @numba.njit(cache=True, inline="always")
-def _down(H, pos, i, size):  # noqa: ANN001, ANN202 - numba
+def _down(H, pos, i, size):
     """Sift slot i down in the packed heap H."""
     f = H[i, 0]
     h = H[i, 1]
@@ -90,7 +90,7 @@ def astar_kernel(
     mode: int, prm: np.ndarray, x0: float, y0: float, res: float,
     hmode: int, hscale: float, lmax: float,
     sy: int, sx: int, gy: int, gx: int,
-):  # noqa: ANN201 - numba
+):
     """A* from (sy, sx) to (gy, gx); returns (cost, path (n, 2), expanded).
 
     Indexed 4-ary heap keyed by (f, h) with decrease-key: each cell is in the heap at most

@@ -201,7 +201,7 @@ def edge_cost_array(
     return out
 
 
-def csr_graph(costs: np.ndarray, table: np.ndarray):  # noqa: ANN201 - scipy type
+def csr_graph(costs: np.ndarray, table: np.ndarray):
     """The (N, N) sparse matrix of the moves in ``costs`` (for scipy.sparse.csgraph)."""
     from scipy.sparse import csr_matrix
 

@@ -61,7 +61,7 @@ class LaoResult:
 
 
 @numba.njit(cache=True)
-def _build_mdp(costs, u, v, table, ux, uy, pmax, vdrift):  # noqa: ANN001, ANN202 - numba
+def _build_mdp(costs, u, v, table, ux, uy, pmax, vdrift):
     K, ny, nx = costs.shape
     N = ny * nx
     succ = np.full((K, N), -1, dtype=np.int64)
@@ -121,7 +121,7 @@ def build_mdp(
 
 
 @numba.njit(cache=True, inline="always")
-def _backup(a, succ, drift, pd, cost, V):  # noqa: ANN001, ANN202 - numba
+def _backup(a, succ, drift, pd, cost, V):
     K = succ.shape[0]
     best = np.inf
     arg = -1
@@ -138,7 +138,7 @@ def _backup(a, succ, drift, pd, cost, V):  # noqa: ANN001, ANN202 - numba
 
 
 @numba.njit(cache=True)
-def heuristic_values(shape_y, shape_x, hmode, gy, gx, res, scale, lmax):  # noqa: ANN001, ANN201
+def heuristic_values(shape_y, shape_x, hmode, gy, gx, res, scale, lmax):
     """Heuristic of every cell (flattened)."""
     out = np.empty(shape_y * shape_x)
     for iy in range(shape_y):
@@ -148,7 +148,7 @@ def heuristic_values(shape_y, shape_x, hmode, gy, gx, res, scale, lmax):  # noqa
 
 
 @numba.njit(cache=True)
-def hmin_kernel(succ, dcost, cost, table, nx, goal, start, factor, floor_h):  # noqa: ANN001, ANN201 - numba
+def hmin_kernel(succ, dcost, cost, table, nx, goal, start, factor, floor_h):
     """Cost to the goal when the robot may pick each move's outcome (Dijkstra backwards).
 
     The expected cost of a move is at least that of its cheaper outcome, so this
@@ -218,7 +218,7 @@ def hmin_kernel(succ, dcost, cost, table, nx, goal, start, factor, floor_h):  # 
 
 
 @numba.njit(cache=True)
-def _check(succ, drift, pd, cost, V, policy, expanded, stamp, stack, start, goal, mark):  # noqa: ANN001, ANN202
+def _check(succ, drift, pd, cost, V, policy, expanded, stamp, stack, start, goal, mark):
     """Traverse the solution graph of ``policy`` from ``start`` without changing anything:
     (holds an unexpanded state, largest Bellman residual of the marked actions on it)."""
     top = 1
@@ -254,7 +254,7 @@ def _check(succ, drift, pd, cost, V, policy, expanded, stamp, stack, start, goal
 
 
 @numba.njit(cache=True)
-def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter, eager):  # noqa: ANN001, ANN201 - numba
+def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter, eager):
     """Improved LAO*; returns (V, policy, expanded, iterations, backups, converged).
 
     ``eager``: a tip met by the traversal is expanded and backed up on entry and the
@@ -262,7 +262,7 @@ def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter, eager):  # 
     or to known states); otherwise tips are expanded in postorder as in Hansen and
     Zilberstein's Table 4. Both keep values admissible and stop on the same test.
     """
-    K, N = succ.shape
+    _K, N = succ.shape
     V = h.copy()
     V[goal] = 0.0
     expanded = np.zeros(N, dtype=np.uint8)
@@ -350,9 +350,9 @@ def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter, eager):  # 
 
 
 @numba.njit(cache=True)
-def value_iteration_kernel(succ, drift, pd, cost, h, goal, eps, max_sweeps):  # noqa: ANN001, ANN201 - numba
+def value_iteration_kernel(succ, drift, pd, cost, h, goal, eps, max_sweeps):
     """Gauss-Seidel value iteration over every state (the baseline); returns (V, policy, sweeps)."""
-    K, N = succ.shape
+    _K, N = succ.shape
     V = h.copy()
     V[goal] = 0.0
     policy = np.full(N, -1, dtype=np.int64)
@@ -377,7 +377,7 @@ def value_iteration_kernel(succ, drift, pd, cost, h, goal, eps, max_sweeps):  # 
 
 
 @numba.njit(cache=True)
-def _likely_path(succ, drift, pd, policy, start, goal, nx):  # noqa: ANN001, ANN201 - numba
+def _likely_path(succ, drift, pd, policy, start, goal, nx):
     N = succ.shape[1]
     seen = np.zeros(N, dtype=np.uint8)
     out = np.empty((N, 2), dtype=np.int64)

@@ -152,12 +152,23 @@ def build_problem(
             )
         cell = (int(iy[0]), int(ix[0]))
         if blocked[cell]:
-            what = "a static obstacle" if obst[cell] else f"within {cfg.robot_radius_m:g} m (robot radius) of a static obstacle"
+            near = f"within {cfg.robot_radius_m:g} m (robot radius) of a static obstacle"
+            what = "a static obstacle" if obst[cell] else near
             raise BadInputError(f"{name} ({x:g}, {y:g}) m lies in {what}", where)
         cells.append(cell)
     return PlanProblem(
-        g, u.astype(np.float64), v.astype(np.float64), known.astype(bool), obst, blocked, int(k),
-        float(field_.times[k]), (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1])), cells[0], cells[1],
+        g,
+        u.astype(np.float64),
+        v.astype(np.float64),
+        known.astype(bool),
+        obst,
+        blocked,
+        int(k),
+        float(field_.times[k]),
+        (float(start[0]), float(start[1])),
+        (float(goal[0]), float(goal[1])),
+        cells[0],
+        cells[1],
         where,
     )
 
@@ -170,7 +181,10 @@ def _cost_setup(problem: PlanProblem, cfg: PlanConfig, cost_model: str, flow_wei
 
 
 def plan(
-    problem: PlanProblem, cfg: PlanConfig, planner: str | None = None, cost_model: str | None = None,
+    problem: PlanProblem,
+    cfg: PlanConfig,
+    planner: str | None = None,
+    cost_model: str | None = None,
     pedestrians: Pedestrians | None = None,
 ) -> Plan:
     """Run ``planner`` (default ``cfg.planner``) with ``cost_model`` (default ``cfg.cost``) and measure it.
@@ -196,36 +210,95 @@ def plan(
     hscale = hscale if hmode == C.H_PAPER else 1.0
     t0 = time.perf_counter()
     if planner in ("astar", "shortest"):
-        r = astar(free, problem.u, problem.v, m.table, m.length, m.ux, m.uy, mode, prm, g.x0, g.y0, g.resolution,
-                  hmode, hscale, problem.start_cell, problem.goal_cell)
+        r = astar(
+            free,
+            problem.u,
+            problem.v,
+            m.table,
+            m.length,
+            m.ux,
+            m.uy,
+            mode,
+            prm,
+            g.x0,
+            g.y0,
+            g.resolution,
+            hmode,
+            hscale,
+            problem.start_cell,
+            problem.goal_cell,
+        )
         if not r.found:
             raise NoPathError(_no_path(problem), problem.where)
         xy, cost, expanded = problem.cell_xy(r.cells), r.cost, r.expanded
     elif planner == "lao":
         costs = C.edge_cost_array(
-            free.astype(np.uint8), problem.u, problem.v, np.ones((1, 1)), m.table, m.length, m.ux, m.uy, mode, prm,
-            g.x0, g.y0, g.resolution, *problem.start_cell, *problem.goal_cell,
+            free.astype(np.uint8),
+            problem.u,
+            problem.v,
+            np.ones((1, 1)),
+            m.table,
+            m.length,
+            m.ux,
+            m.uy,
+            mode,
+            prm,
+            g.x0,
+            g.y0,
+            g.resolution,
+            *problem.start_cell,
+            *problem.goal_cell,
         )
         # a proper policy exists exactly when the goal is reachable (moves are symmetric)
-        reach = astar(free, problem.u, problem.v, m.table, m.length, m.ux, m.uy, C.MODE_FIPP, prm * [0, 1, 1],
-                      g.x0, g.y0, g.resolution, C.heuristic_for(cfg.connectivity, "fipp"), 1.0,
-                      problem.start_cell, problem.goal_cell)
+        reach = astar(
+            free,
+            problem.u,
+            problem.v,
+            m.table,
+            m.length,
+            m.ux,
+            m.uy,
+            C.MODE_FIPP,
+            prm * [0, 1, 1],
+            g.x0,
+            g.y0,
+            g.resolution,
+            C.heuristic_for(cfg.connectivity, "fipp"),
+            1.0,
+            problem.start_cell,
+            problem.goal_cell,
+        )
         if not reach.found:
             raise NoPathError(_no_path(problem), problem.where)
         mdp = build_mdp(costs, problem.u, problem.v, m.table, m.ux, m.uy, cfg.drift_max_prob, cfg.drift_speed_mps)
-        r = lao_star(mdp, problem.start_cell, problem.goal_cell, hmode, g.resolution, hscale,
-                     float(m.length.max() * g.resolution), cfg.lao_epsilon, cfg.lao_max_iterations)
+        r = lao_star(
+            mdp,
+            problem.start_cell,
+            problem.goal_cell,
+            hmode,
+            g.resolution,
+            hscale,
+            float(m.length.max() * g.resolution),
+            cfg.lao_epsilon,
+            cfg.lao_max_iterations,
+        )
         xy, cost, expanded = problem.cell_xy(r.cells), r.cost, r.expanded
         policy = r.policy.reshape(g.shape)
-        extra = {"lao_iterations": r.iterations, "lao_backups": r.backups, "lao_converged": r.converged,
-                 "most_likely_path_complete": r.path_complete, "policy_states": int((policy >= 0).sum())}
+        extra = {
+            "lao_iterations": r.iterations,
+            "lao_backups": r.backups,
+            "lao_converged": r.converged,
+            "most_likely_path_complete": r.path_complete,
+            "policy_states": int((policy >= 0).sum()),
+        }
     else:
         tr = RolloutPlanner(cfg.rollout, g, problem.blocked, cfg.robot_radius_m, problem.flow)
         rr = tr.run(problem.start_xy, problem.goal_xy, problem.time, pedestrians)
         if not rr.reached:
             raise NoPathError(
                 f"trajectory rollout did not reach the goal within {cfg.rollout.max_time_s:g} s "
-                f"(stopped {np.hypot(*(rr.xy[-1] - problem.goal_xy)):.2f} m from it)", problem.where
+                f"(stopped {np.hypot(*(rr.xy[-1] - problem.goal_xy)):.2f} m from it)",
+                problem.where,
             )
         xy, expanded, times = rr.xy, rr.arcs_evaluated, rr.times
         cost = float(rr.times[-1])
@@ -251,16 +324,35 @@ def warm_up() -> None:
     prm = np.array([1.0, 1.0, 1.0])
     for mode in (C.MODE_FIPP, C.MODE_PAPER):
         astar(free, z, z, m.table, m.length, m.ux, m.uy, mode, prm, 0.0, 0.0, 1.0, C.H_OCTILE, 1.0, (0, 0), (2, 2))
-    costs = C.edge_cost_array(free.astype(np.uint8), z, z, np.ones((1, 1)), m.table, m.length, m.ux, m.uy,
-                              C.MODE_FIPP, prm, 0.0, 0.0, 1.0, 0, 0, 2, 2)
+    costs = C.edge_cost_array(
+        free.astype(np.uint8),
+        z,
+        z,
+        np.ones((1, 1)),
+        m.table,
+        m.length,
+        m.ux,
+        m.uy,
+        C.MODE_FIPP,
+        prm,
+        0.0,
+        0.0,
+        1.0,
+        0,
+        0,
+        2,
+        2,
+    )
     mdp = build_mdp(costs, z, z, m.table, m.ux, m.uy, 0.3, 1.0)
     lao_star(mdp, (0, 0), (2, 2), C.H_OCTILE, 1.0, 1.0, float(np.sqrt(2)))
     _WARM = True
 
 
 def _no_path(problem: PlanProblem) -> str:
-    return (f"no path found from ({problem.start_xy[0]:g}, {problem.start_xy[1]:g}) to "
-            f"({problem.goal_xy[0]:g}, {problem.goal_xy[1]:g}) m: the goal is cut off by inflated obstacles")
+    return (
+        f"no path found from ({problem.start_xy[0]:g}, {problem.start_xy[1]:g}) to "
+        f"({problem.goal_xy[0]:g}, {problem.goal_xy[1]:g}) m: the goal is cut off by inflated obstacles"
+    )
 
 
 def path_flow_terms(problem: PlanProblem, xy: np.ndarray, cfg: PlanConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -282,7 +374,9 @@ def path_flow_terms(problem: PlanProblem, xy: np.ndarray, cfg: PlanConfig) -> tu
     mag = np.hypot(fx, fy)
     along = fx * ux + fy * uy
     with np.errstate(invalid="ignore", divide="ignore"):
-        pen = np.where(mag > 0, (mag - along) / (2 * mag) * np.minimum(mag, cfg.flow_saturation_mps) / cfg.flow_ref_speed_mps, 0.0)
+        pen = np.where(
+            mag > 0, (mag - along) / (2 * mag) * np.minimum(mag, cfg.flow_saturation_mps) / cfg.flow_ref_speed_mps, 0.0
+        )
     return L, cfg.flow_weight * L * pen, np.where(L > 0, along, 0.0)
 
 
@@ -298,7 +392,10 @@ def _resample(xy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def pedestrian_distance(
-    problem: PlanProblem, xy: np.ndarray, cfg: PlanConfig, pedestrians: Pedestrians | None,
+    problem: PlanProblem,
+    xy: np.ndarray,
+    cfg: PlanConfig,
+    pedestrians: Pedestrians | None,
     times: np.ndarray | None = None,
 ) -> tuple[float | None, str]:
     """Smallest robot-pedestrian distance (m) along a path, and where pedestrians came from.
@@ -317,7 +414,7 @@ def pedestrian_distance(
         else:
             tq = problem.time + s / cfg.robot_speed_mps
         best = np.inf
-        for ti, p in zip(tq, pts):
+        for ti, p in zip(tq, pts, strict=False):
             ped, _ = pedestrians.at(float(ti))
             if len(ped):
                 best = min(best, float(np.hypot(*(ped - p).T).min()))
@@ -331,8 +428,13 @@ def pedestrian_distance(
     return float(dist[iy[inside], ix[inside]].min()) if inside.any() else None, "field"
 
 
-def plan_metrics(problem: PlanProblem, xy: np.ndarray, cfg: PlanConfig, pedestrians: Pedestrians | None = None,
-                 times: np.ndarray | None = None) -> dict[str, Any]:
+def plan_metrics(
+    problem: PlanProblem,
+    xy: np.ndarray,
+    cfg: PlanConfig,
+    pedestrians: Pedestrians | None = None,
+    times: np.ndarray | None = None,
+) -> dict[str, Any]:
     """Length, flow cost, counter-flow distance and pedestrian clearance of a path (all planners alike)."""
     L, flow, along = path_flow_terms(problem, xy, cfg)
     dmin, source = pedestrian_distance(problem, xy, cfg, pedestrians, times)
@@ -348,7 +450,10 @@ def plan_metrics(problem: PlanProblem, xy: np.ndarray, cfg: PlanConfig, pedestri
 
 
 def plan_with_baseline(
-    problem: PlanProblem, cfg: PlanConfig, planner: str | None = None, cost_model: str | None = None,
+    problem: PlanProblem,
+    cfg: PlanConfig,
+    planner: str | None = None,
+    cost_model: str | None = None,
     pedestrians: Pedestrians | None = None,
 ) -> tuple[Plan, Plan | None]:
     """The chosen plan and, when ``cfg.baseline``, flow-unaware A* on the same query."""
@@ -367,13 +472,21 @@ def compare(main: Plan, base: Plan | None) -> dict[str, Any] | None:
     for key in ("length_m", "flow_cost", "fipp_cost", "counterflow_m", "min_pedestrian_distance_m"):
         a, b = main.metrics.get(key), base.metrics.get(key)
         out[f"delta_{key}"] = None if a is None or b is None else round(a - b, 6)
-    out["length_ratio"] = round(main.metrics["length_m"] / base.metrics["length_m"], 6) if base.metrics["length_m"] > 0 else None
+    out["length_ratio"] = (
+        round(main.metrics["length_m"] / base.metrics["length_m"], 6) if base.metrics["length_m"] > 0 else None
+    )
     return out
 
 
 def write_outputs(
-    out_dir: str | Path, problem: PlanProblem, main: Plan, base: Plan | None, config: dict[str, Any],
-    inputs: dict[str, Any] | None = None, figure: bool = True, title: str = "",
+    out_dir: str | Path,
+    problem: PlanProblem,
+    main: Plan,
+    base: Plan | None,
+    config: dict[str, Any],
+    inputs: dict[str, Any] | None = None,
+    figure: bool = True,
+    title: str = "",
 ) -> dict[str, str]:
     """Write ``plan.csv`` (x, y), ``plan.json`` (summary, comparison, query, effective config),
     ``plan.png`` and, for LAO*, ``plan_policy.npz``; atomically. Returns the paths written."""
@@ -385,8 +498,12 @@ def write_outputs(
     written["csv"] = str(out_dir / layout.PLAN_CSV)
     if main.policy is not None:
         m = C.moves(int(config.get("plan", {}).get("connectivity", 8)))
-        write_npz_atomic(out_dir / layout.PLAN_POLICY, policy=main.policy.astype(np.int16),
-                         moves=m.table[:, :2], **problem.grid.to_arrays())
+        write_npz_atomic(
+            out_dir / layout.PLAN_POLICY,
+            policy=main.policy.astype(np.int16),
+            moves=m.table[:, :2],
+            **problem.grid.to_arrays(),
+        )
         written["policy"] = str(out_dir / layout.PLAN_POLICY)
     elif (out_dir / layout.PLAN_POLICY).is_file():  # a stale policy of an earlier LAO* plan
         (out_dir / layout.PLAN_POLICY).unlink()
@@ -394,16 +511,20 @@ def write_outputs(
         from ..report.figures.plan import plan_figure
 
         plans = [main] + ([base] if base is not None else [])
-        plan_figure(problem, plans, out_dir / layout.PLAN_PNG, title=title,
-                    model=str((inputs or {}).get("flow_model", "flow")))
+        plan_figure(
+            problem, plans, out_dir / layout.PLAN_PNG, title=title, model=str((inputs or {}).get("flow_model", "flow"))
+        )
         written["figure"] = str(out_dir / layout.PLAN_PNG)
     doc = {
         "summary": main.summary(),
         "comparison": compare(main, base),
         "query": {
-            "start": list(problem.start_xy), "goal": list(problem.goal_xy),
-            "start_cell": list(problem.start_cell), "goal_cell": list(problem.goal_cell),
-            "frame": problem.frame, "time_s": problem.time,
+            "start": list(problem.start_xy),
+            "goal": list(problem.goal_xy),
+            "start_cell": list(problem.start_cell),
+            "goal_cell": list(problem.goal_cell),
+            "frame": problem.frame,
+            "time_s": problem.time,
             "grid": dataclasses.asdict(problem.grid),
             "blocked_cells": int(problem.blocked.sum()),
         },

@@ -18,10 +18,19 @@ from ..config import FippConfig
 from ..errors import BadInputError, UsageError
 from ..flow.field import FlowField
 from ..flow.grid import Grid
-from ..stages import StageContext, StageOutput
 from ..schema import VisibilityMap
 from ..session import Session, file_hash, write_json_atomic
-from .planner import NoPathError, Plan, PlanProblem, build_problem, obstacles_on_grid, plan, plan_with_baseline, write_outputs
+from ..stages import StageContext, StageOutput
+from .planner import (
+    NoPathError,
+    Plan,
+    PlanProblem,
+    build_problem,
+    obstacles_on_grid,
+    plan,
+    plan_with_baseline,
+    write_outputs,
+)
 from .rollout import Pedestrians
 
 

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Collection, Iterator, Protocol
+from typing import Any, Protocol
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,7 @@ class RecordingReader(Protocol):
     storage: str
     encoding: str
 
-    def __enter__(self) -> "RecordingReader": ...
+    def __enter__(self) -> RecordingReader: ...
 
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None

@@ -8,9 +8,10 @@ carries (``ros1msg``, ``ros2msg`` or ``ros2idl``), deserializes them.
 
 from __future__ import annotations
 
+from collections.abc import Collection, Iterator
 from pathlib import Path
 from types import TracebackType
-from typing import Any, BinaryIO, Collection, Iterator
+from typing import Any, BinaryIO
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -38,7 +39,7 @@ class McapFileReader:
         self._store: Any = None
         self._profile = ""
 
-    def __enter__(self) -> "McapFileReader":
+    def __enter__(self) -> McapFileReader:
         try:
             self._fh = open(self.path, "rb")
             self._reader = make_reader(self._fh)

@@ -9,10 +9,11 @@ recording does not carry its own.
 from __future__ import annotations
 
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
-from typing import Any, Callable, Literal
+from typing import Any, Literal
 
 import numpy as np
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore

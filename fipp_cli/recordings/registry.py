@@ -15,9 +15,10 @@ csv        generic CSV with header ``t,id,x,y[,vx,vy]``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Literal
+from typing import Literal
 
 from ..errors import BadInputError, UsageError
 from .base import RecordingReader
@@ -66,7 +67,13 @@ FORMATS: dict[str, Format] = {
             _open_rosbag2,
         ),
         Format("rosbag1", "recording", "ROS1 .bag", lambda p: _head(p).startswith(BAG1_MAGIC), Rosbag1Reader),
-        Format("mcap", "recording", "bare .mcap (ros1 or ros2 encoding)", lambda p: _head(p).startswith(MCAP_MAGIC), McapFileReader),
+        Format(
+            "mcap",
+            "recording",
+            "bare .mcap (ros1 or ros2 encoding)",
+            lambda p: _head(p).startswith(MCAP_MAGIC),
+            McapFileReader,
+        ),
         *(
             Format(name, "table", f"{name} trajectory table", lambda p, n=name: p.is_file() and sniff_table(p) == n)
             for name in TABLE_FORMATS

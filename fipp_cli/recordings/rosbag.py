@@ -8,9 +8,10 @@ tracker types. The format is decided by content (see ``registry.py``), not by su
 
 from __future__ import annotations
 
+from collections.abc import Collection, Iterator
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Collection, Iterator
+from typing import Any
 
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Reader1
@@ -72,7 +73,7 @@ class _RosbagsReader:
     def _make(self) -> Any:  # pragma: no cover - overridden
         raise NotImplementedError
 
-    def __enter__(self) -> "_RosbagsReader":
+    def __enter__(self) -> _RosbagsReader:
         try:
             r = self._make()
             r.open()
@@ -160,7 +161,7 @@ class Rosbag2Reader(_RosbagsReader):
     def _make(self) -> Any:
         return Reader2(self.path)
 
-    def __enter__(self) -> "Rosbag2Reader":
+    def __enter__(self) -> Rosbag2Reader:
         super().__enter__()
         self.storage = _storage_of_folder(self.path)
         return self

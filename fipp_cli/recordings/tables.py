@@ -19,8 +19,8 @@ naming the file and the cause.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -133,7 +133,7 @@ TABLE_READERS: dict[str, Callable[[Path, float | None], Tracks]] = {
 def sniff_table(path: Path) -> str | None:
     """Guess a table format from the first lines (None when it looks like none)."""
     try:
-        with open(path, "r", errors="strict") as fh:
+        with open(path, errors="strict") as fh:
             lines = [ln for ln in (fh.readline() for _ in range(5)) if ln.strip()]
     except (OSError, UnicodeDecodeError):
         return None

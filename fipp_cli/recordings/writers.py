@@ -73,7 +73,7 @@ class RecordingWriter:
         return bytes(self.store.serialize_cdr(msg, msgtype))
 
     # -- lifecycle --------------------------------------------------------------------
-    def __enter__(self) -> "RecordingWriter":
+    def __enter__(self) -> RecordingWriter:
         if self.path.exists():
             raise BadInputError("output exists already; remove it or choose another path", self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)

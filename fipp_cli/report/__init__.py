@@ -7,8 +7,9 @@ channels), plus the report's own figures. See docs/report.md.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..config import FippConfig
@@ -21,8 +22,13 @@ from ..layout import REPORT_HTML, REPORT_MD
 __all__ = ["REPORT_HTML", "REPORT_MD", "write_report"]
 
 
-def write_report(session: "Session", cfg: "FippConfig", field: "FlowField | None" = None,
-                 progress: Callable[[int, int], None] | None = None, config_source: str = "this run") -> dict[str, Path]:
+def write_report(
+    session: Session,
+    cfg: FippConfig,
+    field: FlowField | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    config_source: str = "this run",
+) -> dict[str, Path]:
     """Write the report files of ``session``; return ``{role: path}`` of every file written.
 
     Reads what the stages left in the session (whatever subset exists); draws the figures the

@@ -20,9 +20,10 @@ from __future__ import annotations
 import fnmatch
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Literal
+from typing import Any, Literal
 
 from ..errors import BadInputError, UsageError
 
@@ -135,7 +136,8 @@ def parse_tolerance(text: str) -> Rule:
     key, sep, val = text.partition("=")
     key, val = key.strip(), val.strip()
     if not sep or not key or not val:
-        raise UsageError(f"--tolerance wants KEY=VALUE (e.g. validate.loo.mean_error_m=0.05 or 'plan.*=10%'), got {text!r}")
+        raise UsageError(
+            f"--tolerance wants KEY=VALUE (e.g. validate.loo.mean_error_m=0.05 or 'plan.*=10%'), got {text!r}")
     if val.lower() == "ignore":
         return Rule(key, "info")
     try:
@@ -259,10 +261,15 @@ def format_comparison(res: Comparison) -> list[str]:
         w = max(len(c.key) for c in rows)
         lines.append(f"{'metric':<{w}}  {'baseline':>12}  {'current':>12}  {'delta':>11}  {'allowed':>9}  status")
         for c in rows:
-            lines.append(f"{c.key:<{w}}  {_show(c.baseline):>12}  {_show(c.current):>12}  {_show(c.delta):>11}  "
-                         f"{_show(c.allowed):>9}  {c.status.upper() if c.status in ('worse', 'missing', 'undefined') else c.status}"
-                         f" ({c.direction})")
+            lines.append(
+                f"{c.key:<{w}}  {_show(c.baseline):>12}  {_show(c.current):>12}  {_show(c.delta):>11}  "
+                f"{_show(c.allowed):>9}  "
+                f"{c.status.upper() if c.status in ('worse', 'missing', 'undefined') else c.status}"
+                f" ({c.direction})"
+            )
     n = res.counts()
-    summary = ", ".join(f"{n[k]} {k}" for k in ("worse", "missing", "undefined", "better", "changed", "added", "ok") if k in n)
+    summary = ", ".join(
+        f"{n[k]} {k}" for k in ("worse", "missing", "undefined", "better", "changed", "added", "ok") if k in n
+    )
     lines.append(f"{len(res.changes)} metrics: {summary}")
     return lines

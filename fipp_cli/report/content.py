@@ -80,21 +80,32 @@ def _summary(data: ReportData) -> Section:
     s = Section("Summary", "summary")
     passed = m.get("validate.passed")
     if "validate.passed" in m:
-        s.badge = ({True: ("validation PASS", "pass"), False: ("validation FAIL", "fail")}.get(passed, ("validation n/a", "none")))
-    bits = [f"{fmt(m.get('recording.duration_s'), ' s', 1)} of recording, {fmt(m.get('recording.people'))} people tracked"]
+        s.badge = {True: ("validation PASS", "pass"), False: ("validation FAIL", "fail")}.get(
+            passed, ("validation n/a", "none")
+        )
+    bits = [
+        f"{fmt(m.get('recording.duration_s'), ' s', 1)} of recording, {fmt(m.get('recording.people'))} people tracked"
+    ]
     if "flow.frames" in m:
-        bits.append(f"flow field ({data.labels.get('flow.model', '')}) on {m['flow.grid_nx']} x {m['flow.grid_ny']} cells "
-                    f"of {fmt(m['flow.resolution_m'], ' m', 2)}, {m['flow.frames']} frames")
+        bits.append(
+            f"flow field ({data.labels.get('flow.model', '')}) on {m['flow.grid_nx']} x {m['flow.grid_ny']} cells "
+            f"of {fmt(m['flow.resolution_m'], ' m', 2)}, {m['flow.frames']} frames"
+        )
     if m.get("validate.reconstruction.mean_error_m") is not None:
-        bits.append(f"reconstruction error {fmt(m['validate.reconstruction.mean_error_m'], ' m')} (threshold "
-                    f"{fmt(m.get('validate.threshold_m'), ' m', 2)})")
+        bits.append(
+            f"reconstruction error {fmt(m['validate.reconstruction.mean_error_m'], ' m')} (threshold "
+            f"{fmt(m.get('validate.threshold_m'), ' m', 2)})"
+        )
     main = data.labels.get("plan.main")
     if main and f"plan.{main}.length_m" in m:
-        txt = f"{main} path {fmt(m[f'plan.{main}.length_m'], ' m', 2)}, flow cost {fmt(m.get(f'plan.{main}.flow_cost'), '', 2)}"
+        txt = (f"{main} path {fmt(m[f'plan.{main}.length_m'], ' m', 2)}, "
+               f"flow cost {fmt(m.get(f'plan.{main}.flow_cost'), '', 2)}")
         if f"plan.{main}_vs_shortest.delta_flow_cost" in m:
             dc, dl = m[f"plan.{main}_vs_shortest.delta_flow_cost"], m.get(f"plan.{main}_vs_shortest.delta_length_m")
-            txt += (f" (flow cost {'+' if (dc or 0) > 0 else ''}{fmt(dc, '', 2)} and length "
-                    f"{'+' if (dl or 0) > 0 else ''}{fmt(dl, ' m', 2)} compared with the flow-unaware shortest path)")
+            txt += (
+                f" (flow cost {'+' if (dc or 0) > 0 else ''}{fmt(dc, '', 2)} and length "
+                f"{'+' if (dl or 0) > 0 else ''}{fmt(dl, ' m', 2)} compared with the flow-unaware shortest path)"
+            )
         bits.append(txt)
     s.paragraphs.append("; ".join(bits) + ".")
     return s
@@ -111,10 +122,16 @@ def _recording(data: ReportData, figures: dict[str, str]) -> Section:
         ["fixed frame", info.fixed_frame],
         ["start / end", f"{_utc(m.get('recording.start_s'))} / {_utc(m.get('recording.end_s'))}"],
         ["duration", fmt(m.get("recording.duration_s"), " s", 2)],
-        ["people tracked", f"{fmt(m.get('recording.people'))} ({fmt(m.get('recording.track_rows'))} positions in "
-                           f"{fmt(m.get('recording.track_frames'))} frames)"],
-        ["people per frame", f"mean {fmt(m.get('recording.people_per_frame_mean'), '', 1)}, max "
-                             f"{fmt(m.get('recording.people_per_frame_max'))}"],
+        [
+            "people tracked",
+            f"{fmt(m.get('recording.people'))} ({fmt(m.get('recording.track_rows'))} positions in "
+            f"{fmt(m.get('recording.track_frames'))} frames)",
+        ],
+        [
+            "people per frame",
+            f"mean {fmt(m.get('recording.people_per_frame_mean'), '', 1)}, max "
+            f"{fmt(m.get('recording.people_per_frame_max'))}",
+        ],
         ["mean walking speed", fmt(m.get("recording.mean_speed_mps"), " m/s", 2)],
         ["track topic", f"{tr.topic or 'table'} (velocities: {tr.velocity_source})"],
         ["point clouds", f"{cl.topic}: {fmt(m.get('recording.cloud_frames'))} frames" if cl else "none"],
@@ -123,12 +140,21 @@ def _recording(data: ReportData, figures: dict[str, str]) -> Section:
     s.tables.append(Table(["", ""], rows))
     topics = info.topics
     if topics:
-        s.tables.append(Table(["topic", "type", "messages"],
-                              [[t.name, t.type, fmt(m.get(f"recording.topic_messages.{t.name}"))] for t in topics],
-                              f"{len(topics)} topics in the recording"))
+        s.tables.append(
+            Table(
+                ["topic", "type", "messages"],
+                [[t.name, t.type, fmt(m.get(f"recording.topic_messages.{t.name}"))] for t in topics],
+                f"{len(topics)} topics in the recording",
+            )
+        )
     if "recording" in figures:
-        s.figures.append(Figure(figures["recording"], "Every track in the fixed frame (the sensor's path in black) "
-                                                      "and the number of people tracked per frame."))
+        s.figures.append(
+            Figure(
+                figures["recording"],
+                "Every track in the fixed frame (the sensor's path in black) "
+                "and the number of people tracked per frame.",
+            )
+        )
     return s
 
 
@@ -138,21 +164,33 @@ def _flow(data: ReportData, figures: dict[str, str]) -> Section | None:
     if "flow.frames" not in m:
         s.paragraphs.append("No flow field: run `fipp extract` (or `fipp run`).")
         return s
-    s.tables.append(Table(["", ""], [
-        ["model", data.labels.get("flow.model", "n/a")],
-        ["grid", f"{m['flow.grid_nx']} x {m['flow.grid_ny']} cells of {fmt(m['flow.resolution_m'], ' m', 2)}"],
-        ["frames", fmt(m["flow.frames"])],
-        ["cells known (mean over frames)", fmt(m.get("flow.known_share"), "", 3)],
-        ["cells ever known", fmt(m.get("flow.known_ever_share"), "", 3)],
-        ["time-averaged speed, mean / p90", f"{fmt(m.get('flow.mean_speed_mps'), ' m/s')} / "
-                                            f"{fmt(m.get('flow.p90_speed_mps'), ' m/s')}"],
-        ["mean flow direction", fmt(m.get("flow.mean_direction_deg"), " deg", 1)],
-        ["coherence (|mean velocity| / mean speed)", fmt(m.get("flow.coherence"), "", 3)],
-    ]))
-    for role, cap in (("flow_mean", "Time-averaged flow: speed (colour) and direction (arrows) over the frames "
-                                    "where each cell was known; grey where never known."),
-                      ("flow_frame", "The frame with the most known cells."),
-                      ("flow_frames", "Flow frames evenly spread over the recording.")):
+    s.tables.append(
+        Table(
+            ["", ""],
+            [
+                ["model", data.labels.get("flow.model", "n/a")],
+                ["grid", f"{m['flow.grid_nx']} x {m['flow.grid_ny']} cells of {fmt(m['flow.resolution_m'], ' m', 2)}"],
+                ["frames", fmt(m["flow.frames"])],
+                ["cells known (mean over frames)", fmt(m.get("flow.known_share"), "", 3)],
+                ["cells ever known", fmt(m.get("flow.known_ever_share"), "", 3)],
+                [
+                    "time-averaged speed, mean / p90",
+                    f"{fmt(m.get('flow.mean_speed_mps'), ' m/s')} / {fmt(m.get('flow.p90_speed_mps'), ' m/s')}",
+                ],
+                ["mean flow direction", fmt(m.get("flow.mean_direction_deg"), " deg", 1)],
+                ["coherence (|mean velocity| / mean speed)", fmt(m.get("flow.coherence"), "", 3)],
+            ],
+        )
+    )
+    for role, cap in (
+        (
+            "flow_mean",
+            "Time-averaged flow: speed (colour) and direction (arrows) over the frames "
+            "where each cell was known; grey where never known.",
+        ),
+        ("flow_frame", "The frame with the most known cells."),
+        ("flow_frames", "Flow frames evenly spread over the recording."),
+    ):
         if role in figures:
             s.figures.append(Figure(figures[role], cap))
     return s
@@ -175,28 +213,68 @@ def _validation(data: ReportData) -> Section:
         f"{fmt(data.config.get('validate', {}).get('min_duration_s'), ' s', 1)} moved through the field from its first "
         f"position) passes when the mean error is at most {fmt(m.get('validate.threshold_m'), ' m', 2)}. "
         "Leave-one-out uses a field built without that pedestrian; forecast predicts each pedestrian from origins "
-        "t0 with a field built only from data up to t0, against the constant-velocity model (CVM) and a blend.")
+        "t0 with a field built only from data up to t0, against the constant-velocity model (CVM) and a blend."
+    )
     rows = []
     for proto, label in (("reconstruction", "reconstruction (in-sample)"), ("loo", "leave-one-out")):
         if f"validate.{proto}.tracks" in m:
-            rows.append([label, fmt(m[f"validate.{proto}.tracks"]), fmt(m.get(f"validate.{proto}.mean_error_m"), " m"),
-                         fmt(m.get(f"validate.{proto}.median_error_m"), " m"),
-                         fmt(m.get(f"validate.{proto}.p90_error_m"), " m"),
-                         fmt(m.get(f"validate.{proto}.mean_final_error_m"), " m") if proto == "reconstruction" else "n/a"])
-    s.tables.append(Table(["protocol", "tracks", "mean error", "median", "p90", "mean final error"], rows,
-                          "Per-track mean distance between the moved and the tracked pedestrian"))
+            rows.append(
+                [
+                    label,
+                    fmt(m[f"validate.{proto}.tracks"]),
+                    fmt(m.get(f"validate.{proto}.mean_error_m"), " m"),
+                    fmt(m.get(f"validate.{proto}.median_error_m"), " m"),
+                    fmt(m.get(f"validate.{proto}.p90_error_m"), " m"),
+                    fmt(m.get(f"validate.{proto}.mean_final_error_m"), " m") if proto == "reconstruction" else "n/a",
+                ]
+            )
+    s.tables.append(
+        Table(
+            ["protocol", "tracks", "mean error", "median", "p90", "mean final error"],
+            rows,
+            "Per-track mean distance between the moved and the tracked pedestrian",
+        )
+    )
     hs = sorted({k.split(".")[2] for k in m if k.startswith("validate.forecast.")}, key=horizon_of_key)
     if hs:
         frows = []
         for h in hs:
-            g = lambda k: m.get(f"validate.forecast.{h}.{k}")  # noqa: E731
-            frows.append([f"{horizon_of_key(h):g} s", fmt(g("cases")), fmt(g("flow_ade_m"), " m"), fmt(g("cvm_ade_m"), " m"),
-                          fmt(g("blend_ade_m"), " m"), fmt(g("flow_fde_m"), " m"), fmt(g("cvm_fde_m"), " m"),
-                          fmt(g("blend_fde_m"), " m"), fmt(g("flow_beats_cvm")), fmt(g("blend_beats_cvm"))])
-        s.tables.append(Table(["horizon", "cases", "ADE flow", "ADE CVM", "ADE blend", "FDE flow", "FDE CVM",
-                               "FDE blend", "flow beats CVM", "blend beats CVM"], frows,
-                              f"Forecast from {fmt(m.get('validate.forecast_origins'))} origins: average and final "
-                              "displacement errors, all predictors on the same cases"))
+            def g(k: str, h: str = h) -> Any:
+                return m.get(f"validate.forecast.{h}.{k}")
+
+            frows.append(
+                [
+                    f"{horizon_of_key(h):g} s",
+                    fmt(g("cases")),
+                    fmt(g("flow_ade_m"), " m"),
+                    fmt(g("cvm_ade_m"), " m"),
+                    fmt(g("blend_ade_m"), " m"),
+                    fmt(g("flow_fde_m"), " m"),
+                    fmt(g("cvm_fde_m"), " m"),
+                    fmt(g("blend_fde_m"), " m"),
+                    fmt(g("flow_beats_cvm")),
+                    fmt(g("blend_beats_cvm")),
+                ]
+            )
+        s.tables.append(
+            Table(
+                [
+                    "horizon",
+                    "cases",
+                    "ADE flow",
+                    "ADE CVM",
+                    "ADE blend",
+                    "FDE flow",
+                    "FDE CVM",
+                    "FDE blend",
+                    "flow beats CVM",
+                    "blend beats CVM",
+                ],
+                frows,
+                f"Forecast from {fmt(m.get('validate.forecast_origins'))} origins: average and final "
+                "displacement errors, all predictors on the same cases",
+            )
+        )
     captions = {
         layout.VALIDATION_PATHS_PNG: "Tracked (blue) and reconstructed (red) paths over the time-averaged field.",
         layout.VALIDATION_ERRORS_PNG: "Per-track mean errors: reconstruction and leave-one-out, with the threshold.",
@@ -222,42 +300,90 @@ def _planning(data: ReportData, figures: dict[str, str]) -> Section:
     q = pl.get("query") or {}
     how = "given" if q.get("source") != "auto" else "automatic: crossing the dominant flow"
     auto = q.get("auto") or {}
-    txt = (f"Query ({how}) from ({fmt(m.get('plan.query.start_x'), '', 2)}, {fmt(m.get('plan.query.start_y'), '', 2)}) m "
-           f"to ({fmt(m.get('plan.query.goal_x'), '', 2)}, {fmt(m.get('plan.query.goal_y'), '', 2)}) m on the flow "
-           f"frame {fmt(m.get('plan.query.frame'))} at {fmt(m.get('plan.query.time_offset_s'), ' s', 1)} after the start.")
+    txt = (
+        f"Query ({how}) from ({fmt(m.get('plan.query.start_x'), '', 2)}, {fmt(m.get('plan.query.start_y'), '', 2)}) m "
+        f"to ({fmt(m.get('plan.query.goal_x'), '', 2)}, {fmt(m.get('plan.query.goal_y'), '', 2)}) m on the flow "
+        f"frame {fmt(m.get('plan.query.frame'))} at {fmt(m.get('plan.query.time_offset_s'), ' s', 1)} after the start."
+    )
     if auto:
-        txt += (f" The dominant flow points at {fmt(m.get('plan.query.flow_direction_deg'), ' deg', 1)} through "
-                f"({fmt(m.get('plan.query.flow_centroid_x'), '', 2)}, {fmt(m.get('plan.query.flow_centroid_y'), '', 2)}) m "
-                f"({fmt(m.get('plan.query.flow_cells'))} cells at least "
-                f"{fmt(data.config.get('report', {}).get('query_min_speed_mps'), ' m/s', 2)}).")
+        txt += (
+            f" The dominant flow points at {fmt(m.get('plan.query.flow_direction_deg'), ' deg', 1)} through "
+            f"({fmt(m.get('plan.query.flow_centroid_x'), '', 2)}, {fmt(m.get('plan.query.flow_centroid_y'), '', 2)}) m "
+            f"({fmt(m.get('plan.query.flow_cells'))} cells at least "
+            f"{fmt(data.config.get('report', {}).get('query_min_speed_mps'), ' m/s', 2)})."
+        )
     s.paragraphs.append(txt)
     rows = []
     for p in pl.get("plans") or []:
         n = p["planner"]
-        rows.append([p.get("role", ""), n, str(p.get("cost_model", "")), fmt(m.get(f"plan.{n}.length_m"), " m", 2),
-                     fmt(m.get(f"plan.{n}.flow_cost"), "", 2), fmt(m.get(f"plan.{n}.fipp_cost"), "", 2),
-                     fmt(m.get(f"plan.{n}.counterflow_m"), " m", 2),
-                     fmt(m.get(f"plan.{n}.min_pedestrian_distance_m"), " m", 2), fmt(m.get(f"plan.{n}.expanded")),
-                     fmt(m.get(f"plan.{n}.planning_ms"), " ms", 1)])
-    s.tables.append(Table(["role", "planner", "objective", "length", "flow cost", "fipp cost", "against the flow",
-                           "nearest pedestrian", "expanded", "planning time"], rows,
-                          "Every planner on the same query and flow frame, measured alike"))
+        rows.append(
+            [
+                p.get("role", ""),
+                n,
+                str(p.get("cost_model", "")),
+                fmt(m.get(f"plan.{n}.length_m"), " m", 2),
+                fmt(m.get(f"plan.{n}.flow_cost"), "", 2),
+                fmt(m.get(f"plan.{n}.fipp_cost"), "", 2),
+                fmt(m.get(f"plan.{n}.counterflow_m"), " m", 2),
+                fmt(m.get(f"plan.{n}.min_pedestrian_distance_m"), " m", 2),
+                fmt(m.get(f"plan.{n}.expanded")),
+                fmt(m.get(f"plan.{n}.planning_ms"), " ms", 1),
+            ]
+        )
+    s.tables.append(
+        Table(
+            [
+                "role",
+                "planner",
+                "objective",
+                "length",
+                "flow cost",
+                "fipp cost",
+                "against the flow",
+                "nearest pedestrian",
+                "expanded",
+                "planning time",
+            ],
+            rows,
+            "Every planner on the same query and flow frame, measured alike",
+        )
+    )
     drows = []
     for p in pl.get("plans") or []:
         n = p["planner"]
         if f"plan.{n}_vs_shortest.delta_flow_cost" in m:
-            d = lambda k: m.get(f"plan.{n}_vs_shortest.delta_{k}")  # noqa: E731
-            drows.append([n, fmt(d("length_m"), " m", 2), fmt(d("flow_cost"), "", 2), fmt(d("fipp_cost"), "", 2),
-                          fmt(d("counterflow_m"), " m", 2), fmt(d("min_pedestrian_distance_m"), " m", 2)])
+            def d(k: str, n: str = n) -> Any:
+                return m.get(f"plan.{n}_vs_shortest.delta_{k}")
+
+            drows.append(
+                [
+                    n,
+                    fmt(d("length_m"), " m", 2),
+                    fmt(d("flow_cost"), "", 2),
+                    fmt(d("fipp_cost"), "", 2),
+                    fmt(d("counterflow_m"), " m", 2),
+                    fmt(d("min_pedestrian_distance_m"), " m", 2),
+                ]
+            )
     if drows:
-        s.tables.append(Table(["planner", "length", "flow cost", "fipp cost", "against the flow", "nearest pedestrian"],
-                              drows, "Minus the flow-unaware shortest path (negative flow cost: less against the flow; "
-                                     "positive nearest pedestrian: more clearance)"))
+        s.tables.append(
+            Table(
+                ["planner", "length", "flow cost", "fipp cost", "against the flow", "nearest pedestrian"],
+                drows,
+                "Minus the flow-unaware shortest path (negative flow cost: less against the flow; "
+                "positive nearest pedestrian: more clearance)",
+            )
+        )
     for name, why in (pl.get("failed") or {}).items():
         s.paragraphs.append(f"{name}: no path ({why}).")
     if "plan" in figures:
-        s.figures.append(Figure(figures["plan"], "Planned paths over the flow frame they were planned on "
-                                                 "(static obstacles grey, inflated by the robot radius lighter)."))
+        s.figures.append(
+            Figure(
+                figures["plan"],
+                "Planned paths over the flow frame they were planned on "
+                "(static obstacles grey, inflated by the robot radius lighter).",
+            )
+        )
     return s
 
 
@@ -269,12 +395,23 @@ def _configuration(data: ReportData) -> Section:
         r = data.info.stage(st.name)
         if r is not None:
             same = r.config_hash == settings_hash(data.config, st.settings)
-            rows.append([st.name, r.inputs_hash, r.config_hash, "yes" if same else "no",
-                         fmt(data.metrics.get(f"run.{st.name}.seconds"), " s", 2)])
+            rows.append(
+                [
+                    st.name,
+                    r.inputs_hash,
+                    r.config_hash,
+                    "yes" if same else "no",
+                    fmt(data.metrics.get(f"run.{st.name}.seconds"), " s", 2),
+                ]
+            )
     if rows:
-        s.tables.append(Table(["stage", "inputs hash", "settings hash", "with the settings below", "last run took"],
-                              rows, "What each stage was last computed from (fipp run skips a stage when both "
-                                    "hashes are unchanged)"))
+        s.tables.append(
+            Table(
+                ["stage", "inputs hash", "settings hash", "with the settings below", "last run took"],
+                rows,
+                "What each stage was last computed from (fipp run skips a stage when both hashes are unchanged)",
+            )
+        )
     s.tables.append(Table(["package", "version"], [[k, v] for k, v in data.versions.items()], "Versions"))
     s.pre_title = "Effective configuration (YAML, as --config accepts it)"
     s.pre = yaml.safe_dump(data.config, sort_keys=False, default_flow_style=None, width=100)

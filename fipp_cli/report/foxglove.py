@@ -24,14 +24,14 @@ from __future__ import annotations
 
 import base64
 import json
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from .. import layout
-from .. import __version__
+from .. import __version__, layout
 from ..config import FippConfig
 from ..errors import FippError
 from ..flow.field import FlowField
@@ -48,14 +48,27 @@ _NUM = {"type": "number"}
 _VEC3 = {"type": "object", "title": "foxglove.Vector3", "properties": {"x": _NUM, "y": _NUM, "z": _NUM}}
 _QUAT = {"type": "object", "title": "foxglove.Quaternion", "properties": {"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM}}
 _POSE = {"type": "object", "title": "foxglove.Pose", "properties": {"position": _VEC3, "orientation": _QUAT}}
-_TIME = {"type": "object", "title": "time", "properties": {
-    "sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
-_DURATION = {"type": "object", "title": "duration", "properties": {
-    "sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
+_TIME = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+_DURATION = {
+    "type": "object",
+    "title": "duration",
+    "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
+}
 _COLOR = {"type": "object", "title": "foxglove.Color", "properties": {"r": _NUM, "g": _NUM, "b": _NUM, "a": _NUM}}
-_NUMERIC_TYPE = {"title": "foxglove.NumericType", "oneOf": [
-    {"title": t, "const": i} for i, t in enumerate(
-        ["UNKNOWN", "UINT8", "INT8", "UINT16", "INT16", "UINT32", "INT32", "FLOAT32", "FLOAT64"])]}
+_NUMERIC_TYPE = {
+    "title": "foxglove.NumericType",
+    "oneOf": [
+        {"title": t, "const": i}
+        for i, t in enumerate(["UNKNOWN", "UINT8", "INT8", "UINT16", "INT16", "UINT32", "INT32", "FLOAT32", "FLOAT64"])
+    ],
+}
 GRID_SCHEMA: dict[str, Any] = {
     "title": "foxglove.Grid",
     "description": "A 2D grid of data",
@@ -68,47 +81,121 @@ GRID_SCHEMA: dict[str, Any] = {
         "cell_size": {"type": "object", "title": "foxglove.Vector2", "properties": {"x": _NUM, "y": _NUM}},
         "row_stride": {"type": "integer", "minimum": 0},
         "cell_stride": {"type": "integer", "minimum": 0},
-        "fields": {"type": "array", "items": {"type": "object", "title": "foxglove.PackedElementField", "properties": {
-            "name": {"type": "string"}, "offset": {"type": "integer", "minimum": 0}, "type": _NUMERIC_TYPE}}},
+        "fields": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "title": "foxglove.PackedElementField",
+                "properties": {
+                    "name": {"type": "string"},
+                    "offset": {"type": "integer", "minimum": 0},
+                    "type": _NUMERIC_TYPE,
+                },
+            },
+        },
         "data": {"type": "string", "contentEncoding": "base64"},
     },
 }
-_ARROW = {"type": "object", "title": "foxglove.ArrowPrimitive", "properties": {
-    "pose": _POSE, "shaft_length": _NUM, "shaft_diameter": _NUM, "head_length": _NUM, "head_diameter": _NUM,
-    "color": _COLOR}}
-_SPHERE = {"type": "object", "title": "foxglove.SpherePrimitive", "properties": {
-    "pose": _POSE, "size": _VEC3, "color": _COLOR}}
-_LINE = {"type": "object", "title": "foxglove.LinePrimitive", "properties": {
-    "type": {"title": "foxglove.LineType", "oneOf": [
-        {"title": "LINE_STRIP", "const": 0}, {"title": "LINE_LOOP", "const": 1}, {"title": "LINE_LIST", "const": 2}]},
-    "pose": _POSE, "thickness": _NUM, "scale_invariant": {"type": "boolean"},
-    "points": {"type": "array", "items": {"type": "object", "title": "foxglove.Point3",
-                                          "properties": {"x": _NUM, "y": _NUM, "z": _NUM}}},
-    "color": _COLOR, "colors": {"type": "array", "items": _COLOR},
-    "indices": {"type": "array", "items": {"type": "integer", "minimum": 0}}}}
-_TEXT = {"type": "object", "title": "foxglove.TextPrimitive", "properties": {
-    "pose": _POSE, "billboard": {"type": "boolean"}, "font_size": _NUM, "scale_invariant": {"type": "boolean"},
-    "color": _COLOR, "text": {"type": "string"}}}
-_ENTITY = {"type": "object", "title": "foxglove.SceneEntity", "properties": {
-    "timestamp": _TIME, "frame_id": {"type": "string"}, "id": {"type": "string"}, "lifetime": _DURATION,
-    "frame_locked": {"type": "boolean"},
-    "metadata": {"type": "array", "items": {"type": "object", "title": "foxglove.KeyValuePair",
-                                            "properties": {"key": {"type": "string"}, "value": {"type": "string"}}}},
-    "arrows": {"type": "array", "items": _ARROW}, "cubes": {"type": "array", "items": {"type": "object"}},
-    "spheres": {"type": "array", "items": _SPHERE}, "cylinders": {"type": "array", "items": {"type": "object"}},
-    "lines": {"type": "array", "items": _LINE}, "triangles": {"type": "array", "items": {"type": "object"}},
-    "texts": {"type": "array", "items": _TEXT}, "models": {"type": "array", "items": {"type": "object"}}}}
+_ARROW = {
+    "type": "object",
+    "title": "foxglove.ArrowPrimitive",
+    "properties": {
+        "pose": _POSE,
+        "shaft_length": _NUM,
+        "shaft_diameter": _NUM,
+        "head_length": _NUM,
+        "head_diameter": _NUM,
+        "color": _COLOR,
+    },
+}
+_SPHERE = {
+    "type": "object",
+    "title": "foxglove.SpherePrimitive",
+    "properties": {"pose": _POSE, "size": _VEC3, "color": _COLOR},
+}
+_LINE = {
+    "type": "object",
+    "title": "foxglove.LinePrimitive",
+    "properties": {
+        "type": {
+            "title": "foxglove.LineType",
+            "oneOf": [
+                {"title": "LINE_STRIP", "const": 0},
+                {"title": "LINE_LOOP", "const": 1},
+                {"title": "LINE_LIST", "const": 2},
+            ],
+        },
+        "pose": _POSE,
+        "thickness": _NUM,
+        "scale_invariant": {"type": "boolean"},
+        "points": {
+            "type": "array",
+            "items": {"type": "object", "title": "foxglove.Point3", "properties": {"x": _NUM, "y": _NUM, "z": _NUM}},
+        },
+        "color": _COLOR,
+        "colors": {"type": "array", "items": _COLOR},
+        "indices": {"type": "array", "items": {"type": "integer", "minimum": 0}},
+    },
+}
+_TEXT = {
+    "type": "object",
+    "title": "foxglove.TextPrimitive",
+    "properties": {
+        "pose": _POSE,
+        "billboard": {"type": "boolean"},
+        "font_size": _NUM,
+        "scale_invariant": {"type": "boolean"},
+        "color": _COLOR,
+        "text": {"type": "string"},
+    },
+}
+_ENTITY = {
+    "type": "object",
+    "title": "foxglove.SceneEntity",
+    "properties": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "id": {"type": "string"},
+        "lifetime": _DURATION,
+        "frame_locked": {"type": "boolean"},
+        "metadata": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "title": "foxglove.KeyValuePair",
+                "properties": {"key": {"type": "string"}, "value": {"type": "string"}},
+            },
+        },
+        "arrows": {"type": "array", "items": _ARROW},
+        "cubes": {"type": "array", "items": {"type": "object"}},
+        "spheres": {"type": "array", "items": _SPHERE},
+        "cylinders": {"type": "array", "items": {"type": "object"}},
+        "lines": {"type": "array", "items": _LINE},
+        "triangles": {"type": "array", "items": {"type": "object"}},
+        "texts": {"type": "array", "items": _TEXT},
+        "models": {"type": "array", "items": {"type": "object"}},
+    },
+}
 SCENE_UPDATE_SCHEMA: dict[str, Any] = {
     "title": "foxglove.SceneUpdate",
     "description": "An update to the entities displayed in a 3D scene",
     "type": "object",
     "properties": {
-        "deletions": {"type": "array", "items": {"type": "object", "title": "foxglove.SceneEntityDeletion",
-                                                 "properties": {"timestamp": _TIME, "type": {
-                                                     "title": "foxglove.SceneEntityDeletionType", "oneOf": [
-                                                         {"title": "MATCHING_ID", "const": 0},
-                                                         {"title": "ALL", "const": 1}]},
-                                                     "id": {"type": "string"}}}},
+        "deletions": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "title": "foxglove.SceneEntityDeletion",
+                "properties": {
+                    "timestamp": _TIME,
+                    "type": {
+                        "title": "foxglove.SceneEntityDeletionType",
+                        "oneOf": [{"title": "MATCHING_ID", "const": 0}, {"title": "ALL", "const": 1}],
+                    },
+                    "id": {"type": "string"},
+                },
+            },
+        },
         "entities": {"type": "array", "items": _ENTITY},
     },
 }
@@ -135,8 +222,10 @@ def _stamp(ns: int) -> dict[str, int]:
 
 
 def _pose(x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw: float = 0.0) -> dict[str, Any]:
-    return {"position": {"x": float(x), "y": float(y), "z": float(z)},
-            "orientation": {"x": 0.0, "y": 0.0, "z": float(np.sin(yaw / 2)), "w": float(np.cos(yaw / 2))}}
+    return {
+        "position": {"x": float(x), "y": float(y), "z": float(z)},
+        "orientation": {"x": 0.0, "y": 0.0, "z": float(np.sin(yaw / 2)), "w": float(np.cos(yaw / 2))},
+    }
 
 
 def grid_message(grid: Grid, ns: int, frame_id: str, fields: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -161,8 +250,11 @@ def grid_message(grid: Grid, ns: int, frame_id: str, fields: dict[str, np.ndarra
 
 def _flow_fields(u: np.ndarray, v: np.ndarray, known: np.ndarray) -> dict[str, np.ndarray]:
     nan = np.float32(np.nan)
-    return {"speed": np.where(known, np.hypot(u, v), nan).astype(np.float32),
-            "u": np.where(known, u, nan).astype(np.float32), "v": np.where(known, v, nan).astype(np.float32)}
+    return {
+        "speed": np.where(known, np.hypot(u, v), nan).astype(np.float32),
+        "u": np.where(known, u, nan).astype(np.float32),
+        "v": np.where(known, v, nan).astype(np.float32),
+    }
 
 
 _PRIMITIVES = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
@@ -174,9 +266,15 @@ def _entity(ns: int, frame_id: str, eid: str, **prims: Any) -> dict[str, Any]:
     unknown = set(prims) - set(_PRIMITIVES) - {"metadata"}
     if unknown:
         raise ValueError(f"not a SceneEntity field: {', '.join(sorted(unknown))}")
-    return {"timestamp": _stamp(ns), "frame_id": frame_id, "id": eid, "lifetime": {"sec": 0, "nsec": 0},
-            "frame_locked": False, "metadata": prims.get("metadata", []),
-            **{k: prims.get(k, []) for k in _PRIMITIVES}}
+    return {
+        "timestamp": _stamp(ns),
+        "frame_id": frame_id,
+        "id": eid,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False,
+        "metadata": prims.get("metadata", []),
+        **{k: prims.get(k, []) for k in _PRIMITIVES},
+    }
 
 
 def arrows_message(field: FlowField, k: int, ns: int, frame_id: str, cfg: FippConfig) -> dict[str, Any]:
@@ -190,18 +288,32 @@ def arrows_message(field: FlowField, k: int, ns: int, frame_id: str, cfg: FippCo
     ok = kn & (sp >= cfg.report.mcap_min_arrow_speed_mps)
     d = min(0.08, g.resolution * step * 0.25)
     arrows = []
-    for x, y, uu, vv, s in zip(xs[sl][ok], ys[sl][ok], u[ok], v[ok], sp[ok]):
+    for x, y, uu, vv, s in zip(xs[sl][ok], ys[sl][ok], u[ok], v[ok], sp[ok], strict=False):
         length = float(s)
-        arrows.append({"pose": _pose(x, y, 0.05, float(np.arctan2(vv, uu))), "shaft_length": 0.7 * length,
-                       "shaft_diameter": d, "head_length": 0.3 * length, "head_diameter": 2.5 * d,
-                       "color": {"r": 0.1, "g": 0.3, "b": 0.9, "a": 0.9}})
+        arrows.append(
+            {
+                "pose": _pose(x, y, 0.05, float(np.arctan2(vv, uu))),
+                "shaft_length": 0.7 * length,
+                "shaft_diameter": d,
+                "head_length": 0.3 * length,
+                "head_diameter": 2.5 * d,
+                "color": {"r": 0.1, "g": 0.3, "b": 0.9, "a": 0.9},
+            }
+        )
     return {"deletions": [], "entities": [_entity(ns, frame_id, "flow_arrows", arrows=arrows)]}
 
 
 def _line(points: np.ndarray, color: dict[str, float], thickness: float, z: float = 0.1) -> dict[str, Any]:
-    return {"type": 0, "pose": _pose(), "thickness": thickness, "scale_invariant": False,
-            "points": [{"x": float(x), "y": float(y), "z": z} for x, y in points], "color": color,
-            "colors": [], "indices": []}
+    return {
+        "type": 0,
+        "pose": _pose(),
+        "thickness": thickness,
+        "scale_invariant": False,
+        "points": [{"x": float(x), "y": float(y), "z": z} for x, y in points],
+        "color": color,
+        "colors": [],
+        "indices": [],
+    }
 
 
 def _sphere(x: float, y: float, z: float, size: float, color: dict[str, float]) -> dict[str, Any]:
@@ -209,19 +321,33 @@ def _sphere(x: float, y: float, z: float, size: float, color: dict[str, float]) 
 
 
 def _text(x: float, y: float, text: str, color: dict[str, float]) -> dict[str, Any]:
-    return {"pose": _pose(x, y, 0.6), "billboard": True, "font_size": 14.0, "scale_invariant": True,
-            "color": color, "text": text}
+    return {
+        "pose": _pose(x, y, 0.6),
+        "billboard": True,
+        "font_size": 14.0,
+        "scale_invariant": True,
+        "color": color,
+        "text": text,
+    }
 
 
-def paths_message(ids: np.ndarray, paths: np.ndarray, ns: int, frame_id: str, prefix: str,
-                  color: dict[str, float]) -> dict[str, Any]:
+def paths_message(
+    ids: np.ndarray, paths: np.ndarray, ns: int, frame_id: str, prefix: str, color: dict[str, float]
+) -> dict[str, Any]:
     """SceneUpdate with one line entity per path ((n, K, 2), NaN where absent)."""
     ents = []
-    for tid, p in zip(ids, paths):
+    for tid, p in zip(ids, paths, strict=False):
         pts = p[np.isfinite(p).all(axis=1)]
         if len(pts) >= 2:
-            ents.append(_entity(ns, frame_id, f"{prefix}/{int(tid)}", lines=[_line(pts, color, 0.05)],
-                                metadata=[{"key": "track_id", "value": str(int(tid))}]))
+            ents.append(
+                _entity(
+                    ns,
+                    frame_id,
+                    f"{prefix}/{int(tid)}",
+                    lines=[_line(pts, color, 0.05)],
+                    metadata=[{"key": "track_id", "value": str(int(tid))}],
+                )
+            )
     return {"deletions": [], "entities": ents}
 
 
@@ -237,15 +363,33 @@ def plan_message(plans: dict[str, Any], ns: int, frame_id: str) -> dict[str, Any
         s = summaries.get(name, {})
         label = f"{name}: {s.get('length_m', float('nan')):.1f} m, flow cost {s.get('flow_cost', float('nan')):.1f}"
         mid = pts[len(pts) // 2]
-        ents.append(_entity(ns, frame_id, f"plan/{name}", lines=[_line(pts, color, 0.08, 0.15)],
-                            texts=[_text(mid[0], mid[1], label, color)],
-                            metadata=[{"key": k, "value": str(s[k])} for k in sorted(s) if k != "planner"]))
+        ents.append(
+            _entity(
+                ns,
+                frame_id,
+                f"plan/{name}",
+                lines=[_line(pts, color, 0.08, 0.15)],
+                texts=[_text(mid[0], mid[1], label, color)],
+                metadata=[{"key": k, "value": str(s[k])} for k in sorted(s) if k != "planner"],
+            )
+        )
     q = plans.get("query") or {}
     if q.get("start") and q.get("goal"):
-        ents.append(_entity(ns, frame_id, "plan/query", spheres=[
-            _sphere(*q["start"], 0.3, 0.5, {"r": 0.84, "g": 0.15, "b": 0.16, "a": 1.0}),
-            _sphere(*q["goal"], 0.3, 0.5, {"r": 0.17, "g": 0.63, "b": 0.17, "a": 1.0})],
-            texts=[_text(*q["start"], "start", RED), _text(*q["goal"], "goal", {"r": 0.17, "g": 0.63, "b": 0.17, "a": 1})]))
+        ents.append(
+            _entity(
+                ns,
+                frame_id,
+                "plan/query",
+                spheres=[
+                    _sphere(*q["start"], 0.3, 0.5, {"r": 0.84, "g": 0.15, "b": 0.16, "a": 1.0}),
+                    _sphere(*q["goal"], 0.3, 0.5, {"r": 0.17, "g": 0.63, "b": 0.17, "a": 1.0}),
+                ],
+                texts=[
+                    _text(*q["start"], "start", RED),
+                    _text(*q["goal"], "goal", {"r": 0.17, "g": 0.63, "b": 0.17, "a": 1}),
+                ],
+            )
+        )
     return {"deletions": [], "entities": ents}
 
 
@@ -253,8 +397,14 @@ def people_message(tracked: np.ndarray, predicted: np.ndarray | None, ns: int, f
     """SceneUpdate: tracked positions (blue) and, when given, predicted ones (red) at one stamp."""
     ents = [_entity(ns, frame_id, "people/tracked", spheres=[_sphere(x, y, 0.9, 0.45, BLUE) for x, y in tracked])]
     if predicted is not None:
-        ents.append(_entity(ns, frame_id, "people/predicted",
-                            spheres=[_sphere(x, y, 0.9, 0.35, {**RED, "a": 0.8}) for x, y in predicted]))
+        ents.append(
+            _entity(
+                ns,
+                frame_id,
+                "people/predicted",
+                spheres=[_sphere(x, y, 0.9, 0.35, {**RED, "a": 0.8}) for x, y in predicted],
+            )
+        )
     return {"deletions": [], "entities": ents}
 
 
@@ -271,8 +421,12 @@ def _items(data: ReportData, cfg: FippConfig, paths: Any) -> Iterator[Item]:
         t_start = _ns(f.times[0]) if t_start is None else min(t_start, _ns(f.times[0]))
         for k, t in enumerate(f.times):
             ns = _ns(t)
-            yield ns, 0, "/fipp/flow", (lambda k=k, ns=ns: grid_message(
-                f.grid, ns, frame_id, _flow_fields(f.u[k], f.v[k], f.known[k])))
+            yield (
+                ns,
+                0,
+                "/fipp/flow",
+                (lambda k=k, ns=ns: grid_message(f.grid, ns, frame_id, _flow_fields(f.u[k], f.v[k], f.known[k]))),
+            )
             yield ns, 1, "/fipp/flow_arrows", (lambda k=k, ns=ns: arrows_message(f, k, ns, frame_id, cfg))
         u, v, ever = f.mean()
         yield t_start, 0, "/fipp/flow_mean", lambda: grid_message(f.grid, t_start, frame_id, _flow_fields(u, v, ever))
@@ -284,10 +438,18 @@ def _items(data: ReportData, cfg: FippConfig, paths: Any) -> Iterator[Item]:
         obst = vis.obstacles.astype(np.uint8)
         yield t_start, 0, "/fipp/obstacles", lambda: grid_message(vg, t_start, frame_id, {"obstacle": obst})
     if paths is not None:
-        yield t_start, 2, "/fipp/tracked_paths", lambda: paths_message(paths.ids, paths.tracked, t_start, frame_id,
-                                                                      "tracked", BLUE)
-        yield t_start, 2, "/fipp/predicted_paths", lambda: paths_message(paths.ids, paths.predicted, t_start,
-                                                                        frame_id, "predicted", RED)
+        yield (
+            t_start,
+            2,
+            "/fipp/tracked_paths",
+            lambda: paths_message(paths.ids, paths.tracked, t_start, frame_id, "tracked", BLUE),
+        )
+        yield (
+            t_start,
+            2,
+            "/fipp/predicted_paths",
+            lambda: paths_message(paths.ids, paths.predicted, t_start, frame_id, "predicted", RED),
+        )
     if data.plans:
         yield t_start, 3, "/fipp/plan", lambda: plan_message(data.plans, t_start, frame_id)
     if data.tracks is not None and len(data.tracks):
@@ -317,8 +479,12 @@ def _people_items(data: ReportData, paths: Any, frame_id: str) -> Iterator[Item]
                 p = paths.predicted[:, k]
                 pred = p[np.isfinite(p).all(axis=1)]
         ns = _ns(t)
-        yield ns, 4, "/fipp/people", (lambda tracked=tracked, pred=pred, ns=ns:
-                                      people_message(tracked, pred, ns, frame_id))
+        yield (
+            ns,
+            4,
+            "/fipp/people",
+            (lambda tracked=tracked, pred=pred, ns=ns: people_message(tracked, pred, ns, frame_id)),
+        )
 
 
 def reconstruction_paths(data: ReportData, cfg: FippConfig) -> Any:
@@ -345,8 +511,9 @@ def reconstruction_paths(data: ReportData, cfg: FippConfig) -> Any:
     return res.paths
 
 
-def write_mcap(data: ReportData, cfg: FippConfig, dest: str | Path, metrics_doc: dict[str, Any] | None = None,
-               paths: Any = None) -> Path:
+def write_mcap(
+    data: ReportData, cfg: FippConfig, dest: str | Path, metrics_doc: dict[str, Any] | None = None, paths: Any = None
+) -> Path:
     """Write ``fipp.mcap`` (see the module docstring) atomically; return its path."""
     dest = Path(dest)
     items = sorted(_items(data, cfg, paths), key=lambda it: (it[0], it[1], it[2]))
@@ -355,11 +522,11 @@ def write_mcap(data: ReportData, cfg: FippConfig, dest: str | Path, metrics_doc:
         w.start(profile=PROFILE, library=f"fipp {__version__}")
         schemas = {
             "foxglove.Grid": w.register_schema("foxglove.Grid", "jsonschema", json.dumps(GRID_SCHEMA).encode()),
-            "foxglove.SceneUpdate": w.register_schema("foxglove.SceneUpdate", "jsonschema",
-                                                      json.dumps(SCENE_UPDATE_SCHEMA).encode()),
+            "foxglove.SceneUpdate": w.register_schema(
+                "foxglove.SceneUpdate", "jsonschema", json.dumps(SCENE_UPDATE_SCHEMA).encode()
+            ),
         }
-        kinds = {"/fipp/flow": "foxglove.Grid", "/fipp/flow_mean": "foxglove.Grid",
-                 "/fipp/obstacles": "foxglove.Grid"}
+        kinds = {"/fipp/flow": "foxglove.Grid", "/fipp/flow_mean": "foxglove.Grid", "/fipp/obstacles": "foxglove.Grid"}
         channels: dict[str, int] = {}
         seq: dict[str, int] = {}
         for ns, _, topic, build in items:
@@ -370,14 +537,25 @@ def write_mcap(data: ReportData, cfg: FippConfig, dest: str | Path, metrics_doc:
             w.add_message(channels[topic], log_time=ns, data=payload, publish_time=ns, sequence=seq[topic])
             seq[topic] += 1
         plan_t = ((data.plans or {}).get("query") or {}).get("time_s")
-        w.add_metadata("fipp", {
-            "fipp_version": __version__, "session": str(data.session.path), "recording": data.name,
-            "fixed_frame": data.info.fixed_frame or "map", "flow_model": data.field.model if data.field else "",
-            "plan_frame_time_s": "" if plan_t is None else f"{float(plan_t):.6f}",
-        })
+        w.add_metadata(
+            "fipp",
+            {
+                "fipp_version": __version__,
+                "session": str(data.session.path),
+                "recording": data.name,
+                "fixed_frame": data.info.fixed_frame or "map",
+                "flow_model": data.field.model if data.field else "",
+                "plan_frame_time_s": "" if plan_t is None else f"{float(plan_t):.6f}",
+            },
+        )
         if metrics_doc is not None:
             t0 = items[0][0] if items else 0
-            w.add_attachment(create_time=t0, log_time=t0, name=layout.METRICS, media_type="application/json",
-                             data=json.dumps(metrics_doc, indent=1, allow_nan=False).encode())
+            w.add_attachment(
+                create_time=t0,
+                log_time=t0,
+                name=layout.METRICS,
+                media_type="application/json",
+                data=json.dumps(metrics_doc, indent=1, allow_nan=False).encode(),
+            )
         w.finish()
     return dest

@@ -7,11 +7,11 @@ import base64
 import html
 import os
 import re
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
-from .. import layout
-from .. import __version__
+from .. import __version__, layout
 from ..session import write_bytes_atomic
 from .content import Section, Table, build_sections, fmt
 from .metrics import ReportData
@@ -77,8 +77,10 @@ def _section(s: Section, folder: Path) -> str:
         figs = []
         for f in s.figures:
             wide = " wide" if f.name in WIDE_FIGURES else ""
-            figs.append(f'<figure class="fig{wide}">{_img(folder / f.name, f.caption)}'
-                        f"<figcaption>{html.escape(f.caption)} <code>{html.escape(f.name)}</code></figcaption></figure>")
+            figs.append(
+                f'<figure class="fig{wide}">{_img(folder / f.name, f.caption)}'
+                f"<figcaption>{html.escape(f.caption)} <code>{html.escape(f.name)}</code></figcaption></figure>"
+            )
         parts.append('<div class="figs">' + "".join(figs) + "</div>")
     if s.pre is not None:
         parts.append(f"<details><summary>{html.escape(s.pre_title)}</summary><pre>{html.escape(s.pre)}</pre></details>")
@@ -128,23 +130,39 @@ def write_index(entries: Sequence[dict[str, Any]], dest: str | Path) -> Path:
         link = os.path.relpath(e["report"], dest.parent) if e.get("report") else ""
         passed = m.get("validate.passed")
         verdict = {True: '<span class="badge pass">PASS</span>', False: '<span class="badge fail">FAIL</span>'}.get(
-            passed, '<span class="badge none">n/a</span>')
-        cells = [f'<td><a href="{html.escape(link)}">{html.escape(e["name"])}</a></td>',
-                 _cell(fmt(m.get("recording.duration_s"), " s", 1)), _cell(fmt(m.get("recording.people"))),
-                 _cell(fmt(m.get("flow.mean_speed_mps"), " m/s", 2)), f"<td>{verdict}</td>",
-                 _cell(fmt(m.get("validate.reconstruction.mean_error_m"), " m")),
-                 _cell(fmt(m.get("validate.loo.mean_error_m"), " m")),
-                 _cell(fmt(m.get(f"plan.{main}.length_m"), " m", 2) if main else "n/a"),
-                 _cell(fmt(m.get(f"plan.{main}_vs_shortest.delta_flow_cost"), "", 2) if main else "n/a")]
+            passed, '<span class="badge none">n/a</span>'
+        )
+        cells = [
+            f'<td><a href="{html.escape(link)}">{html.escape(e["name"])}</a></td>',
+            _cell(fmt(m.get("recording.duration_s"), " s", 1)),
+            _cell(fmt(m.get("recording.people"))),
+            _cell(fmt(m.get("flow.mean_speed_mps"), " m/s", 2)),
+            f"<td>{verdict}</td>",
+            _cell(fmt(m.get("validate.reconstruction.mean_error_m"), " m")),
+            _cell(fmt(m.get("validate.loo.mean_error_m"), " m")),
+            _cell(fmt(m.get(f"plan.{main}.length_m"), " m", 2) if main else "n/a"),
+            _cell(fmt(m.get(f"plan.{main}_vs_shortest.delta_flow_cost"), "", 2) if main else "n/a"),
+        ]
         rows.append("<tr>" + "".join(cells) + "</tr>")
-    head = "".join(f"<th>{h}</th>" for h in ("recording", "duration", "people", "mean flow speed", "validation",
-                                            "reconstruction error", "leave-one-out error", "planned length",
-                                            "flow cost vs shortest"))
+    head = "".join(
+        f"<th>{h}</th>"
+        for h in (
+            "recording",
+            "duration",
+            "people",
+            "mean flow speed",
+            "validation",
+            "reconstruction error",
+            "leave-one-out error",
+            "planned length",
+            "flow cost vs shortest",
+        )
+    )
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><meta name="viewport" content="width=device-width, initial-scale=1">
 <title>fipp: {len(entries)} recordings</title><style>{CSS}</style></head>
 <body><header><h1>fipp: {len(entries)} recordings</h1><p>fipp {__version__}</p></header>
-<main><section><div class="wrap"><table><tr>{head}</tr>{''.join(rows)}</table></div></section></main>
+<main><section><div class="wrap"><table><tr>{head}</tr>{"".join(rows)}</table></div></section></main>
 <footer>Each row links to its session's report.html.</footer></body></html>
 """
     write_bytes_atomic(dest, page.encode("utf-8"))

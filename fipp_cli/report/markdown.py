@@ -19,7 +19,7 @@ def _table(t: Table) -> list[str]:
     out.append("| " + " | ".join(_esc(h) for h in header) + " |")
     out.append("|" + "|".join("---" for _ in header) + "|")
     out += ["| " + " | ".join(_esc(c) for c in r) + " |" for r in t.rows]
-    return out + [""]
+    return [*out, ""]
 
 
 def render_markdown(data: ReportData, figures: dict[str, str]) -> str:

@@ -28,8 +28,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .. import layout
-from .. import __version__
+from .. import __version__, layout
 from ..config import FippConfig
 from ..errors import BadInputError
 from ..flow.field import FlowField
@@ -102,7 +101,10 @@ def _plans_of(session: Session) -> dict[str, Any] | None:
     single = _read_json(session.file(layout.PLAN_JSON))
     if doc is not None and single is not None:
         # a later `fipp plan` on another query replaces the comparison: trust the newer one
-        if session.file(layout.PLAN_JSON).stat().st_mtime > session.file(layout.PLAN_COMPARE_JSON).stat().st_mtime + 1e-3:
+        if (
+            session.file(layout.PLAN_JSON).stat().st_mtime
+            > session.file(layout.PLAN_COMPARE_JSON).stat().st_mtime + 1e-3
+        ):
             doc = None
     if doc is not None:
         return doc
@@ -118,10 +120,20 @@ def _plans_of(session: Session) -> dict[str, Any] | None:
         xy = pd.read_csv(csv)
         paths[single["summary"]["planner"]] = np.round(xy[["x", "y"]].to_numpy(), 4).tolist()
     q = single.get("query") or {}
-    return {"query": {"start": q.get("start"), "goal": q.get("goal"), "time_s": q.get("time_s"),
-                      "frame": q.get("frame"), "source": "given"},
-            "main": single["summary"]["planner"], "plans": plans, "paths": paths, "failed": {},
-            "config": single.get("config")}
+    return {
+        "query": {
+            "start": q.get("start"),
+            "goal": q.get("goal"),
+            "time_s": q.get("time_s"),
+            "frame": q.get("frame"),
+            "source": "given",
+        },
+        "main": single["summary"]["planner"],
+        "plans": plans,
+        "paths": paths,
+        "failed": {},
+        "config": single.get("config"),
+    }
 
 
 def recorded_config(session: Session) -> tuple[FippConfig, str]:
@@ -154,8 +166,9 @@ def recorded_config(session: Session) -> tuple[FippConfig, str]:
     return FippConfig(), "defaults"
 
 
-def collect(session: Session, cfg: FippConfig, field: FlowField | None = None,
-            config_source: str = "this run") -> ReportData:
+def collect(
+    session: Session, cfg: FippConfig, field: FlowField | None = None, config_source: str = "this run"
+) -> ReportData:
     """Read what the stages wrote into ``session`` and compute the report's metrics."""
     session.require()
     info = session.info
@@ -164,10 +177,17 @@ def collect(session: Session, cfg: FippConfig, field: FlowField | None = None,
     tracks = session.read_tracks().table if session.file(layout.TRACKS).is_file() else None
     stage_errors = {n: r.error for n, r in info.stages.items() if r.error is not None}
     data = ReportData(
-        session=session, info=info, config=cfg.to_dict(), field=field, tracks=tracks, poses=session.read_poses(),
+        session=session,
+        info=info,
+        config=cfg.to_dict(),
+        field=field,
+        tracks=tracks,
+        poses=session.read_poses(),
         validate=info.summary("validate") or None,
-        plans=None if "plan" in stage_errors else _plans_of(session), versions=versions(),
-        config_source=config_source, stage_errors=stage_errors,
+        plans=None if "plan" in stage_errors else _plans_of(session),
+        versions=versions(),
+        config_source=config_source,
+        stage_errors=stage_errors,
     )
     data.metrics, data.labels = compute_metrics(data)
     return data
@@ -261,7 +281,8 @@ def _flow_part(flow: FlowField | None) -> _Part:
     speed = np.hypot(u, v)
     metrics: dict[str, Any] = {
         "flow.frames": len(flow.times),
-        "flow.grid_nx": grid.nx, "flow.grid_ny": grid.ny,
+        "flow.grid_nx": grid.nx,
+        "flow.grid_ny": grid.ny,
         "flow.resolution_m": _num(grid.resolution),
         "flow.known_share": _num(flow.known.mean()),
         "flow.known_ever_share": _num(ever.mean()),
@@ -281,7 +302,10 @@ def _validation_part(val: dict[str, Any] | None) -> _Part:
     the forecast errors per horizon (when those protocols ran)."""
     if not val:
         return {}, {}
-    metrics: dict[str, Any] = {"validate.passed": val.get("passed"), "validate.threshold_m": _num(val.get("threshold_m"))}
+    metrics: dict[str, Any] = {
+        "validate.passed": val.get("passed"),
+        "validate.threshold_m": _num(val.get("threshold_m")),
+    }
     for key in ERROR_KEYS:
         metrics[f"validate.reconstruction.{key}"] = _num(val.get(key))
     metrics["validate.reconstruction.mean_final_error_m"] = _num(val.get("mean_final_error_m"))
@@ -326,14 +350,19 @@ def _query_metrics(query: dict[str, Any], start_s: float) -> dict[str, Any]:
     if auto:
         metrics["plan.query.flow_direction_deg"] = _num(auto.get("flow_direction_deg"))
         centroid_x, centroid_y = auto.get("flow_centroid") or (None, None)
-        metrics["plan.query.flow_centroid_x"], metrics["plan.query.flow_centroid_y"] = _num(centroid_x), _num(centroid_y)
+        metrics["plan.query.flow_centroid_x"], metrics["plan.query.flow_centroid_y"] = (
+            _num(centroid_x),
+            _num(centroid_y),
+        )
         metrics["plan.query.flow_cells"] = _num(auto.get("flow_cells"))
     return metrics
 
 
 def _planner_metrics(by_planner: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """``plan.<planner>.<key>`` for every planner and every :data:`PLAN_KEYS` it reported."""
-    return {f"plan.{name}.{key}": _num(plan[key]) for name, plan in by_planner.items() for key in PLAN_KEYS if key in plan}
+    return {
+        f"plan.{name}.{key}": _num(plan[key]) for name, plan in by_planner.items() for key in PLAN_KEYS if key in plan
+    }
 
 
 def _versus_shortest_metrics(by_planner: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -348,7 +377,8 @@ def _versus_shortest_metrics(by_planner: dict[str, dict[str, Any]]) -> dict[str,
         for key in DELTA_KEYS:
             value, baseline = plan.get(key), shortest.get(key)
             metrics[f"plan.{name}_vs_shortest.delta_{key}"] = (
-                None if value is None or baseline is None else _num(value - baseline))
+                None if value is None or baseline is None else _num(value - baseline)
+            )
     return metrics
 
 

@@ -60,8 +60,9 @@ def capsule(radius: float, height: float, segments: int = 12, cap_rings: int = 3
     rings_z.insert(cap_rings, height - radius)
     rings_r.insert(cap_rings, radius)
     az = 2 * np.pi * np.arange(segments) / segments
-    ring_v = [np.stack([r * np.cos(az), r * np.sin(az), np.full(segments, z)], -1) for z, r in zip(rings_z, rings_r)]
-    verts = np.concatenate(ring_v + [np.array([[0, 0, 0.0], [0, 0, height]])])
+    ring_v = [np.stack([r * np.cos(az), r * np.sin(az), np.full(segments, z)], -1)
+              for z, r in zip(rings_z, rings_r, strict=True)]
+    verts = np.concatenate([*ring_v, np.array([[0, 0, 0.0], [0, 0, height]])])
     south, north = len(verts) - 2, len(verts) - 1
     tris = []
     j = np.arange(segments)
@@ -77,11 +78,20 @@ def capsule(radius: float, height: float, segments: int = 12, cap_rings: int = 3
     return BodyTemplate(verts.astype(np.float32), np.concatenate(tris).astype(np.uint32), radius, height)
 
 
-def world_meshes(area: Area, wall_height: float, ground_margin: float = 2.0) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+def world_meshes(
+    area: Area, wall_height: float, ground_margin: float = 2.0
+) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """Ground quad (label 0) and the four walls as vertical quads (label 1)."""
     g = ground_margin
-    gv = np.array([[area.x0 - g, area.y0 - g, 0], [area.x1 + g, area.y0 - g, 0],
-                   [area.x1 + g, area.y1 + g, 0], [area.x0 - g, area.y1 + g, 0]], np.float32)
+    gv = np.array(
+        [
+            [area.x0 - g, area.y0 - g, 0],
+            [area.x1 + g, area.y0 - g, 0],
+            [area.x1 + g, area.y1 + g, 0],
+            [area.x0 - g, area.y1 + g, 0],
+        ],
+        np.float32,
+    )
     gt = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
     wv, wt = [], []
     for k, (a, b) in enumerate(area.walls()):
@@ -152,7 +162,9 @@ class World:
         self._last_key = key
         return repeated
 
-    def cast(self, origin: np.ndarray, dirs: np.ndarray, key: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def cast(
+        self, origin: np.ndarray, dirs: np.ndarray, key: tuple[float, ...]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Distance, label (-1 none) and incidence cosine of every ray against the static world."""
         if self._cache is not None and self._cache_key == key:
             return self._cache
@@ -195,8 +207,15 @@ def columns_near(origin: np.ndarray, col_dirs: np.ndarray, people_xy: np.ndarray
     return np.cumsum(diff[:C]) > 0
 
 
-def cast(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray, people_xy: np.ndarray,
-         key: tuple[float, ...], rings: int = 1) -> Hits:
+def cast(
+    world: World,
+    body: BodyTemplate,
+    origin: np.ndarray,
+    dirs: np.ndarray,
+    people_xy: np.ndarray,
+    key: tuple[float, ...],
+    rings: int = 1,
+) -> Hits:
     """Fast path. A static sensor: cached static hits plus a per-frame scene of all people
     merged into one mesh; a moving one: one per-frame scene of static meshes and people.
 
@@ -229,8 +248,9 @@ def cast(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray,
     return Hits(t, label, person, cos)
 
 
-def _cast_combined(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray,
-                   people_xy: np.ndarray) -> Hits:
+def _cast_combined(
+    world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray, people_xy: np.ndarray
+) -> Hits:
     """A sensor that moved: one scene of the static meshes plus all people merged, one cast."""
     scene = o3d.t.geometry.RaycastingScene()
     label_of: dict[int, int] = {}
@@ -251,8 +271,7 @@ def _cast_combined(world: World, body: BodyTemplate, origin: np.ndarray, dirs: n
     return Hits(t, label, person, cos)
 
 
-def cast_naive(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray,
-               people_xy: np.ndarray) -> Hits:
+def cast_naive(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray, people_xy: np.ndarray) -> Hits:
     """Baseline: a new scene per frame holding ground, walls and one mesh per person."""
     scene = o3d.t.geometry.RaycastingScene()
     label_of: dict[int, tuple[int, int]] = {}
@@ -283,7 +302,9 @@ class Lidar:
         az = np.deg2rad(self.azimuths_deg)
         A, E = np.meshgrid(az, el, indexing="ij")  # azimuth-major
         self.ring = np.broadcast_to(np.arange(cfg.rings), A.shape).reshape(-1).astype(np.uint16)
-        self.dirs = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3).astype(np.float32)
+        self.dirs = (
+            np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3).astype(np.float32)
+        )
 
     @property
     def n_rays(self) -> int:
@@ -300,7 +321,7 @@ class Lidar:
         out[:, 2] = d[:, 2]
         return out
 
-    def measure(self, hits: Hits, rng: np.random.Generator, person_reflectivity: np.ndarray) -> "Scan":
+    def measure(self, hits: Hits, rng: np.random.Generator, person_reflectivity: np.ndarray) -> Scan:
         """Turn raw hits into noisy returns in the sensor frame (random draws only for
         the rays that hit something within range)."""
         c = self.cfg

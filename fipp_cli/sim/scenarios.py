@@ -116,7 +116,7 @@ class RobotPath:
         """Poses (..., 3) at times ``t`` (s)."""
         t = np.asarray(t, dtype=np.float64)
         if self.motion == "static":
-            return np.broadcast_to(np.array(self.static_pose), t.shape + (3,)).copy()
+            return np.broadcast_to(np.array(self.static_pose), (*t.shape, 3)).copy()
         return _rounded_rect(t * self.speed_mps, self.center, self.half, self.corner_m)
 
     def velocity(self, t: np.ndarray | float, eps: float = 1e-3) -> np.ndarray:
@@ -139,7 +139,7 @@ def _rounded_rect(s: np.ndarray, c: tuple[float, float], half: tuple[float, floa
     ends = np.cumsum(lengths)
     k = np.searchsorted(ends, s, side="right").clip(0, len(lengths) - 1)
     u = s - (ends - lengths)[k]  # distance into the piece
-    out = np.empty(s.shape + (3,))
+    out = np.empty((*s.shape, 3))
     # straight pieces: start point and heading
     starts = {
         0: ((0.0, -hy), 0.0),

@@ -26,9 +26,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -118,11 +119,17 @@ def _track_array(w: RecordingWriter, ns: int, frame: str, ids: np.ndarray, pos: 
                 size=Vec(x=hi[0] - lo[0], y=hi[1] - lo[1], z=hi[2] - lo[2]), centroid=Point(x=c[0], y=c[1], z=c[2]),
             )]
         p, v = pos_l[i], vel_l[i]
-        tracks.append(Track(
-            id=int(tid), age=float(age_l[i]), pos=Point(x=p[0], y=p[1], z=p[2]), vel=Vec(x=v[0], y=v[1], z=v[2]),
-            pos_cov=np.ascontiguousarray(pc[i], dtype=np.float64), vel_cov=np.ascontiguousarray(vc[i], dtype=np.float64),
-            associated=assoc,
-        ))
+        tracks.append(
+            Track(
+                id=int(tid),
+                age=float(age_l[i]),
+                pos=Point(x=p[0], y=p[1], z=p[2]),
+                vel=Vec(x=v[0], y=v[1], z=v[2]),
+                pos_cov=np.ascontiguousarray(pc[i], dtype=np.float64),
+                vel_cov=np.ascontiguousarray(vc[i], dtype=np.float64),
+                associated=assoc,
+            )
+        )
     return T[TRACK_TYPE](header=w.header(ns, frame, seq), tracks=tracks)
 
 
@@ -130,9 +137,16 @@ def _to_frame(R: np.ndarray, origin: np.ndarray, out: TrackOutput) -> TrackOutpu
     """Express map-frame tracks in a frame with rotation ``R`` (3x3, frame->map) at ``origin``."""
     Rt = R.T
     return TrackOutput(
-        out.ids, (out.pos - origin) @ R, out.vel @ R,
-        Rt @ out.pos_cov @ R, Rt @ out.vel_cov @ R, out.age, out.gid,
-        out.box_min, out.box_max, (out.centroid - origin) @ R,
+        out.ids,
+        (out.pos - origin) @ R,
+        out.vel @ R,
+        Rt @ out.pos_cov @ R,
+        Rt @ out.vel_cov @ R,
+        out.age,
+        out.gid,
+        out.box_min,
+        out.box_max,
+        (out.centroid - origin) @ R,
     )
 
 
@@ -152,8 +166,9 @@ def _setup(cfg: SimulateConfig, times: np.ndarray, rng: np.random.Generator) -> 
     if cfg.scenario == "replay":
         rp = cfg.replay
         if rp.trajectories is None or rp.table_format is None:
-            raise UsageError("--scenario replay needs --trajectories FILE and --table-format "
-                             "(eth-ucy, hermes, thor or csv)")
+            raise UsageError(
+                "--scenario replay needs --trajectories FILE and --table-format (eth-ucy, hermes, thor or csv)"
+            )
         tracks = read_table(rp.trajectories, rp.table_format, rp.dt_s)
         crowd: Any = ReplayCrowd(tracks, rp.start_s, times, rp.trajectories)
         x0, y0, x1, y1 = crowd.box
@@ -178,7 +193,7 @@ class _Clock:
     start_ns: int
 
     @classmethod
-    def of(cls, cfg: SimulateConfig) -> "_Clock":
+    def of(cls, cfg: SimulateConfig) -> _Clock:
         n_frames = max(1, int(round(cfg.duration_s * cfg.rate_hz)))
         dt = 1.0 / cfg.rate_hz
         times: NDArray[np.float64] = np.arange(n_frames, dtype=np.float64) * dt
@@ -208,8 +223,9 @@ class _Rig:
     track_rng: np.random.Generator
 
     @classmethod
-    def of(cls, cfg: SimulateConfig, area: Area, lidar_rng: np.random.Generator,
-           track_rng: np.random.Generator) -> "_Rig":
+    def of(
+        cls, cfg: SimulateConfig, area: Area, lidar_rng: np.random.Generator, track_rng: np.random.Generator
+    ) -> _Rig:
         use_lidar = cfg.lidar.model != "none"
         crowd = cfg.crowd
         body = capsule(crowd.body_radius_m, crowd.body_height_m)
@@ -217,8 +233,16 @@ class _Rig:
         world = World(area, crowd.wall_height_m) if use_lidar else None
         cloud_rate = cfg.lidar.cloud_rate_hz or cfg.rate_hz
         cloud_every = max(1, int(round(cfg.rate_hz / cloud_rate)))
-        return cls(body, lidar, world, cloud_every, Tracker(cfg.tracker), np.array(cfg.robot.mount_xyz_m, dtype=np.float64),
-                   lidar_rng, track_rng)
+        return cls(
+            body,
+            lidar,
+            world,
+            cloud_every,
+            Tracker(cfg.tracker),
+            np.array(cfg.robot.mount_xyz_m, dtype=np.float64),
+            lidar_rng,
+            track_rng,
+        )
 
 
 @dataclass(frozen=True)
@@ -232,7 +256,7 @@ class _Pose:
     sensor_origin: NDArray[np.float64]  # (3,)
 
     @classmethod
-    def at(cls, robot: RobotPath, t: float, mount: NDArray[np.float64]) -> "_Pose":
+    def at(cls, robot: RobotPath, t: float, mount: NDArray[np.float64]) -> _Pose:
         x, y, yaw = robot.pose(t)
         rotation = _rot(yaw)
         return cls(x, y, yaw, rotation, np.array([x, y, 0.0]) + rotation @ mount)
@@ -242,8 +266,16 @@ class _Pose:
 class _Tally:
     """Messages written per topic, and what the summary averages over frames."""
 
-    messages: dict[str, int] = field(default_factory=lambda: {
-        TOPIC_TF_STATIC: 0, TOPIC_CONFIG: 0, TOPIC_TF: 0, TOPIC_CLOUD: 0, TOPIC_TRUTH: 0, TOPIC_TRACKS: 0})
+    messages: dict[str, int] = field(
+        default_factory=lambda: {
+            TOPIC_TF_STATIC: 0,
+            TOPIC_CONFIG: 0,
+            TOPIC_TF: 0,
+            TOPIC_CLOUD: 0,
+            TOPIC_TRUTH: 0,
+            TOPIC_TRACKS: 0,
+        }
+    )
     pedestrians: set[int] = field(default_factory=set)
     present: int = 0
     tracked: int = 0
@@ -277,8 +309,9 @@ def simulate(cfg: SimulateConfig, out: str | Path, progress: Progress | None = N
     return _result(cfg, out, clock, rig, tally)
 
 
-def _write_preamble(w: RecordingWriter, cfg: SimulateConfig, start_ns: int, mount: NDArray[np.float64],
-                    tally: _Tally) -> None:
+def _write_preamble(
+    w: RecordingWriter, cfg: SimulateConfig, start_ns: int, mount: NDArray[np.float64], tally: _Tally
+) -> None:
     """What is written once at the start: the effective configuration and base_link->velodyne."""
     cfg_json = json.dumps({"fipp_version": __version__, "simulate": dataclasses.asdict(cfg)}, sort_keys=True)
     tally.write(w, TOPIC_CONFIG, STRING_TYPE, start_ns, w.types[STRING_TYPE](data=cfg_json))
@@ -290,8 +323,17 @@ def _crowd_state(crowd: SocialForceCrowd | ReplayCrowd, frame: int) -> CrowdStat
     return crowd.state_at(frame) if isinstance(crowd, ReplayCrowd) else crowd.state()
 
 
-def _write_frame(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, robot: RobotPath, state: CrowdState, frame: int,
-                 t: float, clock: _Clock, tally: _Tally) -> None:
+def _write_frame(
+    w: RecordingWriter,
+    cfg: SimulateConfig,
+    rig: _Rig,
+    robot: RobotPath,
+    state: CrowdState,
+    frame: int,
+    t: float,
+    clock: _Clock,
+    tally: _Tally,
+) -> None:
     """One frame's messages: the robot's tf, the cloud (on cloud frames), the ground truth
     and the tracker's output (published ``latency_s`` late)."""
     ns = clock.stamp_ns(t)
@@ -307,20 +349,51 @@ def _write_frame(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, robot: Robo
         published = _to_frame(pose.rotation, pose.sensor_origin, tracks)
     else:
         published = _to_frame(np.eye(3), np.zeros(3), tracks)
-    tally.write(w, TOPIC_TRACKS, TRACK_TYPE, ns + int(round(cfg.tracker.latency_s * 1e9)), _track_array(
-        w, ns, cfg.tracker.frame, published.ids, published.pos, published.vel, published.pos_cov, published.vel_cov,
-        published.age, (published.box_min, published.box_max, published.centroid), frame))
+    tally.write(
+        w,
+        TOPIC_TRACKS,
+        TRACK_TYPE,
+        ns + int(round(cfg.tracker.latency_s * 1e9)),
+        _track_array(
+            w,
+            ns,
+            cfg.tracker.frame,
+            published.ids,
+            published.pos,
+            published.vel,
+            published.pos_cov,
+            published.vel_cov,
+            published.age,
+            (published.box_min, published.box_max, published.centroid),
+            frame,
+        ),
+    )
 
 
-def _sense(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, pose: _Pose, state: CrowdState, frame: int, ns: int,
-           tally: _Tally) -> Detections:
+def _sense(
+    w: RecordingWriter,
+    cfg: SimulateConfig,
+    rig: _Rig,
+    pose: _Pose,
+    state: CrowdState,
+    frame: int,
+    ns: int,
+    tally: _Tally,
+) -> Detections:
     """The tracker's detections of this frame: from the LiDAR returns on each person (the
     cloud written on cloud frames), or from the true positions in range without a LiDAR."""
     tcfg = cfg.tracker
     origin = pose.sensor_origin
     if rig.lidar is None or rig.world is None:
-        return detect_without_sensor(state.ids, state.pos, 0.5 * cfg.crowd.body_height_m, origin[:2],
-                                     tcfg.detection_range_m, rig.track_rng, tcfg.position_noise_m)
+        return detect_without_sensor(
+            state.ids,
+            state.pos,
+            0.5 * cfg.crowd.body_height_m,
+            origin[:2],
+            tcfg.detection_range_m,
+            rig.track_rng,
+            tcfg.position_noise_m,
+        )
     scan = _scan(rig.lidar, rig.world, rig.body, pose, state, cfg.lidar.rings, rig.lidar_rng)
     if frame % rig.cloud_every == 0:
         cloud = array_to_cloud(w.types, w.header(ns, SENSOR, frame), scan.points, scan.intensity)
@@ -328,12 +401,22 @@ def _sense(w: RecordingWriter, cfg: SimulateConfig, rig: _Rig, pose: _Pose, stat
         tally.cloud_points += len(scan.points)
     points_map = scan.points.astype(np.float64) @ pose.rotation.T + origin
     box_points = points_map if tcfg.frame == MAP else scan.points.astype(np.float64)
-    return detect_from_hits(state.ids, scan.person, points_map, box_points, tcfg.min_hits, origin[:2],
-                            tcfg.detection_range_m, rig.track_rng, tcfg.position_noise_m)
+    return detect_from_hits(
+        state.ids,
+        scan.person,
+        points_map,
+        box_points,
+        tcfg.min_hits,
+        origin[:2],
+        tcfg.detection_range_m,
+        rig.track_rng,
+        tcfg.position_noise_m,
+    )
 
 
-def _scan(lidar: Lidar, world: World, body: BodyTemplate, pose: _Pose, state: CrowdState, rings: int,
-          rng: np.random.Generator) -> Scan:
+def _scan(
+    lidar: Lidar, world: World, body: BodyTemplate, pose: _Pose, state: CrowdState, rings: int, rng: np.random.Generator
+) -> Scan:
     """One revolution from the sensor's pose through the walls and the pedestrians (sensor frame)."""
     origin = pose.sensor_origin
     # the cast's cache key: the sensor pose, rounded so equal poses share their static rays
@@ -368,9 +451,17 @@ def _result(cfg: SimulateConfig, out: Path, clock: _Clock, rig: _Rig, tally: _Ta
         counts.pop(TOPIC_CLOUD)
     n_frames = clock.n_frames
     return SimulateResult(
-        path=str(out), format=cfg.format, scenario=cfg.scenario, duration_s=float(n_frames * clock.dt),
-        frames=n_frames, clouds=counts.get(TOPIC_CLOUD, 0), messages=counts, pedestrians=len(tally.pedestrians),
-        mean_present=tally.present / n_frames, mean_tracked=tally.tracked / n_frames,
+        path=str(out),
+        format=cfg.format,
+        scenario=cfg.scenario,
+        duration_s=float(n_frames * clock.dt),
+        frames=n_frames,
+        clouds=counts.get(TOPIC_CLOUD, 0),
+        messages=counts,
+        pedestrians=len(tally.pedestrians),
+        mean_present=tally.present / n_frames,
+        mean_tracked=tally.tracked / n_frames,
         mean_points_per_cloud=(tally.cloud_points / counts[TOPIC_CLOUD]) if counts.get(TOPIC_CLOUD) else 0.0,
-        size_bytes=_size(out), config=dataclasses.asdict(cfg),
+        size_bytes=_size(out),
+        config=dataclasses.asdict(cfg),
     )

@@ -65,7 +65,9 @@ def detect_from_hits(gid: np.ndarray, person: np.ndarray, points_map: np.ndarray
     on = person >= 0
     p, xyz, bxyz = person[on], points_map[on], box_points[on]
     counts = np.bincount(p, minlength=n)[:n] if n else np.zeros(0, np.int64)
-    sums = np.stack([np.bincount(p, weights=xyz[:, j], minlength=n)[:n] for j in range(3)], -1) if n else np.zeros((0, 3))
+    sums = (
+        np.stack([np.bincount(p, weights=xyz[:, j], minlength=n)[:n] for j in range(3)], -1) if n else np.zeros((0, 3))
+    )
     lo = np.full((n, 3), np.inf)
     hi = np.full((n, 3), -np.inf)
     np.minimum.at(lo, p, bxyz)
@@ -79,8 +81,15 @@ def detect_from_hits(gid: np.ndarray, person: np.ndarray, points_map: np.ndarray
     return Detections(gid[det], meas[det], lo[det], hi[det])
 
 
-def detect_without_sensor(gid: np.ndarray, pos: np.ndarray, z: float, sensor_xy: np.ndarray,
-                          max_range: float, rng: np.random.Generator, noise_m: float) -> Detections:
+def detect_without_sensor(
+    gid: np.ndarray,
+    pos: np.ndarray,
+    z: float,
+    sensor_xy: np.ndarray,
+    max_range: float,
+    rng: np.random.Generator,
+    noise_m: float,
+) -> Detections:
     """Everybody within range, at the true position plus noise (no occlusion model)."""
     noise = rng.normal(0.0, noise_m, pos.shape)
     det = np.hypot(pos[:, 0] - sensor_xy[0], pos[:, 1] - sensor_xy[1]) <= max_range
@@ -211,7 +220,14 @@ class Tracker:
         vc[:, :2, :2] = self.P[pub][:, 2:, 2:]
         order = np.argsort(self.tid[pub], kind="stable")
         return TrackOutput(
-            self.tid[pub][order], pos[order], vel[order], pc[order], vc[order],
-            (t - self.start[pub])[order], self.gid[pub][order],
-            box_lo[pub][order], box_hi[pub][order], cen[pub][order],
+            self.tid[pub][order],
+            pos[order],
+            vel[order],
+            pc[order],
+            vc[order],
+            (t - self.start[pub])[order],
+            self.gid[pub][order],
+            box_lo[pub][order],
+            box_hi[pub][order],
+            cen[pub][order],
         )

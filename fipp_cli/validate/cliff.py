@@ -93,7 +93,7 @@ def compare_cliff(field: FlowField, cliff: pd.DataFrame, min_speed_mps: float = 
         field.grid, np.zeros(1), u[None].astype(np.float32), v[None].astype(np.float32), known[None], field.model,
     )
     known_f = FlowField(
-        field.grid, np.zeros(1), known[None].astype(np.float32), np.zeros((1,) + known.shape, np.float32), known[None],
+        field.grid, np.zeros(1), known[None].astype(np.float32), np.zeros((1, *known.shape), np.float32), known[None],
     )
     x, y = dom["x"].to_numpy(), dom["y"].to_numpy()
     su, sv = mean_field.sample(x, y, 0.0)

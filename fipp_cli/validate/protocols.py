@@ -24,8 +24,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Callable, Collection, Mapping
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -64,7 +65,7 @@ class ErrorSummary:
     mean_final_error_m: float | None
 
     @classmethod
-    def of(cls, ade: np.ndarray, fde: np.ndarray) -> "ErrorSummary":
+    def of(cls, ade: np.ndarray, fde: np.ndarray) -> ErrorSummary:
         ade = ade[np.isfinite(ade)]
         fde = fde[np.isfinite(fde)]
         if ade.size == 0:
@@ -192,7 +193,7 @@ class DenseTracks:
         return self.times[self.last] - self.times[self.first]
 
     @classmethod
-    def of(cls, tracks: Tracks) -> "DenseTracks":
+    def of(cls, tracks: Tracks) -> DenseTracks:
         df = tracks.table
         times = np.unique(df["t"].to_numpy())
         ids = np.unique(df["id"].to_numpy())
@@ -222,7 +223,9 @@ def _stamp_period(dense: DenseTracks) -> float:
     return float(np.median(np.concatenate(diffs)))
 
 
-def _errors(pred: np.ndarray, truth: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _errors(
+    pred: np.ndarray, truth: np.ndarray, start: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Mean, final and max distance per particle over tracked stamps after each start; and counts."""
     d = np.linalg.norm(pred - truth, axis=-1)  # (n, K) NaN where either is missing
     K = d.shape[1]
@@ -239,7 +242,12 @@ def _errors(pred: np.ndarray, truth: np.ndarray, start: np.ndarray) -> tuple[np.
 
 
 def _empty_rows() -> pd.DataFrame:
-    return pd.DataFrame({c: pd.Series(dtype="string" if c == "protocol" else ("int64" if c in ("id", "n_points") else "float64")) for c in ROW_COLUMNS})
+    return pd.DataFrame(
+        {
+            c: pd.Series(dtype="string" if c == "protocol" else ("int64" if c in ("id", "n_points") else "float64"))
+            for c in ROW_COLUMNS
+        }
+    )
 
 
 def _rows(protocol: str, **cols: np.ndarray) -> pd.DataFrame:
@@ -259,21 +267,38 @@ def reconstruct(
 ) -> tuple[pd.DataFrame, ErrorSummary, PathSet]:
     """The paper's protocol on tracks ``sel`` (indices into ``dense``), all integrated at once."""
     pred = integrate_paths(
-        field_velocity(field, cfg.time_sampling, cfg.sampling), dense.pos[sel, dense.first[sel]], dense.times,
-        dense.first[sel], dense.last[sel], cfg.integrator, cfg.max_step_s,
+        field_velocity(field, cfg.time_sampling, cfg.sampling),
+        dense.pos[sel, dense.first[sel]],
+        dense.times,
+        dense.first[sel],
+        dense.last[sel],
+        cfg.integrator,
+        cfg.max_step_s,
     )
     ade, fde, mx, cnt = _errors(pred, dense.pos[sel], dense.first[sel])
     rows = _rows(
-        "reconstruction", id=dense.ids[sel], t0_s=dense.times[dense.first[sel]],
-        horizon_s=dense.duration[sel], n_points=cnt, flow_ade_m=ade, flow_fde_m=fde, flow_max_m=mx,
+        "reconstruction",
+        id=dense.ids[sel],
+        t0_s=dense.times[dense.first[sel]],
+        horizon_s=dense.duration[sel],
+        n_points=cnt,
+        flow_ade_m=ade,
+        flow_fde_m=fde,
+        flow_max_m=mx,
     )
     paths = PathSet(dense.ids[sel], dense.times, dense.pos[sel], pred, ade)
     return rows, ErrorSummary.of(ade, fde), paths
 
 
 def leave_one_out(
-    tracks: Tracks, dense: DenseTracks, sel: np.ndarray, builder: FieldBuilder, cfg: ValidateConfig,
-    progress: Progress | None = None, done0: int = 0, total: int = 0,
+    tracks: Tracks,
+    dense: DenseTracks,
+    sel: np.ndarray,
+    builder: FieldBuilder,
+    cfg: ValidateConfig,
+    progress: Progress | None = None,
+    done0: int = 0,
+    total: int = 0,
 ) -> tuple[pd.DataFrame, ErrorSummary]:
     """Each track of ``sel`` through a field built without it, on its lifespan's frames only."""
     table = tracks.table
@@ -288,16 +313,27 @@ def leave_one_out(
         times = dense.times[a : b + 1]
         f = builder(others, times)
         pred = integrate_paths(
-            field_velocity(f, cfg.time_sampling, cfg.sampling), dense.pos[i : i + 1, a], times, np.array([0]), np.array([b - a]),
-            cfg.integrator, cfg.max_step_s,
+            field_velocity(f, cfg.time_sampling, cfg.sampling),
+            dense.pos[i : i + 1, a],
+            times,
+            np.array([0]),
+            np.array([b - a]),
+            cfg.integrator,
+            cfg.max_step_s,
         )
         e = _errors(pred, dense.pos[i : i + 1, a : b + 1], np.array([0]))
         ade[j], fde[j], mx[j], cnt[j] = e[0][0], e[1][0], e[2][0], e[3][0]
         if progress is not None:
             progress(done0 + j + 1, total)
     rows = _rows(
-        "loo", id=dense.ids[sel], t0_s=dense.times[dense.first[sel]], horizon_s=dense.duration[sel],
-        n_points=cnt, flow_ade_m=ade, flow_fde_m=fde, flow_max_m=mx,
+        "loo",
+        id=dense.ids[sel],
+        t0_s=dense.times[dense.first[sel]],
+        horizon_s=dense.duration[sel],
+        n_points=cnt,
+        flow_ade_m=ade,
+        flow_fde_m=fde,
+        flow_max_m=mx,
     )
     return rows, ErrorSummary.of(ade, fde)
 
@@ -327,7 +363,9 @@ def observed_until(tracks: Tracks, t0: float) -> Tracks:
     return Tracks(sub, tracks.frame_id, tracks.velocity_source)
 
 
-def forecast_field(builder: FieldBuilder, observed: Tracks, times: np.ndarray, t0: float, history_s: float) -> FlowField:
+def forecast_field(
+    builder: FieldBuilder, observed: Tracks, times: np.ndarray, t0: float, history_s: float
+) -> FlowField:
     """The field a forecast from ``t0`` moves through: the frame at ``t0`` (``history_s`` 0)
     or the per-cell mean of the frames in ``[t0 - history_s, t0]``; one frame at ``t0``."""
     if history_s <= 0:
@@ -350,7 +388,7 @@ class _SeenIndex:
     first_at_or_after: NDArray[np.int64]  # (n, K)
 
     @classmethod
-    def of(cls, dense: DenseTracks) -> "_SeenIndex":
+    def of(cls, dense: DenseTracks) -> _SeenIndex:
         n_stamps = len(dense.times)
         stamp = np.arange(n_stamps)[None, :]
         tracked = dense.tracked
@@ -389,7 +427,7 @@ class _LeadCurve:
     counts: NDArray[np.int64]
 
     @classmethod
-    def empty(cls, period: float, longest_horizon_s: float) -> "_LeadCurve":
+    def empty(cls, period: float, longest_horizon_s: float) -> _LeadCurve:
         n_bins = int(math.ceil(longest_horizon_s / period)) + 2
         return cls(period, {p: np.zeros(n_bins) for p in PREDICTORS}, np.zeros(n_bins, dtype=np.int64))
 
@@ -408,19 +446,28 @@ class _LeadCurve:
         """``lead_s, cases, <predictor>_m`` for the bins holding at least one case."""
         keep = self.counts > 0
         with np.errstate(invalid="ignore"):
-            return pd.DataFrame({
-                "lead_s": (np.arange(len(self.counts)) * self.period)[keep], "cases": self.counts[keep],
-                **{f"{p}_m": (self.sums[p] / np.maximum(self.counts, 1))[keep] for p in PREDICTORS},
-            })
+            return pd.DataFrame(
+                {
+                    "lead_s": (np.arange(len(self.counts)) * self.period)[keep],
+                    "cases": self.counts[keep],
+                    **{f"{p}_m": (self.sums[p] / np.maximum(self.counts, 1))[keep] for p in PREDICTORS},
+                }
+            )
 
 
 def forecast(
-    tracks: Tracks, dense: DenseTracks, builder: FieldBuilder, cfg: ValidateConfig,
-    origins: NDArray[np.int64], progress: Progress | None = None, done0: int = 0, total: int = 0,
+    tracks: Tracks,
+    dense: DenseTracks,
+    builder: FieldBuilder,
+    cfg: ValidateConfig,
+    origins: NDArray[np.int64],
+    progress: Progress | None = None,
+    done0: int = 0,
+    total: int = 0,
 ) -> tuple[pd.DataFrame, dict[float, HorizonSummary], pd.DataFrame]:
     """Flow, CVM and blended forecasts from each origin, all pedestrians of an origin at once."""
     period = _stamp_period(dense)
-    horizons = sorted(set(float(h) for h in cfg.horizons_s))
+    horizons = sorted({float(h) for h in cfg.horizons_s})
     half_period = 0.5 * period + _EPS  # how far an FDE stamp may lie from t0 + horizon
     seen = _SeenIndex.of(dense)
     curve = _LeadCurve.empty(period, horizons[-1])
@@ -450,7 +497,12 @@ def _velocity_window_stamp(dense: DenseTracks, origin: int, cfg: ValidateConfig)
 
 
 def _origin_cases(
-    dense: DenseTracks, seen: _SeenIndex, origin: int, window_stamp: int, horizons: list[float], half_period: float,
+    dense: DenseTracks,
+    seen: _SeenIndex,
+    origin: int,
+    window_stamp: int,
+    horizons: list[float],
+    half_period: float,
 ) -> _OriginCases | None:
     """The pedestrians tracked at the origin, seen a velocity window before it and tracked
     until at least the shortest horizon; None when there is none."""
@@ -463,18 +515,29 @@ def _origin_cases(
     )
     if not chosen.size:
         return None
-    velocity = (dense.pos[chosen, origin] - dense.pos[chosen, previous[chosen]]) / (t0 - times[previous[chosen]])[:, None]
+    velocity = (dense.pos[chosen, origin] - dense.pos[chosen, previous[chosen]]) / (t0 - times[previous[chosen]])[
+        :, None
+    ]
     window_end = int(np.searchsorted(times, t0 + horizons[-1] + half_period, side="right")) - 1
     last_offset = np.minimum(dense.last[chosen], window_end) - origin
     return _OriginCases(
-        origin=origin, t0=t0, tracks=chosen, start=dense.pos[chosen, origin], velocity=velocity,
-        window_times=times[origin : window_end + 1], last_offset=last_offset,
+        origin=origin,
+        t0=t0,
+        tracks=chosen,
+        start=dense.pos[chosen, origin],
+        velocity=velocity,
+        window_times=times[origin : window_end + 1],
+        last_offset=last_offset,
     )
 
 
 def _blended_velocity(
-    flow_velocity: VelocityFn, known_share: Callable[[np.ndarray, float], np.ndarray],
-    own_velocity: NDArray[np.float64], is_blend: NDArray[np.bool_], t0: float, blend_tau_s: float,
+    flow_velocity: VelocityFn,
+    known_share: Callable[[np.ndarray, float], np.ndarray],
+    own_velocity: NDArray[np.float64],
+    is_blend: NDArray[np.bool_],
+    t0: float,
+    blend_tau_s: float,
 ) -> VelocityFn:
     """The velocity of particles moved by the flow, and of the blend particles (``is_blend``):
     own velocity with weight ``exp(-lead/blend_tau_s)``, the rest from the flow where it is
@@ -495,20 +558,32 @@ def _blended_velocity(
 
 
 def _predictor_errors(
-    tracks: Tracks, dense: DenseTracks, builder: FieldBuilder, cfg: ValidateConfig, cases: _OriginCases,
+    tracks: Tracks,
+    dense: DenseTracks,
+    builder: FieldBuilder,
+    cfg: ValidateConfig,
+    cases: _OriginCases,
 ) -> dict[str, NDArray[np.float64]]:
     """Distance to the tracked position of every predictor, per case and window stamp (m, L)."""
     field = forecast_field(builder, observed_until(tracks, cases.t0), dense.times, cases.t0, cfg.forecast_history_s)
     n_cases = cases.tracks.size
     velocity = _blended_velocity(
-        field_velocity(field, "linear", cfg.sampling), known_sampler(field),
-        np.concatenate([cases.velocity, cases.velocity]), np.r_[np.zeros(n_cases, bool), np.ones(n_cases, bool)],
-        cases.t0, cfg.blend_tau_s,
+        field_velocity(field, "linear", cfg.sampling),
+        known_sampler(field),
+        np.concatenate([cases.velocity, cases.velocity]),
+        np.r_[np.zeros(n_cases, bool), np.ones(n_cases, bool)],
+        cases.t0,
+        cfg.blend_tau_s,
     )
     # the first n_cases particles follow the flow, the next n_cases the blend
     moved = integrate_paths(
-        velocity, np.concatenate([cases.start, cases.start]), cases.window_times, np.zeros(2 * n_cases, dtype=np.int64),
-        np.concatenate([cases.last_offset, cases.last_offset]), cfg.integrator, cfg.max_step_s,
+        velocity,
+        np.concatenate([cases.start, cases.start]),
+        cases.window_times,
+        np.zeros(2 * n_cases, dtype=np.int64),
+        np.concatenate([cases.last_offset, cases.last_offset]),
+        cfg.integrator,
+        cfg.max_step_s,
     )
     window = np.arange(len(cases.window_times))
     cvm = cases.start[:, None, :] + cases.velocity[:, None, :] * cases.lead[None, :, None]
@@ -523,7 +598,11 @@ def _predictor_errors(
 
 
 def _final_stamp(
-    dense: DenseTracks, seen: _SeenIndex, cases: _OriginCases, horizon_s: float, half_period: float,
+    dense: DenseTracks,
+    seen: _SeenIndex,
+    cases: _OriginCases,
+    horizon_s: float,
+    half_period: float,
 ) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
     """The FDE stamp of every case (offset from the origin): the tracked stamp nearest
     ``t0 + horizon_s``, and whether it is valid (after the origin, forecast, at most half a
@@ -534,13 +613,19 @@ def _final_stamp(
     origin = cases.origin
     at_target = int(np.searchsorted(window_times, target + _EPS, side="right")) - 1
     before = seen.last_at_or_before[cases.tracks, origin + at_target] - origin
-    after = np.minimum(
-        seen.first_at_or_after[cases.tracks, min(origin + at_target + 1, len(dense.times) - 1)], origin + n_window - 1,
-    ) - origin
+    after = (
+        np.minimum(
+            seen.first_at_or_after[cases.tracks, min(origin + at_target + 1, len(dense.times) - 1)],
+            origin + n_window - 1,
+        )
+        - origin
+    )
     gap_before = np.abs(window_times[np.maximum(before, 0)] - target)
     gap_after = np.abs(window_times[np.clip(after, 0, n_window - 1)] - target)
     use_after = (
-        (after > at_target) & (after <= cases.last_offset) & (gap_after < gap_before)
+        (after > at_target)
+        & (after <= cases.last_offset)
+        & (gap_after < gap_before)
         & dense.tracked[cases.tracks, origin + np.clip(after, 0, n_window - 1)]
     )
     final = np.where(use_after, after, before)
@@ -550,8 +635,12 @@ def _final_stamp(
 
 
 def _horizon_rows(
-    dense: DenseTracks, seen: _SeenIndex, cases: _OriginCases, errors: Mapping[str, NDArray[np.float64]],
-    horizon_s: float, half_period: float,
+    dense: DenseTracks,
+    seen: _SeenIndex,
+    cases: _OriginCases,
+    errors: Mapping[str, NDArray[np.float64]],
+    horizon_s: float,
+    half_period: float,
 ) -> pd.DataFrame | None:
     """One ``forecast`` row per case with a valid FDE stamp at ``horizon_s``: ADE over the
     stamps after the origin up to it, FDE at it (None when no case has one)."""
@@ -562,7 +651,8 @@ def _horizon_rows(
     window = np.arange(len(cases.window_times))[None, :]
     up_to_final = (window > 0) & (window <= final[kept, None])
     cols: dict[str, Any] = {
-        "id": dense.ids[cases.tracks[kept]], "t0_s": np.full(kept.size, cases.t0),
+        "id": dense.ids[cases.tracks[kept]],
+        "t0_s": np.full(kept.size, cases.t0),
         "horizon_s": np.full(kept.size, horizon_s),
     }
     for predictor in PREDICTORS:
@@ -583,13 +673,20 @@ def _horizon_summaries(rows: pd.DataFrame, horizons: list[float]) -> dict[float,
     for h in horizons:
         at_h = rows[np.isclose(rows["horizon_s"].to_numpy(dtype=float), h)]
 
-        def mean_of(column: str) -> float | None:
+        def mean_of(column: str, at_h: pd.DataFrame = at_h) -> float | None:
             return float(at_h[column].mean()) if len(at_h) else None
 
         summaries[h] = HorizonSummary(
-            h, int(len(at_h)), mean_of("flow_ade_m"), mean_of("cvm_ade_m"), mean_of("blend_ade_m"),
-            mean_of("flow_fde_m"), mean_of("cvm_fde_m"), mean_of("blend_fde_m"),
-            mean_of("static_ade_m"), mean_of("static_fde_m"),
+            h,
+            int(len(at_h)),
+            mean_of("flow_ade_m"),
+            mean_of("cvm_ade_m"),
+            mean_of("blend_ade_m"),
+            mean_of("flow_fde_m"),
+            mean_of("cvm_fde_m"),
+            mean_of("blend_fde_m"),
+            mean_of("static_ade_m"),
+            mean_of("static_fde_m"),
         )
     return summaries
 
@@ -638,7 +735,8 @@ def run_validation(
     if sel.size == 0:
         raise BadInputError(
             f"no track lasts at least min_duration_s = {cfg.min_duration_s:g} s "
-            f"(longest {float(dense.duration.max()):.2f} s)", source,
+            f"(longest {float(dense.duration.max()):.2f} s)",
+            source,
         )
     loo_sel = spread(sel, cfg.loo_max_tracks) if "loo" in chosen else np.zeros(0, dtype=np.int64)
     origins = forecast_origins(dense, cfg) if "forecast" in chosen else np.zeros(0, dtype=np.int64)
@@ -660,8 +758,15 @@ def run_validation(
         parts.append(rows_f)
     rows = pd.concat([p for p in parts if len(p)], ignore_index=True) if any(len(p) for p in parts) else _empty_rows()
     return ValidationResult(
-        rows=rows, reconstruction=rec, loo=loo, forecast=fc, lead_curve=curve,
-        threshold_m=cfg.threshold_m, protocols=chosen, paths=paths, model=field.model,
+        rows=rows,
+        reconstruction=rec,
+        loo=loo,
+        forecast=fc,
+        lead_curve=curve,
+        threshold_m=cfg.threshold_m,
+        protocols=chosen,
+        paths=paths,
+        model=field.model,
         config=dict(effective_config) if effective_config is not None else {"validate": dataclasses.asdict(cfg)},
         forecast_origins=int(len(origins)),
     )

@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Collection
+from typing import Any
 
 import numpy as np
 
 from .. import layout
 from ..config import FippConfig
 from ..flow.field import FlowField
-from ..stages import StageContext, StageOutput
 from ..schema import VisibilityMap
 from ..session import Session, file_hash, write_parquet_atomic
+from ..stages import StageContext, StageOutput
 from ..tracks import Tracks
 from .cliff import CliffComparison, compare_cliff, read_cliff, track_directions_vs_cliff
 from .protocols import PROTOCOLS, FieldBuilder, Progress, ValidationResult, run_validation
@@ -34,7 +35,7 @@ class ValidateRequest:
 
     @classmethod
     def make(cls, protocols: Collection[str] = PROTOCOLS, cliff_path: str | Path | None = None,
-             figures: bool = True) -> "ValidateRequest":
+             figures: bool = True) -> ValidateRequest:
         cliff = None if cliff_path is None else str(cliff_path)
         digest = file_hash(cliff) if cliff is not None and Path(cliff).is_file() else None
         return cls(tuple(protocols), cliff, digest, figures)

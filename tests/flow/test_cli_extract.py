@@ -32,7 +32,9 @@ def test_extract_table_ingests_first_and_draws(tmp_path: Path) -> None:
     table = tmp_path / "zara.txt"
     shutil.copy(DATA / "zara01_head.txt", table)
     out_dir = tmp_path / "sess"
-    res = CliRunner().invoke(cli, ["extract", str(table), "--format", "eth-ucy", "--dt", "0.4", "-o", str(out_dir), "--json"])
+    res = CliRunner().invoke(
+        cli, ["extract", str(table), "--format", "eth-ucy", "--dt", "0.4", "-o", str(out_dir), "--json"]
+    )
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout.strip().splitlines()[-1])
     assert out["model"] == "langevin"

@@ -93,7 +93,7 @@ def test_never_nan_or_inf(n: int, data, model: str, coincident: bool, zero_v: bo
         pos[:] = pos[0]
     if zero_v:
         vel[:] = 0.0  # v_avg = 0
-    out, sup = _run(model, pos, vel)
+    out, _sup = _run(model, pos, vel)
     assert np.isfinite(out).all()
     assert np.isfinite(out.astype(np.float32)).all()
 

@@ -43,7 +43,7 @@ def test_inverse_direction(buf: TfBuffer) -> None:
 
 def test_extrapolation_beyond_tolerance_is_refused(buf: TfBuffer) -> None:
     buf.lookup("map", "velodyne", np.array([S + S // 20]))  # within 0.1 s
-    with pytest.raises(TransformError, match="needed at 2.000"):
+    with pytest.raises(TransformError, match=r"needed at 2\.000"):
         buf.lookup("map", "velodyne", np.array([2 * S]))
 
 

@@ -12,7 +12,6 @@ import pytest
 
 from fipp_cli.config import FippConfig, replace_path
 from fipp_cli.errors import BadInputError, TransformError, UsageError
-from fipp_cli.flow.grid import Grid
 from fipp_cli.ingest.ingest import ingest
 from tests.recfactory import PEOPLE_V, make_recording
 

@@ -11,7 +11,16 @@ from click.testing import CliRunner, Result
 
 from fipp_cli.cli.main import cli
 
-KEYS = ("planner", "cost", "length_m", "flow_cost", "counterflow_m", "min_pedestrian_distance_m", "planning_ms", "expanded")
+KEYS = (
+    "planner",
+    "cost",
+    "length_m",
+    "flow_cost",
+    "counterflow_m",
+    "min_pedestrian_distance_m",
+    "planning_ms",
+    "expanded",
+)
 
 
 @pytest.fixture(scope="module")
@@ -20,8 +29,24 @@ def session(tmp_path_factory: pytest.TempPathFactory, repo_root: Path) -> Path:
     cfg = tmp / "c.yaml"
     cfg.write_text("ingest:\n  dt_s: 0.4\n")
     out = tmp / "zara.fipp"
-    res = CliRunner().invoke(cli, ["plan", str(repo_root / "tests/data/zara01_head.txt"), "-o", str(out),
-                                   "--start", "0,3", "--goal", "15,6", "--time", "20", "--config", str(cfg), "--json"])
+    res = CliRunner().invoke(
+        cli,
+        [
+            "plan",
+            str(repo_root / "tests/data/zara01_head.txt"),
+            "-o",
+            str(out),
+            "--start",
+            "0,3",
+            "--goal",
+            "15,6",
+            "--time",
+            "20",
+            "--config",
+            str(cfg),
+            "--json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     return out
 
@@ -47,8 +72,9 @@ def test_plan_json_outputs_and_baseline(session: Path) -> None:
 
 @pytest.mark.parametrize("planner", ["lao", "rollout"])
 def test_other_planners_run(session: Path, planner: str) -> None:
-    res = CliRunner().invoke(cli, ["plan", str(session), "--start", "0,3", "--goal", "15,6", "--planner", planner,
-                                   "--no-figure", "--json"])
+    res = CliRunner().invoke(
+        cli, ["plan", str(session), "--start", "0,3", "--goal", "15,6", "--planner", planner, "--no-figure", "--json"]
+    )
     assert res.exit_code == 0, res.output
     assert json.loads(res.output)["planner"] == planner
     assert (session / "plan_policy.npz").is_file() == (planner == "lao")
@@ -83,8 +109,10 @@ def test_unusable_table_names_the_file_and_the_cause(tmp_path: Path) -> None:
     garbage = tmp_path / "garbage.txt"
     garbage.write_text("this is not a table\n1 2\n")
     out = tmp_path / "g.fipp"
-    r = CliRunner().invoke(cli, ["plan", str(garbage), "--format", "eth-ucy", "--dt", "0.4", "-o", str(out),
-                                 "--start", "0,3", "--goal", "1,1"])
+    r = CliRunner().invoke(
+        cli,
+        ["plan", str(garbage), "--format", "eth-ucy", "--dt", "0.4", "-o", str(out), "--start", "0,3", "--goal", "1,1"],
+    )
     assert_one_line_error(r, 2, f"{garbage}: not a numeric table")
     assert not out.exists()
 

@@ -8,7 +8,7 @@ import pytest
 from fipp_cli.config.plan import PlanConfig, RolloutConfig
 from fipp_cli.errors import BadInputError
 from fipp_cli.flow.grid import Grid
-from fipp_cli.plan.planner import NoPathError, build_problem, obstacles_on_grid, plan, plan_with_baseline, compare
+from fipp_cli.plan.planner import NoPathError, build_problem, compare, obstacles_on_grid, plan, plan_with_baseline
 from fipp_cli.plan.rollout import Pedestrians, RolloutPlanner
 from fipp_cli.schema import VisibilityMap
 from fipp_cli.tracks import Tracks, make_table
@@ -133,7 +133,7 @@ def test_paper_cost_differs_from_the_default() -> None:
 
 
 def _tracks(rows: list[tuple[float, int, float, float, float, float]]) -> Tracks:
-    t, i, x, y, vx, vy = (np.array(c) for c in zip(*rows))
+    t, i, x, y, vx, vy = (np.array(c) for c in zip(*rows, strict=False))
     df, src = make_table(t, i, x, y, vx, vy)
     return Tracks(df, "map", src)
 

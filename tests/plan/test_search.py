@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.sparse.csgraph import dijkstra
 
 from fipp_cli.plan import costs as C
@@ -46,8 +50,24 @@ def test_astar_cost_equals_dijkstra_on_random_instances(conn: int, cost: str) ->
         start, goal = (0, 0), (ny - 1, nx - 1)
         _, G = _graph(free, u, v, m, mode, prm, res, start, goal)
         ref = dijkstra(G, indices=0)[goal[0] * nx + goal[1]]
-        r = astar(free, u, v, m.table, m.length, m.ux, m.uy, mode, prm, 0.0, 0.0, res, hm, _scale(cost, start, goal, res),
-                  start, goal)
+        r = astar(
+            free,
+            u,
+            v,
+            m.table,
+            m.length,
+            m.ux,
+            m.uy,
+            mode,
+            prm,
+            0.0,
+            0.0,
+            res,
+            hm,
+            _scale(cost, start, goal, res),
+            start,
+            goal,
+        )
         if not np.isfinite(ref):
             assert not r.found
             continue
@@ -56,7 +76,7 @@ def test_astar_cost_equals_dijkstra_on_random_instances(conn: int, cost: str) ->
         # the returned path is a chain of allowed moves whose costs sum to the cost
         idx = r.cells[:, 0] * nx + r.cells[:, 1]
         assert idx[0] == 0 and idx[-1] == goal[0] * nx + goal[1]
-        assert sum(G[a, b] for a, b in zip(idx[:-1], idx[1:])) == pytest.approx(r.cost, rel=1e-12)
+        assert sum(G[a, b] for a, b in itertools.pairwise(idx)) == pytest.approx(r.cost, rel=1e-12)
     assert found >= 6
 
 
@@ -106,7 +126,7 @@ def test_lao_with_deterministic_moves_returns_astar_cost(cost: str) -> None:
         nx = free.shape[1]
         idx = lao.cells[:, 0] * nx + lao.cells[:, 1]
         _, G = _graph(free, u, v, m, mode, prm, 0.5, start, goal)
-        assert sum(G[a, b] for a, b in zip(idx[:-1], idx[1:])) == pytest.approx(r.cost, rel=1e-9)
+        assert sum(G[a, b] for a, b in itertools.pairwise(idx)) == pytest.approx(r.cost, rel=1e-9)
 
 
 @pytest.mark.parametrize("start, goal, upwind", [((12, 26), (26, 12), True), ((20, 4), (22, 35), False)])
@@ -140,15 +160,15 @@ def test_lao_matches_value_iteration_with_drift(start, goal, upwind: bool) -> No
                 stack.append(b)
     r = np.array(sorted(reach))
     assert np.allclose(lao.values[r], V[r], atol=1e-6)
-    det = astar(free, u, v, m.table, m.length, m.ux, m.uy, C.MODE_FIPP, prm, 0.0, 0.0, 0.5, C.H_OCTILE, 1.0, start, goal)
+    det = astar(
+        free, u, v, m.table, m.length, m.ux, m.uy, C.MODE_FIPP, prm, 0.0, 0.0, 0.5, C.H_OCTILE, 1.0, start, goal
+    )
     if upwind:  # drift makes the expected cost exceed the deterministic optimum
         assert lao.cost > det.cost + 1e-6
     else:  # with the crowd the heuristic is tight and keeps LAO* off most of the grid
         assert lao.expanded < 0.25 * free.size
         assert lao.cost >= det.cost - 1e-9
 
-
-from hypothesis import given, settings, strategies as st  # noqa: E402
 
 
 @settings(max_examples=200, deadline=None)

@@ -26,7 +26,9 @@ def F(name, off, dt=7, count=1):
 
 
 def test_padded_points_view_without_copy() -> None:
-    dt = np.dtype({"names": ["x", "y", "z", "intensity"], "formats": ["<f4"] * 4, "offsets": [0, 4, 8, 16], "itemsize": 32})
+    dt = np.dtype(
+        {"names": ["x", "y", "z", "intensity"], "formats": ["<f4"] * 4, "offsets": [0, 4, 8, 16], "itemsize": 32}
+    )
     arr = np.zeros(5, dtype=dt)
     arr["x"] = np.arange(5)
     msg = _msg(arr, [F("x", 0), F("y", 4), F("z", 8), F("intensity", 16)])

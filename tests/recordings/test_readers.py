@@ -70,7 +70,7 @@ def test_missing_file_and_folder_without_metadata(tmp_path: Path) -> None:
     with pytest.raises(BadInputError, match="no such file"):
         detect_format(tmp_path / "nope.bag")
     (tmp_path / "folder").mkdir()
-    with pytest.raises(BadInputError, match="metadata.yaml"):
+    with pytest.raises(BadInputError, match=r"metadata\.yaml"):
         detect_format(tmp_path / "folder")
 
 

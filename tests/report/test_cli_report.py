@@ -8,8 +8,7 @@ from pathlib import Path
 from click.testing import CliRunner
 
 from fipp_cli.cli.main import cli
-from fipp_cli.config import replace_path
-from fipp_cli.config import FippConfig
+from fipp_cli.config import FippConfig, replace_path
 from fipp_cli.pipeline import ensure_flow, open_or_ingest
 
 DATA = Path(__file__).resolve().parents[1] / "data"

@@ -66,15 +66,27 @@ def test_missing_undefined_and_added() -> None:
 
 def test_tolerance_overrides() -> None:
     cur = {**BASE, "validate.reconstruction.mean_error_m": 0.12}
-    assert _status(cur, over=[parse_tolerance("validate.*_m=0.05")])["validate.reconstruction.mean_error_m"] == "changed"
-    assert _status(cur, over=[parse_tolerance("validate.reconstruction.mean_error_m=25%")])[
-        "validate.reconstruction.mean_error_m"] == "changed"
-    assert _status(cur, over=[parse_tolerance("validate.*=ignore")])["validate.reconstruction.mean_error_m"] == "changed"
+    assert (
+        _status(cur, over=[parse_tolerance("validate.*_m=0.05")])["validate.reconstruction.mean_error_m"] == "changed"
+    )
+    assert (
+        _status(cur, over=[parse_tolerance("validate.reconstruction.mean_error_m=25%")])[
+            "validate.reconstruction.mean_error_m"
+        ]
+        == "changed"
+    )
+    assert (
+        _status(cur, over=[parse_tolerance("validate.*=ignore")])["validate.reconstruction.mean_error_m"] == "changed"
+    )
     # a tighter tolerance fails what the default allows; the direction stays (better is never worse)
-    assert _status({**BASE, "plan.astar.flow_cost": 10.2}, over=[parse_tolerance("plan.*=0")])[
-        "plan.astar.flow_cost"] == "worse"
-    assert _status({**BASE, "plan.astar.flow_cost": 9.0}, over=[parse_tolerance("plan.*=0")])[
-        "plan.astar.flow_cost"] == "better"
+    assert (
+        _status({**BASE, "plan.astar.flow_cost": 10.2}, over=[parse_tolerance("plan.*=0")])["plan.astar.flow_cost"]
+        == "worse"
+    )
+    assert (
+        _status({**BASE, "plan.astar.flow_cost": 9.0}, over=[parse_tolerance("plan.*=0")])["plan.astar.flow_cost"]
+        == "better"
+    )
     for bad in ("nokey", "=1", "a=", "a=fast", "a=-1", "a=nan%"):
         with pytest.raises(UsageError):
             parse_tolerance(bad)
@@ -109,14 +121,17 @@ def test_cli_exit_codes(tmp_path: Path) -> None:
     assert r.exit_code == 1
     doc = json.loads(r.stdout.strip().splitlines()[0])
     assert doc["passed"] is False and {c["key"] for c in doc["worse"]} == {"plan.astar.flow_cost", "validate.passed"}
-    r = runner.invoke(cli, ["compare", str(worse), str(base), "--tolerance", "plan.*=25%", "--tolerance",
-                            "validate.passed=ignore"])
+    r = runner.invoke(
+        cli, ["compare", str(worse), str(base), "--tolerance", "plan.*=25%", "--tolerance", "validate.passed=ignore"]
+    )
     assert r.exit_code == 0, r.output
     r = runner.invoke(cli, ["compare", str(worse), str(base), "--tolerance", "plan.*=lots"])
     assert r.exit_code == 2
     (tmp_path / "broken.json").write_text("{not json")
-    for args in (["compare", str(tmp_path / "broken.json"), str(base)],
-                 ["compare", str(same), str(tmp_path / "absent.json")]):
+    for args in (
+        ["compare", str(tmp_path / "broken.json"), str(base)],
+        ["compare", str(same), str(tmp_path / "absent.json")],
+    ):
         r = runner.invoke(cli, args)
         assert r.exit_code == 2
         assert "error:" in r.output

@@ -31,7 +31,7 @@ def _read(path):
 
 def test_channels_schemas_frame_and_clock(sample_run: RunResult) -> None:
     s = sample_run.session
-    summary, msgs, meta, attachments = _read(s.file("fipp.mcap"))
+    _summary, msgs, meta, attachments = _read(s.file("fipp.mcap"))
     info = s.info
     frame = info.fixed_frame
     t0, t1 = info.time.start_s, info.time.end_s
@@ -111,6 +111,8 @@ def test_messages_follow_their_schemas(sample_run: RunResult) -> None:
             jsonschema.validate(doc, json.loads(schema.data))
             if schema.name == "foxglove.SceneUpdate":
                 for e in doc["entities"]:
-                    assert {"arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"} <= set(e)
+                    assert {"arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"} <= set(
+                        e
+                    )
                     assert e["lifetime"] == {"sec": 0, "nsec": 0}
     assert len(seen) == 8

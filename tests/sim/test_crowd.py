@@ -87,7 +87,7 @@ def test_replay_follows_the_table() -> None:
     st = crowd.state_at(k)
     rows = tab[np.isclose(tab["t"], t0 + times[k])].set_index("id")
     assert sorted(st.ids.tolist()) == sorted(rows.index.tolist())
-    for pid, pos in zip(st.ids, st.pos):
+    for pid, pos in zip(st.ids, st.pos, strict=False):
         assert pos - crowd.shift == pytest.approx(rows.loc[pid, ["x", "y"]].to_numpy(), abs=1e-9)
     # between table times the positions are interpolated
     mid = crowd.state_at(k + 2)

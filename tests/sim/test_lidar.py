@@ -9,7 +9,15 @@ import pytest
 
 from fipp_cli.config.simulate import LidarConfig
 from fipp_cli.sim.lidar import (
-    LABEL_GROUND, LABEL_PERSON, LABEL_WALL, Lidar, World, capsule, cast, cast_naive, person_reflectivity,
+    LABEL_GROUND,
+    LABEL_PERSON,
+    LABEL_WALL,
+    Lidar,
+    World,
+    capsule,
+    cast,
+    cast_naive,
+    person_reflectivity,
 )
 from fipp_cli.sim.scenarios import Area
 
@@ -58,7 +66,7 @@ def test_ring_count_and_angles() -> None:
 
 def test_points_lie_on_bodies_ground_or_walls() -> None:
     people = np.array([[3.0, 0.5], [-4.0, 2.0], [1.0, -5.0], [7.0, 6.0]])
-    _, hits, s = scan(people, origin=(0.5, -0.5, 1.0), yaw=0.7)
+    _, _hits, s = scan(people, origin=(0.5, -0.5, 1.0), yaw=0.7)
     yaw = 0.7
     R = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
     pm = s.points.astype(np.float64) @ R.T + np.array([0.5, -0.5, 1.0])
@@ -81,7 +89,7 @@ def test_points_lie_on_bodies_ground_or_walls() -> None:
 
 def test_noise_is_along_the_ray_and_of_the_set_size() -> None:
     people = np.array([[3.0, 0.5]])
-    _, hits, exact = scan(people)
+    _, _hits, exact = scan(people)
     noisy_cfg = dataclasses.replace(EXACT, range_noise_m=0.03, range_resolution_m=0.002)
     _, _, noisy = scan(people, noisy_cfg)
     assert len(noisy.points) == len(exact.points)  # no dropout: same rays

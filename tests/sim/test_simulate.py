@@ -127,7 +127,8 @@ def test_tracks_through_tf_match_the_ground_truth(tmp_path: Path) -> None:
     msgs = read_any(out)
     mount = msgs["/tf_static"][0].transforms[0].transform.translation
     errs, verr, seen = [], [], 0
-    for tf, gt, tr in zip(msgs["/tf"], msgs["/fipp/ground_truth"], msgs["/hdl_people_tracking_nodelet/tracks"]):
+    tracks = msgs["/hdl_people_tracking_nodelet/tracks"]
+    for tf, gt, tr in zip(msgs["/tf"], msgs["/fipp/ground_truth"], tracks, strict=True):
         assert tf.transforms[0].header.stamp == gt.header.stamp == tr.header.stamp
         t = tf.transforms[0].transform
         yaw = _yaw(t.rotation)

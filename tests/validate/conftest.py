@@ -23,8 +23,8 @@ def rotating_field(omega: float, times: np.ndarray, grid: Grid | None = None) ->
     grid = grid or Grid(-6.0, -6.0, 0.5, 24, 24)
     xs, ys = grid.mesh()
     T = len(times)
-    u = np.broadcast_to((-omega * ys).astype(np.float32), (T,) + grid.shape).copy()
-    v = np.broadcast_to((omega * xs).astype(np.float32), (T,) + grid.shape).copy()
+    u = np.broadcast_to((-omega * ys).astype(np.float32), (T, *grid.shape)).copy()
+    v = np.broadcast_to((omega * xs).astype(np.float32), (T, *grid.shape)).copy()
     return FlowField(grid, np.asarray(times, float), u, v, np.ones(u.shape, bool), "rotating")
 
 

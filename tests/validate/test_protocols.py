@@ -75,7 +75,7 @@ def test_leave_one_out_builds_without_the_pedestrian_on_its_lifespan(tracks: Tra
                        progress=lambda d, t: seen.append((d, t)))
     dense = DenseTracks.of(tracks)
     assert len(calls) == 5
-    for (ids, times), i in zip(calls, range(5)):
+    for (ids, times), i in zip(calls, range(5), strict=False):
         assert dense.ids[i] not in ids and len(ids) == 4
         np.testing.assert_array_equal(times, dense.times[dense.first[i] : dense.last[i] + 1])
     assert r.loo is not None and r.loo.mean_error_m < 1e-5
@@ -109,7 +109,9 @@ def test_forecast_sees_no_future_and_cvm_is_exact_on_straight_lines(tracks: Trac
         assert s.flow_beats_cvm is False
     rows = r.rows[r.rows["protocol"] == "forecast"]
     # every predictor has a number on every case: the same cases
-    assert rows[["flow_ade_m", "cvm_ade_m", "blend_ade_m", "flow_fde_m", "cvm_fde_m", "blend_fde_m"]].notna().all().all()
+    assert (
+        rows[["flow_ade_m", "cvm_ade_m", "blend_ade_m", "flow_fde_m", "cvm_fde_m", "blend_fde_m"]].notna().all().all()
+    )
     assert set(np.round(rows["horizon_s"], 6)) == {2.0, 4.0}
     assert (r.lead_curve["cvm_m"] < 1e-9).all()
 
@@ -154,11 +156,25 @@ def test_observed_until_rederives_velocities_backward() -> None:
 
 
 def test_result_summary_has_the_documented_keys(tracks: Tracks) -> None:
-    r = run_validation(tracks, uniform_field(1.0, 0.5, tracks.times), CFG,
-                       lambda s, t: uniform_field(1.0, 0.5, t), ("reconstruction", "loo", "forecast"))
+    r = run_validation(
+        tracks,
+        uniform_field(1.0, 0.5, tracks.times),
+        CFG,
+        lambda s, t: uniform_field(1.0, 0.5, t),
+        ("reconstruction", "loo", "forecast"),
+    )
     s = r.summary()
-    for k in ("mean_error_m", "median_error_m", "p90_error_m", "tracks", "threshold_m", "passed",
-              "loo_mean_error_m", "forecast", "config"):
+    for k in (
+        "mean_error_m",
+        "median_error_m",
+        "p90_error_m",
+        "tracks",
+        "threshold_m",
+        "passed",
+        "loo_mean_error_m",
+        "forecast",
+        "config",
+    ):
         assert k in s
     for h in s["forecast"].values():
         for k in ("flow_ade_m", "cvm_ade_m", "flow_fde_m", "cvm_fde_m", "blend_ade_m", "cases"):

@@ -44,7 +44,7 @@ def flow_frames_figure(field: FlowField, count: int, dest: str | Path) -> Path:
     cols = 2 if len(ks) > 1 else 1
     rows = int(np.ceil(len(ks) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(6.2 * cols, 5.0 * rows), squeeze=False)
-    for ax, k in zip(axes.ravel(), ks):
+    for ax, k in zip(axes.ravel(), ks, strict=False):
         draw_field(ax, field, k)
     for ax in axes.ravel()[len(ks):]:
         ax.axis("off")
@@ -58,7 +58,11 @@ def recording_figure(tracks: pd.DataFrame, poses: pd.DataFrame | None, frame: st
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [1.25, 1]})
     t0 = float(tracks["t"].min()) if len(tracks) else 0.0
     ids = np.unique(tracks["id"].to_numpy())
-    keep = set(ids[np.unique(np.linspace(0, len(ids) - 1, min(len(ids), max_tracks)).round().astype(int))]) if len(ids) else set()
+    keep = (
+        set(ids[np.unique(np.linspace(0, len(ids) - 1, min(len(ids), max_tracks)).round().astype(int))])
+        if len(ids)
+        else set()
+    )
     cmap = plt.get_cmap("tab20")
     for i, (tid, g) in enumerate(tracks.groupby("id", sort=True)):
         if tid in keep:

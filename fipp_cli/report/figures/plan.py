@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -23,7 +23,7 @@ _STYLE = {
 
 
 def draw_frame(ax, grid, u: np.ndarray, v: np.ndarray, known: np.ndarray, obstacles: np.ndarray | None = None,
-               blocked: np.ndarray | None = None, time: float = 0.0, model: str = "flow") -> None:  # noqa: ANN001
+               blocked: np.ndarray | None = None, time: float = 0.0, model: str = "flow") -> None:
     """The frozen flow frame with the extract stage's ``draw_field`` (speed, arrows), then the
     inflation margin (light grey) and the static obstacles (dark grey) on top."""
     frame = FlowField(grid, np.array([time]), u[None].astype(np.float32), v[None].astype(np.float32),
@@ -37,7 +37,7 @@ def draw_frame(ax, grid, u: np.ndarray, v: np.ndarray, known: np.ndarray, obstac
                   interpolation="nearest")
 
 
-def plan_figure(problem, plans: Sequence, dest: str | Path, title: str = "", model: str = "flow") -> Path:  # noqa: ANN001
+def plan_figure(problem, plans: Sequence, dest: str | Path, title: str = "", model: str = "flow") -> Path:
     """Write a PNG of the plans (``fipp_cli.plan.planner.Plan``) over ``problem``'s flow frame."""
     fig, ax = plt.subplots(figsize=(8, 7))
     try:
