@@ -38,10 +38,14 @@ from fipp_cli.detect import detect_clouds, score_tracks, track  # noqa: E402
 from tests.detect.world import WorldSpec, clouds, make_world  # noqa: E402
 
 SETTINGS = [
-    dict(name="static-15", motion="static", people=15, sensor_height=0.9, tilt_deg=(0.0, 0.0), slope=(0.0, 0.0), seed=101),
-    dict(name="static-50", motion="static", people=50, sensor_height=1.2, tilt_deg=(2.0, -1.5), slope=(0.02, 0.0), seed=102),
-    dict(name="moving-15", motion="moving", people=15, sensor_height=0.6, tilt_deg=(-1.0, 3.0), slope=(0.0, 0.02), seed=103),
-    dict(name="moving-50", motion="moving", people=50, sensor_height=0.9, tilt_deg=(2.5, 2.0), slope=(-0.02, 0.01), seed=104),
+    {"name": "static-15", "motion": "static", "people": 15, "sensor_height": 0.9, "tilt_deg": (0.0, 0.0),
+     "slope": (0.0, 0.0), "seed": 101},
+    {"name": "static-50", "motion": "static", "people": 50, "sensor_height": 1.2, "tilt_deg": (2.0, -1.5),
+     "slope": (0.02, 0.0), "seed": 102},
+    {"name": "moving-15", "motion": "moving", "people": 15, "sensor_height": 0.6, "tilt_deg": (-1.0, 3.0),
+     "slope": (0.0, 0.02), "seed": 103},
+    {"name": "moving-50", "motion": "moving", "people": 50, "sensor_height": 0.9, "tilt_deg": (2.5, 2.0),
+     "slope": (-0.02, 0.01), "seed": 104},
 ]
 
 
@@ -66,7 +70,8 @@ def run(scans, truth, seconds: float, cfg: DetectConfig) -> dict:
     s = score_tracks(tracks, truth)
     return {"mota": s.mota, "idf1": s.idf1, "motp_m": s.motp_m, "id_switches": s.id_switches,
             "false_positives": s.false_positives, "misses": s.misses, "truth_objects": s.truth_objects,
-            "detect_ms_per_scan": 1e3 * (t1 - t0) / len(scans), "track_ms_per_scan": 1e3 * (t2 - t1) / len(scans),
+            "detect_ms_per_scan": 1e3 * (t1 - t0) / len(scans),
+            "track_ms_per_scan": 1e3 * (t2 - t1) / len(scans),
             "x_real_time": seconds / (t2 - t0)}
 
 
@@ -78,14 +83,15 @@ def main() -> None:
     cfg = DetectConfig()
     results = {}
     for st in SETTINGS:
-        spec = WorldSpec(people=st["people"], seconds=args.seconds, motion=st["motion"], sensor_height=st["sensor_height"],
-                         tilt_deg=st["tilt_deg"], slope=st["slope"], seed=st["seed"])
+        spec = WorldSpec(people=st["people"], seconds=args.seconds, motion=st["motion"],
+                         sensor_height=st["sensor_height"], tilt_deg=st["tilt_deg"], slope=st["slope"], seed=st["seed"])
         scans, truth = clouds(make_world(spec))
         pts = np.mean([len(s.points) for s in scans])
         r = run(scans, truth, args.seconds, cfg)
         r["points_per_scan"] = float(pts)
         results[st["name"]] = r
-        print(f"{st['name']:>10}: {pts:7.0f} pts/scan  MOTA {r['mota']:.3f}  IDF1 {r['idf1']:.3f}  MOTP {r['motp_m']:.3f} m  "
+        print(f"{st['name']:>10}: {pts:7.0f} pts/scan  MOTA {r['mota']:.3f}  IDF1 {r['idf1']:.3f}  "
+              f"MOTP {r['motp_m']:.3f} m  "
               f"IDsw {r['id_switches']}  FP {r['false_positives']}  miss {r['misses']}/{r['truth_objects']}  "
               f"detect {r['detect_ms_per_scan']:.1f} ms/scan  track {r['track_ms_per_scan']:.2f} ms/scan  "
               f"{r['x_real_time']:.1f}x real time", flush=True)

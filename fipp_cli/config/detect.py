@@ -43,7 +43,8 @@ class CloudDetectConfig:
     person_max_size_m: float = 1.0
     person_max_width_m: float = 0.8  # the footprint's shorter side
     person_min_vertical_m: float = 0.3  # vertical extent of the cluster's points
-    split_size_m: float = 1.1  # person-height clusters longer than this are split into ~0.6 m parts (people side by side)
+    # person-height clusters longer than this are split into ~0.6 m parts (people side by side)
+    split_size_m: float = 1.1
     # ---- the centroid of a body's visible side lies in front of its axis: move it away
     # from the sensor by this (m); ~pi/4 of a 0.25 m torso radius
     centre_offset_m: float = 0.15
@@ -167,3 +168,7 @@ class DetectConfig:
         self.cloud.validate()
         self.laser.validate()
         self.tracking.validate()
+
+
+#: the defaults, shared (frozen) as the default argument of the detect functions
+DEFAULT_CONFIG = DetectConfig()

@@ -40,7 +40,7 @@ class BackgroundGrid:
         self._win_az = np.arctan2(oy, ox)
         self._win_bin = self._az_bin(self._win_az)
         self._in_disc = self._win_range <= self.max_range
-        self.origin = None  # (ix0, iy0): global cell index of array element [0, 0]
+        self.origin: tuple[int, int] | None = None  # global cell index of array element [0, 0]
         self.occupied = np.zeros((0, 0), np.uint32)
         self.observed = np.zeros((0, 0), np.uint32)
         self.updates = 0
@@ -49,7 +49,7 @@ class BackgroundGrid:
         b = np.floor((az + np.pi) * (self.bins / (2 * np.pi))).astype(np.int64)
         return np.clip(b, 0, self.bins - 1)
 
-    def cell_of(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def cell_of(self, x: np.ndarray | float, y: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Global integer cell indices."""
         return np.floor(np.asarray(x) / self.res).astype(np.int64), np.floor(np.asarray(y) / self.res).astype(np.int64)
 
@@ -109,10 +109,11 @@ class BackgroundGrid:
 
     def update(self, sensor_xy: tuple[float, float], obstacle_xy: np.ndarray, first: np.ndarray) -> None:
         """Count one scan: ``obstacle_xy`` (m, 2) returns, ``first`` from ``first_return``."""
-        sx, sy = self.cell_of(sensor_xy[0], sensor_xy[1])
-        sx, sy = int(sx), int(sy)
+        sx = int(np.floor(sensor_xy[0] / self.res))
+        sy = int(np.floor(sensor_xy[1] / self.res))
         h = self.half
         self._ensure(sx - h, sx + h, sy - h, sy + h)
+        assert self.origin is not None
         x0, y0 = self.origin
         w = 2 * h + 1
         occ = np.zeros((w, w), bool)
@@ -127,7 +128,7 @@ class BackgroundGrid:
         self.observed[sl] += occ | free
         self.updates += 1
 
-    def static_mask(self, ratio: float, min_observed: int, dilate: int) -> "StaticMask":
+    def static_mask(self, ratio: float, min_observed: int, dilate: int) -> StaticMask:
         """The static cells (grown by ``dilate`` cells) as a lookup."""
         if self.origin is None:
             return StaticMask(self.res, (0, 0), np.zeros((0, 0), bool))

@@ -32,7 +32,7 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 
-from ..config.detect import CloudDetectConfig, DetectConfig
+from ..config.detect import DEFAULT_CONFIG, CloudDetectConfig, DetectConfig
 from ..errors import BadInputError
 from .background import BackgroundGrid, StaticMask
 from .types import CloudScan, DetectionTable, DetectStats, concat_detections, detections_frame
@@ -68,7 +68,7 @@ def _checked(scan: CloudScan, stats: DetectStats) -> tuple[np.ndarray, tuple[flo
         pts = pts[finite]
     if len(pts) == 0:
         stats.empty_scans += 1
-    return pts, pose  # type: ignore[return-value]
+    return pts, (pose[0], pose[1], pose[2], pose[3])
 
 
 def ground_heights(pts: np.ndarray, sensor_xy: tuple[float, float], cfg: CloudDetectConfig) -> np.ndarray:
@@ -110,7 +110,7 @@ def ground_heights(pts: np.ndarray, sensor_xy: tuple[float, float], cfg: CloudDe
     local[have[near]] = resid[near]
     corr = local[cell]
     ground = plane + np.where(np.isfinite(corr), corr, 0.0)
-    return pts[:, 2] - ground
+    return np.asarray(pts[:, 2] - ground)
 
 
 def obstacles_of(scan: CloudScan, cfg: CloudDetectConfig, grid: BackgroundGrid, stats: DetectStats) -> Obstacles | None:
@@ -214,7 +214,7 @@ def classify(xy: np.ndarray, h: np.ndarray, sensor_xy: tuple[float, float], t: f
         f["width"] <= cfg.person_max_width_m,
         vertical >= cfg.person_min_vertical_m,
     ])
-    is_person = tests.all(axis=0)
+    is_person = np.asarray(tests.all(axis=0))
     score = tests.mean(axis=0) * np.minimum(1.0, f["n"] / (2.0 * cfg.person_min_points))
     dx = f["x"] - sensor_xy[0]
     dy = f["y"] - sensor_xy[1]
@@ -237,7 +237,7 @@ def _background(c: CloudDetectConfig) -> BackgroundGrid:
     return BackgroundGrid(c.background_cell_m, c.max_range_m, c.background_azimuth_bins)
 
 
-def detect_clouds(scans: ScanSource, cfg: DetectConfig = DetectConfig(),
+def detect_clouds(scans: ScanSource, cfg: DetectConfig = DEFAULT_CONFIG,
                   progress: Callable[[int], None] | None = None) -> DetectionTable:
     """Person detections in every scan of a recording.
 

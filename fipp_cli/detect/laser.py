@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 import pandas as pd
 
-from ..config.detect import DetectConfig, LaserDetectConfig
+from ..config.detect import DEFAULT_CONFIG, DetectConfig, LaserDetectConfig
 from ..errors import BadInputError
 from .background import BackgroundGrid, StaticMask
 from .types import DetectionTable, DetectStats, LaserScan2D, concat_detections, detections_frame
@@ -34,9 +34,10 @@ from .types import DetectionTable, DetectStats, LaserScan2D, concat_detections, 
 class _Beams:
     """One scan's valid returns in the fixed frame."""
 
-    __slots__ = ("t", "sxy", "idx", "r", "xy", "az", "free_az")
+    __slots__ = ("az", "free_az", "idx", "r", "sxy", "t", "xy")
 
-    def __init__(self, t, sxy, idx, r, xy, az, free_az):
+    def __init__(self, t: float, sxy: tuple[float, float], idx: np.ndarray, r: np.ndarray, xy: np.ndarray,
+                 az: np.ndarray, free_az: np.ndarray) -> None:
         self.t, self.sxy, self.idx, self.r, self.xy, self.az, self.free_az = t, sxy, idx, r, xy, az, free_az
 
 
@@ -106,7 +107,7 @@ def detect_scan(b: _Beams, static: StaticMask, cfg: LaserDetectConfig) -> pd.Dat
     order = np.argsort(d[iu, ju], kind="stable")
     used = np.zeros(m, bool)
     pairs = []
-    for a, c in zip(iu[order], ju[order]):  # greedy, nearest first (few candidate pairs)
+    for a, c in zip(iu[order], ju[order], strict=True):  # greedy, nearest first (few candidate pairs)
         if not used[a] and not used[c]:
             used[a] = used[c] = True
             pairs.append((a, c))
@@ -134,7 +135,7 @@ def _count(grid: BackgroundGrid, b: _Beams) -> None:
     grid.update(b.sxy, b.xy, first)
 
 
-def detect_scans(scans: LaserSource, cfg: DetectConfig = DetectConfig(),
+def detect_scans(scans: LaserSource, cfg: DetectConfig = DEFAULT_CONFIG,
                  progress: Callable[[int], None] | None = None) -> DetectionTable:
     """Person detections in every 2D laser scan of a recording.
 

@@ -40,7 +40,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
 
-from ..config.detect import DetectConfig, TrackingConfig
+from ..config.detect import DEFAULT_CONFIG, DetectConfig, TrackingConfig
 from ..errors import BadInputError
 from ..tracks import TRACK_COLUMNS, make_table
 from .types import DetectionTable
@@ -116,7 +116,8 @@ def _forward(det: pd.DataFrame, cfg: TrackingConfig) -> tuple[dict[str, np.ndarr
         gap = t - last
         alive = np.where(confirmed_now, gap <= cfg.max_coast_s, gap <= cfg.tentative_max_gap_s)
         if not alive.all():
-            X, P, uid, hits, last, confirmed_now, step = (a[alive] for a in (X, P, uid, hits, last, confirmed_now, step))
+            X, P, uid, hits, last = X[alive], P[alive], uid[alive], hits[alive], last[alive]
+            confirmed_now, step = confirmed_now[alive], step[alive]
         if len(X):
             dt = float(t - t_prev)
             F = _transition(dt)
@@ -243,15 +244,16 @@ def _relink(starts: pd.DataFrame, ends: pd.DataFrame, cfg: TrackingConfig) -> di
     good = ok[a, b]
     e_uid = ends["uid"].to_numpy()
     s_uid = starts["uid"].to_numpy()
-    return {int(s_uid[j]): int(e_uid[i]) for i, j in zip(a[good], b[good])}
+    return {int(s_uid[j]): int(e_uid[i]) for i, j in zip(a[good], b[good], strict=True)}
 
 
-def track(detections: DetectionTable | pd.DataFrame, cfg: DetectConfig = DetectConfig()) -> pd.DataFrame:
+def track(detections: DetectionTable | pd.DataFrame, cfg: DetectConfig = DEFAULT_CONFIG) -> pd.DataFrame:
     """People tracks from person detections (rows with ``is_person``, ``score >=
     min_score``), as the track table ``t, frame, id, x, y, vx, vy`` (see module docstring)."""
     c = cfg.tracking
     det = _person_rows(detections, c)
-    empty = pd.DataFrame({k: pd.Series([], dtype="int64" if k in ("frame", "id") else "float64") for k in TRACK_COLUMNS})
+    empty = pd.DataFrame({k: pd.Series([], dtype="int64" if k in ("frame", "id") else "float64")
+                          for k in TRACK_COLUMNS})
     if len(det) == 0:
         return empty
     hist, conf = _forward(det, c)

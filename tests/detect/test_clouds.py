@@ -7,7 +7,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from fipp_cli.config.detect import CloudDetectConfig, DetectConfig, TrackingConfig
@@ -40,13 +39,13 @@ def moving_run():
 
 
 def test_static_sensor_meets_targets(static_run):
-    *_, truth, det, tracks = static_run
+    *_, truth, _det, tracks = static_run
     s = score_tracks(tracks, truth)
     assert s.mota >= 0.85 and s.idf1 >= 0.80 and s.motp_m <= 0.15, s
 
 
 def test_moving_tilted_sensor_on_a_slope_meets_targets(moving_run):
-    *_, truth, det, tracks = moving_run
+    *_, truth, _det, tracks = moving_run
     s = score_tracks(tracks, truth)
     assert s.mota >= 0.80 and s.idf1 >= 0.75 and s.motp_m <= 0.15, s
 
@@ -91,7 +90,7 @@ def test_detection_table_columns_and_types(static_run):
 
 
 def test_track_table_velocities_follow_truth(static_run):
-    world, _, truth, _, tracks = static_run
+    world, *_, tracks = static_run
     assert list(tracks.columns) == ["t", "frame", "id", "x", "y", "vx", "vy"]
     # match rows to the nearest true person of the same frame and compare velocities
     dt = 1.0 / world.spec.rate_hz
@@ -100,7 +99,8 @@ def test_track_table_velocities_follow_truth(static_run):
     d = np.hypot(pos[..., 0] - tracks["x"].to_numpy()[:, None], pos[..., 1] - tracks["y"].to_numpy()[:, None])
     j = d.argmin(1)
     inner = (k > 0) & (k < len(world.times) - 1)
-    v_true = (world.people_xy[np.minimum(k + 1, len(world.times) - 1), j] - world.people_xy[np.maximum(k - 1, 0), j]) / (2 * dt)
+    nxt, prv = np.minimum(k + 1, len(world.times) - 1), np.maximum(k - 1, 0)
+    v_true = (world.people_xy[nxt, j] - world.people_xy[prv, j]) / (2 * dt)
     err = np.hypot(v_true[inner, 0] - tracks["vx"].to_numpy()[inner], v_true[inner, 1] - tracks["vy"].to_numpy()[inner])
     assert np.median(err) < 0.25
 
@@ -139,7 +139,7 @@ def test_empty_and_nonfinite_scans_are_dropped_with_counts():
 
 
 def test_bad_point_array_is_a_clear_error():
-    with pytest.raises(BadInputError, match="t=0.5"):
+    with pytest.raises(BadInputError, match=r"t=0\.5"):
         detect_clouds([CloudScan(0.5, np.zeros((10, 2)), (0, 0, 1, 0))], CFG)
 
 

@@ -38,7 +38,7 @@ def test_two_legs_make_one_person_and_bad_ranges_are_ignored():
     ang = -np.pi + 2 * np.pi * np.arange(n) / n
     r = np.full(n, np.inf)
     r[::7] = np.nan
-    for cx, cy in ((3.0, -0.15), (3.0, 0.15)):  # two 6 cm legs at 3 m
+    for cy in (-0.15, 0.15):  # two 6 cm legs at 3 m
         d = 3.0 - 0.06 * np.sqrt(np.maximum(0, 1 - ((np.tan(ang) * 3.0 - cy) / 0.06) ** 2))
         hit = (np.abs(np.tan(ang) * 3.0 - cy) < 0.06) & (np.abs(ang) < 0.5)
         r[hit] = np.minimum(np.where(np.isfinite(r[hit]), r[hit], 99), d[hit] / np.cos(ang[hit]))

@@ -14,7 +14,6 @@ CFG = DetectConfig()
 
 
 def _dets(t, x, y):
-    n = len(t)
     return pd.DataFrame({"t": t, "x": x, "y": y, "n_points": 20, "size": 0.5, "height": 1.7, "score": 1.0,
                          "is_person": True})
 

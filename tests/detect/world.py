@@ -74,7 +74,7 @@ def _walk(rng: np.random.Generator, n: int, steps: int, dt: float, half: float, 
         cand = rng.uniform(-half + 1.5, half - 1.5, 2)
         d_obs = np.hypot(*(obstacles[:, :2] - cand).T) - obstacles[:, 2] if len(obstacles) else np.array([9.0])
         d_sensor = np.hypot(*(cand - np.array([0.0, 0.0])))
-        if placed and np.min(np.hypot(*(pos[:placed] - cand).T)) < 1.0 or d_obs.min() < 0.8 or d_sensor < 1.5:
+        if (placed and np.min(np.hypot(*(pos[:placed] - cand).T)) < 1.0) or d_obs.min() < 0.8 or d_sensor < 1.5:
             continue
         pos[placed] = cand
         placed += 1
