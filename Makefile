@@ -8,7 +8,7 @@ STAMP := $(VENV)/.fipp-installed
 SAMPLE ?= sample_data/single_flow.bag
 OUT ?= out/demo
 
-.PHONY: demo test setup baselines clean
+.PHONY: demo test lint setup baselines clean
 
 setup: $(STAMP)
 
@@ -19,8 +19,13 @@ $(STAMP): pyproject.toml scripts/setup.sh
 demo: $(STAMP)
 	$(FIPP) run $(SAMPLE) -o $(OUT)
 
-test: $(STAMP)
+# lint and types first (pyproject.toml configures both; docs/development.md says why), then the suite
+test: lint
 	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check fipp_cli tests benchmarks scripts
+	$(VENV)/bin/mypy
 
 # rewrite tests/regression/baselines/ from the current code (review the diff, then commit)
 baselines: $(STAMP)

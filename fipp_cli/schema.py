@@ -18,13 +18,14 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import layout
 from .errors import BadInputError
+from .tracks import VelocitySource
 
 if TYPE_CHECKING:  # pragma: no cover
     from .flow.grid import Grid
@@ -65,7 +66,7 @@ class _Node:
             raise SchemaError(f"{self._at(key)}: missing", self.path)
         return self.obj[key]
 
-    def str(self, key: str, optional: bool = False) -> str | None:
+    def text(self, key: str, optional: bool = False) -> str | None:
         value = self._get(key, optional)
         if value is None and optional:
             return None
@@ -74,11 +75,11 @@ class _Node:
         return value
 
     def req_str(self, key: str) -> str:
-        value = self.str(key)
+        value = self.text(key)
         assert value is not None
         return value
 
-    def num(self, key: str, optional: bool = False) -> float | None:
+    def number(self, key: str, optional: bool = False) -> float | None:
         value = self._get(key, optional)
         if value is None and optional:
             return None
@@ -87,11 +88,11 @@ class _Node:
         return float(value)
 
     def req_num(self, key: str) -> float:
-        value = self.num(key)
+        value = self.number(key)
         assert value is not None
         return value
 
-    def int(self, key: str, optional: bool = False) -> int | None:
+    def integer(self, key: str, optional: bool = False) -> int | None:
         value = self._get(key, optional)
         if value is None and optional:
             return None
@@ -100,11 +101,11 @@ class _Node:
         return value
 
     def req_int(self, key: str) -> int:
-        value = self.int(key)
+        value = self.integer(key)
         assert value is not None
         return value
 
-    def bool(self, key: str) -> bool:
+    def flag(self, key: str) -> bool:
         value = self._get(key, False)
         if not isinstance(value, bool):
             raise self._fail(key, "true or false", value)
@@ -195,13 +196,22 @@ class TracksInfo:
     frames: int
     source_frame: str | None
     transformed: bool
-    velocity_source: str
+    velocity_source: VelocitySource
 
     @classmethod
     def from_node(cls, n: _Node) -> TracksInfo:
-        return cls(n.str("topic", True), n.str("type", True), n.req_str("why"), n.int("messages", True),
-                   n.req_int("rows"), n.req_int("people"), n.req_int("frames"), n.str("source_frame", True),
-                   n.bool("transformed"), n.req_str("velocity_source"))
+        return cls(n.text("topic", True), n.text("type", True), n.req_str("why"), n.integer("messages", True),
+                   n.req_int("rows"), n.req_int("people"), n.req_int("frames"), n.text("source_frame", True),
+                   n.flag("transformed"), _velocity_source(n))
+
+
+def _velocity_source(n: _Node) -> VelocitySource:
+    value = n.req_str("velocity_source")
+    for known in get_args(VelocitySource):
+        if value == known:
+            return known  # type: ignore[no-any-return]
+    raise SchemaError(f"{n.where}.velocity_source: expected one of {', '.join(get_args(VelocitySource))}, "
+                      f"got {value!r}", n.path)
 
 
 @dataclass(frozen=True)
@@ -259,8 +269,8 @@ class StageRecord:
             if digest is not None and not isinstance(digest, str):
                 raise SchemaError(f"{n.where}.outputs.{name}: expected a hash string or null, got {_kind(digest)}",
                                   n.path)
-        return cls(n.req_str("inputs_hash"), n.req_str("config_hash"), outs, n.num("seconds", True),
-                   n.str("error", True), n.obj_dict("summary"))
+        return cls(n.req_str("inputs_hash"), n.req_str("config_hash"), outs, n.number("seconds", True),
+                   n.text("error", True), n.obj_dict("summary"))
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"inputs_hash": self.inputs_hash, "config_hash": self.config_hash,

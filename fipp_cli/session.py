@@ -90,7 +90,7 @@ def write_npz_atomic(dest: str | Path, **arrays: np.ndarray) -> None:
     """Write arrays into a compressed .npz atomically (readable by plain numpy)."""
     with atomic_path(dest) as tmp:
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+            np.savez_compressed(fh, allow_pickle=False, **arrays)
 
 
 @contextlib.contextmanager
@@ -244,5 +244,5 @@ def _parse_json(raw: bytes, path: Path) -> Any:
 def npz_bytes(**arrays: np.ndarray) -> bytes:
     """Compressed npz as bytes (for hashing or embedding)."""
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
+    np.savez_compressed(buf, allow_pickle=False, **arrays)
     return buf.getvalue()

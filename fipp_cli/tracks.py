@@ -12,6 +12,7 @@ from typing import Literal
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike
 
 from .errors import BadInputError
 
@@ -52,7 +53,8 @@ class Tracks:
 
 
 def make_table(
-    t, ids, x, y, vx=None, vy=None, given: VelocitySource = "message"
+    t: ArrayLike, ids: ArrayLike, x: ArrayLike, y: ArrayLike, vx: ArrayLike | None = None,
+    vy: ArrayLike | None = None, given: VelocitySource = "message",
 ) -> tuple[pd.DataFrame, VelocitySource]:
     """Build a clean, sorted track table; velocities by finite differences when not given.
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from .common import (
+    OptionTable,
     config_option,
     configure,
     default,
@@ -17,7 +18,7 @@ from .common import (
 from .render import extract_lines
 
 #: option -> setting
-SETTINGS = {
+SETTINGS: OptionTable = {
     "model": "extract.model",
     "resolution": "extract.resolution_m",
     "radius": "extract.radius_m",

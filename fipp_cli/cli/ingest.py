@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from .common import (
+    OptionTable,
     config_option,
     configure,
     dt_option,
@@ -16,7 +17,7 @@ from .common import (
 from .render import ingest_lines
 
 #: option -> setting
-SETTINGS = {
+SETTINGS: OptionTable = {
     "tracks_topic": "ingest.tracks_topic",
     "cloud_topic": "ingest.cloud_topic",
     "fixed_frame": "ingest.fixed_frame",

@@ -8,13 +8,17 @@ Exit codes: 0 ok; 1 a check failed (validation threshold, regression gate);
 
 from __future__ import annotations
 
-import sys
+import contextlib
+import signal
+import threading
 import traceback
+import warnings
+from collections.abc import Iterator
 from typing import Any
 
 import click
 
-from .. import __version__
+from .. import __version__, notices
 from ..errors import FippError
 
 EXIT_OK = 0
@@ -28,18 +32,36 @@ class FippGroup(click.Group):
 
     def invoke(self, ctx: click.Context) -> Any:
         debug = bool(ctx.params.get("debug"))
+        with _one_line_warnings(), _terminate_as_interrupt():
+            return self._invoke(ctx, debug)
+
+    def _invoke(self, ctx: click.Context, debug: bool) -> Any:
         try:
             return super().invoke(ctx)
         except FippError as exc:
             if debug:
                 traceback.print_exc()
-            click.echo(f"fipp: error: {exc}", err=True)
+            click.echo(f"fipp: error: {_one_line(str(exc))}", err=True)
             ctx.exit(exc.exit_code)
+        except click.UsageError as exc:  # click's usage + hint + error, as one line
+            name = exc.ctx.command_path if exc.ctx is not None and exc.ctx is not ctx else \
+                " ".join(p for p in (ctx.command_path, ctx.invoked_subcommand) if p)
+            click.echo(f"fipp: error: {_one_line(exc.format_message())} (see '{name} --help')", err=True)
+            ctx.exit(EXIT_BAD_INPUT)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise
+        except Terminated:
+            click.echo("fipp: terminated", err=True)
+            ctx.exit(143)
         except KeyboardInterrupt:
             click.echo("fipp: interrupted", err=True)
             ctx.exit(130)
+        except MemoryError:
+            if debug:
+                traceback.print_exc()
+            click.echo("fipp: error: out of memory: the input is larger than this machine holds; lower its size "
+                       "or the guards in the configuration (docs/robustness.md)", err=True)
+            ctx.exit(EXIT_BAD_INPUT)
         except OSError as exc:
             if debug:
                 traceback.print_exc()
@@ -54,6 +76,50 @@ class FippGroup(click.Group):
                 err=True,
             )
             ctx.exit(EXIT_INTERNAL)
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every temporary file is removed on the way out."""
+
+
+def _one_line(text: str) -> str:
+    return " ".join(part.strip() for part in text.splitlines() if part.strip()) or "(no message)"
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM unwinds like Ctrl-C (temporary files and folders removed), exit 143."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise Terminated()
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # pragma: no cover - not the main interpreter
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """fipp's own warnings and any Python warning as one ``fipp: warning:`` line on stderr."""
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: Any = None, line: str | None = None) -> None:
+        click.echo(f"fipp: warning: {category.__name__}: {_one_line(str(message))}", err=True)
+
+    with warnings.catch_warnings(), notices.sink(lambda text: click.echo(f"fipp: warning: {_one_line(text)}",
+                                                                         err=True)):
+        warnings.simplefilter("default")
+        warnings.showwarning = show
+        yield
 
 
 @click.group(cls=FippGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -89,4 +155,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    main()

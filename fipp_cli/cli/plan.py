@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from .common import (
+    OptionTable,
     config_option,
     configure,
     default,
@@ -18,7 +19,7 @@ from .common import (
 from .render import plan_lines
 
 #: option -> setting
-SETTINGS = {
+SETTINGS: OptionTable = {
     "planner": "plan.planner",
     "cost_model": "plan.cost",
     "connectivity": ("plan.connectivity", int),

@@ -9,6 +9,7 @@ from typing import Any
 import click
 
 from .common import (
+    OptionTable,
     config_option,
     configure,
     dt_option,
@@ -21,7 +22,7 @@ from .common import (
 from .render import batch_lines
 
 #: option -> setting
-SETTINGS = {"dt": "ingest.dt_s"}
+SETTINGS: OptionTable = {"dt": "ingest.dt_s"}
 
 
 @click.command("run")

@@ -168,7 +168,7 @@ def _pick_format(path: str, given: str | None, configured: str) -> str:
     (.bag, .mcap; no suffix = a ROS2 bag folder), preferring the configured one."""
     low = path.lower().rstrip("/")
     if low.endswith(".bag"):
-        fits = ("bag",)
+        fits: tuple[str, ...] = ("bag",)
     elif low.endswith(".mcap"):
         fits = ("mcap", "mcap-ros1")
     else:

@@ -6,6 +6,7 @@ import click
 
 from ..errors import CheckFailedError
 from .common import (
+    OptionTable,
     config_option,
     configure,
     default,
@@ -18,7 +19,7 @@ from .common import (
 from .render import validate_lines
 
 #: option -> setting
-SETTINGS = {
+SETTINGS: OptionTable = {
     "threshold": "validate.threshold_m",
     "model": "extract.model",
     "loo_tracks": "validate.loo_max_tracks",

@@ -54,7 +54,8 @@ class FippConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dict (tuples become lists)."""
-        return json.loads(json.dumps(dataclasses.asdict(self)))
+        result: dict[str, Any] = json.loads(json.dumps(dataclasses.asdict(self)))
+        return result
 
 
 def _coerce(value: Any, annotation: Any, where: str) -> Any:
@@ -101,7 +102,7 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
         if not isinstance(value, str):
             raise BadInputError(f"{where}: expected a string, got {value!r}")
         return value
-    if dataclasses.is_dataclass(annotation):
+    if isinstance(annotation, type) and dataclasses.is_dataclass(annotation):
         return _build(annotation, value, where)
     raise BadInputError(f"{where}: unsupported setting type {annotation!r}")  # pragma: no cover
 

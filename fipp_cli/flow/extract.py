@@ -95,7 +95,8 @@ class _View:
         bits = np.unpackbits(self.observed[k])[: self.nv].astype(bool)
         m = bits[self.flat] & self.inside
         self._cache = (k, m)
-        return m
+        result: np.ndarray = m
+        return result
 
 
 def output_times(stamps: np.ndarray, cfg: ExtractConfig, times: np.ndarray | None) -> np.ndarray:
@@ -240,7 +241,8 @@ def _rows(tracks: Tracks, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray, n
 
 
 def _section(cfg: ExtractConfig) -> dict[str, Any]:
-    return FippConfig(extract=cfg).to_dict()["extract"]
+    result: dict[str, Any] = FippConfig(extract=cfg).to_dict()["extract"]
+    return result
 
 
 def extract(session: Session, cfg: FippConfig, progress: Progress | None = None) -> FlowField:

@@ -72,7 +72,8 @@ class FlowField:
         a = a + arr[k, iy0c, ix1c] * ax * (1 - ay)
         a = a + arr[k, iy1c, ix0c] * (1 - ax) * ay
         a = a + arr[k, iy1c, ix1c] * ax * ay
-        return a
+        result: np.ndarray = a
+        return result
 
     def sample(self, x: Any, y: Any, t: Any) -> tuple[np.ndarray, np.ndarray]:
         """Velocity (u, v) at points: bilinear between cell centres, linear between frames.

@@ -157,7 +157,8 @@ def _friction(nb: Neighbours, others: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 def _finish(vel: np.ndarray) -> np.ndarray:
     vel = np.nan_to_num(vel, nan=0.0, posinf=OUT_BOUND, neginf=-OUT_BOUND)
-    return np.clip(vel, -OUT_BOUND, OUT_BOUND)
+    result: np.ndarray = np.clip(vel, -OUT_BOUND, OUT_BOUND)
+    return result
 
 
 def _cap_speed(vel: np.ndarray, vmax: float) -> np.ndarray:
@@ -266,7 +267,8 @@ def reference_loop(grid: Grid, pos: np.ndarray, vel: np.ndarray, cfg: ExtractCon
     sup = np.zeros(grid.nx * grid.ny, dtype=bool)
     for iy in range(grid.ny):
         for ix in range(grid.nx):
-            own, near = [], []  # (k, d) pairs
+            own: list[tuple[int, float]] = []  # (k, d) pairs
+            near: list[tuple[int, float]] = []
             for k, (cx, cy) in enumerate(cells):
                 dc = math.hypot(cy - iy, cx - ix)
                 if dc <= rc + 1e-9:
@@ -277,8 +279,8 @@ def reference_loop(grid: Grid, pos: np.ndarray, vel: np.ndarray, cfg: ExtractCon
                 mu = 1.0 - (sum(ds) / len(ds)) / max(ds)
             else:
                 mu = 0.0
-            rx = sum(vel[k][0] for k, _ in near)
-            ry = sum(vel[k][1] for k, _ in near)
+            rx = float(sum(vel[k][0] for k, _ in near))
+            ry = float(sum(vel[k][1] for k, _ in near))
             if cfg.model == "paper":
                 if own:
                     vx = sum(vel[k][0] for k, _ in own) / len(own)

@@ -21,7 +21,7 @@ def recording_info(path: str | Path, cfg: FippConfig, fmt: str | None = None) ->
     path = Path(path)
     form = detect_format(path, fmt)
     if form.kind == "table":
-        tr = read_table(path, form.name, cfg.ingest.dt_s)
+        tr = read_table(path, form.name, cfg.ingest.dt_s, cfg.ingest)
         t = tr.table["t"]
         return {
             "path": str(path),

@@ -27,8 +27,11 @@ def pseudo_angle(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
-def scan_kernel(x, y, z, R, t, resolution, max_range, bins, rc, ground_max_z, obstacle_max_z,
-                reach2, wbuf, hit_bits):
+def scan_kernel(
+    x: np.ndarray, y: np.ndarray, z: np.ndarray, R: np.ndarray, t: np.ndarray, resolution: float,
+    max_range: float, bins: int, rc: int, ground_max_z: float, obstacle_max_z: float,
+    reach2: np.ndarray, wbuf: np.ndarray, hit_bits: np.ndarray,
+) -> float:
     """Reduce one scan to ``reach2`` (per sector, the squared ground distance of the
     farthest return) and the packed stencil bitmap ``hit_bits`` of obstacle candidates
     (zeroed here); return the ground height used (2nd percentile of the heights).
@@ -77,7 +80,7 @@ def scan_kernel(x, y, z, R, t, resolution, max_range, bins, rc, ground_max_z, ob
         wbuf[m, 1] = dy + ty
         wbuf[m, 2] = az
         m += 1
-    ground = tz - 6.0
+    ground: float = tz - 6.0
     if m > 0:
         target = max(1, int(0.02 * m))
         acc = 0
@@ -107,8 +110,12 @@ def scan_kernel(x, y, z, R, t, resolution, max_range, bins, rc, ground_max_z, ob
 
 
 @numba.njit(cache=True, nogil=True)
-def replay_kernel(reach2, hits, st_index, st_range, st_sector, resolution, sx0, sy0, side, nx, ny, x0, y0,
-                  people_off, people_xy, clear2, out_rows, obs_count, hit_count):
+def replay_kernel(
+    reach2: np.ndarray, hits: np.ndarray, st_index: np.ndarray, st_range: np.ndarray, st_sector: np.ndarray,
+    resolution: float, sx0: np.ndarray, sy0: np.ndarray, side: int, nx: int, ny: int, x0: float, y0: float,
+    people_off: np.ndarray, people_xy: np.ndarray, clear2: float, out_rows: np.ndarray, obs_count: np.ndarray,
+    hit_count: np.ndarray,
+) -> None:
     """Lay a chunk of spooled scans onto the global grid.
 
     Per scan ``f``: cells no farther than the reach of their sector (one cell of

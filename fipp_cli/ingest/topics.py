@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from ..errors import UsageError
 from ..recordings.base import TopicInfo
@@ -20,7 +22,7 @@ class TopicChoice:
     why: str
 
 
-def _pick(cands: list[TopicInfo], kind: str, score) -> TopicChoice:
+def _pick(cands: list[TopicInfo], kind: str, score: Callable[[TopicInfo], Any]) -> TopicChoice:
     if not cands:
         return TopicChoice(None, None, f"no topic of a {kind} type")
     ranked = sorted(cands, key=score)
@@ -38,7 +40,7 @@ def choose_tracks(topics: list[TopicInfo], override: str | None) -> TopicChoice:
         return _named(topics, override, "tracks", is_track_type)
     cands = [t for t in topics if is_track_type(t.msgtype)]
 
-    def score(t: TopicInfo) -> tuple:
+    def score(t: TopicInfo) -> tuple[bool, int, int, str]:
         gt = "ground_truth" in t.name or "groundtruth" in t.name
         pkg = t.msgtype.split("/")[0]
         fam = _TRACK_PREFERENCE.index(pkg) if pkg in _TRACK_PREFERENCE else len(_TRACK_PREFERENCE)
@@ -55,7 +57,7 @@ def choose_cloud(topics: list[TopicInfo], override: str | None) -> TopicChoice:
     return _pick(cands, "sensor_msgs/msg/PointCloud2", lambda t: (-t.count, t.name))
 
 
-def _named(topics: list[TopicInfo], name: str, kind: str, ok) -> TopicChoice:
+def _named(topics: list[TopicInfo], name: str, kind: str, ok: Callable[[str], bool]) -> TopicChoice:
     by = {t.name: t for t in topics}
     if name not in by:
         raise UsageError(f"no topic {name!r} in the recording; topics: {', '.join(sorted(by)) or 'none'}")

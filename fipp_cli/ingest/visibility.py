@@ -21,6 +21,7 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -106,7 +107,7 @@ class VisibilitySpool:
 
     def finish(
         self, grid: Grid, people_at: Callable[[float], np.ndarray]
-    ) -> tuple[dict[str, np.ndarray], dict[str, tuple]]:
+    ) -> tuple[dict[str, np.ndarray], dict[str, tuple[Path, np.dtype[Any], tuple[int, ...]]]]:
         """Replay the spool onto ``grid``; ``people_at(t)`` gives tracked (m, 2) positions.
 
         Returns the small arrays of visibility.npz and, for ``write_npz_streamed``, the

@@ -139,8 +139,8 @@ def run_batch(recordings: tuple[str, ...], out: str | Path | None, cfg: FippConf
                 on_failure(rec, exc)
             continue
         results.append(res)
-        for stage, exc in res.errors:  # the report was written; the recording still counts as failed
-            failures.append((rec, type(exc)(f"{stage}: {exc.message}", exc.path)))
+        for stage, stage_error in res.errors:  # the report was written; the recording still counts as failed
+            failures.append((rec, type(stage_error)(f"{stage}: {stage_error.message}", stage_error.path)))
     index = write_index(Path(out), results) if is_batch and results and out is not None else None
     return BatchResult(tuple(paths), tuple(results), tuple(failures), index, is_batch)
 

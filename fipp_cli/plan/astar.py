@@ -34,7 +34,9 @@ def _less(fa: float, ha: float, fb: float, hb: float) -> bool:
 
 
 @numba.njit(cache=True, inline="always")
-def _up(H, pos, i):
+def _up(
+    H: np.ndarray, pos: np.ndarray, i: int,
+) -> None:
     """Sift slot i up in the packed heap H (rows f, h, node)."""
     f = H[i, 0]
     h = H[i, 1]
@@ -56,7 +58,9 @@ def _up(H, pos, i):
 
 
 @numba.njit(cache=True, inline="always")
-def _down(H, pos, i, size):
+def _down(
+    H: np.ndarray, pos: np.ndarray, i: int, size: int,
+) -> None:
     """Sift slot i down in the packed heap H."""
     f = H[i, 0]
     h = H[i, 1]
@@ -90,7 +94,7 @@ def astar_kernel(
     mode: int, prm: np.ndarray, x0: float, y0: float, res: float,
     hmode: int, hscale: float, lmax: float,
     sy: int, sx: int, gy: int, gx: int,
-):
+) -> tuple[float, np.ndarray, int]:
     """A* from (sy, sx) to (gy, gx); returns (cost, path (n, 2), expanded).
 
     Indexed 4-ary heap keyed by (f, h) with decrease-key: each cell is in the heap at most

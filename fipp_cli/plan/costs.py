@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -127,8 +128,10 @@ def edge_cost(
     pen = flow_penalty(0.5 * (ua + ub), 0.5 * (va + vb), ux, uy, prm[1], prm[2])
     cf = prm[0] * length_m * pen
     if mode == 0:
-        return length_m + cf
-    return math.hypot(bx - gx, by - gy) + math.hypot(bx - sx, by - sy) + cf
+        fipp_cost: float = length_m + cf
+        return fipp_cost
+    paper_cost: float = math.hypot(bx - gx, by - gy) + math.hypot(bx - sx, by - sy) + cf
+    return paper_cost
 
 
 @numba.njit(cache=True, inline="always")
@@ -201,7 +204,7 @@ def edge_cost_array(
     return out
 
 
-def csr_graph(costs: np.ndarray, table: np.ndarray):
+def csr_graph(costs: np.ndarray, table: np.ndarray) -> Any:
     """The (N, N) sparse matrix of the moves in ``costs`` (for scipy.sparse.csgraph)."""
     from scipy.sparse import csr_matrix
 

@@ -61,7 +61,10 @@ class LaoResult:
 
 
 @numba.njit(cache=True)
-def _build_mdp(costs, u, v, table, ux, uy, pmax, vdrift):
+def _build_mdp(
+    costs: np.ndarray, u: np.ndarray, v: np.ndarray, table: np.ndarray, ux: np.ndarray, uy: np.ndarray,
+    pmax: float, vdrift: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     K, ny, nx = costs.shape
     N = ny * nx
     succ = np.full((K, N), -1, dtype=np.int64)
@@ -121,7 +124,9 @@ def build_mdp(
 
 
 @numba.njit(cache=True, inline="always")
-def _backup(a, succ, drift, pd, cost, V):
+def _backup(
+    a: int, succ: np.ndarray, drift: np.ndarray, pd: np.ndarray, cost: np.ndarray, V: np.ndarray,
+) -> tuple[float, int]:
     K = succ.shape[0]
     best = np.inf
     arg = -1
@@ -138,7 +143,9 @@ def _backup(a, succ, drift, pd, cost, V):
 
 
 @numba.njit(cache=True)
-def heuristic_values(shape_y, shape_x, hmode, gy, gx, res, scale, lmax):
+def heuristic_values(
+    shape_y: int, shape_x: int, hmode: int, gy: int, gx: int, res: float, scale: float, lmax: float,
+) -> np.ndarray:
     """Heuristic of every cell (flattened)."""
     out = np.empty(shape_y * shape_x)
     for iy in range(shape_y):
@@ -148,7 +155,10 @@ def heuristic_values(shape_y, shape_x, hmode, gy, gx, res, scale, lmax):
 
 
 @numba.njit(cache=True)
-def hmin_kernel(succ, dcost, cost, table, nx, goal, start, factor, floor_h):
+def hmin_kernel(
+    succ: np.ndarray, dcost: np.ndarray, cost: np.ndarray, table: np.ndarray, nx: int, goal: int, start: int,
+    factor: float, floor_h: np.ndarray,
+) -> np.ndarray:
     """Cost to the goal when the robot may pick each move's outcome (Dijkstra backwards).
 
     The expected cost of a move is at least that of its cheaper outcome, so this
@@ -218,7 +228,10 @@ def hmin_kernel(succ, dcost, cost, table, nx, goal, start, factor, floor_h):
 
 
 @numba.njit(cache=True)
-def _check(succ, drift, pd, cost, V, policy, expanded, stamp, stack, start, goal, mark):
+def _check(
+    succ: np.ndarray, drift: np.ndarray, pd: np.ndarray, cost: np.ndarray, V: np.ndarray, policy: np.ndarray,
+    expanded: np.ndarray, stamp: np.ndarray, stack: np.ndarray, start: int, goal: int, mark: int,
+) -> tuple[bool, float]:
     """Traverse the solution graph of ``policy`` from ``start`` without changing anything:
     (holds an unexpanded state, largest Bellman residual of the marked actions on it)."""
     top = 1
@@ -254,7 +267,10 @@ def _check(succ, drift, pd, cost, V, policy, expanded, stamp, stack, start, goal
 
 
 @numba.njit(cache=True)
-def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter, eager):
+def lao_kernel(
+    succ: np.ndarray, drift: np.ndarray, pd: np.ndarray, cost: np.ndarray, h: np.ndarray, start: int,
+    goal: int, eps: float, max_iter: int, eager: bool,
+) -> tuple[np.ndarray, np.ndarray, int, int, int, bool]:
     """Improved LAO*; returns (V, policy, expanded, iterations, backups, converged).
 
     ``eager``: a tip met by the traversal is expanded and backed up on entry and the
@@ -350,7 +366,10 @@ def lao_kernel(succ, drift, pd, cost, h, start, goal, eps, max_iter, eager):
 
 
 @numba.njit(cache=True)
-def value_iteration_kernel(succ, drift, pd, cost, h, goal, eps, max_sweeps):
+def value_iteration_kernel(
+    succ: np.ndarray, drift: np.ndarray, pd: np.ndarray, cost: np.ndarray, h: np.ndarray, goal: int,
+    eps: float, max_sweeps: int,
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Gauss-Seidel value iteration over every state (the baseline); returns (V, policy, sweeps)."""
     _K, N = succ.shape
     V = h.copy()
@@ -377,7 +396,9 @@ def value_iteration_kernel(succ, drift, pd, cost, h, goal, eps, max_sweeps):
 
 
 @numba.njit(cache=True)
-def _likely_path(succ, drift, pd, policy, start, goal, nx):
+def _likely_path(
+    succ: np.ndarray, drift: np.ndarray, pd: np.ndarray, policy: np.ndarray, start: int, goal: int, nx: int,
+) -> tuple[np.ndarray, bool]:
     N = succ.shape[1]
     seen = np.zeros(N, dtype=np.uint8)
     out = np.empty((N, 2), dtype=np.int64)

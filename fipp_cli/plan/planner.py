@@ -173,7 +173,9 @@ def build_problem(
     )
 
 
-def _cost_setup(problem: PlanProblem, cfg: PlanConfig, cost_model: str, flow_weight: float):
+def _cost_setup(
+    problem: PlanProblem, cfg: PlanConfig, cost_model: str, flow_weight: float
+) -> tuple[C.Moves, int, np.ndarray, int]:
     m = C.moves(cfg.connectivity)
     mode = C.MODE_PAPER if cost_model == "paper" else C.MODE_FIPP
     prm = np.array([flow_weight, cfg.flow_ref_speed_mps, cfg.flow_saturation_mps], dtype=np.float64)
@@ -271,7 +273,7 @@ def plan(
         if not reach.found:
             raise NoPathError(_no_path(problem), problem.where)
         mdp = build_mdp(costs, problem.u, problem.v, m.table, m.ux, m.uy, cfg.drift_max_prob, cfg.drift_speed_mps)
-        r = lao_star(
+        lao_result = lao_star(
             mdp,
             problem.start_cell,
             problem.goal_cell,
@@ -282,13 +284,13 @@ def plan(
             cfg.lao_epsilon,
             cfg.lao_max_iterations,
         )
-        xy, cost, expanded = problem.cell_xy(r.cells), r.cost, r.expanded
-        policy = r.policy.reshape(g.shape)
+        xy, cost, expanded = problem.cell_xy(lao_result.cells), lao_result.cost, lao_result.expanded
+        policy = lao_result.policy.reshape(g.shape)
         extra = {
-            "lao_iterations": r.iterations,
-            "lao_backups": r.backups,
-            "lao_converged": r.converged,
-            "most_likely_path_complete": r.path_complete,
+            "lao_iterations": lao_result.iterations,
+            "lao_backups": lao_result.backups,
+            "lao_converged": lao_result.converged,
+            "most_likely_path_complete": lao_result.path_complete,
             "policy_states": int((policy >= 0).sum()),
         }
     else:

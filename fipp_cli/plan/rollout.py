@@ -148,7 +148,8 @@ class RolloutPlanner:
         iy, ix, inside = self.grid.index(xy[..., 0], xy[..., 1])
         ok = inside.copy()
         ok[inside] = ~self.blocked[iy[inside], ix[inside]]
-        return ok
+        result: np.ndarray = ok
+        return result
 
     def choose(
         self, pose: np.ndarray, goal: np.ndarray, ped_xy: np.ndarray, ped_v: np.ndarray

@@ -96,6 +96,7 @@ class TrackBatch:
     ids: np.ndarray  # int64 (n,)
     pos: np.ndarray  # float64 (n, 3)
     vel: np.ndarray | None  # float64 (n, 3) or None when the message has none
+    log_ns: int = 0  # the recording's log time of the message (set by ingest)
 
 
 def stamp_ns(header: Any) -> int:

@@ -56,6 +56,15 @@ class Format:
     opener: Callable[[Path], RecordingReader] | None = None
 
 
+def _table_sniffer(name: str) -> Callable[[Path], bool]:
+    """True for a file whose content sniffs as the table format ``name``."""
+
+    def sniff(p: Path) -> bool:
+        return p.is_file() and sniff_table(p) == name
+
+    return sniff
+
+
 FORMATS: dict[str, Format] = {
     f.name: f
     for f in (
@@ -75,7 +84,7 @@ FORMATS: dict[str, Format] = {
             McapFileReader,
         ),
         *(
-            Format(name, "table", f"{name} trajectory table", lambda p, n=name: p.is_file() and sniff_table(p) == n)
+            Format(name, "table", f"{name} trajectory table", _table_sniffer(name))
             for name in TABLE_FORMATS
         ),
     )

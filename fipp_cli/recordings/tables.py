@@ -21,12 +21,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from ..config.ingest import IngestConfig
 from ..errors import BadInputError, UsageError
-from ..tracks import Tracks, make_table
+from ..tracks import Tracks, VelocitySource, make_table
+from . import door
 
 HERMES_FPS = 16.0
 TABLE_FORMATS: tuple[str, ...] = ("eth-ucy", "hermes", "thor", "csv")
@@ -64,7 +67,7 @@ def frame_step(frames: np.ndarray) -> float:
     return float(d.min())
 
 
-def read_eth_ucy(path: Path, dt: float | None) -> Tracks:
+def read_eth_ucy(path: Path, dt: float | None, cfg: IngestConfig | None = None) -> Tracks:
     """ETH/UCY ``frame ped_id x y``; ``dt`` is the period between consecutive present frames."""
     if dt is None:
         raise UsageError(
@@ -73,22 +76,24 @@ def read_eth_ucy(path: Path, dt: float | None) -> Tracks:
         )
     df = _read_numeric(path, None, (4,))
     frames = df[0].to_numpy()
+    if not np.isfinite(frames).all():
+        raise BadInputError("frame numbers must be finite", path)
     step = frame_step(frames)
     t = (frames - frames.min()) / step * dt
-    table, src = make_table(t, df[1].to_numpy(), df[2].to_numpy(), df[3].to_numpy())
+    table, src = _make(path, cfg, t, df[1].to_numpy(), df[2].to_numpy(), df[3].to_numpy())
     return Tracks(table, "world", src)
 
 
-def read_hermes(path: Path, dt: float | None) -> Tracks:
+def read_hermes(path: Path, dt: float | None, cfg: IngestConfig | None = None) -> Tracks:
     """HERMES ``ID FRAME X Y Z`` in centimetres at 16 frames/s (``dt`` per frame number)."""
     df = _read_numeric(path, None, (5,))
     period = (1.0 / HERMES_FPS) if dt is None else dt
     t = df[1].to_numpy() * period
-    table, src = make_table(t, df[0].to_numpy(), df[2].to_numpy() / 100.0, df[3].to_numpy() / 100.0)
+    table, src = _make(path, cfg, t, df[0].to_numpy(), df[2].to_numpy() / 100.0, df[3].to_numpy() / 100.0)
     return Tracks(table, "world", src)
 
 
-def read_thor(path: Path, dt: float | None) -> Tracks:
+def read_thor(path: Path, dt: float | None, cfg: IngestConfig | None = None) -> Tracks:
     """THOR ``time_s,id,x,y,speed,angle`` (velocity from speed and motion angle)."""
     df = _read_numeric(path, ",", (6,))
     try:
@@ -96,13 +101,13 @@ def read_thor(path: Path, dt: float | None) -> Tracks:
     except ValueError:
         raise BadInputError("THOR table holds non-numeric values", path) from None
     speed, ang = arr[:, 4], arr[:, 5]
-    table, src = make_table(
-        arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], speed * np.cos(ang), speed * np.sin(ang), given="table"
-    )
+    with np.errstate(invalid="ignore", over="ignore"):
+        vx, vy = speed * np.cos(ang), speed * np.sin(ang)
+    table, src = _make(path, cfg, arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], vx, vy, given="table")
     return Tracks(table, "world", src)
 
 
-def read_generic_csv(path: Path, dt: float | None) -> Tracks:
+def read_generic_csv(path: Path, dt: float | None, cfg: IngestConfig | None = None) -> Tracks:
     """Generic CSV with header ``t,id,x,y`` and optional ``vx,vy`` (s, m, m/s)."""
     df = _read_numeric(path, ",", tuple(range(1, 64)), header=True)
     df.columns = [str(c).strip().lower() for c in df.columns]
@@ -115,14 +120,36 @@ def read_generic_csv(path: Path, dt: float | None) -> Tracks:
     except (ValueError, TypeError) as exc:
         raise BadInputError(f"non-numeric value in CSV: {exc}", path) from None
     has_v = "vx" in num.columns and "vy" in num.columns
-    table, src = make_table(
-        num["t"], num["id"], num["x"], num["y"],
+    table, src = _make(
+        path, cfg, num["t"], num["id"], num["x"], num["y"],
         num["vx"] if has_v else None, num["vy"] if has_v else None, given="table",
     )
     return Tracks(table, "world", src)
 
 
-TABLE_READERS: dict[str, Callable[[Path, float | None], Tracks]] = {
+def _make(path: Path, cfg: IngestConfig | None, t: Any, ids: Any, x: Any, y: Any, vx: Any = None, vy: Any = None,
+          given: VelocitySource = "table") -> tuple[pd.DataFrame, VelocitySource]:
+    """The table after the checks at the door (``fipp_cli.recordings.door``): rows with a non-finite
+    or impossible time, id or position dropped with one warning, and guards on its size."""
+    cfg = cfg or IngestConfig()
+    with np.errstate(invalid="ignore", over="ignore"):
+        t = np.asarray(t, dtype=np.float64)
+        ok_t = np.isfinite(t) & (np.abs(t) < 9.2e9)
+        t_ns = np.where(ok_t, np.round(np.where(ok_t, t, 0.0) * 1e9), 0).astype(np.int64)
+    has_v = vx is not None and vy is not None
+    rows = door.Rows(t_ns, np.asarray(ids, dtype=np.float64), np.asarray(x, dtype=np.float64),
+                     np.asarray(y, dtype=np.float64), np.asarray(vx, dtype=np.float64) if has_v else None,
+                     np.asarray(vy, dtype=np.float64) if has_v else None)
+    rows.keep(ok_t, "a non-finite time or one beyond +-9.2e9 s")
+    rows = door.admit(rows, "table", path, cfg)
+    if not len(rows.t_ns):
+        raise BadInputError("table holds no usable positions", path)
+    door.guard_tracks(rows.t_ns, np.asarray(rows.ids, dtype=np.int64), "table", path, cfg)
+    door.float_seconds_collisions(rows.t_ns, "table", path)
+    return make_table(rows.t_ns / 1e9, rows.ids, rows.x, rows.y, rows.vx, rows.vy, given=given)
+
+
+TABLE_READERS: dict[str, Callable[[Path, float | None, IngestConfig | None], Tracks]] = {
     "eth-ucy": read_eth_ucy,
     "hermes": read_hermes,
     "thor": read_thor,
@@ -164,14 +191,14 @@ def _all_numeric(cells: list[str]) -> bool:
     return True
 
 
-def read_table(path: str | Path, fmt: str, dt: float | None = None) -> Tracks:
+def read_table(path: str | Path, fmt: str, dt: float | None = None, cfg: IngestConfig | None = None) -> Tracks:
     """Read a trajectory table of format ``fmt`` into Tracks (frame 'world')."""
     path = Path(path)
     if fmt not in TABLE_READERS:
         raise UsageError(f"unknown table format {fmt!r}; known: {', '.join(TABLE_FORMATS)}")
     if not path.is_file():
         raise BadInputError("no such file", path)
-    tracks = TABLE_READERS[fmt](path, dt)
+    tracks = TABLE_READERS[fmt](path, dt, cfg)
     if len(tracks) == 0:
         raise BadInputError("table holds no finite positions", path)
     return tracks

@@ -8,13 +8,20 @@ from __future__ import annotations
 
 import datetime as _dt
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import yaml
 
 from .. import layout
 from ..stages import STAGES, settings_hash
 from .metrics import ReportData, horizon_of_key
+
+T = TypeVar("T")
+
+
+def verdict(passed: object, if_pass: T, if_fail: T, otherwise: T) -> T:
+    """One of three renderings of a validation verdict (True, False, anything else)."""
+    return if_pass if passed is True else if_fail if passed is False else otherwise
 
 
 @dataclass
@@ -80,9 +87,7 @@ def _summary(data: ReportData) -> Section:
     s = Section("Summary", "summary")
     passed = m.get("validate.passed")
     if "validate.passed" in m:
-        s.badge = {True: ("validation PASS", "pass"), False: ("validation FAIL", "fail")}.get(
-            passed, ("validation n/a", "none")
-        )
+        s.badge = verdict(passed, ("validation PASS", "pass"), ("validation FAIL", "fail"), ("validation n/a", "none"))
     bits = [
         f"{fmt(m.get('recording.duration_s'), ' s', 1)} of recording, {fmt(m.get('recording.people'))} people tracked"
     ]
@@ -98,8 +103,10 @@ def _summary(data: ReportData) -> Section:
         )
     main = data.labels.get("plan.main")
     if main and f"plan.{main}.length_m" in m:
-        txt = (f"{main} path {fmt(m[f'plan.{main}.length_m'], ' m', 2)}, "
-               f"flow cost {fmt(m.get(f'plan.{main}.flow_cost'), '', 2)}")
+        txt = (
+            f"{main} path {fmt(m[f'plan.{main}.length_m'], ' m', 2)}, "
+            f"flow cost {fmt(m.get(f'plan.{main}.flow_cost'), '', 2)}"
+        )
         if f"plan.{main}_vs_shortest.delta_flow_cost" in m:
             dc, dl = m[f"plan.{main}_vs_shortest.delta_flow_cost"], m.get(f"plan.{main}_vs_shortest.delta_length_m")
             txt += (
@@ -207,7 +214,7 @@ def _validation(data: ReportData) -> Section:
         s.paragraphs.append("Not validated: run `fipp validate` (or `fipp run`).")
         return s
     passed = m.get("validate.passed")
-    s.badge = {True: ("PASS", "pass"), False: ("FAIL", "fail")}.get(passed, ("n/a", "none"))
+    s.badge = verdict(passed, ("PASS", "pass"), ("FAIL", "fail"), ("n/a", "none"))
     s.paragraphs.append(
         f"Model {data.labels.get('validate.model', '')}. The paper's check (reconstruction: every track of at least "
         f"{fmt(data.config.get('validate', {}).get('min_duration_s'), ' s', 1)} moved through the field from its first "
@@ -239,6 +246,7 @@ def _validation(data: ReportData) -> Section:
     if hs:
         frows = []
         for h in hs:
+
             def g(k: str, h: str = h) -> Any:
                 return m.get(f"validate.forecast.{h}.{k}")
 
@@ -352,6 +360,7 @@ def _planning(data: ReportData, figures: dict[str, str]) -> Section:
     for p in pl.get("plans") or []:
         n = p["planner"]
         if f"plan.{n}_vs_shortest.delta_flow_cost" in m:
+
             def d(k: str, n: str = n) -> Any:
                 return m.get(f"plan.{n}_vs_shortest.delta_{k}")
 

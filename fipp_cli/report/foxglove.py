@@ -25,6 +25,7 @@ from __future__ import annotations
 import base64
 import json
 from collections.abc import Callable, Iterator
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -228,6 +229,11 @@ def _pose(x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw: float = 0.0) -> d
     }
 
 
+def _flow_frame_message(field: FlowField, k: int, ns: int, frame_id: str) -> dict[str, Any]:
+    """foxglove.Grid of flow frame ``k``."""
+    return grid_message(field.grid, ns, frame_id, _flow_fields(field.u[k], field.v[k], field.known[k]))
+
+
 def grid_message(grid: Grid, ns: int, frame_id: str, fields: dict[str, np.ndarray]) -> dict[str, Any]:
     """A foxglove.Grid of ``fields`` ((ny, nx) arrays, all float32 or all uint8), row-major from (x0, y0)."""
     arrays = list(fields.values())
@@ -381,12 +387,12 @@ def plan_message(plans: dict[str, Any], ns: int, frame_id: str) -> dict[str, Any
                 frame_id,
                 "plan/query",
                 spheres=[
-                    _sphere(*q["start"], 0.3, 0.5, {"r": 0.84, "g": 0.15, "b": 0.16, "a": 1.0}),
-                    _sphere(*q["goal"], 0.3, 0.5, {"r": 0.17, "g": 0.63, "b": 0.17, "a": 1.0}),
+                    _sphere(q["start"][0], q["start"][1], 0.3, 0.5, {"r": 0.84, "g": 0.15, "b": 0.16, "a": 1.0}),
+                    _sphere(q["goal"][0], q["goal"][1], 0.3, 0.5, {"r": 0.17, "g": 0.63, "b": 0.17, "a": 1.0}),
                 ],
                 texts=[
-                    _text(*q["start"], "start", RED),
-                    _text(*q["goal"], "goal", {"r": 0.17, "g": 0.63, "b": 0.17, "a": 1}),
+                    _text(q["start"][0], q["start"][1], "start", RED),
+                    _text(q["goal"][0], q["goal"][1], "goal", {"r": 0.17, "g": 0.63, "b": 0.17, "a": 1}),
                 ],
             )
         )
@@ -415,23 +421,21 @@ Item = tuple[int, int, str, Callable[[], dict[str, Any]]]
 def _items(data: ReportData, cfg: FippConfig, paths: Any) -> Iterator[Item]:
     """(log time ns, tie-break, topic, message builder) of every message."""
     frame_id = data.info.fixed_frame or "map"
-    t_start: int | None = _ns(data.start_s)
+    t_start = _ns(data.start_s)
     f = data.field
     if f is not None and len(f.times):
-        t_start = _ns(f.times[0]) if t_start is None else min(t_start, _ns(f.times[0]))
+        t_start = min(t_start, _ns(f.times[0]))
         for k, t in enumerate(f.times):
             ns = _ns(t)
             yield (
                 ns,
                 0,
                 "/fipp/flow",
-                (lambda k=k, ns=ns: grid_message(f.grid, ns, frame_id, _flow_fields(f.u[k], f.v[k], f.known[k]))),
+                partial(_flow_frame_message, f, k, ns, frame_id),
             )
-            yield ns, 1, "/fipp/flow_arrows", (lambda k=k, ns=ns: arrows_message(f, k, ns, frame_id, cfg))
+            yield ns, 1, "/fipp/flow_arrows", partial(arrows_message, f, k, ns, frame_id, cfg)
         u, v, ever = f.mean()
-        yield t_start, 0, "/fipp/flow_mean", lambda: grid_message(f.grid, t_start, frame_id, _flow_fields(u, v, ever))
-    if t_start is None:
-        t_start = 0
+        yield t_start, 0, "/fipp/flow_mean", partial(grid_message, f.grid, t_start, frame_id, _flow_fields(u, v, ever))
     vis = data.session.read_visibility()
     if vis is not None:
         vg = vis.grid
@@ -451,7 +455,7 @@ def _items(data: ReportData, cfg: FippConfig, paths: Any) -> Iterator[Item]:
             lambda: paths_message(paths.ids, paths.predicted, t_start, frame_id, "predicted", RED),
         )
     if data.plans:
-        yield t_start, 3, "/fipp/plan", lambda: plan_message(data.plans, t_start, frame_id)
+        yield t_start, 3, "/fipp/plan", partial(plan_message, data.plans, t_start, frame_id)
     if data.tracks is not None and len(data.tracks):
         yield from _people_items(data, paths, frame_id)
 
@@ -483,7 +487,7 @@ def _people_items(data: ReportData, paths: Any, frame_id: str) -> Iterator[Item]
             ns,
             4,
             "/fipp/people",
-            (lambda tracked=tracked, pred=pred, ns=ns: people_message(tracked, pred, ns, frame_id)),
+            partial(people_message, tracked, pred, ns, frame_id),
         )
 
 
@@ -557,5 +561,5 @@ def write_mcap(
                 media_type="application/json",
                 data=json.dumps(metrics_doc, indent=1, allow_nan=False).encode(),
             )
-        w.finish()
+        w.finish()  # type: ignore[no-untyped-call]  # mcap's Writer.finish has no annotations
     return dest

@@ -13,7 +13,7 @@ from typing import Any
 
 from .. import __version__, layout
 from ..session import write_bytes_atomic
-from .content import Section, Table, build_sections, fmt
+from .content import Section, Table, build_sections, fmt, verdict
 from .metrics import ReportData
 
 CSS = """
@@ -129,15 +129,14 @@ def write_index(entries: Sequence[dict[str, Any]], dest: str | Path) -> Path:
         main = lab.get("plan.main", "")
         link = os.path.relpath(e["report"], dest.parent) if e.get("report") else ""
         passed = m.get("validate.passed")
-        verdict = {True: '<span class="badge pass">PASS</span>', False: '<span class="badge fail">FAIL</span>'}.get(
-            passed, '<span class="badge none">n/a</span>'
-        )
+        badge = verdict(passed, '<span class="badge pass">PASS</span>', '<span class="badge fail">FAIL</span>',
+                        '<span class="badge none">n/a</span>')
         cells = [
             f'<td><a href="{html.escape(link)}">{html.escape(e["name"])}</a></td>',
             _cell(fmt(m.get("recording.duration_s"), " s", 1)),
             _cell(fmt(m.get("recording.people"))),
             _cell(fmt(m.get("flow.mean_speed_mps"), " m/s", 2)),
-            f"<td>{verdict}</td>",
+            f"<td>{badge}</td>",
             _cell(fmt(m.get("validate.reconstruction.mean_error_m"), " m")),
             _cell(fmt(m.get("validate.loo.mean_error_m"), " m")),
             _cell(fmt(m.get(f"plan.{main}.length_m"), " m", 2) if main else "n/a"),

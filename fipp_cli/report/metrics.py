@@ -90,7 +90,8 @@ def _read_json(path: Path) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     try:
-        return json.loads(path.read_text())
+        result: dict[str, Any] | None = json.loads(path.read_text())
+        return result
     except (OSError, json.JSONDecodeError) as exc:
         raise BadInputError(f"cannot read: {exc}", path) from None
 

@@ -110,7 +110,8 @@ class SocialForceCrowd:
         g = self.groups[self.group[i]]
         lo, hi = np.asarray(g.lane_min), np.asarray(g.lane_max)
         if g.direction is None:
-            return lo + self.rng.random(2) * (hi - lo)
+            result: np.ndarray = lo + self.rng.random(2) * (hi - lo)
+            return result
         d = np.asarray(g.direction)
         # the far end of the lane, keeping the walker's own lateral offset
         far = np.where(d > 0, hi, np.where(d < 0, lo, p))
@@ -191,7 +192,7 @@ class SocialForceCrowd:
         # flow walkers also leave once within GOAL_REACHED_M of the lane's far end line
         along = (self.pos * self.dir).sum(-1)
         passed = self.flows & (along > self.far - GOAL_REACHED_M)
-        for i in np.flatnonzero(reached | passed):
+        for i in np.flatnonzero(reached | passed).tolist():
             if self.flows[i]:
                 self._respawn(i, t + dt)
             else:

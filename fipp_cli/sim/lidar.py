@@ -23,6 +23,7 @@ rings after another), like the Velodyne driver's output.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import open3d as o3d
@@ -69,9 +70,9 @@ def capsule(radius: float, height: float, segments: int = 12, cap_rings: int = 3
     jn = (j + 1) % segments
     nr = len(rings_z)
     for k in range(nr - 1):
-        a, b = k * segments + j, (k + 1) * segments + j
-        an, bn = k * segments + jn, (k + 1) * segments + jn
-        tris += [np.stack([a, an, bn], -1), np.stack([a, bn, b], -1)]
+        lower, upper = k * segments + j, (k + 1) * segments + j
+        lower_next, upper_next = k * segments + jn, (k + 1) * segments + jn
+        tris += [np.stack([lower, lower_next, upper_next], -1), np.stack([lower, upper_next, upper], -1)]
     tris.append(np.stack([np.full(segments, south), jn, j], -1))
     top = (nr - 1) * segments
     tris.append(np.stack([np.full(segments, north), top + j, top + jn], -1))
@@ -121,14 +122,19 @@ class Hits:
     cos_inc: np.ndarray  # float32 (R,)
 
 
-def _rays(origin: np.ndarray, dirs: np.ndarray) -> o3d.core.Tensor:
+def _tensor(array: np.ndarray) -> Any:
+    """An open3d tensor sharing ``array``'s data (its stubs omit the default dtype and device)."""
+    return o3d.core.Tensor(array)  # type: ignore[call-overload]
+
+
+def _rays(origin: np.ndarray, dirs: np.ndarray) -> Any:
     r = np.empty((len(dirs), 6), np.float32)
     r[:, :3] = origin
     r[:, 3:] = dirs
-    return o3d.core.Tensor(r)
+    return _tensor(r)
 
 
-def _unpack(ans: dict, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _unpack(ans: dict[str, Any], dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     t = ans["t_hit"].numpy()
     gid = ans["geometry_ids"].numpy().astype(np.int64)
     pid = ans["primitive_ids"].numpy().astype(np.int64)
@@ -147,7 +153,7 @@ class World:
         self.scene = o3d.t.geometry.RaycastingScene()
         self.label_of_geometry: dict[int, int] = {}
         for label, (v, t) in self.meshes.items():
-            gid = self.scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(t))
+            gid = self.scene.add_triangles(_tensor(v), _tensor(t))
             self.label_of_geometry[gid] = label
         self._cache_key: tuple[float, ...] | None = None
         self._last_key: tuple[float, ...] | None = None
@@ -236,7 +242,7 @@ def cast(
         if len(idx):
             scene = o3d.t.geometry.RaycastingScene()
             v, tri = people_mesh(body, people_xy)
-            scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(tri))
+            scene.add_triangles(_tensor(v), _tensor(tri))
             sub = dirs[idx]
             tp, _, pid, cp = _unpack(scene.cast_rays(_rays(origin, sub)), sub)
             nearer = tp < t[idx]
@@ -254,40 +260,40 @@ def _cast_combined(
     """A sensor that moved: one scene of the static meshes plus all people merged, one cast."""
     scene = o3d.t.geometry.RaycastingScene()
     label_of: dict[int, int] = {}
-    for label, (v, t) in world.meshes.items():
-        label_of[scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(t))] = label
+    for label, (verts, tris) in world.meshes.items():
+        label_of[scene.add_triangles(_tensor(verts), _tensor(tris))] = label
     people_gid = -2
     if len(people_xy):
         v, tri = people_mesh(body, people_xy)
-        people_gid = scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(tri))
+        people_gid = scene.add_triangles(_tensor(v), _tensor(tri))
     t, gid, pid, cos = _unpack(scene.cast_rays(_rays(origin, dirs)), dirs)
-    label = np.full(len(t), -1, np.int8)
+    labels = np.full(len(t), -1, np.int8)
     for g, lab in label_of.items():
-        label[gid == g] = lab
+        labels[gid == g] = lab
     person = np.full(len(t), -1, np.int32)
     isp = gid == people_gid
-    label[isp] = LABEL_PERSON
+    labels[isp] = LABEL_PERSON
     person[isp] = (pid[isp] // len(body.triangles)).astype(np.int32)
-    return Hits(t, label, person, cos)
+    return Hits(t, labels, person, cos)
 
 
 def cast_naive(world: World, body: BodyTemplate, origin: np.ndarray, dirs: np.ndarray, people_xy: np.ndarray) -> Hits:
     """Baseline: a new scene per frame holding ground, walls and one mesh per person."""
     scene = o3d.t.geometry.RaycastingScene()
     label_of: dict[int, tuple[int, int]] = {}
-    for label, (v, t) in world.meshes.items():
-        label_of[scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(t))] = (label, -1)
+    for label, (verts, tris) in world.meshes.items():
+        label_of[scene.add_triangles(_tensor(verts), _tensor(tris))] = (label, -1)
     for i, xy in enumerate(people_xy):
         v = body.vertices + np.array([xy[0], xy[1], 0.0], np.float32)
-        label_of[scene.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(body.triangles))] = (LABEL_PERSON, i)
+        label_of[scene.add_triangles(_tensor(v), _tensor(body.triangles))] = (LABEL_PERSON, i)
     t, gid, _, cos = _unpack(scene.cast_rays(_rays(origin, dirs)), dirs)
-    label = np.full(len(t), -1, np.int8)
+    labels = np.full(len(t), -1, np.int8)
     person = np.full(len(t), -1, np.int32)
     for g, (lab, i) in label_of.items():
         m = gid == g
-        label[m] = lab
+        labels[m] = lab
         person[m] = i
-    return Hits(t, label, person, cos)
+    return Hits(t, labels, person, cos)
 
 
 class Lidar:
@@ -363,4 +369,5 @@ class Scan:
 def person_reflectivity(ids: np.ndarray) -> np.ndarray:
     """A stable clothing reflectivity per person id (10..60), the same in every frame."""
     h = (np.asarray(ids, dtype=np.uint64) * np.uint64(2654435761)) % np.uint64(51)
-    return (10.0 + h.astype(np.float32)).astype(np.float32)
+    result: np.ndarray = (10.0 + h.astype(np.float32)).astype(np.float32)
+    return result

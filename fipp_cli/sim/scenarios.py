@@ -116,13 +116,15 @@ class RobotPath:
         """Poses (..., 3) at times ``t`` (s)."""
         t = np.asarray(t, dtype=np.float64)
         if self.motion == "static":
-            return np.broadcast_to(np.array(self.static_pose), (*t.shape, 3)).copy()
+            result: np.ndarray = np.broadcast_to(np.array(self.static_pose), (*t.shape, 3)).copy()
+            return result
         return _rounded_rect(t * self.speed_mps, self.center, self.half, self.corner_m)
 
     def velocity(self, t: np.ndarray | float, eps: float = 1e-3) -> np.ndarray:
         """Planar velocity (..., 2) (central difference of the pose)."""
         a, b = self.pose(np.asarray(t) - eps), self.pose(np.asarray(t) + eps)
-        return (b[..., :2] - a[..., :2]) / (2 * eps)
+        result: np.ndarray = (b[..., :2] - a[..., :2]) / (2 * eps)
+        return result
 
 
 def _rounded_rect(s: np.ndarray, c: tuple[float, float], half: tuple[float, float], r: float) -> np.ndarray:

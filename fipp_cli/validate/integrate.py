@@ -59,7 +59,8 @@ def known_sampler(field: FlowField) -> Callable[[np.ndarray, float], np.ndarray]
 
     def conf(p: np.ndarray, t: float) -> np.ndarray:
         c, _ = aux.sample(p[:, 0], p[:, 1], t)
-        return np.clip(c, 0.0, 1.0)
+        result: np.ndarray = np.clip(c, 0.0, 1.0)
+        return result
 
     return conf
 

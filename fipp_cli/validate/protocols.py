@@ -186,11 +186,13 @@ class DenseTracks:
 
     @property
     def tracked(self) -> np.ndarray:
-        return np.isfinite(self.pos[..., 0])
+        result: np.ndarray = np.isfinite(self.pos[..., 0])
+        return result
 
     @property
     def duration(self) -> np.ndarray:
-        return self.times[self.last] - self.times[self.first]
+        result: np.ndarray = self.times[self.last] - self.times[self.first]
+        return result
 
     @classmethod
     def of(cls, tracks: Tracks) -> DenseTracks:
@@ -702,7 +704,8 @@ def spread(sel: np.ndarray, at_most: int) -> np.ndarray:
     """At most ``at_most`` of ``sel`` evenly spread (all when ``at_most`` is 0)."""
     if at_most <= 0 or len(sel) <= at_most:
         return sel
-    return sel[np.unique(np.linspace(0, len(sel) - 1, at_most).round().astype(np.int64))]
+    result: np.ndarray = sel[np.unique(np.linspace(0, len(sel) - 1, at_most).round().astype(np.int64))]
+    return result
 
 
 def run_validation(

@@ -12,6 +12,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.figure import Figure
 
 from ... import layout
 from ...flow.field import FlowField
@@ -22,7 +23,7 @@ RECORDING_PNG = layout.REPORT_RECORDING_PNG
 FRAMES_PNG = layout.REPORT_FLOW_FRAMES_PNG
 
 
-def _save(fig: plt.Figure, dest: Path) -> Path:
+def _save(fig: Figure, dest: Path) -> Path:
     try:
         with atomic_path(dest) as tmp:
             fig.savefig(tmp, format="png", dpi=100, bbox_inches="tight")

@@ -80,7 +80,7 @@ def error_histogram(result: ValidationResult, dest: Path) -> Path:
         hi = max(float(e.max()) for e, _ in vals.values())
         bins = np.logspace(np.log10(lo), np.log10(max(hi, 2 * result.threshold_m) * 1.01), 45)
         for proto, (e, color) in vals.items():
-            ax.hist(np.clip(e, lo, bins[-1]), bins=bins, alpha=0.55, color=color,
+            ax.hist(np.clip(e, lo, bins[-1]), bins=bins.tolist(), alpha=0.55, color=color,
                     label=f"{proto} (n={e.size}, mean {e.mean():.3f} m)")
         ax.set_xscale("log")
     ax.axvline(result.threshold_m, color="k", ls="--", lw=1, label=f"threshold {result.threshold_m:g} m")
