@@ -3,14 +3,25 @@
 # tests/test_config.py checks that this file equals the defaults in fipp_cli/config/.
 
 ingest:
+  tracker: auto               # where people come from: auto | topic (tracker output) | clouds | scan (detected; docs/detection.md)
   tracks_topic: null          # people-track topic; null = auto-detect by message type
   cloud_topic: null           # sensor_msgs/PointCloud2 topic; null = auto-detect
+  scan_topic: null            # sensor_msgs/LaserScan topic for tracker scan; null = auto-detect
   fixed_frame: null           # frame tracks are placed in; null = root of the tf tree, else the tracks' frame
   time_source: header         # header = header.stamp of each message; log = the recording's log time
   dt_s: null                  # s between consecutive frame numbers of a table that has no timestamps (ETH/UCY); HERMES default 1/16
   track_velocity: ground      # velocities in track messages are over the ground (ground) or relative to the tracks' moving frame (frame)
   tf_tolerance_s: 0.5         # s: how far a transform lookup may extrapolate beyond the tf it has
   min_track_points: 2         # tracks with fewer rows are dropped
+  max_track_range_m: 200.0    # m: positions farther than this from the sensor (tracks in a frame other than the fixed one) are dropped
+  max_track_extent_m: 5000.0  # m: positions farther than this from the median position are dropped
+  max_person_speed_mps: 12.0  # m/s: a position reached from both neighbours faster than this is dropped; faster velocities are recomputed
+  max_dropped_share: 0.1      # refuse the input when more than this share of its positions is dropped
+  max_stamp_jitter_s: 2.0     # s: track messages whose header stamp is off the log time by more than this beyond the median offset are dropped
+  backward_stamps: sort       # header stamps running backwards: sort (with a warning) or refuse
+  max_people_per_frame: 10000 # guard: refuse a frame with more people than this
+  max_frames: 2000000         # guard: refuse more distinct track stamps than this
+  max_duration_s: 604800.0    # s: guard: refuse tracks spanning more than this (a week)
   visibility:
     resolution_m: 0.25        # m: cell size of the observed-cell and obstacle maps
     max_range_m: 30.0         # m: LiDAR returns beyond this ground distance are ignored
@@ -20,6 +31,7 @@ ingest:
     person_clearance_m: 0.6   # m: returns this close to a tracked person are the person, not an obstacle
     static_min_hit_ratio: 0.5 # share of observing frames a cell must be hit in to be a static obstacle
     margin_m: 2.0             # m added around the sensor range and the tracks when laying the grid
+    max_cells: 16000000       # refuse visibility grids with more cells than this (memory guard)
 
 extract:
   model: langevin             # paper = the equation as printed; langevin = calibrated (docs/flow-model.md); kernel = smoothed-velocity baseline

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import types
 import typing
 from collections.abc import Mapping
@@ -19,6 +20,8 @@ from typing import Any, TypeVar
 import yaml
 
 from ..errors import BadInputError
+from .experiment import ExperimentConfig
+from .detect import DetectConfig
 from .extract import ExtractConfig
 from .ingest import IngestConfig
 from .plan import PlanConfig
@@ -27,6 +30,8 @@ from .simulate import SimulateConfig
 from .validate import ValidateConfig
 
 __all__ = [
+    "ExperimentConfig",
+    "DetectConfig",
     "ExtractConfig",
     "FippConfig",
     "IngestConfig",
@@ -39,6 +44,7 @@ __all__ = [
 ]
 
 T = TypeVar("T")
+MAX_INT_SETTING = 2**53  # integers beyond this are no count, size or seed fipp can use
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,11 +52,13 @@ class FippConfig:
     """The whole effective configuration, one section per stage."""
 
     ingest: IngestConfig = dataclasses.field(default_factory=IngestConfig)
+    detect: DetectConfig = dataclasses.field(default_factory=DetectConfig)
     extract: ExtractConfig = dataclasses.field(default_factory=ExtractConfig)
     validate: ValidateConfig = dataclasses.field(default_factory=ValidateConfig)
     plan: PlanConfig = dataclasses.field(default_factory=PlanConfig)
     simulate: SimulateConfig = dataclasses.field(default_factory=SimulateConfig)
     report: ReportConfig = dataclasses.field(default_factory=ReportConfig)
+    experiment: ExperimentConfig = dataclasses.field(default_factory=ExperimentConfig)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able dict (tuples become lists)."""
@@ -89,10 +97,14 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
     if annotation is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise BadInputError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(float(value)):  # no setting means anything by NaN or infinity
+            raise BadInputError(f"{where}: expected a finite number, got {value!r}")
         return float(value)
     if annotation is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise BadInputError(f"{where}: expected an integer, got {value!r}")
+        if abs(value) > MAX_INT_SETTING:
+            raise BadInputError(f"{where}: expected an integer of at most {MAX_INT_SETTING}, got {value!r}")
         return value
     if annotation is bool:
         if not isinstance(value, bool):
@@ -153,11 +165,21 @@ def load_config(path: str | Path | None = None, base: FippConfig | None = None) 
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise BadInputError(f"not valid YAML: {exc}", path) from None
+        raise BadInputError(f"not valid YAML: {_yaml_cause(exc)}", path) from None
+    except RecursionError:
+        raise BadInputError("not valid YAML: nested too deeply", path) from None
     try:
         return config_from_dict(data or {}, base)
     except BadInputError as exc:
         raise BadInputError(exc.message, path) from None
+
+
+def _yaml_cause(exc: yaml.YAMLError) -> str:
+    """One line: what is wrong and where (``yaml``'s own text spans four lines)."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or getattr(exc, "context", None) or type(exc).__name__
+    where = f" at line {mark.line + 1} column {mark.column + 1}" if mark is not None else ""
+    return f"{problem}{where}"
 
 
 def replace_path(cfg: FippConfig, dotted: str, value: Any) -> FippConfig:

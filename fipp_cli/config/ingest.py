@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -18,14 +19,23 @@ class VisibilityConfig:
     person_clearance_m: float = 0.6
     static_min_hit_ratio: float = 0.5
     margin_m: float = 2.0
+    max_cells: int = 16_000_000  # refuse visibility grids with more cells than this (memory guard)
 
     def validate(self) -> None:
+        _finite(self, "resolution_m", "max_range_m", "ground_max_z_m", "obstacle_max_z_m", "person_clearance_m",
+                "static_min_hit_ratio", "margin_m")
         if self.resolution_m <= 0:
             raise ValueError("resolution_m must be > 0")
         if self.max_range_m <= 0:
             raise ValueError("max_range_m must be > 0")
         if self.azimuth_bins < 8:
             raise ValueError("azimuth_bins must be >= 8")
+        if self.azimuth_bins > 1_000_000:
+            raise ValueError("azimuth_bins must be <= 1000000")
+        if self.margin_m < 0:
+            raise ValueError("margin_m must be >= 0")
+        if not 1 <= self.max_cells <= 2_000_000_000:
+            raise ValueError("max_cells must be in [1, 2000000000]")
         if not 0 < self.static_min_hit_ratio <= 1:
             raise ValueError("static_min_hit_ratio must be in (0, 1]")
 
@@ -34,18 +44,61 @@ class VisibilityConfig:
 class IngestConfig:
     """Settings for turning a recording or table into a session."""
 
+    #: where people come from: auto = the recorded track topic when there is one (ground truth aside), else
+    #: people detected in the PointCloud2 topic, else in a LaserScan topic; topic | clouds | scan force one
+    #: (docs/detection.md)
+    tracker: Literal["auto", "topic", "clouds", "scan"] = "auto"
     tracks_topic: str | None = None
     cloud_topic: str | None = None
+    scan_topic: str | None = None  # LaserScan topic for --tracker scan (default: auto-detected)
     fixed_frame: str | None = None
     time_source: Literal["header", "log"] = "header"
     dt_s: float | None = None
     track_velocity: Literal["ground", "frame"] = "ground"
     tf_tolerance_s: float = 0.5
     min_track_points: int = 2
+    # values checked at the door (docs/ingest.md, "Values at the door")
+    #: m: positions farther than this from the sensor (tracks in a frame other than the fixed one) are dropped
+    max_track_range_m: float = 200.0
+    #: m: positions farther than this from the median position are dropped
+    max_track_extent_m: float = 5000.0
+    #: m/s: a position reached from both neighbours faster than this is dropped; faster velocities are recomputed
+    max_person_speed_mps: float = 12.0
+    #: refuse the input when more than this share of its positions is dropped
+    max_dropped_share: float = 0.1
+    #: s: track messages whose header stamp is off the log time by more than this beyond the median offset are dropped
+    max_stamp_jitter_s: float = 2.0
+    #: header stamps running backwards: sort them (with a warning) or refuse
+    backward_stamps: Literal["sort", "refuse"] = "sort"
+    # guards, checked before the work (docs/robustness.md)
+    max_people_per_frame: int = 10_000  # refuse a frame with more people than this
+    max_frames: int = 2_000_000  # refuse more distinct track stamps than this
+    max_duration_s: float = 604_800.0  # s: refuse tracks spanning more than this (a week)
     visibility: VisibilityConfig = VisibilityConfig()
 
     def validate(self) -> None:
-        if self.dt_s is not None and self.dt_s <= 0:
-            raise ValueError("dt_s must be > 0")
+        _finite(self, "tf_tolerance_s", "max_track_range_m", "max_track_extent_m", "max_person_speed_mps",
+                "max_dropped_share", "max_stamp_jitter_s", "max_duration_s")
+        if self.dt_s is not None and not (math.isfinite(self.dt_s) and self.dt_s > 0):
+            raise ValueError("dt_s must be > 0 and finite")
         if self.tf_tolerance_s < 0:
             raise ValueError("tf_tolerance_s must be >= 0")
+        if self.min_track_points < 1:
+            raise ValueError("min_track_points must be >= 1")
+        for name in ("max_track_range_m", "max_track_extent_m", "max_person_speed_mps", "max_stamp_jitter_s",
+                     "max_duration_s"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0")
+        if not 0 <= self.max_dropped_share <= 1:
+            raise ValueError("max_dropped_share must be in [0, 1]")
+        for name in ("max_people_per_frame", "max_frames"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1")
+
+
+def _finite(obj: object, *names: str) -> None:
+    """Raise ValueError naming the first of ``names`` that is NaN or infinite."""
+    for name in names:
+        value = getattr(obj, name)
+        if value is not None and not math.isfinite(value):
+            raise ValueError(f"{name} must be a finite number, got {value}")

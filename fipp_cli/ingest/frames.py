@@ -9,6 +9,7 @@ that are not connected, raises ``TransformError``: never a silent identity.
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict, deque
 from dataclasses import dataclass
 from typing import Any
@@ -44,7 +45,8 @@ def slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
         a = np.where(small, 1 - w, np.sin((1 - w) * theta) / s)
         b = np.where(small, w, np.sin(w * theta) / s)
     out = a[:, None] * q0 + b[:, None] * q1
-    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    result: np.ndarray = out / np.linalg.norm(out, axis=-1, keepdims=True)
+    return result
 
 
 @dataclass
@@ -73,7 +75,9 @@ class TfBuffer:
     def add(self, parent: str, child: str, stamp_ns: int, t: Any, q: Any, static: bool) -> None:
         """One transform ``parent <- child`` (child's pose in parent)."""
         key = (self._clean(parent), self._clean(child))
-        self._raw[key].append((int(stamp_ns), (t.x, t.y, t.z, q.x, q.y, q.z, q.w), static))
+        values = (float(t.x), float(t.y), float(t.z), float(q.x), float(q.y), float(q.z), float(q.w))
+        check_transform(key[0], key[1], int(stamp_ns), values)
+        self._raw[key].append((int(stamp_ns), values, static))
         self._dirty = True
 
     def add_tf_message(self, msg: Any, static: bool) -> None:
@@ -107,7 +111,34 @@ class TfBuffer:
             self._adj[key[0]].add(key[1])
             self._adj[key[1]].add(key[0])
         self._dirty = False
+        self._check_tree()
         return self
+
+    def _check_tree(self) -> None:
+        """Refuse a tf that is not a forest: a frame with two parents, or a cycle."""
+        parent_of: dict[str, str] = {}
+        for parent, child in sorted(self._edges):
+            if parent == child:
+                raise TransformError(f"tf has a transform from frame '{child}' to itself")
+            if child in parent_of and parent_of[child] != parent:
+                raise TransformError(
+                    f"frame '{child}' has two parents in tf ('{parent_of[child]}' and '{parent}'); "
+                    "a tf tree gives each frame one parent")
+            parent_of[child] = parent
+        for start in parent_of:
+            seen = [start]
+            f = start
+            while f in parent_of:
+                f = parent_of[f]
+                if f in seen:
+                    loop = " -> ".join([*seen[seen.index(f):], f])
+                    raise TransformError(f"tf has a cycle: {loop}")
+                seen.append(f)
+
+    @property
+    def has_tf(self) -> bool:
+        """True when the recording held any transform (tf or odometry)."""
+        return bool(self._raw)
 
     @property
     def frames(self) -> set[str]:
@@ -146,11 +177,12 @@ class TfBuffer:
             known = ", ".join(sorted(self._adj)) or "none"
             raise TransformError(
                 f"no transform from frame '{source}' to '{target}' in the recording (frames with tf: {known})")
-        path = []
+        path: list[tuple[str, str]] = []
         f = target
-        while prev[f] is not None:
-            path.append((prev[f], f))  # type: ignore[arg-type]
-            f = prev[f]  # type: ignore[assignment]
+        parent = prev[f]
+        while parent is not None:
+            path.append((parent, f))
+            f, parent = parent, prev[parent]
         return path[::-1]
 
     def _edge_at(self, key: tuple[str, str], t: np.ndarray, names: tuple[str, str]) -> tuple[np.ndarray, np.ndarray]:
@@ -227,6 +259,21 @@ class TfBuffer:
         return True
 
 
+#: largest accepted deviation of a tf rotation quaternion's norm from 1
+QUAT_NORM_TOLERANCE = 1e-3
+
+
+def check_transform(parent: str, child: str, stamp_ns: int, values: tuple[float, ...]) -> None:
+    """Refuse a transform that is not finite or whose rotation is not a unit quaternion."""
+    where = f"transform '{parent}' -> '{child}' at {stamp_ns / 1e9:.3f} s"
+    if not all(math.isfinite(v) for v in values):
+        raise TransformError(f"{where} holds a non-finite value ({', '.join(f'{v:g}' for v in values)})")
+    norm = math.sqrt(sum(v * v for v in values[3:]))
+    if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
+        raise TransformError(f"{where} has a rotation quaternion of norm {norm:.6g}, not a unit quaternion")
+
+
 def yaw_of(R: np.ndarray) -> np.ndarray:
     """Heading (rad) of rotation matrices about the z axis."""
-    return np.arctan2(R[:, 1, 0], R[:, 0, 0])
+    result: np.ndarray = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+    return result

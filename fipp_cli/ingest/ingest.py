@@ -16,13 +16,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .. import __version__
+from .. import __version__, notices
 from ..config import FippConfig
+from ..config.ingest import IngestConfig
 from ..errors import BadInputError, TransformError
 from ..flow.grid import Grid
 from ..layout import POSES as POSES_FILE
 from ..layout import TRACKS as TRACKS_FILE
 from ..layout import VISIBILITY as VISIBILITY_FILE
+from ..recordings import door
 from ..recordings.base import Message, RecordingReader, TopicInfo
 from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, TrackBatch, decode_tracks, stamp_ns
 from ..recordings.pointcloud import cloud_to_array
@@ -65,7 +67,7 @@ def ingest(path: str | Path, out: str | Path, cfg: FippConfig, fmt: str | None =
     progress = progress or _noop
     form = detect_format(path, fmt or None)
     if form.kind == "table":
-        tracks = read_table(path, form.name, cfg.ingest.dt_s)
+        tracks = read_table(path, form.name, cfg.ingest.dt_s, cfg.ingest)
         if cfg.ingest.fixed_frame:
             tracks = replace(tracks, frame_id=cfg.ingest.fixed_frame)
         tracks = _drop_short(tracks, cfg.ingest.min_track_points, path)
@@ -190,11 +192,13 @@ def _ingest_recording(
         clouds.fixed = icfg.fixed_frame
     try:
         batches = _stream_messages(reader, plan, buf, clouds, icfg.time_source == "log", path, progress)
+        batches = _admit_batches(batches, plan.tracks_topic, path, icfg, icfg.time_source == "log")
         track_frames = sorted({b.frame_id.lstrip("/") for b in batches})
-        fixed = icfg.fixed_frame or _default_fixed_frame(buf, track_frames)
+        fixed = icfg.fixed_frame or _final_fixed_frame(buf, track_frames, batches, plan.tracks_topic, path)
         if clouds is not None:
             _place_remaining_clouds(clouds, fixed, path)
-        tracks = _place_tracks(batches, buf, fixed, path, icfg.track_velocity == "frame")
+        tracks = _place_tracks(batches, buf, fixed, path, icfg.track_velocity == "frame", cfg=icfg,
+                               where=plan.tracks_topic)
         tracks = _drop_short(tracks, icfg.min_track_points, path)
         info = _recording_info(
             reader, path, cfg, hasher.result(), fixed, tracks, plan, len(batches), track_frames, buf.source, topics
@@ -203,6 +207,10 @@ def _ingest_recording(
         info["cloud"] = _cloud_info(clouds, visibility, plan.cloud, cfg)
         progress(plan.total, plan.total)
         _write_recording_session(out, tracks, info, clouds, visibility)
+    except TransformError as exc:
+        if exc.path is None:  # raised by the tf buffer, which does not know the file
+            raise TransformError(exc.message, path) from None
+        raise
     finally:
         if clouds is not None:
             clouds.spool.close()
@@ -247,7 +255,7 @@ def _stream_messages(
     done = 0
     for message in reader.messages(plan.wanted(clouds is not None)):
         if message.topic == plan.tracks_topic:
-            batch = decode_tracks(message.msgtype, message.msg)
+            batch = replace(decode_tracks(message.msgtype, message.msg), log_ns=message.log_ns)
             batches.append(replace(batch, stamp_ns=message.log_ns) if use_log else batch)
             done += 1
         elif clouds is not None and message.topic == plan.cloud.topic:
@@ -256,9 +264,15 @@ def _stream_messages(
             if len(clouds.pending) >= _CloudStream.BATCH:
                 _reduce_cloud_batch(clouds, buf, batches)
         elif message.msgtype in TF_TYPES:
-            buf.add_tf_message(message.msg, static="static" in message.topic)
+            try:
+                buf.add_tf_message(message.msg, static="static" in message.topic)
+            except TransformError as exc:
+                raise TransformError(f"{message.topic}: {exc.message}", path) from None
         elif not plan.tf_topics:
-            buf.add_odometry(message.msg)
+            try:
+                buf.add_odometry(message.msg)
+            except TransformError as exc:
+                raise TransformError(f"{message.topic}: {exc.message}", path) from None
         if done % 50 == 0:
             progress(done, plan.total)
     buf.finalize()
@@ -407,7 +421,8 @@ def _people_lookup(tracks: Tracks) -> Callable[[float], np.ndarray]:
             j -= 1
         if abs(times[j] - t) > 0.25:
             return np.zeros((0, 2))
-        return xy[start[j] : end[j]]
+        result: np.ndarray = xy[start[j] : end[j]]
+        return result
 
     return at
 
@@ -442,10 +457,9 @@ class _BackgroundHash:
 
 def _default_fixed_frame(buf: TfBuffer, track_frames: list[str]) -> str:
     """Root of the tf tree holding the tracks' frame; the tracks' own frame without tf."""
-    roots = {buf.root_of(f) for f in track_frames}
-    roots.discard(None)
+    roots = {root for root in (buf.root_of(f) for f in track_frames) if root is not None}
     if len(roots) == 1:
-        return roots.pop()  # type: ignore[return-value]
+        return roots.pop()
     if len(roots) > 1:
         raise TransformError(
             f"track frames {', '.join(track_frames)} belong to separate tf trees ({', '.join(sorted(roots))}); "
@@ -456,7 +470,46 @@ def _default_fixed_frame(buf: TfBuffer, track_frames: list[str]) -> str:
     raise TransformError(f"tracks come in several frames ({', '.join(track_frames)}) and no tf joins them")
 
 
-def _place_tracks(batches: list, buf: TfBuffer, fixed: str, path: Path, relative: bool) -> Tracks:
+def _admit_batches(batches: list[TrackBatch], topic: str, path: Path, icfg: IngestConfig,
+                   use_log: bool) -> list[TrackBatch]:
+    """Track messages whose header stamp fits their log time (``door.check_stamps``)."""
+    stamps = np.array([b.stamp_ns for b in batches], dtype=np.int64)
+    logs = None if use_log else np.array([b.log_ns for b in batches], dtype=np.int64)
+    keep = door.check_stamps(stamps, logs, topic, path, icfg)
+    return [b for b, k in zip(batches, keep, strict=True) if k]
+
+
+def _final_fixed_frame(buf: TfBuffer, track_frames: list[str], batches: list[TrackBatch], topic: str,
+                       path: Path) -> str:
+    """The fixed frame when none is configured: the root of the recording's one tf tree, which
+    the tracks' frame must be part of; the tracks' own frame (with a warning) only without any tf."""
+    first = min(b.stamp_ns for b in batches) / 1e9
+    if not buf.has_tf:
+        if len(track_frames) == 1:
+            notices.warn(f"the recording has no tf or odometry: the tracks of {topic} stay in their own frame "
+                         f"'{track_frames[0]}' (the sensor's; if the sensor moved, so do they)", path)
+            return track_frames[0]
+        raise TransformError(f"tracks of {topic} come in several frames ({', '.join(track_frames)}) and the "
+                             "recording has no tf to join them", path)
+    roots = buf.roots()
+    known = ", ".join(sorted(buf.frames))
+    for f in track_frames:
+        if f not in buf.frames:
+            raise TransformError(
+                f"tracks of {topic} are in frame '{f}', which no transform links to the tf tree "
+                f"(rooted at {', '.join(roots)}; frames with tf: {known}): missing link '{f}' -> one of those "
+                f"frames, needed from {first:.3f} s", path)
+    tree_roots = sorted({r for r in (buf.root_of(f) for f in track_frames) if r is not None})
+    if len(tree_roots) > 1 or len(roots) > 1:
+        raise TransformError(
+            f"the recording's tf holds {len(roots)} separate trees (rooted at {', '.join(roots)}); the tracks of "
+            f"{topic} (frame {', '.join(track_frames)}) are in the tree of {', '.join(tree_roots)}: a link between "
+            f"the trees is missing from {first:.3f} s, or name the fixed frame with --fixed-frame", path)
+    return tree_roots[0]
+
+
+def _place_tracks(batches: list[TrackBatch], buf: TfBuffer, fixed: str, path: Path, relative: bool,
+                  cfg: IngestConfig | None = None, where: str = "tracks") -> Tracks:
     """Concatenate track batches and transform them into ``fixed`` (positions and velocities).
 
     Velocities are rotated into the fixed frame; when ``relative`` (``track_velocity:
@@ -470,6 +523,7 @@ def _place_tracks(batches: list, buf: TfBuffer, fixed: str, path: Path, relative
     pos = np.concatenate([b.pos for b in batches]) if len(stamps) else np.zeros((0, 3))
     has_vel = all(b.vel is not None for b in batches)
     vel = np.concatenate([b.vel for b in batches]) if has_vel and len(stamps) else None
+    sensor_distance = np.where((frames != fixed) | (not buf.has_tf), np.hypot(pos[:, 0], pos[:, 1]), 0.0)
     for frame in np.unique(frames) if len(frames) else []:
         sel = frames == frame
         if frame == fixed:
@@ -496,6 +550,17 @@ def _place_tracks(batches: list, buf: TfBuffer, fixed: str, path: Path, relative
         except TransformError as exc:
             raise TransformError(f"cannot place tracks in '{fixed}': {exc.message}", path) from None
         pos[sel] = pos_f
+    if cfg is not None:
+        rows = door.Rows(stamps, ids, pos[:, 0], pos[:, 1], None if vel is None else vel[:, 0],
+                         None if vel is None else vel[:, 1])
+        rows = door.admit(rows, where, path, cfg, sensor_distance)
+        if not len(rows.t_ns):
+            raise BadInputError(f"{where}: no usable position", path)
+        door.guard_tracks(rows.t_ns, rows.ids.astype(np.int64), where, path, cfg)
+        door.float_seconds_collisions(rows.t_ns, where, path)
+        stamps, ids = rows.t_ns, rows.ids
+        pos = np.c_[rows.x, rows.y]
+        vel = None if rows.vx is None or rows.vy is None else np.c_[rows.vx, rows.vy]
     t = stamps / 1e9
     if vel is None:
         table, src = make_table(t, ids, pos[:, 0], pos[:, 1])

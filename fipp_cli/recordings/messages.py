@@ -34,6 +34,7 @@ TRACK_TYPE_NAMES: tuple[str, ...] = (
     "People",
 )
 POINTCLOUD_TYPES: tuple[str, ...] = ("sensor_msgs/msg/PointCloud2",)
+LASERSCAN_TYPES: tuple[str, ...] = ("sensor_msgs/msg/LaserScan",)
 TF_TYPES: tuple[str, ...] = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 ODOMETRY_TYPES: tuple[str, ...] = ("nav_msgs/msg/Odometry",)
 
