@@ -19,6 +19,7 @@ ingest:
   max_dropped_share: 0.1      # refuse the input when more than this share of its positions is dropped
   max_stamp_jitter_s: 2.0     # s: track messages whose header stamp is off the log time by more than this beyond the median offset are dropped
   backward_stamps: sort       # header stamps running backwards: sort (with a warning) or refuse
+  salvage: false              # read a cut recording up to the damage (every complete message; damaged MCAP chunks skipped), with a warning
   max_people_per_frame: 10000 # guard: refuse a frame with more people than this
   max_frames: 2000000         # guard: refuse more distinct track stamps than this
   max_duration_s: 604800.0    # s: guard: refuse tracks spanning more than this (a week)
@@ -32,6 +33,64 @@ ingest:
     static_min_hit_ratio: 0.5 # share of observing frames a cell must be hit in to be a static obstacle
     margin_m: 2.0             # m added around the sensor range and the tracks when laying the grid
     max_cells: 16000000       # refuse visibility grids with more cells than this (memory guard)
+
+detect:                       # people from raw LiDAR when there is no tracker output (docs/detection.md)
+  cloud:
+    min_range_m: 0.5              # nearer returns are the robot itself
+    max_range_m: 25.0             # a VLP-16 puts < 10 points on a person beyond ~25 m
+    ground_cell_m: 2.0            # coarse cell for the lowest-point samples
+    ground_fit_iterations: 3      # trimmed least-squares refits
+    ground_inlier_m: 0.15         # sample residual (m) kept by each refit
+    ground_local_m: 0.1           # a cell's lowest point within this of the plane is its local ground
+    obstacle_min_height_m: 0.2    # points at least this far above the ground are obstacles
+    obstacle_max_height_m: 2.3    # ... and at most this (heads up to ~2 m, plus plane error)
+    background_cell_m: 0.2        # fixed-frame grid of the occupancy ratio
+    background_ratio: 0.5         # a cell occupied in at least this share of the scans that observed it is static
+    background_min_observed: 5    # ... and observed at least this many times
+    background_azimuth_bins: 1440 # polar bins for free space (rays pass through cells before the first return)
+    background_dilate_cells: 1    # grow the static cells by this many cells before removing points
+    cluster_cell_m: 0.1           # raster cell; 8-connected cells form one cluster
+    cluster_min_points: 3         # smaller clusters are not reported at all
+    person_min_points: 5
+    person_min_height_m: 0.9      # top of the cluster above ground (near people's heads are above the top ring)
+    person_max_height_m: 2.2
+    person_min_size_m: 0.1        # size = longest side of the cluster's rotated footprint (principal axes)
+    person_max_size_m: 1.0
+    person_max_width_m: 0.8       # the footprint's shorter side
+    person_min_vertical_m: 0.3    # vertical extent of the cluster's points
+    split_size_m: 1.1
+    centre_offset_m: 0.15
+  laser:
+    jump_m: 0.08                  # a segment ends where consecutive ranges differ by more than this ...
+    jump_ratio: 0.01              # ... plus this share of the range (beams spread with range)
+    max_range_m: 15.0             # beyond, legs get < 3 beams at 0.25 deg
+    min_points: 2                 # beams in a leg segment (a far or half-hidden leg gets 2)
+    leg_min_width_m: 0.02         # segment width (first to last point)
+    leg_max_width_m: 0.3
+    leg_max_depth_m: 0.15         # a leg is short in range too: range spread within the segment
+    pair_max_m: 0.6               # two legs closer than this (centre to centre) are one person
+    single_leg_is_person: true    # an unpaired leg (the other occluded) is a person detection, scored lower
+    leg_centre_offset_m: 0.04     # move a leg's centroid away from the sensor (visible arc in front of its axis)
+    background_cell_m: 0.15
+    background_ratio: 0.5
+    background_min_observed: 5
+    background_dilate_cells: 1
+  tracking:
+    accel_sigma_mps2: 3.0         # process noise: white acceleration (m/s^2); people turn and dodge
+    meas_sigma_m: 0.15            # measurement noise of a detection's x and y (m)
+    init_speed_sigma_mps: 1.0     # velocity uncertainty of a new track
+    gate_chi2: 9.21               # Mahalanobis gate (chi-square, 2 dof, 99 %)
+    gate_max_m: 1.2               # and never farther than this (m)
+    confirm_hits: 3               # a tentative track becomes a track after this many detections ...
+    tentative_max_gap_s: 0.25     # ... with no gap longer than this (else it is dropped)
+    max_coast_s: 1.0              # a confirmed track unseen for longer ends
+    min_score: 0.0                # detections below this score are not used
+    min_travel_m: 0.3             # tracks whose positions never spread further than this are dropped (static clutter)
+    smooth: true                  # Rauch-Tung-Striebel backward pass
+    relink_max_gap_s: 5.0         # join a track ending and one starting within this ...
+    relink_gate_m: 1.0            # ... when the first's constant-velocity prediction lies within this (+ growth) ...
+    relink_gate_growth_mps: 0.5   # ... growing by this per second of gap
+    relink_max_speed_mps: 2.5     # and the implied speed across the gap is at most this
 
 extract:
   model: langevin             # paper = the equation as printed; langevin = calibrated (docs/flow-model.md); kernel = smoothed-velocity baseline
@@ -174,3 +233,41 @@ report:
   mcap: true                    # write fipp.mcap (Foxglove channels over the recording)
   mcap_arrows_per_axis: 30      # fipp.mcap: at most this many flow arrows along each grid axis per frame
   mcap_min_arrow_speed_mps: 0.05  # m/s: fipp.mcap: no arrows for slower cells
+
+experiment:
+  scenarios: [chaotic, single-flow, double-flow, intersection]  # crowd scenarios of the closed-loop study (the simulate layouts)
+  planners: [fipp, fipp-lao, tr, shortest]  # fipp (A*), fipp-lao (LAO*), fipp-time (A* through time), tr (trajectory rollout), shortest (flow-unaware A*)
+  seeds: 10                   # seeds per scenario (episodes per scenario and planner)
+  first_seed: 0               # seeds first_seed .. first_seed + seeds - 1 (docs/experiment.md reports 100-119)
+  people: null                # pedestrians in the area; null = drawn per seed in people_min..people_max
+  people_min: 25              # the paper's 25-50 pedestrians
+  people_max: 50
+  reactive: true              # pedestrians avoid the robot (social force) as they avoid each other
+  robot_radius_m: 0.3         # m: the robot's disc (planners inflate the walls by it; the crowd avoids it)
+  max_speed_mps: 1.0          # m/s: the robot's top speed
+  max_accel_mps2: 2.0         # m/s^2: largest change of speed
+  max_yaw_rate_rps: 1.5       # rad/s: largest turn rate
+  step_s: 0.1                 # s: simulation step (the tracker's frame, the crowd's frame)
+  replan_s: 0.5               # s: every planner replans this often
+  warmup_s: 5.0               # s: the crowd and the tracker run this long with the robot standing at its start
+  time_limit_s: 90.0          # s: an episode fails when the goal is not reached by then
+  goal_tolerance_m: 0.3       # m: the goal is reached within this distance
+  violation_distance_m: 0.5   # m: a social violation is a pedestrian's centre entering this distance of the robot's centre
+  start: null                 # [x, y] m: fixed start for every seed (with goal); null = random per seed
+  goal: null                  # [x, y] m: fixed goal
+  wall_margin_m: 2.0          # m: random starts and goals keep this far from the walls
+  min_start_goal_m: 12.0      # m: random start and goal at least this far apart (across the crowd)
+  flow_resolution_m: 0.25     # m: the flow field's (and the grid planners') cell size in the loop
+  lookahead_m: 1.0            # m: pure pursuit look-ahead of the grid planners' path follower
+  safety_horizon_s: 1.0       # s: the follower slows (1, 1/2, 1/4, 0 x speed) so no tracked person comes within robot + pedestrian radius over this time; 0 = off
+  social_weight: 0.0          # social cost per metre at a tracked pedestrian's position (Gaussian, sum over people); 0 = flow cost only
+  social_sigma_m: 0.6         # m: width of that Gaussian
+  social_horizon_s: 0.0       # s: also place each pedestrian this far ahead at constant velocity (frozen-frame planners)
+  time_frame_s: 1.0           # s: fipp-time: spacing of the forecast frames
+  time_horizon_s: 8.0         # s: fipp-time: forecast this far (then the last forecast frame holds)
+  workers: 0                  # worker processes; 0 = one per core
+  bootstrap_resamples: 2000   # resamples of the 95 % bootstrap intervals
+  mcap: true                  # write experiment.mcap (one episode per scenario)
+  report: true                # write report.html, report.md and their figures
+  replay_queries: 10          # --recording: start/goal pairs drawn per recording
+  replay_min_people: 3        # --recording: a start time needs at least this many tracked people in view

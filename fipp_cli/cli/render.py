@@ -103,3 +103,25 @@ def batch_lines(batch: BatchResult) -> list[str]:
     if batch.index is not None:
         lines.append(f"index    {batch.index}")
     return lines
+
+
+def experiment_lines(doc: Mapping[str, Any], written: Mapping[str, str]) -> list[str]:
+    """``fipp experiment``: one line per scenario and planner, FIPP minus TR, the files."""
+    lines = [f"{'scenario':13s} {'planner':10s} {'violations (95% CI)':24s} {'efficiency m/s (95% CI)':28s} "
+             f"{'success':>7s} {'plan ms':>8s}"]
+    for sc, by in doc["scenarios"].items():
+        for pl, a in by.items():
+            v, vc, e, ec = a["violations_mean"], a["violations_ci95"], a["efficiency_mps_mean"], a["efficiency_ci95"]
+            lines.append(f"{sc:13s} {pl:10s} {v:5.2f} [{vc[0]:5.2f}, {vc[1]:5.2f}]      "
+                         f"{e:5.3f} [{ec[0]:5.3f}, {ec[1]:5.3f}]      {a['success_rate']:7.2f} "
+                         f"{a['planning_ms_mean']:8.1f}")
+    for sc, by in doc["paired_differences"].items():
+        for name, d in by.items():
+            lines.append(f"{sc:13s} {name.replace('_minus_', ' - '):16s} violations {d['violations_diff_mean']:+.2f} "
+                         f"[{d['violations_diff_ci95'][0]:+.2f}, {d['violations_diff_ci95'][1]:+.2f}], efficiency "
+                         f"{d['efficiency_mps_diff_mean']:+.3f} [{d['efficiency_mps_diff_ci95'][0]:+.3f}, "
+                         f"{d['efficiency_mps_diff_ci95'][1]:+.3f}] m/s over {d['pairs']} seeds")
+    lines.append(f"time     {doc['wall_s']:.1f} s with {doc['workers']} worker(s)")
+    lines.append(f"wrote    {written['json']}, {written.get('html', '')}, {written['episodes']}/"
+                 + (f", {written['mcap']}" if "mcap" in written else ""))
+    return lines

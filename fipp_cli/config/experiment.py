@@ -1,0 +1,91 @@
+"""Settings of ``fipp experiment``: the closed-loop study of the paper (robot among a simulated
+crowd, planners replanning on what the tracker reports), its metrics and outputs.
+
+Units: metres, seconds, m/s, m/s^2, rad/s. ``docs/experiment.md`` explains every setting
+and the measurements that chose the planner settings (on seeds 0-9).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+EXPERIMENT_SCENARIOS: tuple[str, ...] = ("chaotic", "single-flow", "double-flow", "intersection")
+EXPERIMENT_PLANNERS: tuple[str, ...] = ("fipp", "fipp-lao", "fipp-time", "tr", "shortest")
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """One experiment: scenarios x planners x seeds, each an episode from a random start to a goal."""
+
+    scenarios: tuple[str, ...] = EXPERIMENT_SCENARIOS
+    planners: tuple[str, ...] = ("fipp", "fipp-lao", "tr", "shortest")
+    seeds: int = 10
+    first_seed: int = 0
+    people: int | None = None
+    people_min: int = 25
+    people_max: int = 50
+    reactive: bool = True
+    robot_radius_m: float = 0.3
+    max_speed_mps: float = 1.0
+    max_accel_mps2: float = 2.0
+    max_yaw_rate_rps: float = 1.5
+    step_s: float = 0.1
+    replan_s: float = 0.5
+    warmup_s: float = 5.0
+    time_limit_s: float = 90.0
+    goal_tolerance_m: float = 0.3
+    violation_distance_m: float = 0.5
+    start: tuple[float, float] | None = None
+    goal: tuple[float, float] | None = None
+    wall_margin_m: float = 2.0
+    min_start_goal_m: float = 12.0
+    flow_resolution_m: float = 0.25
+    lookahead_m: float = 1.0
+    safety_horizon_s: float = 1.0
+    social_weight: float = 0.0
+    social_sigma_m: float = 0.6
+    social_horizon_s: float = 0.0
+    time_frame_s: float = 1.0
+    time_horizon_s: float = 8.0
+    workers: int = 0
+    bootstrap_resamples: int = 2000
+    mcap: bool = True
+    report: bool = True
+    replay_queries: int = 10
+    replay_min_people: int = 3
+
+    def validate(self) -> None:
+        """Raise ValueError on a setting out of range (names and choices are checked by the CLI)."""
+        unknown = [s for s in self.scenarios if s not in EXPERIMENT_SCENARIOS]
+        if unknown or not self.scenarios:
+            raise ValueError(f"unknown scenario(s) {', '.join(unknown) or '(none)'}; known: "
+                             f"{', '.join(EXPERIMENT_SCENARIOS)}")
+        bad = [p for p in self.planners if p not in EXPERIMENT_PLANNERS]
+        if bad or not self.planners:
+            raise ValueError(f"unknown planner(s) {', '.join(bad) or '(none)'}; known: "
+                             f"{', '.join(EXPERIMENT_PLANNERS)}")
+        if self.seeds < 1:
+            raise ValueError("seeds must be >= 1")
+        if self.first_seed < 0:
+            raise ValueError("first_seed must be >= 0")
+        if self.people is not None and self.people < 1:
+            raise ValueError("people must be >= 1")
+        if not 1 <= self.people_min <= self.people_max:
+            raise ValueError("people_min and people_max must satisfy 1 <= people_min <= people_max")
+        for name in ("robot_radius_m", "max_speed_mps", "max_accel_mps2", "max_yaw_rate_rps", "step_s", "replan_s",
+                     "time_limit_s", "goal_tolerance_m", "violation_distance_m", "flow_resolution_m", "lookahead_m",
+                     "social_sigma_m", "time_frame_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0")
+        for name in ("warmup_s", "wall_margin_m", "min_start_goal_m", "social_weight", "social_horizon_s",
+                     "safety_horizon_s", "time_horizon_s"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0")
+        if self.replan_s < self.step_s - 1e-9:
+            raise ValueError("replan_s must be >= step_s")
+        if self.workers < 0:
+            raise ValueError("workers must be >= 0 (0 = one per core)")
+        if self.bootstrap_resamples < 100:
+            raise ValueError("bootstrap_resamples must be >= 100")
+        if self.replay_queries < 1 or self.replay_min_people < 1:
+            raise ValueError("replay_queries and replay_min_people must be >= 1")

@@ -1,0 +1,1 @@
+"""The closed-loop experiment of ``fipp experiment`` (docs/experiment.md)."""

@@ -1,0 +1,114 @@
+"""Episode metrics from the recorded steps, and their aggregation with bootstrap intervals.
+
+Per episode (all from the ``t, agent, x, y`` record, so anyone can recompute them):
+
+- ``violations``: entries of a pedestrian's centre into the disc of ``violation_distance_m``
+  around the robot's centre, one per entry (a pedestrian staying inside counts once; leaving
+  and coming back counts again; a pedestrian inside at the first step counts once);
+- ``violation_time_s``: steps with at least one pedestrian inside, times ``step_s``;
+- ``min_distance_m``: the smallest robot-pedestrian centre distance;
+- ``success``: the goal reached within ``time_limit_s``; ``time_to_goal_s`` (None if not);
+- ``path_length_m``: the robot's polyline; ``efficiency_mps`` = path length / time (time to
+  goal, or the whole episode when the goal was not reached), the paper's measure;
+- ``planning_ms_mean``: the planner's mean time per cycle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
+from .episode import EpisodeResult
+
+F64 = NDArray[np.float64]
+
+
+def violation_entries(step: NDArray[np.int64], pid: NDArray[np.int64], inside: NDArray[np.bool_]) -> int:
+    """Number of entries into the zone: rows (step, pedestrian id, inside) -> count of runs of
+    consecutive steps inside, per pedestrian."""
+    if len(step) == 0:
+        return 0
+    order = np.lexsort((step, pid))
+    s, p, ins = step[order], pid[order], inside[order]
+    prev_same = np.r_[False, (p[1:] == p[:-1]) & (s[1:] == s[:-1] + 1)]
+    prev_inside = np.r_[False, ins[:-1]]
+    return int((ins & ~(prev_same & prev_inside)).sum())
+
+
+def episode_metrics(res: EpisodeResult, violation_distance: float, step_s: float) -> dict[str, Any]:
+    """The metrics of one episode (see the module docstring)."""
+    r = res.robot_xy[res.ped_step]
+    d = np.hypot(*(res.ped_xy - r).T) if len(res.ped_step) else np.zeros(0)
+    inside = d < violation_distance
+    steps_inside = np.unique(res.ped_step[inside])
+    seg = np.hypot(*np.diff(res.robot_xy, axis=0).T) if len(res.robot_xy) > 1 else np.zeros(0)
+    length = float(seg.sum())
+    duration = float(res.t[-1]) if len(res.t) else 0.0
+    t_eff = res.time_to_goal_s if res.time_to_goal_s is not None else duration
+    return {
+        "violations": violation_entries(res.ped_step, res.ped_id, inside),
+        "violation_time_s": round(len(steps_inside) * step_s, 6),
+        "min_distance_m": round(float(d.min()), 6) if len(d) else None,
+        "success": bool(res.reached),
+        "time_to_goal_s": None if res.time_to_goal_s is None else round(float(res.time_to_goal_s), 6),
+        "path_length_m": round(length, 6),
+        "efficiency_mps": round(length / t_eff, 6) if t_eff > 0 else 0.0,
+        "planning_ms_mean": round(float(res.planning_ms.mean()), 3) if len(res.planning_ms) else 0.0,
+        "cycles": res.cycles,
+    }
+
+
+def bootstrap_ci(x: Sequence[float], resamples: int, seed: int = 0) -> list[float]:
+    """95 % percentile bootstrap interval of the mean (``scipy.stats.bootstrap``); a single or
+    constant sample gives [value, value]."""
+    a = np.asarray([v for v in x if v is not None], dtype=np.float64)
+    if len(a) == 0:
+        return [float("nan"), float("nan")]
+    if len(a) == 1 or np.all(a == a[0]):
+        return [round(float(a[0]), 6)] * 2
+    r = stats.bootstrap((a,), np.mean, n_resamples=resamples, confidence_level=0.95, method="percentile",
+                        random_state=np.random.default_rng(seed))
+    return [round(float(r.confidence_interval.low), 6), round(float(r.confidence_interval.high), 6)]
+
+
+def _mean(x: Sequence[Any]) -> float | None:
+    a = [float(v) for v in x if v is not None]
+    return round(float(np.mean(a)), 6) if a else None
+
+
+def aggregate(rows: Sequence[dict[str, Any]], resamples: int) -> dict[str, Any]:
+    """Per planner of one scenario: means, intervals, success rate (``rows`` = its episodes)."""
+    v = [r["violations"] for r in rows]
+    eff = [r["efficiency_mps"] for r in rows]
+    return {
+        "episodes": len(rows),
+        "violations_mean": _mean(v),
+        "violations_ci95": bootstrap_ci(v, resamples),
+        "violation_time_s_mean": _mean([r["violation_time_s"] for r in rows]),
+        "min_distance_m_mean": _mean([r["min_distance_m"] for r in rows]),
+        "success_rate": round(float(np.mean([r["success"] for r in rows])), 6) if rows else None,
+        "time_to_goal_s_mean": _mean([r["time_to_goal_s"] for r in rows]),
+        "path_length_m_mean": _mean([r["path_length_m"] for r in rows]),
+        "efficiency_mps_mean": _mean(eff),
+        "efficiency_ci95": bootstrap_ci(eff, resamples),
+        "planning_ms_mean": _mean([r["planning_ms_mean"] for r in rows]),
+    }
+
+
+def paired(a: Sequence[dict[str, Any]], b: Sequence[dict[str, Any]], resamples: int) -> dict[str, Any]:
+    """``a`` minus ``b`` paired by seed (only seeds both have): violations and efficiency."""
+    by_seed = {r["seed"]: r for r in b}
+    pairs = [(r, by_seed[r["seed"]]) for r in a if r["seed"] in by_seed]
+    out: dict[str, Any] = {"pairs": len(pairs)}
+    for key in ("violations", "violation_time_s", "efficiency_mps"):
+        d = [float(x[key]) - float(y[key]) for x, y in pairs]
+        out[f"{key}_diff_mean"] = _mean(d)
+        out[f"{key}_diff_ci95"] = bootstrap_ci(d, resamples)
+    both = [(x, y) for x, y in pairs if x["time_to_goal_s"] is not None and y["time_to_goal_s"] is not None]
+    out["time_to_goal_s_diff_mean"] = _mean([x["time_to_goal_s"] - y["time_to_goal_s"] for x, y in both])
+    out["time_to_goal_pairs"] = len(both)
+    return out

@@ -1,0 +1,238 @@
+"""The experiment's planners in the loop: each gets an ``Observation`` every ``replan_s`` and
+gives a (speed, turn rate) command every step.
+
+=============  ================================================================================
+``fipp``       A* on the fipp cost (flow term of the current field) plus the social term, on
+               the field frozen at the current time; the robot follows the path (pure pursuit)
+``fipp-lao``   Flow-Informed LAO* (drift model of ``fipp plan --planner lao``) on the same
+               costs; the robot follows its most likely path
+``fipp-time``  A* through time: the cost of entering a cell uses the field (and the predicted
+               pedestrians) at the time the robot would get there (``fipp_cli.plan.timed``)
+``shortest``   flow-unaware A* (cost = length, no social term), followed the same way
+``tr``         the trajectory-rollout planner of ``fipp plan --planner rollout``: one
+               ``RolloutPlanner.choose`` per cycle on the tracks observed now
+=============  ================================================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..config import FippConfig
+from ..flow.grid import Grid
+from ..flow.models import MODELS, neighbours
+from ..plan import costs as C
+from ..plan.lao import build_mdp, lao_star
+from ..plan.rollout import FlowFrame, RolloutPlanner, predict
+from ..plan.timed import add_node_cost, social_map, timed_astar
+from .world import F64, Observation, Robot
+
+GRID_PLANNERS = ("fipp", "fipp-lao", "fipp-time", "shortest")
+
+
+class Controller(Protocol):
+    """A planner in the loop."""
+
+    name: str
+
+    def replan(self, obs: Observation, robot: Robot, goal: F64) -> dict[str, int]:
+        """Plan from the robot's pose with what ``obs`` holds; returns work counters."""
+
+    def command(self, robot: Robot, goal: F64) -> tuple[float, float]:
+        """(speed m/s, turn rate rad/s) for the next step."""
+
+
+def wall_blocked(grid: Grid, area: tuple[float, float, float, float], radius: float) -> NDArray[np.bool_]:
+    """Cells whose centre is within ``radius`` of a wall of the area (x0, y0, x1, y1), or outside it."""
+    xs, ys = grid.mesh()
+    x0, y0, x1, y1 = area
+    clear = np.minimum.reduce([xs - x0, x1 - xs, ys - y0, y1 - ys])
+    out: NDArray[np.bool_] = clear < radius
+    return out
+
+
+def nearest_free(free: NDArray[np.bool_], cell: tuple[int, int]) -> tuple[int, int]:
+    """``cell`` if free, else the nearest free cell (the robot may stand in an inflated margin)."""
+    if free[cell]:
+        return cell
+    iy, ix = np.nonzero(free)
+    j = int(np.argmin((iy - cell[0]) ** 2 + (ix - cell[1]) ** 2))
+    return int(iy[j]), int(ix[j])
+
+
+class PathFollower:
+    """Pure pursuit on a polyline: head for the point ``lookahead_m`` beyond the nearest one."""
+
+    def __init__(self, cfg: FippConfig) -> None:
+        self.e = cfg.experiment
+        self.ped_radius = cfg.plan.rollout.pedestrian_radius_m
+        self.path: F64 = np.zeros((0, 2))
+        self.peds: tuple[F64, F64] = (np.zeros((0, 2)), np.zeros((0, 2)))  # tracks now (moved at CV)
+
+    def safe_speed(self, robot: Robot, v: float, w: float, ped_xy: F64, ped_v: F64) -> float:
+        """The largest of ``v`` x (1, 1/2, 1/4, 0) whose arc keeps ``robot_radius_m + pedestrian_radius_m``
+        from every pedestrian (moved at constant velocity) over ``safety_horizon_s``; the one
+        with the most clearance when none does."""
+        e = self.e
+        if e.safety_horizon_s <= 0 or len(ped_xy) == 0:
+            return v
+        n = max(1, int(round(e.safety_horizon_s / e.step_s)))
+        tau = e.step_s * np.arange(1, n + 1)
+        scales = np.array([1.0, 0.5, 0.25, 0.0])
+        th = robot.yaw + w * tau
+        if abs(w) < 1e-9:
+            dx, dy = np.cos(robot.yaw) * tau, np.sin(robot.yaw) * tau
+        else:
+            dx, dy = (np.sin(th) - np.sin(robot.yaw)) / w, -(np.cos(th) - np.cos(robot.yaw)) / w
+        rx = robot.x + scales[:, None] * v * dx[None]  # (4, n)
+        ry = robot.y + scales[:, None] * v * dy[None]
+        px = ped_xy[:, 0][None, :] + ped_v[:, 0][None, :] * tau[:, None]  # (n, m)
+        py = ped_xy[:, 1][None, :] + ped_v[:, 1][None, :] * tau[:, None]
+        clear = np.hypot(rx[:, :, None] - px[None], ry[:, :, None] - py[None]).min(axis=(1, 2))
+        ok = np.flatnonzero(clear >= e.robot_radius_m + self.ped_radius)
+        return float(scales[ok[0]] * v) if len(ok) else float(scales[int(np.argmax(clear))] * v)
+
+    def command(self, robot: Robot, goal: F64) -> tuple[float, float]:
+        e = self.e
+        path = self.path if len(self.path) >= 2 else np.stack([robot.xy, goal])
+        seg = np.diff(path, axis=0)
+        L2 = np.maximum((seg**2).sum(axis=1), 1e-12)
+        w = np.clip(((robot.xy - path[:-1]) * seg).sum(axis=1) / L2, 0.0, 1.0)
+        near = path[:-1] + w[:, None] * seg
+        j = int(np.argmin(((near - robot.xy) ** 2).sum(axis=1)))
+        cum = np.r_[0.0, np.cumsum(np.sqrt(L2))]
+        s = cum[j] + w[j] * np.sqrt(L2[j]) + e.lookahead_m
+        s = min(s, cum[-1])
+        target = np.array([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])])
+        d = target - robot.xy
+        err = float(np.mod(np.arctan2(d[1], d[0]) - robot.yaw + np.pi, 2 * np.pi) - np.pi)
+        w_cmd = float(np.clip(2.5 * err, -e.max_yaw_rate_rps, e.max_yaw_rate_rps))
+        dist_goal = float(np.hypot(*(goal - robot.xy)))
+        v = e.max_speed_mps * max(0.0, np.cos(err)) ** 2
+        v = min(v, float(np.sqrt(2.0 * e.max_accel_mps2 * max(dist_goal - 0.5 * e.goal_tolerance_m, 0.0))) + 0.05)
+        xy, pv = self.peds
+        v = self.safe_speed(robot, v, w_cmd, xy, pv)
+        self.peds = (xy + pv * e.step_s, pv)
+        return v, w_cmd
+
+
+class GridController:
+    """``fipp``, ``fipp-lao``, ``fipp-time`` and ``shortest``: a grid plan each cycle, followed by pure pursuit."""
+
+    def __init__(self, name: str, cfg: FippConfig, grid: Grid, area: tuple[float, float, float, float]) -> None:
+        self.name = name
+        self.cfg = cfg
+        self.grid = grid
+        self.free = ~wall_blocked(grid, area, cfg.experiment.robot_radius_m)
+        self.moves = C.moves(cfg.plan.connectivity)
+        w = 0.0 if name == "shortest" else cfg.plan.flow_weight
+        self.prm = np.array([w, cfg.plan.flow_ref_speed_mps, cfg.plan.flow_saturation_mps])
+        self.follower = PathFollower(cfg)
+        self.model = MODELS[cfg.extract.model]
+
+    def _cells(self, robot: Robot, goal: F64) -> tuple[tuple[int, int], tuple[int, int]]:
+        g = self.grid
+        iy, ix, _ = g.index(np.array([robot.x, goal[0]]), np.array([robot.y, goal[1]]))
+        iy = np.clip(iy, 0, g.ny - 1)
+        ix = np.clip(ix, 0, g.nx - 1)
+        return nearest_free(self.free, (int(iy[0]), int(ix[0]))), nearest_free(self.free, (int(iy[1]), int(ix[1])))
+
+    def _frames(self, obs: Observation) -> tuple[F64, F64, F64]:
+        """Flow and social frames (T, ny, nx): T = 1 frozen, else forecast every ``time_frame_s``."""
+        e = self.cfg.experiment
+        f = obs.field
+        social_w = 0.0 if self.name == "shortest" else e.social_weight
+        if self.name != "fipp-time":
+            xy = obs.track_xy
+            if e.social_horizon_s > 0 and len(xy):
+                xy = np.concatenate([xy, xy + obs.track_v * e.social_horizon_s])
+            S = social_map(self.grid, xy, social_w, e.social_sigma_m)
+            return f.u[None], f.v[None], S[None]
+        T = max(1, int(round(e.time_horizon_s / e.time_frame_s)) + 1)
+        U = np.repeat(f.u[None], T, axis=0)
+        V = np.repeat(f.v[None], T, axis=0)
+        S = np.zeros((T, *self.grid.shape))
+        S[0] = social_map(self.grid, obs.track_xy, social_w, e.social_sigma_m)
+        if T > 1 and len(obs.track_xy):
+            steps = T - 1
+            flow = FlowFrame(self.grid, f.u, f.v, f.known)
+            fut = predict(obs.track_xy, obs.track_v, steps, e.time_frame_s, flow)  # (steps, m, 2)
+            vel = np.diff(np.concatenate([obs.track_xy[None], fut]), axis=0) / e.time_frame_s
+            n = self.grid.nx * self.grid.ny
+            for k in range(1, T):  # one model evaluation per forecast frame
+                nb = neighbours(self.grid, fut[k - 1], vel[k - 1], self.cfg.extract.radius_m)
+                res = self.model(nb, self.cfg.extract)
+                uk, vk = U[k].reshape(n), V[k].reshape(n)
+                uk[res.cells] = res.vel[:, 0]
+                vk[res.cells] = res.vel[:, 1]
+                S[k] = social_map(self.grid, fut[k - 1], social_w, e.social_sigma_m)
+        return U, V, S
+
+    def replan(self, obs: Observation, robot: Robot, goal: F64) -> dict[str, int]:
+        e = self.cfg.experiment
+        m = self.moves
+        start, gcell = self._cells(robot, goal)
+        self.follower.peds = (obs.track_xy.copy(), obs.track_v.copy())
+        U, V, S = self._frames(obs)
+        res = self.grid.resolution
+        if self.name == "fipp-lao":
+            g = self.grid
+            costs = C.edge_cost_array(self.free.astype(np.uint8), U[0], V[0], np.ones((1, 1)), m.table, m.length,
+                                      m.ux, m.uy, C.MODE_FIPP, self.prm, g.x0, g.y0, res, *start, *gcell)
+            if S[0].any():
+                costs = add_node_cost(costs, S[0], m.table, m.length, res)
+            mdp = build_mdp(costs, U[0], V[0], m.table, m.ux, m.uy, self.cfg.plan.drift_max_prob,
+                            self.cfg.plan.drift_speed_mps)
+            r = lao_star(mdp, start, gcell, C.H_OCTILE, res, 1.0, float(m.length.max() * res),
+                         self.cfg.plan.lao_epsilon, self.cfg.plan.lao_max_iterations)
+            cells, expanded, ok = r.cells, r.expanded, r.found
+        else:
+            tr = timed_astar(self.free, U, V, S, e.time_frame_s, e.max_speed_mps, m.table, m.length, m.ux, m.uy,
+                             self.prm, res, start, gcell)
+            cells, expanded, ok = tr.cells, tr.expanded, tr.found
+        if ok and len(cells):
+            g = self.grid
+            xy = np.stack([g.x0 + (cells[:, 1] + 0.5) * res, g.y0 + (cells[:, 0] + 0.5) * res], axis=1)
+            self.follower.path = np.concatenate([robot.xy[None], xy[1:-1], goal[None]]) if len(xy) > 1 else \
+                np.stack([robot.xy, goal])
+        return {"expanded": int(expanded)}
+
+    def command(self, robot: Robot, goal: F64) -> tuple[float, float]:
+        return self.follower.command(robot, goal)
+
+
+class RolloutController:
+    """``tr``: the rollout planner's one-cycle decision on the tracks observed now, held for a cycle."""
+
+    name = "tr"
+
+    def __init__(self, cfg: FippConfig, grid: Grid, area: tuple[float, float, float, float]) -> None:
+        e = cfg.experiment
+        rc = dataclasses.replace(cfg.plan.rollout, max_speed_mps=e.max_speed_mps, max_yaw_rate_rps=e.max_yaw_rate_rps,
+                                 control_period_s=max(e.replan_s, cfg.plan.rollout.step_s))
+        self.grid = grid
+        self.planner = RolloutPlanner(rc, grid, wall_blocked(grid, area, e.robot_radius_m), e.robot_radius_m)
+        self.use_field = rc.prediction == "field"
+        self.cmd = (0.0, 0.0)
+
+    def replan(self, obs: Observation, robot: Robot, goal: F64) -> dict[str, int]:
+        f = obs.field
+        self.planner.flow = FlowFrame(self.grid, f.u, f.v, f.known) if self.use_field else None
+        pose = np.array([robot.x, robot.y, robot.yaw])
+        best, _ = self.planner.choose(pose, goal, obs.track_xy, obs.track_v)
+        self.cmd = (0.0, 0.0) if best < 0 else (float(self.planner.v[best]), float(self.planner.w[best]))
+        return {"expanded": len(self.planner.v)}
+
+    def command(self, robot: Robot, goal: F64) -> tuple[float, float]:
+        return self.cmd
+
+
+def make_controller(name: str, cfg: FippConfig, grid: Grid, area: tuple[float, float, float, float]) -> Controller:
+    """The controller of an experiment planner name."""
+    if name == "tr":
+        return RolloutController(cfg, grid, area)
+    return GridController(name, cfg, grid, area)

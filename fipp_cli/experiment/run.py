@@ -1,0 +1,162 @@
+"""``fipp experiment``: every (scenario, planner, seed) episode, in parallel processes, then
+the metrics, their aggregation and the outputs.
+
+Episodes run in a ``ProcessPoolExecutor`` (spawn context: safe wherever numba and open3d
+are loaded); each result is identified by its spec and the list is sorted by
+(scenario, planner, seed) before anything is computed from it, so every output except the
+timings is identical for any number of workers.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from .. import __version__
+from ..config import FippConfig
+from ..errors import BadInputError
+from ..session import write_json_atomic, write_parquet_atomic
+from .episode import EpisodeResult, EpisodeSpec, episode_summary, run_episode, setup_for
+from .metrics import aggregate, episode_metrics, paired
+
+Progress = Callable[[int, int], None]
+FIPP_PLANNERS = ("fipp", "fipp-lao", "fipp-time")
+BASELINE = "tr"
+EXPERIMENT_JSON = "experiment.json"
+EPISODES_DIR = "episodes"
+
+
+@dataclass(frozen=True)
+class ExperimentResult:
+    """What ``run_experiment`` computed and wrote."""
+
+    doc: dict[str, Any]  # experiment.json
+    episodes: list[EpisodeResult]
+    written: dict[str, str]
+    wall_s: float
+
+
+def specs_of(cfg: FippConfig) -> list[EpisodeSpec]:
+    """Every episode of the configuration, in output order."""
+    e = cfg.experiment
+    seeds = range(e.first_seed, e.first_seed + e.seeds)
+    return [EpisodeSpec(sc, pl, s) for sc in e.scenarios for pl in e.planners for s in seeds]
+
+
+def _episode(args: tuple[FippConfig, EpisodeSpec]) -> EpisodeResult:
+    cfg, spec = args
+    return run_episode(cfg, spec)
+
+
+def workers_of(cfg: FippConfig, n_jobs: int) -> int:
+    """Processes to use: ``experiment.workers``, or one per core (0), never more than the jobs."""
+    w = cfg.experiment.workers or (os.cpu_count() or 1)
+    return max(1, min(w, n_jobs))
+
+
+def run_episodes(cfg: FippConfig, specs: list[EpisodeSpec], progress: Progress | None = None) -> list[EpisodeResult]:
+    """Run ``specs`` (in worker processes when there are several workers); results in spec order."""
+    tick = progress or (lambda done, total: None)
+    n = workers_of(cfg, len(specs))
+    order = {s: i for i, s in enumerate(specs)}
+    out: list[EpisodeResult] = []
+    tick(0, len(specs))
+    if n == 1:
+        for i, s in enumerate(specs):
+            out.append(run_episode(cfg, s))
+            tick(i + 1, len(specs))
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as ex:
+            futures = [ex.submit(_episode, (cfg, s)) for s in specs]
+            for i, f in enumerate(as_completed(futures)):
+                out.append(f.result())
+                tick(i + 1, len(specs))
+    out.sort(key=lambda r: order[r.spec])
+    return out
+
+
+def summarise(cfg: FippConfig, episodes: list[EpisodeResult]) -> dict[str, Any]:
+    """experiment.json's content: per scenario and planner the aggregate, FIPP minus TR paired by seed,
+    and every episode's metrics."""
+    e = cfg.experiment
+    rows = [{**episode_summary(r), **episode_metrics(r, e.violation_distance_m, e.step_s)} for r in episodes]
+    scenarios: dict[str, Any] = {}
+    diffs: dict[str, Any] = {}
+    for sc in e.scenarios:
+        by_pl = {pl: [r for r in rows if r["scenario"] == sc and r["planner"] == pl] for pl in e.planners}
+        scenarios[sc] = {pl: aggregate(rs, e.bootstrap_resamples) for pl, rs in by_pl.items()}
+        if BASELINE in by_pl:
+            diffs[sc] = {f"{pl}_minus_{BASELINE}": paired(by_pl[pl], by_pl[BASELINE], e.bootstrap_resamples)
+                         for pl in e.planners if pl in FIPP_PLANNERS}
+    return {
+        "fipp_version": __version__,
+        "violation_distance_m": e.violation_distance_m,
+        "seeds": [e.first_seed, e.first_seed + e.seeds - 1],
+        "reactive": e.reactive,
+        "scenarios": scenarios,
+        "paired_differences": diffs,
+        "episodes": rows,
+        "config": cfg.to_dict(),
+    }
+
+
+def episode_table(r: EpisodeResult) -> pd.DataFrame:
+    """``t, agent, x, y`` of every step: ``robot`` and each pedestrian's ground-truth id as text."""
+    t = pd.Series(r.t, dtype="float64")
+    robot = pd.DataFrame({"t": t, "agent": "robot", "x": r.robot_xy[:, 0], "y": r.robot_xy[:, 1]})
+    peds = pd.DataFrame({"t": r.t[r.ped_step], "agent": r.ped_id.astype(str), "x": r.ped_xy[:, 0],
+                         "y": r.ped_xy[:, 1]})
+    return pd.concat([robot, peds], ignore_index=True).sort_values(["t", "agent"], kind="stable",
+                                                                    ignore_index=True)
+
+
+def episode_name(spec: EpisodeSpec) -> str:
+    return f"{spec.scenario}_{spec.planner}_{spec.seed}.parquet"
+
+
+def run_experiment(cfg: FippConfig, out: str | Path, progress: Progress | None = None) -> ExperimentResult:
+    """Run every episode and write ``OUT/experiment.json``, ``OUT/episodes/*.parquet``, the report
+    and the MCAP (see docs/experiment.md)."""
+    cfg.experiment.validate()
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise BadInputError("output exists and is not a folder", out)
+    specs = specs_of(cfg)
+    for sc in cfg.experiment.scenarios:  # bad starts and goals fail before any work
+        setup_for(cfg, sc, cfg.experiment.first_seed)
+    t0 = time.perf_counter()
+    episodes = run_episodes(cfg, specs, progress)
+    wall = time.perf_counter() - t0
+    doc = summarise(cfg, episodes)
+    doc["wall_s"] = round(wall, 3)
+    doc["workers"] = workers_of(cfg, len(specs))
+    written = write_outputs(cfg, out, doc, episodes)
+    return ExperimentResult(doc, episodes, written, wall)
+
+
+def write_outputs(cfg: FippConfig, out: Path, doc: dict[str, Any], episodes: list[EpisodeResult]) -> dict[str, str]:
+    """experiment.json, one parquet per episode, the report and the MCAP."""
+    (out / EPISODES_DIR).mkdir(parents=True, exist_ok=True)
+    for r in episodes:
+        write_parquet_atomic(out / EPISODES_DIR / episode_name(r.spec), episode_table(r))
+    written = {"episodes": str(out / EPISODES_DIR)}
+    if cfg.experiment.report:
+        from .report import write_report
+
+        written.update(write_report(cfg, out, doc, episodes))
+    if cfg.experiment.mcap:
+        from .foxglove import write_experiment_mcap
+
+        written["mcap"] = str(write_experiment_mcap(cfg, out, episodes))
+    write_json_atomic(out / EXPERIMENT_JSON, {**doc, "outputs": {**written, "json": str(out / EXPERIMENT_JSON)}})
+    written["json"] = str(out / EXPERIMENT_JSON)
+    return written
