@@ -75,6 +75,7 @@ detect:                       # people from raw LiDAR when there is no tracker o
     background_ratio: 0.5
     background_min_observed: 5
     background_dilate_cells: 1
+  score_gate_m: 0.5               # m: a track and a truth position farther apart never match when scoring
   tracking:
     accel_sigma_mps2: 3.0         # process noise: white acceleration (m/s^2); people turn and dodge
     meas_sigma_m: 0.15            # measurement noise of a detection's x and y (m)
@@ -260,9 +261,9 @@ experiment:
   flow_resolution_m: 0.25     # m: the flow field's (and the grid planners') cell size in the loop
   lookahead_m: 1.0            # m: pure pursuit look-ahead of the grid planners' path follower
   safety_horizon_s: 1.0       # s: the follower slows (1, 1/2, 1/4, 0 x speed) so no tracked person comes within robot + pedestrian radius over this time; 0 = off
-  social_weight: 0.0          # social cost per metre at a tracked pedestrian's position (Gaussian, sum over people); 0 = flow cost only
+  social_weight: 3.0          # social cost per metre at a tracked pedestrian's position (Gaussian, sum over people); 0 = flow cost only
   social_sigma_m: 0.6         # m: width of that Gaussian
-  social_horizon_s: 0.0       # s: also place each pedestrian this far ahead at constant velocity (frozen-frame planners)
+  social_horizon_s: 1.0       # s: also place each pedestrian this far ahead at constant velocity (frozen-frame planners)
   time_frame_s: 1.0           # s: fipp-time: spacing of the forecast frames
   time_horizon_s: 8.0         # s: fipp-time: forecast this far (then the last forecast frame holds)
   workers: 0                  # worker processes; 0 = one per core

@@ -23,6 +23,7 @@ SETTINGS: OptionTable = {
     "fixed_frame": "ingest.fixed_frame",
     "dt": "ingest.dt_s",
     "time_source": "ingest.time_source",
+    "salvage": ("ingest.salvage", lambda v: True if v else None),
 }
 
 
@@ -36,10 +37,14 @@ SETTINGS: OptionTable = {
 @dt_option
 @click.option("--time-source", type=click.Choice(["header", "log"]), default=None,
               help="Message time: header.stamp (default) or the log time.")
+@click.option("--salvage", is_flag=True, default=False,
+              help="Read a cut recording (power lost while recording) up to the damage: every complete message, "
+                   "damaged MCAP chunks skipped; a warning says what was recovered (recorded in session.json).")
 @config_option
 @json_option
 def command(recording: str, out: str, tracks_topic: str | None, cloud_topic: str | None, fixed_frame: str | None,
-            fmt: str | None, dt: float | None, time_source: str | None, config_path: str | None, as_json: bool) -> None:
+            fmt: str | None, dt: float | None, time_source: str | None, salvage: bool, config_path: str | None,
+            as_json: bool) -> None:
     """Read RECORDING into the session folder OUT.
 
     Writes tracks.parquet (people in the fixed frame, with velocities), and, when the

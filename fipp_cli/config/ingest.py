@@ -70,6 +70,8 @@ class IngestConfig:
     max_stamp_jitter_s: float = 2.0
     #: header stamps running backwards: sort them (with a warning) or refuse
     backward_stamps: Literal["sort", "refuse"] = "sort"
+    #: read a cut recording up to the damage (every complete message; damaged MCAP chunks skipped), with a warning
+    salvage: bool = False
     # guards, checked before the work (docs/robustness.md)
     max_people_per_frame: int = 10_000  # refuse a frame with more people than this
     max_frames: int = 2_000_000  # refuse more distinct track stamps than this

@@ -19,8 +19,9 @@ import pandas as pd
 from .. import __version__, notices
 from ..config import FippConfig
 from ..config.ingest import IngestConfig
-from ..errors import BadInputError, TransformError
+from ..errors import BadInputError, TransformError, UsageError
 from ..flow.grid import Grid
+from ..layout import DETECTIONS as DETECTIONS_FILE
 from ..layout import POSES as POSES_FILE
 from ..layout import TRACKS as TRACKS_FILE
 from ..layout import VISIBILITY as VISIBILITY_FILE
@@ -29,6 +30,7 @@ from ..recordings.base import Message, RecordingReader, TopicInfo
 from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, TrackBatch, decode_tracks, stamp_ns
 from ..recordings.pointcloud import cloud_to_array
 from ..recordings.registry import detect_format
+from ..recordings.salvage import salvage_reader, salvage_reports
 from ..recordings.tables import read_table
 from ..schema import SCHEMA_VERSION, SessionInfo
 from ..session import (
@@ -41,7 +43,7 @@ from ..session import (
 )
 from ..tracks import Tracks, make_table
 from .frames import TfBuffer
-from .topics import TopicChoice, choose_cloud, choose_tracks
+from .topics import TopicChoice, choose_cloud, choose_tracker
 from .visibility import VisibilitySpool
 
 Progress = Callable[[int, int], None]
@@ -54,6 +56,7 @@ class IngestResult:
 
     session: Session
     info: SessionInfo
+    salvage: tuple[dict[str, Any], ...] = ()  # per salvaged file: what was recovered, where it ends
 
 
 def _noop(done: int, total: int) -> None:
@@ -84,12 +87,21 @@ def ingest(path: str | Path, out: str | Path, cfg: FippConfig, fmt: str | None =
         with staged_dir(out) as tmp:
             write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
             Session(tmp).write_info(checked)
-        for stale in (POSES_FILE, VISIBILITY_FILE):
+        for stale in (POSES_FILE, VISIBILITY_FILE, DETECTIONS_FILE):
             (out / stale).unlink(missing_ok=True)
         return IngestResult(Session(out), checked)
     assert form.opener is not None
-    with form.opener(path) as reader:
-        return _ingest_recording(reader, path, out, cfg, progress)
+    salvaging = salvage_reader(form.name, path) if cfg.ingest.salvage else None
+    if cfg.ingest.salvage and salvaging is None:
+        raise UsageError(f"--salvage reads ROS1 bags, MCAP files and ROS2 bags with mcap storage, not {form.name}",
+                         path)
+    with salvaging or form.opener(path) as reader:
+        reports = salvage_reports(reader)
+        for report in reports:
+            if report.damaged:
+                notices.warn(report.line(), report.file)
+        result = _ingest_recording(reader, path, out, cfg, progress)
+    return replace(result, salvage=tuple(r.to_json() for r in reports))
 
 
 class _CloudStream:
@@ -152,22 +164,28 @@ class _CloudStream:
 class _TopicPlan:
     """Which topics one pass reads and what they hold."""
 
-    tracks: TopicChoice  # its topic is never None
+    tracks: TopicChoice  # its topic is never None when source is "topic"
     cloud: TopicChoice
     tf_topics: list[str]
     odometry_topics: list[str]
     n_clouds: int  # messages on the cloud topic (0 without one)
     total: int  # track and cloud messages: what the progress bar counts
+    source: str = "topic"  # where people come from: "topic", or detected in "clouds" or "scan"
+    sensor: TopicChoice | None = None  # the topic people are detected in (source "clouds" or "scan")
+    why: str = ""  # why that source
 
     @property
     def tracks_topic(self) -> str:
-        assert self.tracks.topic is not None
-        return self.tracks.topic
+        """The topic people come from: the track topic, or the sensor topic they are detected in."""
+        topic = self.tracks.topic if self.source == "topic" else (self.sensor.topic if self.sensor else None)
+        assert topic is not None
+        return topic
 
     def wanted(self, with_clouds: bool) -> list[str]:
         """The topics to stream: tracks, tf, odometry and (when reduced) the clouds."""
         clouds = [self.cloud.topic] if with_clouds and self.cloud.topic is not None else []
-        return [self.tracks_topic, *self.tf_topics, *self.odometry_topics, *clouds]
+        tracks = [self.tracks_topic] if self.source == "topic" else []
+        return [*tracks, *self.tf_topics, *self.odometry_topics, *clouds]
 
 
 @dataclass(frozen=True)
@@ -184,7 +202,7 @@ def _ingest_recording(
     """One streaming pass over an open recording, then the session folder written at once."""
     icfg = cfg.ingest
     topics = reader.topics()
-    plan = _plan_topics(topics, icfg.tracks_topic, icfg.cloud_topic, path)
+    plan = _plan_topics(topics, icfg, path)
     hasher = _BackgroundHash(path)
     buf = TfBuffer(icfg.tf_tolerance_s)
     clouds = _CloudStream(cfg, buf, plan.n_clouds, path) if plan.n_clouds else None
@@ -192,21 +210,38 @@ def _ingest_recording(
         clouds.fixed = icfg.fixed_frame
     try:
         batches = _stream_messages(reader, plan, buf, clouds, icfg.time_source == "log", path, progress)
-        batches = _admit_batches(batches, plan.tracks_topic, path, icfg, icfg.time_source == "log")
-        track_frames = sorted({b.frame_id.lstrip("/") for b in batches})
-        fixed = icfg.fixed_frame or _final_fixed_frame(buf, track_frames, batches, plan.tracks_topic, path)
-        if clouds is not None:
-            _place_remaining_clouds(clouds, fixed, path)
-        tracks = _place_tracks(batches, buf, fixed, path, icfg.track_velocity == "frame", cfg=icfg,
-                               where=plan.tracks_topic)
+        detected = None
+        if plan.source == "topic":
+            batches = _admit_batches(batches, plan.tracks_topic, path, icfg, icfg.time_source == "log")
+            track_frames = sorted({b.frame_id.lstrip("/") for b in batches})
+            fixed = icfg.fixed_frame or _final_fixed_frame(buf, track_frames, batches, plan.tracks_topic, path)
+            if clouds is not None:
+                _place_remaining_clouds(clouds, fixed, path)
+            tracks = _place_tracks(batches, buf, fixed, path, icfg.track_velocity == "frame", cfg=icfg,
+                                   where=plan.tracks_topic)
+            messages = len(batches)
+        else:
+            from ..detect.recording import detect_people
+
+            sensor_frame = _first_frame(reader, plan.tracks_topic, path)
+            fixed = icfg.fixed_frame or _sensor_fixed_frame(buf, sensor_frame, plan.tracks_topic, path)
+            if clouds is not None:
+                _place_remaining_clouds(clouds, fixed, path)
+            detected = detect_people(reader, plan.source, plan.tracks_topic, buf, fixed, cfg,
+                                     icfg.time_source == "log", path)
+            tracks = Tracks(detected.tracks, fixed, "detector")
+            track_frames, messages = [sensor_frame], len(detected.detections.scan_times)
         tracks = _drop_short(tracks, icfg.min_track_points, path)
         info = _recording_info(
-            reader, path, cfg, hasher.result(), fixed, tracks, plan, len(batches), track_frames, buf.source, topics
+            reader, path, cfg, hasher.result(), fixed, tracks, plan, messages, track_frames, buf.source, topics
         )
+        if detected is not None:
+            info["detection"] = detected.summary()
         visibility = _finish_visibility(clouds, tracks, cfg, path)
         info["cloud"] = _cloud_info(clouds, visibility, plan.cloud, cfg)
         progress(plan.total, plan.total)
-        _write_recording_session(out, tracks, info, clouds, visibility)
+        _write_recording_session(out, tracks, info, clouds, visibility,
+                                 detected.detections.table if detected is not None else None)
     except TransformError as exc:
         if exc.path is None:  # raised by the tf buffer, which does not know the file
             raise TransformError(exc.message, path) from None
@@ -218,26 +253,62 @@ def _ingest_recording(
     return IngestResult(Session(out), SessionInfo.from_json(info))
 
 
-def _plan_topics(topics: list[TopicInfo], tracks_topic: str | None, cloud_topic: str | None, path: Path) -> _TopicPlan:
-    """The track and cloud topics (as configured, else the best candidates), tf and odometry."""
-    tracks = choose_tracks(topics, tracks_topic)
-    cloud = choose_cloud(topics, cloud_topic)
-    if tracks.topic is None:
+def _plan_topics(topics: list[TopicInfo], icfg: IngestConfig, path: Path) -> _TopicPlan:
+    """Where people come from (``--tracker``), the cloud topic (as configured, else the best
+    candidate), tf and odometry."""
+    choice = choose_tracker(topics, icfg.tracker, icfg.tracks_topic, icfg.cloud_topic, icfg.scan_topic)
+    cloud = choose_cloud(topics, icfg.cloud_topic)
+    listing = ", ".join(f"{t.name} [{t.msgtype}]" for t in topics) or "none"
+    if choice.source == "topic" and choice.tracks.topic is None:
         raise BadInputError(
             "no people-track topic (hdl_people_tracking/TrackArray, spencer_tracking_msgs/TrackedPersons "
-            f"or people_msgs/People); topics: {', '.join(f'{t.name} [{t.msgtype}]' for t in topics) or 'none'}",
-            path,
-        )
+            f"or people_msgs/People), point cloud or laser scan to detect people in; topics: {listing}", path)
+    if choice.source != "topic" and (choice.sensor is None or choice.sensor.topic is None):
+        kind = "sensor_msgs/PointCloud2" if choice.source == "clouds" else "sensor_msgs/LaserScan"
+        raise BadInputError(f"--tracker {choice.source} needs a {kind} topic; topics: {listing}", path)
     counts = {t.name: t.count for t in topics}
     n_clouds = counts.get(cloud.topic, 0) if cloud.topic else 0
+    people_topic = choice.tracks.topic if choice.source == "topic" else choice.sensor.topic if choice.sensor else None
+    people_messages = counts.get(people_topic, 0) if people_topic and people_topic != cloud.topic else 0
     return _TopicPlan(
-        tracks=tracks,
+        tracks=choice.tracks,
         cloud=cloud,
         tf_topics=[t.name for t in topics if t.msgtype in TF_TYPES],
         odometry_topics=[t.name for t in topics if t.msgtype in ODOMETRY_TYPES],
         n_clouds=n_clouds,
-        total=counts.get(tracks.topic, 0) + n_clouds,
+        total=people_messages + n_clouds,
+        source=choice.source,
+        sensor=choice.sensor,
+        why=choice.why,
     )
+
+
+def _people_choice(plan: _TopicPlan) -> TopicChoice:
+    """The topic people came from, with why (the tracker choice, then the topic choice)."""
+    chosen = plan.tracks if plan.source == "topic" else plan.sensor
+    assert chosen is not None
+    return TopicChoice(chosen.topic, chosen.msgtype, f"{plan.why}; {chosen.why}")
+
+
+def _first_frame(reader: RecordingReader, topic: str, path: Path) -> str:
+    """The frame_id of the first message on ``topic``."""
+    for message in reader.messages([topic]):
+        return str(message.msg.header.frame_id).lstrip("/")
+    raise BadInputError(f"{topic} holds no messages", path)
+
+
+def _sensor_fixed_frame(buf: TfBuffer, sensor_frame: str, topic: str, path: Path) -> str:
+    """The fixed frame for detected people: the root of the sensor's tf tree; the sensor's own frame
+    (with a warning) only when the recording has no tf at all."""
+    if not buf.has_tf:
+        notices.warn(f"the recording has no tf or odometry: people detected in {topic} stay in the sensor's "
+                     f"frame '{sensor_frame}' (if the sensor moved, so do they)", path)
+        return sensor_frame
+    root = buf.root_of(sensor_frame)
+    if root is None:
+        raise TransformError(f"{topic} is in frame '{sensor_frame}', which no transform links to the tf tree "
+                             f"(frames with tf: {', '.join(sorted(buf.frames))})", path)
+    return root
 
 
 def _stream_messages(
@@ -254,7 +325,7 @@ def _stream_messages(
     batches: list[TrackBatch] = []
     done = 0
     for message in reader.messages(plan.wanted(clouds is not None)):
-        if message.topic == plan.tracks_topic:
+        if plan.source == "topic" and message.topic == plan.tracks_topic:
             batch = replace(decode_tracks(message.msgtype, message.msg), log_ns=message.log_ns)
             batches.append(replace(batch, stamp_ns=message.log_ns) if use_log else batch)
             done += 1
@@ -276,7 +347,7 @@ def _stream_messages(
         if done % 50 == 0:
             progress(done, plan.total)
     buf.finalize()
-    if not batches:
+    if not batches and plan.source == "topic":
         raise BadInputError(f"track topic {plan.tracks_topic} holds no messages", path)
     return batches
 
@@ -334,7 +405,8 @@ def _recording_info(
     info.update(
         fixed_frame=fixed,
         time=_time_info(reader.start_ns / 1e9, reader.end_ns / 1e9, cfg.ingest.time_source),
-        tracks=_tracks_info(tracks, plan.tracks, messages, ",".join(track_frames), transformed=track_frames != [fixed]),
+        tracks=_tracks_info(tracks, _people_choice(plan), messages, ",".join(track_frames),
+                            transformed=track_frames != [fixed]),
         tf_source=tf_source,
         topics=[_topic_dict(t) for t in topics],
     )
@@ -366,12 +438,15 @@ def _cloud_info(
 
 
 def _write_recording_session(
-    out: Path, tracks: Tracks, info: dict[str, Any], clouds: _CloudStream | None, visibility: _Visibility | None
+    out: Path, tracks: Tracks, info: dict[str, Any], clouds: _CloudStream | None, visibility: _Visibility | None,
+    detections: pd.DataFrame | None = None,
 ) -> None:
-    """Tracks, robot poses and visibility (when there are clouds) and session.json, all at
-    once; a visibility left from an earlier ingest is removed."""
+    """Tracks (and the detections they came from), robot poses and visibility (when there are
+    clouds) and session.json, all at once; files left from an earlier ingest are removed."""
     with staged_dir(out) as tmp:
         write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
+        if detections is not None:
+            write_parquet_atomic(tmp / DETECTIONS_FILE, detections)
         if visibility is not None and clouds is not None:
             poses = pd.DataFrame(clouds.spool.poses, columns=["t", "x", "y", "z", "yaw"])
             write_parquet_atomic(tmp / POSES_FILE, poses)
@@ -380,6 +455,8 @@ def _write_recording_session(
     if visibility is None:
         for stale in (POSES_FILE, VISIBILITY_FILE):
             (out / stale).unlink(missing_ok=True)
+    if detections is None:
+        (out / DETECTIONS_FILE).unlink(missing_ok=True)
 
 
 def _lay_grid(spool: VisibilitySpool, tracks: Tracks, cfg: FippConfig, path: Path) -> Grid:

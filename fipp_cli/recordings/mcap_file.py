@@ -8,6 +8,7 @@ carries (``ros1msg``, ``ros2msg`` or ``ros2idl``), deserializes them.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Collection, Iterator
 from pathlib import Path
 from types import TracebackType
@@ -20,6 +21,7 @@ from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_
 from ..errors import BadInputError
 from .base import Message, TopicInfo
 from .messages import normalize_type, typestore_for
+from .salvage import SALVAGE_HINT, cause_of
 
 _SEP = "=" * 80 + "\n"
 
@@ -42,15 +44,16 @@ class McapFileReader:
     def __enter__(self) -> McapFileReader:
         try:
             self._fh = open(self.path, "rb")
-            self._reader = make_reader(self._fh)
+            self._reader = make_reader(self._fh, validate_crcs=True)
             self._profile = self._reader.get_header().profile
             self._summary = self._reader.get_summary()
-        except (McapError, OSError, ValueError, EOFError) as exc:
+        except Exception as exc:  # a cut or damaged file raises assorted kinds (struct.error, McapError, ...)
             self.__exit__(None, None, None)
-            raise BadInputError(f"cannot read MCAP: {exc}", self.path) from None
+            raise BadInputError(f"cannot read MCAP: {cause_of(exc)}; {SALVAGE_HINT}", self.path) from None
         if self._summary is None:
             self.__exit__(None, None, None)
-            raise BadInputError("MCAP has no summary section (unfinished or truncated file)", self.path)
+            raise BadInputError(f"MCAP has no summary section (unfinished or truncated file); {SALVAGE_HINT}",
+                                self.path)
         encs = {c.message_encoding for c in self._summary.channels.values()}
         if encs - {"ros1", "cdr"}:
             self.__exit__(None, None, None)
@@ -121,9 +124,9 @@ class McapFileReader:
                 else:
                     obj = self._store.deserialize_cdr(message.data, name)
                 yield Message(channel.topic, name, int(message.log_time), obj)
-        except (McapError, EOFError, ValueError, KeyError) as exc:
-            raise BadInputError(f"cannot read MCAP: {exc}", self.path) from None
+        except (McapError, EOFError, ValueError, KeyError, struct.error) as exc:  # CRC mismatch is a ValueError
+            raise BadInputError(f"cannot read MCAP: {cause_of(exc)}; {SALVAGE_HINT}", self.path) from None
         except Exception as exc:  # corrupt payloads surface as assorted deserializer errors
             if isinstance(exc, BadInputError):
                 raise
-            raise BadInputError(f"cannot decode MCAP message: {type(exc).__name__}: {exc}", self.path) from None
+            raise BadInputError(f"cannot decode MCAP message: {cause_of(exc)}; {SALVAGE_HINT}", self.path) from None

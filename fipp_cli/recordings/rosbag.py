@@ -22,13 +22,13 @@ from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_
 from ..errors import BadInputError
 from .base import Message, TopicInfo
 from .messages import Dialect, normalize_type, typestore_for
+from .salvage import SALVAGE_HINT, cause_of
 
 _SEP = "=" * 80 + "\n"
 
 
 def _bad(path: Path, exc: BaseException) -> BadInputError:
-    text = " ".join(str(a) for a in exc.args) or type(exc).__name__
-    return BadInputError(f"cannot read recording: {text}", path)
+    return BadInputError(f"cannot read recording: {cause_of(exc)}; {SALVAGE_HINT}", path)
 
 
 def typestore_from_connections(conns: list[Any], dialect: Dialect, path: Path) -> Any:
