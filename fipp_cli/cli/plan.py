@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ..errors import UsageError
 from .common import (
     OptionTable,
     config_option,
@@ -17,6 +18,24 @@ from .common import (
     stage_bars,
 )
 from .render import plan_lines
+
+
+def parse_time(text: str | None) -> tuple[float | None, str | float | None]:
+    """``--time``: (frame time or None for the default, sweep: None, ``all`` or a step in s)."""
+    if text is None:
+        return None, None
+    if text == "all":
+        return None, "all"
+    if text.startswith("every:"):
+        try:
+            return None, float(text.split(":", 1)[1])
+        except ValueError:
+            raise UsageError(f"--time every:STEP needs a step in seconds, got {text!r}") from None
+    try:
+        return float(text), None
+    except ValueError:
+        raise UsageError(f"--time must be a time in seconds, 'all' or 'every:STEP', got {text!r}") from None
+
 
 #: option -> setting
 SETTINGS: OptionTable = {
@@ -32,8 +51,11 @@ SETTINGS: OptionTable = {
 @click.argument("target", metavar="SESSION|RECORDING", type=click.Path())
 @click.option("--start", required=True, metavar="X,Y", help="Robot start in metres, in the session's fixed frame.")
 @click.option("--goal", required=True, metavar="X,Y", help="Goal in metres, in the session's fixed frame.")
-@click.option("--time", "t", type=float, default=None,
-              help="Plan on the flow frame nearest this time (s, recording clock; default: the last frame).")
+@click.option("--time", "t", default=None, metavar="T|all|every:STEP",
+              help="Plan on the flow frame nearest this time (s, recording clock). Default: the frame with the "
+                   "most known cells (the one fipp run's automatic query uses; the last frame may be empty). "
+                   "'all' also plans the query on 12 frames evenly spread, 'every:STEP' every STEP s, and "
+                   "summarises.")
 @click.option("--planner", type=click.Choice(["astar", "lao", "shortest", "rollout"]), default=None,
               help="astar: A* on the flow cost; lao: Flow-Informed LAO*, the flow may push the robot "
                    "off a move; shortest: flow-unaware A*; rollout: trajectory-rollout local planner (the paper's "
@@ -51,7 +73,7 @@ SETTINGS: OptionTable = {
 @click.option("--no-figure", is_flag=True, help="Do not draw plan.png.")
 @config_option
 @json_option
-def command(target: str, start: str, goal: str, t: float | None, planner: str | None, cost_model: str | None,
+def command(target: str, start: str, goal: str, t: str | None, planner: str | None, cost_model: str | None,
             connectivity: str | None, out: str | None, fmt: str | None, dt: float | None, no_baseline: bool,
             no_figure: bool, config_path: str | None, as_json: bool) -> None:
     """Plan a path from --start to --goal on the crowd's flow field.
@@ -77,14 +99,16 @@ def command(target: str, start: str, goal: str, t: float | None, planner: str | 
     from ..plan.stage import PlanOutcome, PlanRequest
 
     cfg = configure(config_path, SETTINGS, locals())
-    request = PlanRequest(parse_point(start, "start"), parse_point(goal, "goal"), t, compare=False,
-                          figure=not no_figure)
+    time, sweep = parse_time(t)
+    request = PlanRequest(parse_point(start, "start"), parse_point(goal, "goal"), time, compare=False,
+                          figure=not no_figure, sweep=sweep)
     res = run_stages(target, cfg, until="plan", out=out, fmt=fmt, force={"plan"}, params={"plan": request},
                      bars=stage_bars(not as_json))
     outcome: PlanOutcome = res.outputs["plan"].result
     if as_json:
         main, base = outcome.main, outcome.baseline
         echo_json({**main.summary(), "frame_time_s": outcome.problem.time,
+                   "time_choice": outcome.query.time_choice, "time_sweep": list(outcome.sweep),
                    "baseline": base.summary() if base else None, "outputs": outcome.written})
         return
     for line in plan_lines(outcome):

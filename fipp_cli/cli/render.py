@@ -61,6 +61,9 @@ def plan_lines(outcome: PlanOutcome) -> list[str]:
     g = problem.grid
     lines = [f"plan     {main.planner} ({main.cost_model}) on frame {problem.frame} (t = {problem.time:.2f} s, "
              f"{outcome.relative_time:.1f} s into the field), {g.nx}x{g.ny} cells of {g.resolution:g} m"]
+    if outcome.query.time_choice == "most_known_cells":
+        lines.append(f"frame    chosen: the one with the most known cells ({int(problem.known.sum())}); "
+                     "--time T for another, --time all to compare several")
     for label, p in (("path", main), ("baseline", outcome.baseline)):
         if p is None:
             continue
@@ -69,6 +72,15 @@ def plan_lines(outcome: PlanOutcome) -> list[str]:
         lines.append(f"{label:8s} {p.planner}: {m['length_m']:.2f} m, flow cost {m['flow_cost']:.2f}, "
                      f"against the flow {m['counterflow_m']:.2f} m, nearest pedestrian {dmin} "
                      f"({m['pedestrian_source']}), {p.planning_ms:.1f} ms, {p.expanded} expanded")
+    if outcome.sweep:
+        lines.append(f"{'time s':>10s} {'known':>7s} {'people':>6s}  path m (flow cost, against m)   "
+                     "flow-unaware A*            same")
+        for r in outcome.sweep:
+            ppl = "n/a" if r["people"] is None else str(r["people"])
+            lines.append(f"{r['time_s']:10.2f} {r['known_cells']:7d} {ppl:>6s}  {r['length_m']:7.2f} "
+                         f"({r['flow_cost']:6.2f}, {r['counterflow_m']:5.2f})      {r['baseline_length_m']:7.2f} "
+                         f"({r['baseline_flow_cost']:6.2f}, {r['baseline_counterflow_m']:5.2f})  "
+                         f"{'yes' if r['same_path'] else 'no'}")
     lines.append(f"wrote    {', '.join(outcome.written.values())}")
     return lines
 
@@ -78,6 +90,10 @@ def ingest_lines(s: Mapping[str, Any]) -> list[str]:
     lines = [f"session  {s['session']}",
              f"tracks   {s['people']} people, {s['rows']} positions in '{s['fixed_frame']}' "
              f"from {s['tracks_topic'] or 'table'} (velocities: {s['velocity_source']})"]
+    det = s.get("detection")
+    if det:
+        lines.append(f"detected {det['person_detections']} person detections in {det['scans']} scans of "
+                     f"{det['topic']} -> {det['tracks']} tracks (detections.parquet)")
     if s["cloud_topic"]:
         lines.append(f"clouds   {s['cloud_frames']} frames from {s['cloud_topic']} -> visibility.npz")
     else:
@@ -124,4 +140,19 @@ def experiment_lines(doc: Mapping[str, Any], written: Mapping[str, str]) -> list
     lines.append(f"time     {doc['wall_s']:.1f} s with {doc['workers']} worker(s)")
     lines.append(f"wrote    {written['json']}, {written.get('html', '')}, {written['episodes']}/"
                  + (f", {written['mcap']}" if "mcap" in written else ""))
+    return lines
+
+
+def score_lines(s: Mapping[str, Any]) -> list[str]:
+    """``fipp score``: the scores, what was scored against, the gate."""
+    lines = [f"session  {s['session']}"]
+    if not s.get("scored"):
+        return [*lines, f"score    not scored: {s.get('why', 'no truth')}"]
+    lines += [
+        f"truth    {s['truth']}: {s['truth_people']} people within {s['max_range_m']:g} m of the sensor, "
+        f"{s['truth_objects']} positions in {s['frames']} frames; {s['tracks']} tracks",
+        f"MOTA     {s['mota']:.3f}   MOTP {s['motp_m']:.3f} m   IDF1 {s['idf1']:.3f}   (gate {s['gate_m']:g} m)",
+        f"errors   {s['id_switches']} ID switches, {s['false_positives']} false positives, {s['misses']} misses; "
+        f"precision {s['precision']:.3f}, recall {s['recall']:.3f}",
+    ]
     return lines

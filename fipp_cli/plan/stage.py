@@ -43,10 +43,11 @@ class Query:
     time: float | None
     source: str  # "given" or "auto"
     detail: dict[str, Any] = dataclasses.field(default_factory=dict)
+    time_choice: str = "given"  # how the frame was chosen: given, most_known_cells
 
     def to_dict(self) -> dict[str, Any]:
         return {"start": list(self.start), "goal": list(self.goal), "time_s": self.time, "source": self.source,
-                **({"auto": self.detail} if self.detail else {})}
+                "time_choice": self.time_choice, **({"auto": self.detail} if self.detail else {})}
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,7 @@ class PlanRequest:
     time: float | None = None
     compare: bool = True
     figure: bool = True
+    sweep: str | float | None = None  # "all" (12 frames evenly spread) or a step in s: plan the query at several times
 
     def __post_init__(self) -> None:
         if (self.start is None) != (self.goal is None):
@@ -79,6 +81,7 @@ class PlanOutcome:
     written: dict[str, str]
     query: Query
     relative_time: float  # seconds from the field's first frame to the frame planned on
+    sweep: tuple[dict[str, Any], ...] = ()  # the query planned at several times (``PlanRequest.sweep``)
 
 
 def compute(ctx: StageContext) -> StageOutput:
@@ -101,8 +104,11 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
     where = str(session.file(layout.FLOW))
     vis = session.read_visibility()
     if request.start is not None and request.goal is not None:
+        t, choice = request.time, "given"
+        if t is None:  # the last frame may be empty (the crowd left): the frame the automatic query uses
+            t, choice = busiest_time(field), "most_known_cells"
         query = Query((float(request.start[0]), float(request.start[1])),
-                      (float(request.goal[0]), float(request.goal[1])), request.time, "given")
+                      (float(request.goal[0]), float(request.goal[1])), t, "given", time_choice=choice)
     else:
         query = auto_query(field, vis, cfg, where)
     problem = build_problem(field, query.start, query.goal, cfg.plan, query.time, vis, where=where)
@@ -124,6 +130,7 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
     written = write_outputs(session.path, problem, main, base, cfg.to_dict(), inputs, figure=request.figure,
                             title=title)
     plans = [main] + ([base] if base is not None else [])
+    sweep = tuple(time_sweep(field, query, cfg, vis, peds, request.sweep, where)) if request.sweep is not None else ()
     if request.compare:
         failed: dict[str, str] = {}
         for i, name in enumerate(names):
@@ -136,7 +143,49 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
         _write_comparison(session, field, problem, query, plans, failed, inputs, cfg)
         written["compare_json"] = str(session.file(layout.PLAN_COMPARE_JSON))
         written["compare_figure"] = str(session.file(layout.PLAN_COMPARE_PNG))
-    return PlanOutcome(problem, main, base, tuple(plans), written, query, rel)
+    return PlanOutcome(problem, main, base, tuple(plans), written, query, rel, sweep)
+
+
+def busiest_time(field: FlowField) -> float:
+    """The time of the field frame with the most known cells (the frame ``auto_query`` plans on)."""
+    if len(field.times) == 0:
+        raise BadInputError("flow field has no frames")
+    k = int(np.argmax(field.known.reshape(len(field.times), -1).sum(axis=1)))
+    return float(field.times[k])
+
+
+def sweep_times(field: FlowField, sweep: str | float) -> list[float]:
+    """Frame times of a sweep: ``all`` = 12 frames evenly spread over the field, or every ``step`` s."""
+    t = np.asarray(field.times, dtype=np.float64)
+    if isinstance(sweep, str):
+        if sweep != "all":
+            raise UsageError(f"--time must be a time in seconds, 'all' or 'every:STEP', got {sweep!r}")
+        idx = np.unique(np.linspace(0, len(t) - 1, min(12, len(t))).round().astype(np.int64))
+        return [float(t[i]) for i in idx]
+    if not (np.isfinite(sweep) and sweep > 0):
+        raise UsageError(f"the time step must be > 0 s, got {sweep}")
+    want = np.arange(t[0], t[-1] + 1e-9, float(sweep))
+    idx = np.unique(np.abs(t[None, :] - want[:, None]).argmin(axis=1))
+    return [float(t[i]) for i in idx]
+
+
+def time_sweep(field: FlowField, query: Query, cfg: FippConfig, vis: VisibilityMap | None, peds: Pedestrians | None,
+               sweep: str | float, where: str) -> list[dict[str, Any]]:
+    """The query planned (``plan.planner`` and flow-unaware A*) on each frame of the sweep."""
+    rows = []
+    for t in sweep_times(field, sweep):
+        problem = build_problem(field, query.start, query.goal, cfg.plan, t, vis, where=where)
+        main = plan(problem, cfg.plan, None, None, peds)
+        base = plan(problem, cfg.plan, "shortest", None, peds)
+        rows.append({
+            "time_s": problem.time, "frame": problem.frame, "known_cells": int(problem.known.sum()),
+            "people": len(peds.at(problem.time)[0]) if peds is not None else None,
+            "planner": main.planner, "length_m": main.metrics["length_m"], "flow_cost": main.metrics["flow_cost"],
+            "counterflow_m": main.metrics["counterflow_m"], "baseline_length_m": base.metrics["length_m"],
+            "baseline_flow_cost": base.metrics["flow_cost"], "baseline_counterflow_m": base.metrics["counterflow_m"],
+            "same_path": bool(main.xy.shape == base.xy.shape and np.allclose(main.xy, base.xy)),
+        })
+    return rows
 
 
 def _write_comparison(session: Session, field: FlowField, problem: PlanProblem, query: Query, plans: list[Plan],
