@@ -186,6 +186,17 @@ class Session:
             raise BadInputError(f"cannot read session metadata: {exc.strerror or exc}", p) from None
         return SessionInfo.from_json(_parse_json(raw, p), str(p))
 
+    def recorded(self, name: str) -> bool:
+        """True when ``name`` is on disk and listed by a successful stage record: a file some stage
+        left behind without its record (a killed run) is never taken for that stage's result."""
+        if not self.file(name).is_file():
+            return False
+        try:
+            stages = self.info.stages
+        except BadInputError:
+            return False
+        return any(rec.error is None and name in rec.outputs for rec in stages.values())
+
     def write_info(self, info: SessionInfo) -> None:
         write_json_atomic(self.file(layout.SESSION), info.to_json())
 
@@ -200,8 +211,8 @@ class Session:
         p = self.file(layout.TRACKS)
         try:
             df = pd.read_parquet(p).rename(columns={"track_id": "id"})
-        except (OSError, ValueError) as exc:
-            raise BadInputError(f"cannot read tracks: {exc}", p) from None
+        except Exception as exc:  # a cut or foreign file: pyarrow raises assorted kinds
+            raise BadInputError(f"cannot read tracks: {type(exc).__name__}: {exc}"[:300], p) from None
         validate_table(df, str(p))
         info = self.info
         return Tracks(df, info.fixed_frame, info.tracks.velocity_source)
@@ -213,20 +224,47 @@ class Session:
             return None
         try:
             return pd.read_parquet(p)
-        except (OSError, ValueError) as exc:
-            raise BadInputError(f"cannot read sensor poses: {exc}", p) from None
+        except Exception as exc:  # a cut or foreign file: pyarrow raises assorted kinds
+            raise BadInputError(f"cannot read sensor poses: {type(exc).__name__}: {exc}"[:300], p) from None
 
     def read_visibility(self) -> VisibilityMap | None:
         """visibility.npz, checked (None when the session has no clouds)."""
         p = self.file(layout.VISIBILITY)
         if not p.is_file():
             return None
-        try:
-            with np.load(p, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise BadInputError(f"cannot read the visibility map: {type(exc).__name__}: {exc}"[:300], p) from None
+        arrays = load_npz(p, "the visibility map")
         return VisibilityMap.from_arrays(arrays, str(p))
+
+
+#: bytes an .npz of a session may decompress to before it is refused (a guard against a small file
+#: that inflates to gigabytes; fipp's own largest files stay below extract.max_output_mb)
+MAX_NPZ_BYTES = 8 << 30
+
+
+def load_npz(path: str | Path, what: str, max_bytes: int = MAX_NPZ_BYTES) -> dict[str, np.ndarray]:
+    """Every array of an .npz, never unpickling; a cut, foreign or inflating file is a BadInputError."""
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as zf:
+            claimed = sum(i.file_size for i in zf.infolist())
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError) as exc:
+        raise BadInputError(f"cannot read {what}: not a complete .npz ({type(exc).__name__}: {exc})"[:300],
+                            path) from None
+    if claimed > max_bytes:
+        raise BadInputError(f"cannot read {what}: it would decompress to {claimed / 2**30:.1f} GiB, more than the "
+                            f"{max_bytes / 2**30:.0f} GiB a session file may hold", path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except ValueError as exc:
+        if "allow_pickle" in str(exc) or "Object arrays" in str(exc):
+            raise BadInputError(f"cannot read {what}: it holds a Python object array, which fipp never loads",
+                                path) from None
+        raise BadInputError(f"cannot read {what}: {exc}"[:300], path) from None
+    except (OSError, EOFError, zipfile.BadZipFile, KeyError, RuntimeError) as exc:
+        raise BadInputError(f"cannot read {what}: {type(exc).__name__}: {exc}"[:300], path) from None
+    except Exception as exc:  # zlib.error and the like: a damaged member
+        raise BadInputError(f"cannot read {what}: damaged ({type(exc).__name__}: {exc})"[:300], path) from None
 
 
 def _parse_json(raw: bytes, path: Path) -> Any:

@@ -123,5 +123,14 @@ def validate_table(df: pd.DataFrame, where: str) -> None:
     missing = [c for c in TRACK_COLUMNS if c not in df.columns]
     if missing:
         raise BadInputError(f"track table lacks column(s) {', '.join(missing)}", where)
+    wrong = [c for c in TRACK_COLUMNS if df[c].dtype.kind not in ("iu" if c in ("frame", "id") else "fiu")]
+    if wrong:
+        raise BadInputError(f"track table column {wrong[0]} holds {df[wrong[0]].dtype}, not numbers", where)
+    if not len(df):
+        raise BadInputError("track table holds no rows", where)
     if not np.isfinite(df[["t", "x", "y", "vx", "vy"]].to_numpy(dtype=float)).all():
         raise BadInputError("track table holds NaN or inf", where)
+    t = df["t"].to_numpy(dtype=float)
+    frame = df["frame"].to_numpy()
+    if (np.diff(t) < 0).any() or not np.array_equal(frame, np.unique(t, return_inverse=True)[1]):
+        raise BadInputError("track table rows are not in time order with frame numbering its stamps", where)

@@ -130,15 +130,15 @@ class FlowField:
     @classmethod
     def load(cls, path: str | Path) -> FlowField:
         """Read a ``flow.npz`` written by :meth:`save`."""
+        from ..schema import VisibilityMap
+        from ..session import load_npz
+
         path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                d = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as exc:
-            raise BadInputError(f"cannot read flow field: {exc}", path) from None
+        d = load_npz(path, "flow field")
         missing = {"u", "v", "known", "times", "grid_origin", "grid_resolution", "grid_shape"} - set(d)
         if missing:
             raise BadInputError(f"flow field lacks {', '.join(sorted(missing))}", path)
+        _check_geometry(d, path, VisibilityMap)
         try:
             return cls(
                 Grid.from_arrays(d),
@@ -149,5 +149,37 @@ class FlowField:
                 str(d.get("model", "unknown")),
                 json.loads(str(d["meta_json"])) if "meta_json" in d else {},
             )
-        except ValueError as exc:
+        except (ValueError, TypeError) as exc:
             raise BadInputError(f"inconsistent flow field: {exc}", path) from None
+
+
+#: m/s: a stored flow faster than this is damage, not a crowd
+MAX_FLOW_SPEED_MPS = 100.0
+
+
+def _check_geometry(d: dict[str, np.ndarray], path: Path, vis: Any) -> None:
+    """Grid, times and velocities of a flow.npz as fipp writes them, else BadInputError naming the array."""
+    origin = np.asarray(d["grid_origin"]).reshape(-1)
+    res = np.asarray(d["grid_resolution"]).reshape(-1)
+    shape = np.asarray(d["grid_shape"]).reshape(-1)
+    if origin.dtype.kind not in "fiu" or origin.size != 2 or not np.isfinite(origin.astype(float)).all():
+        raise BadInputError("grid_origin: expected two finite numbers", path)
+    if res.dtype.kind not in "fiu" or res.size != 1 or not (np.isfinite(res[0]) and res[0] > 0):
+        raise BadInputError("grid_resolution: expected one positive number", path)
+    if shape.dtype.kind not in "iu" or shape.size != 2 or (shape <= 0).any():
+        raise BadInputError("grid_shape: expected two positive integers", path)
+    times = np.asarray(d["times"])
+    if times.dtype.kind not in "fiu" or times.ndim != 1 or not np.isfinite(times.astype(float)).all():
+        raise BadInputError("times: expected finite numbers", path)
+    want = (len(times), int(shape[0]), int(shape[1]))
+    for name in ("u", "v", "known"):
+        arr = np.asarray(d[name])
+        if arr.shape != want:
+            raise BadInputError(f"{name}: expected shape {want}, got {arr.shape}", path)
+        if name != "known":
+            if arr.dtype.kind != "f":
+                raise BadInputError(f"{name}: expected floats, got {arr.dtype}", path)
+            with np.errstate(invalid="ignore"):
+                if not (np.abs(arr) <= MAX_FLOW_SPEED_MPS).all():
+                    raise BadInputError(f"{name}: holds non-finite values or speeds beyond {MAX_FLOW_SPEED_MPS:g} m/s",
+                                        path)

@@ -184,7 +184,9 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
     for st in todo:
         t0 = time.perf_counter()
         emit(StageEvent(st.name, "start"))
-        if st.name == "ingest" and source is None:  # a session given as is
+        if st.name == "ingest" and source is None:  # a session given as is: its files as ingest wrote them
+            if session.info.stage(st.name) is not None:  # (a session made by hand has no ingest record)
+                check_outputs(session, st.name)
             runs.append(StageRun(st.name, "skipped", 0.0, ()))
             emit(StageEvent(st.name, "done", "skipped"))
             continue
@@ -201,15 +203,24 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
             runs.append(StageRun(st.name, "skipped", time.perf_counter() - t0, outs))
             emit(StageEvent(st.name, "done", "skipped", runs[-1].seconds, outs))
             continue
+        if not upstream:  # the stage reads what its upstream stages wrote: as they recorded it
+            for name in plan_until(st.name)[:-1]:
+                rec_u = session.info.stage(name.name)
+                if rec_u is not None and rec_u.error is None:
+                    check_outputs(session, name.name)
         ctx = StageContext(session, cfg, p, source=source if st.name == "ingest" else None,
                            fmt=fmt if st.name == "ingest" else None, shared=shared)
+        before = _snapshot(session) if st.name != "ingest" else None
         try:
             with bars(st.name) as bar:
                 ctx.progress = bar
                 result = st.compute()(ctx)
-        except FippError as exc:
-            if not (keep_going and st.may_fail):
+        except BaseException as exc:
+            if before is not None:  # nothing half-written: files this failed stage wrote go
+                _remove_new(session, before)
+            if not (isinstance(exc, FippError) and keep_going and st.may_fail):
                 raise
+            assert isinstance(exc, FippError)
             seconds = time.perf_counter() - t0
             session.record_stage(st.name, StageRecord(ins, conf, {}, seconds, str(exc)))
             errors.append((st.name, exc))
@@ -226,6 +237,43 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
         runs.append(StageRun(st.name, "ran", seconds, result.outputs))
         emit(StageEvent(st.name, "done", "ran", seconds, result.outputs))
     return RunResult(session, tuple(runs), outputs, tuple(errors))
+
+
+def _snapshot(session: Session) -> dict[str, tuple[int, int]]:
+    """(mtime ns, size) of every file in the session folder."""
+    out = {}
+    for f in session.path.iterdir() if session.path.is_dir() else ():
+        if f.is_file():
+            st = f.stat()
+            out[f.name] = (st.st_mtime_ns, st.st_size)
+    return out
+
+
+def _remove_new(session: Session, before: dict[str, tuple[int, int]]) -> None:
+    """Remove the files written since ``before`` (a failed stage's partial outputs), session.json aside."""
+    for name, sig in _snapshot(session).items():
+        if name != layout.SESSION and before.get(name) != sig:
+            (session.path / name).unlink(missing_ok=True)
+
+
+def check_outputs(session: Session, name: str) -> None:
+    """Refuse a session whose files of stage ``name`` are missing or not the ones its record hashed
+    (``StageRecord.outputs``): a deleted, cut or replaced file is never taken as that stage's result."""
+    rec = session.info.stage(name)
+    if rec is None or rec.error is not None:
+        raise BadInputError(f"session.json holds no successful {name} record; run 'fipp {name}' again",
+                            session.file(layout.SESSION))
+    if not rec.outputs:
+        raise BadInputError(f"session.json's {name} record lists no files; run 'fipp {name}' again",
+                            session.file(layout.SESSION))
+    for file, recorded in rec.outputs.items():
+        now = _file_digest(session, file)
+        if now is None:
+            raise BadInputError(f"missing: {name} wrote it (session.json lists it); run 'fipp {name}' again",
+                                session.file(file))
+        if now != recorded:
+            raise BadInputError(f"changed since {name} wrote it (its hash {now} is not the {recorded} session.json "
+                                f"records); run 'fipp {name}' again", session.file(file))
 
 
 def _resolve(target: str | Path | Session, out: str | Path | None) -> tuple[Session, Path | None]:

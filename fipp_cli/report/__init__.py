@@ -63,9 +63,9 @@ def write_report(
         written["figure_flow_frames"] = session.file(FRAMES_PNG)
     tick(2, steps)
     if data.plans:
-        from_compare = "inputs" in data.plans and session.file(layout.PLAN_COMPARE_PNG).is_file()
+        from_compare = "inputs" in data.plans and session.recorded(layout.PLAN_COMPARE_PNG)
         name = layout.PLAN_COMPARE_PNG if from_compare else layout.PLAN_PNG
-        if session.file(name).is_file():
+        if session.recorded(name):
             figures["plan"] = name
     doc = metrics_document(data)
     write_json_atomic(session.file(METRICS_FILE), doc)

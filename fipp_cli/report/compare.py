@@ -167,11 +167,18 @@ def read_metrics(path: str | Path) -> dict[str, Any]:
     """The flat metric dict of a metrics.json (its ``metrics`` object, or the whole file when flat)."""
     path = Path(path)
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(path.read_bytes().decode("utf-8"), parse_constant=_refuse_constant)
     except OSError as exc:
         raise BadInputError(f"cannot read metrics: {exc.strerror or exc}", path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BadInputError(f"not a JSON metrics file: {exc}", path) from None
+    except json.JSONDecodeError as exc:
+        raise BadInputError(f"not a JSON metrics file: {exc.msg} at line {exc.lineno} column {exc.colno}",
+                            path) from None
+    except UnicodeDecodeError:
+        raise BadInputError("not a JSON metrics file: not UTF-8 text", path) from None
+    except ValueError as exc:  # NaN or Infinity: metrics.json writes an undefined metric as null
+        raise BadInputError(f"not a metrics file: {exc}", path) from None
+    except RecursionError:
+        raise BadInputError("not a metrics file: JSON nested too deeply", path) from None
     if isinstance(doc, dict) and isinstance(doc.get("metrics"), dict):
         doc = doc["metrics"]
     if not isinstance(doc, dict):
@@ -179,7 +186,16 @@ def read_metrics(path: str | Path) -> dict[str, Any]:
     bad = [k for k, v in doc.items() if not (v is None or isinstance(v, (bool, int, float)))]
     if bad:
         raise BadInputError(f"metrics must be numbers, booleans or null; {bad[0]!r} is not", path)
+    big = [k for k, v in doc.items() if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 2**53]
+    if big:
+        raise BadInputError(f"metric {big[0]!r} is an integer beyond 2**53, not a measurement", path)
+    if doc and all(v is None for v in doc.values()):
+        raise BadInputError(f"none of its {len(doc)} metrics is defined (all null): nothing to compare", path)
     return doc
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is no metric value (metrics.json writes an undefined metric as null)")
 
 
 def _value(v: Any) -> float | None:

@@ -290,7 +290,7 @@ def _validation(data: ReportData) -> Section:
         layout.VALIDATION_CLIFF_PNG: "CLiFF-map dominant directions against the mean flow.",
     }
     for name in val.get("figures") or []:
-        if data.session.file(name).is_file():
+        if data.session.recorded(name):
             s.figures.append(Figure(name, captions.get(name, name)))
     return s
 

@@ -87,13 +87,15 @@ def versions() -> dict[str, str]:
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:
-    if not path.is_file():
+    if not path.is_file() or not Session(path.parent).recorded(path.name):
         return None
     try:
-        result: dict[str, Any] | None = json.loads(path.read_text())
-        return result
-    except (OSError, json.JSONDecodeError) as exc:
-        raise BadInputError(f"cannot read: {exc}", path) from None
+        result: Any = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError are ValueErrors
+        raise BadInputError(f"cannot read: {type(exc).__name__}: {exc}"[:300], path) from None
+    if not isinstance(result, dict):
+        raise BadInputError(f"expected a JSON object, got {type(result).__name__}", path)
+    return result
 
 
 def _plans_of(session: Session) -> dict[str, Any] | None:
@@ -117,9 +119,12 @@ def _plans_of(session: Session) -> dict[str, Any] | None:
         plans.append({"role": "baseline", **base})
     paths: dict[str, Any] = {}
     csv = session.file(layout.PLAN_CSV)
-    if csv.is_file():
-        xy = pd.read_csv(csv)
-        paths[single["summary"]["planner"]] = np.round(xy[["x", "y"]].to_numpy(), 4).tolist()
+    if session.recorded(layout.PLAN_CSV):
+        try:
+            xy = pd.read_csv(csv)
+            paths[single["summary"]["planner"]] = np.round(xy[["x", "y"]].to_numpy(dtype=float), 4).tolist()
+        except (OSError, ValueError, KeyError, pd.errors.ParserError) as exc:
+            raise BadInputError(f"cannot read the planned path: {type(exc).__name__}: {exc}"[:300], csv) from None
     q = single.get("query") or {}
     return {
         "query": {
@@ -150,11 +155,13 @@ def recorded_config(session: Session) -> tuple[FippConfig, str]:
         doc = _read_json(session.file(name)) if session.file(name).is_file() else None
         candidates.append((name, (doc or {}).get("config")))
     candidates.append(("session.json (validate)", info.summary("validate").get("config")))
-    if session.file(layout.FLOW).is_file():
+    if session.recorded(layout.FLOW):
         try:
             with np.load(session.file(layout.FLOW), allow_pickle=False) as z:
                 meta = json.loads(str(z["meta_json"])) if "meta_json" in z.files else {}
-        except (OSError, ValueError):
+        except Exception:  # a damaged flow.npz: its configuration is simply not a candidate
+            meta = {}
+        if not isinstance(meta, dict):
             meta = {}
         candidates.append((layout.FLOW, meta.get("config")))
     candidates.append((layout.SESSION, info.config))
@@ -173,9 +180,9 @@ def collect(
     """Read what the stages wrote into ``session`` and compute the report's metrics."""
     session.require()
     info = session.info
-    if field is None and session.file(layout.FLOW).is_file():
+    if field is None and session.recorded(layout.FLOW):
         field = FlowField.load(session.file(layout.FLOW))
-    tracks = session.read_tracks().table if session.file(layout.TRACKS).is_file() else None
+    tracks = session.read_tracks().table if session.recorded(layout.TRACKS) else None
     stage_errors = {n: r.error for n, r in info.stages.items() if r.error is not None}
     data = ReportData(
         session=session,

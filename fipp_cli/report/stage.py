@@ -20,7 +20,7 @@ class ReportRequest:
 def compute(ctx: StageContext) -> StageOutput:
     """Write the report files; the result is ``{role: path}`` of every file written."""
     request = ctx.params if isinstance(ctx.params, ReportRequest) else ReportRequest()
-    field = ctx.field() if ctx.session.file(layout.FLOW).is_file() else None
+    field = ctx.field() if ctx.session.recorded(layout.FLOW) else None
     written = write_report(ctx.session, ctx.cfg, field=field, progress=ctx.progress,
                            config_source=request.config_source)
     summary = {
