@@ -208,6 +208,7 @@ simulate:
     dropout: 0.02             # share of returns lost at random
     cloud_rate_hz: null       # Hz: point clouds written per second; null = every frame (the tracker sees every frame anyway)
   tracker:
+    output: true                # false: a raw-LiDAR recording (no tracker output; fipp simulate --raw)
     frame: velodyne           # frame of the published tracks: velodyne (on the robot, needs tf) or map
     min_hits: 10              # LiDAR returns a body needs to be detected in a frame
     confirm_frames: 3         # consecutive detections before a track is published (and gets its id)

@@ -300,6 +300,7 @@ class SessionInfo:
     cloud: CloudInfo | None = None
     stages: dict[str, StageRecord] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
+    detection: dict[str, Any] | None = None  # what the detector made of the sensor topic, when people were detected
 
     def stage(self, name: str) -> StageRecord | None:
         """The record of stage ``name``, or None when it never ran."""
@@ -330,6 +331,7 @@ class SessionInfo:
             "cloud": None if self.cloud is None else {**dataclasses.asdict(self.cloud),
                                                        "grid_shape": list(self.cloud.grid_shape)},
             "stages": {name: rec.to_json() for name, rec in self.stages.items()},
+            **({"detection": self.detection} if self.detection is not None else {}),
         }
 
     @classmethod
@@ -362,6 +364,7 @@ class SessionInfo:
             ),
             cloud=None if cloud_node is None else CloudInfo.from_node(cloud_node),
             stages=stages,
+            detection=top.obj_dict("detection") or None,
         )
 
 

@@ -106,7 +106,9 @@ STAGES: tuple[Stage, ...] = (
           settings=("plan", "report.compare_planners", "report.query_min_speed_mps", "report.query_margin_m",
                     "report.query_min_length_m"),
           may_fail=True),
-    Stage("report", "fipp_cli.report.stage", upstream=("ingest", "extract", "validate", "plan"),
+    Stage("score", "fipp_cli.detect.stage", upstream=("ingest",), reads=(layout.TRACKS, layout.POSES),
+          settings=("detect.score_gate_m", "detect.cloud.max_range_m", "ingest.tf_tolerance_s"), may_fail=True),
+    Stage("report", "fipp_cli.report.stage", upstream=("ingest", "extract", "validate", "plan", "score"),
           settings=("*",),  # the report shows the whole effective configuration
           hash_upstream=True),
 )

@@ -17,7 +17,9 @@ from numpy.typing import ArrayLike
 from .errors import BadInputError
 
 TRACK_COLUMNS: tuple[str, ...] = ("t", "frame", "id", "x", "y", "vx", "vy")
-VelocitySource = Literal["message", "table", "finite_difference"]
+#: message: the tracker's own (causal); table: the table's columns; finite_difference: from positions;
+#: detector: fipp's smoothed tracker (forward-backward, so not causal: forecasts re-derive them)
+VelocitySource = Literal["message", "table", "finite_difference", "detector"]
 
 _DTYPES = {
     "t": "float64",

@@ -5,16 +5,22 @@ from __future__ import annotations
 import click
 
 from ..ingest.info import recording_info
-from .common import config_option, dt_option, echo_json, format_option, json_option, load
+from .common import OptionTable, config_option, configure, dt_option, echo_json, format_option, json_option
+
+#: option -> setting
+SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker"}
 
 
 @click.command("info")
 @click.argument("recording", type=click.Path())
 @format_option
 @dt_option
+@click.option("--tracker", type=click.Choice(["auto", "topic", "clouds", "scan"]), default=None,
+              help="Which source of people to report on (default auto; see fipp ingest --help).")
 @config_option
 @json_option
-def command(recording: str, fmt: str | None, dt: float | None, config_path: str | None, as_json: bool) -> None:
+def command(recording: str, fmt: str | None, dt: float | None, tracker: str | None, config_path: str | None,
+            as_json: bool) -> None:
     """Show what RECORDING holds and which topics fipp would use.
 
     RECORDING is a ROS1 .bag, a ROS2 bag folder or .db3, a .mcap (ros1 or ros2
@@ -23,11 +29,7 @@ def command(recording: str, fmt: str | None, dt: float | None, config_path: str 
     message count, rate and the frame_id of its first message, and which topics
     would be read as people tracks and as point clouds, and why.
     """
-    from ..config import replace_path
-
-    cfg = load(config_path)
-    if dt is not None:
-        cfg = replace_path(cfg, "ingest.dt_s", dt)
+    cfg = configure(config_path, SETTINGS, locals())
     info = recording_info(recording, cfg, fmt)
     if as_json:
         echo_json(info)
@@ -52,5 +54,6 @@ def command(recording: str, fmt: str | None, dt: float | None, config_path: str 
             f"  rows      {info['rows']} positions of {info['people']} people in {info['frames']} frames "
             f"(velocities: {info['velocity_source']})"
         )
+    click.echo(f"  people    {info['tracker']}: {info['people_topic'] or '-'}  ({info['tracker_why']})")
     click.echo(f"  tracks    {info['tracks_topic'] or '-'}  ({info['tracks_why']})")
     click.echo(f"  clouds    {info['cloud_topic'] or '-'}  ({info['cloud_why']})")

@@ -18,6 +18,8 @@ from .render import ingest_lines
 
 #: option -> setting
 SETTINGS: OptionTable = {
+    "tracker": "ingest.tracker",
+    "scan_topic": "ingest.scan_topic",
     "tracks_topic": "ingest.tracks_topic",
     "cloud_topic": "ingest.cloud_topic",
     "fixed_frame": "ingest.fixed_frame",
@@ -30,7 +32,12 @@ SETTINGS: OptionTable = {
 @click.command("ingest")
 @click.argument("recording", type=click.Path())
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False), required=True, help="Session folder to write.")
+@click.option("--tracker", type=click.Choice(["auto", "topic", "clouds", "scan"]), default=None,
+              help="Where people come from: auto (default) = the recorded track topic when there is one (a "
+                   "simulator's ground truth aside), else people detected and tracked in the PointCloud2 topic, "
+                   "else in a LaserScan topic; topic, clouds or scan force one. docs/detection.md.")
 @click.option("--tracks-topic", default=None, help="People-track topic (default: auto-detected by type).")
+@click.option("--scan-topic", default=None, help="LaserScan topic for --tracker scan (default: auto-detected).")
 @click.option("--cloud-topic", default=None, help="PointCloud2 topic (default: auto-detected).")
 @click.option("--fixed-frame", default=None, help="Frame to place tracks in (default: root of the tf tree).")
 @format_option
@@ -42,7 +49,8 @@ SETTINGS: OptionTable = {
                    "damaged MCAP chunks skipped; a warning says what was recovered (recorded in session.json).")
 @config_option
 @json_option
-def command(recording: str, out: str, tracks_topic: str | None, cloud_topic: str | None, fixed_frame: str | None,
+def command(recording: str, out: str, tracker: str | None, tracks_topic: str | None, scan_topic: str | None,
+            cloud_topic: str | None, fixed_frame: str | None,
             fmt: str | None, dt: float | None, time_source: str | None, salvage: bool, config_path: str | None,
             as_json: bool) -> None:
     """Read RECORDING into the session folder OUT.
@@ -52,6 +60,12 @@ def command(recording: str, out: str, tracks_topic: str | None, cloud_topic: str
     visibility.npz (observed cells per frame, static obstacles), plus session.json
     with what was read and the effective configuration. Clouds are streamed, never
     stored. A missing transform is an error, never an identity.
+
+    Without tracker output (or with --tracker clouds|scan), people are detected in every
+    scan (ground and static background removed, clusters classified) and tracked
+    offline (Kalman filter, global assignment, backward smoothing, re-linking across
+    short occlusions); the detections go to detections.parquet. `fipp score` rates the
+    tracks against ground truth.
     """
     from ..pipeline import run_stages
 
@@ -70,6 +84,9 @@ def command(recording: str, out: str, tracks_topic: str | None, cloud_topic: str
         "velocity_source": info.tracks.velocity_source,
         "cloud_topic": info.cloud.topic if info.cloud else None,
         "cloud_frames": info.cloud.frames if info.cloud else 0,
+        "tracker": "topic" if info.detection is None else info.detection.get("kind"),
+        "tracks_why": info.tracks.why,
+        "detection": info.detection,
     }
     if as_json:
         echo_json(summary)

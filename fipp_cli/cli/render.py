@@ -149,7 +149,7 @@ def score_lines(s: Mapping[str, Any]) -> list[str]:
     if not s.get("scored"):
         return [*lines, f"score    not scored: {s.get('why', 'no truth')}"]
     lines += [
-        f"truth    {s['truth']}: {s['truth_people']} people within {s['max_range_m']:g} m of the sensor, "
+        f"truth    {s['truth']}: {s['truth_people']} people {s['counted']}, "
         f"{s['truth_objects']} positions in {s['frames']} frames; {s['tracks']} tracks",
         f"MOTA     {s['mota']:.3f}   MOTP {s['motp_m']:.3f} m   IDF1 {s['idf1']:.3f}   (gate {s['gate_m']:g} m)",
         f"errors   {s['id_switches']} ID switches, {s['false_positives']} false positives, {s['misses']} misses; "

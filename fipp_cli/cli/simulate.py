@@ -11,10 +11,11 @@ from ..config.simulate import SCENARIOS
 from ..errors import UsageError
 from ..recordings.tables import TABLE_FORMATS
 from ..recordings.writers import CONTAINER_FORMATS
-from .common import config_option, echo_json, json_option, load, progress_bar
+from .common import OptionTable, config_option, configure, echo_json, json_option, progress_bar
 
-# CLI option -> dotted config setting
-_SETTINGS: dict[str, str] = {
+#: option -> setting
+SETTINGS: OptionTable = {
+    "raw": ("simulate.tracker.output", lambda flag: False if flag else None),
     "scenario": "simulate.scenario",
     "duration": "simulate.duration_s",
     "rate": "simulate.rate_hz",
@@ -105,6 +106,9 @@ _SETTINGS: dict[str, str] = {
     help="Container (default bag): bag = ROS1 LZ4 bag, ros2 = ROS2 bag folder with mcap storage, "
     "ros2-sqlite3, mcap = bare MCAP (cdr), mcap-ros1 = bare MCAP (ros1 encoding).",
 )
+@click.option("--raw", is_flag=True,
+              help="A raw-LiDAR recording: every scan, no tracker output (clouds, tf and ground truth only); "
+                   "fipp ingest then detects and tracks the people itself.")
 @config_option
 @json_option
 def command(output: str, config_path: str | None, as_json: bool, **options: Any) -> None:
@@ -130,18 +134,14 @@ def command(output: str, config_path: str | None, as_json: bool, **options: Any)
     """
     from ..sim.simulate import simulate
 
-    cfg = load(config_path)
-    scenario = options.get("scenario") or cfg.simulate.scenario
+    scenario = options.get("scenario") or configure(config_path, {}, {}).simulate.scenario
     if scenario == "replay" and options.get("pedestrians") is not None:
         raise UsageError("--pedestrians does not apply to --scenario replay: the table decides who walks")
     if scenario != "replay":
         for name in ("trajectories", "table_format", "dt", "start"):
             if options.get(name) is not None:
                 raise UsageError(f"--{name.replace('_', '-')} applies to --scenario replay only, not {scenario}")
-    for name, dotted in _SETTINGS.items():
-        value = options.get(name)
-        if value is not None:
-            cfg = replace_path(cfg, dotted, value)
+    cfg = configure(config_path, SETTINGS, options)
     cfg = replace_path(cfg, "simulate.format", _pick_format(output, options.get("fmt"), cfg.simulate.format))
     with progress_bar("simulating", enabled=not as_json) as update:
         result = simulate(cfg.simulate, output, progress=update)

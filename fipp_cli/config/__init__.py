@@ -20,8 +20,8 @@ from typing import Any, TypeVar
 import yaml
 
 from ..errors import BadInputError
-from .experiment import ExperimentConfig
 from .detect import DetectConfig
+from .experiment import ExperimentConfig
 from .extract import ExtractConfig
 from .ingest import IngestConfig
 from .plan import PlanConfig
@@ -30,8 +30,8 @@ from .simulate import SimulateConfig
 from .validate import ValidateConfig
 
 __all__ = [
-    "ExperimentConfig",
     "DetectConfig",
+    "ExperimentConfig",
     "ExtractConfig",
     "FippConfig",
     "IngestConfig",

@@ -8,6 +8,7 @@ explains each setting, how its default was chosen and what it was measured on.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -163,8 +164,12 @@ class DetectConfig:
     cloud: CloudDetectConfig = CloudDetectConfig()
     laser: LaserDetectConfig = LaserDetectConfig()
     tracking: TrackingConfig = TrackingConfig()
+    #: m: a track and a truth position farther apart than this never match when scoring (CLEAR-MOT's gate)
+    score_gate_m: float = 0.5
 
     def validate(self) -> None:
+        if not (math.isfinite(self.score_gate_m) and self.score_gate_m > 0):
+            raise ValueError("score_gate_m must be > 0")
         self.cloud.validate()
         self.laser.validate()
         self.tracking.validate()

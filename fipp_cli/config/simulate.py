@@ -120,6 +120,9 @@ class LidarConfig:
 class TrackerConfig:
     """How the simulated people tracker turns LiDAR hits into tracks."""
 
+    #: write the tracker's output topic; false makes a raw-LiDAR recording (clouds, tf and ground truth only),
+    #: whose people ``fipp ingest`` detects itself (docs/detection.md)
+    output: bool = True
     frame: Literal["velodyne", "map"] = "velodyne"
     min_hits: int = 10
     confirm_frames: int = 3

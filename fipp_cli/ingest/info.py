@@ -9,7 +9,7 @@ from typing import Any
 from ..config import FippConfig
 from ..recordings.registry import detect_format
 from ..recordings.tables import read_table
-from .topics import choose_cloud, choose_tracks
+from .topics import choose_cloud, choose_tracker
 
 
 def _iso(s: float) -> str:
@@ -40,6 +40,9 @@ def recording_info(path: str | Path, cfg: FippConfig, fmt: str | None = None) ->
             "cloud_topic": None,
             "tracks_why": "trajectory table: every row is a tracked position",
             "cloud_why": "tables hold no point clouds",
+            "tracker": "table",
+            "tracker_why": "a trajectory table holds tracked positions",
+            "people_topic": None,
         }
     assert form.opener is not None
     with form.opener(path) as r:
@@ -54,8 +57,11 @@ def recording_info(path: str | Path, cfg: FippConfig, fmt: str | None = None) ->
                 break
             rate = (t.count - 1) / dur if dur > 0 and t.count > 1 else None
             rows.append({"name": t.name, "type": t.msgtype, "count": t.count, "rate_hz": rate, "frame_id": frame_id})
-        tc = choose_tracks(topics, cfg.ingest.tracks_topic)
-        cc = choose_cloud(topics, cfg.ingest.cloud_topic)
+        ic = cfg.ingest
+        choice = choose_tracker(topics, ic.tracker, ic.tracks_topic, ic.cloud_topic, ic.scan_topic)
+        tc = choice.tracks
+        cc = choose_cloud(topics, ic.cloud_topic)
+        people = tc if choice.source == "topic" else choice.sensor
         return {
             "path": str(path),
             "format": r.format,
@@ -71,6 +77,9 @@ def recording_info(path: str | Path, cfg: FippConfig, fmt: str | None = None) ->
             "tracks_why": tc.why,
             "cloud_topic": cc.topic,
             "cloud_why": cc.why,
+            "tracker": choice.source,
+            "tracker_why": choice.why,
+            "people_topic": people.topic if people is not None else None,
         }
 
 

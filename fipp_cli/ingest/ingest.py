@@ -21,6 +21,7 @@ from ..config import FippConfig
 from ..config.ingest import IngestConfig
 from ..errors import BadInputError, TransformError, UsageError
 from ..flow.grid import Grid
+from ..layout import DETECTION_FRAME as DETECTION_FRAME_FILE
 from ..layout import DETECTIONS as DETECTIONS_FILE
 from ..layout import POSES as POSES_FILE
 from ..layout import TRACKS as TRACKS_FILE
@@ -37,6 +38,7 @@ from ..session import (
     Session,
     file_hash,
     staged_dir,
+    write_npz_atomic,
     write_npz_streamed,
     write_parquet_atomic,
     write_tracks_atomic,
@@ -87,7 +89,7 @@ def ingest(path: str | Path, out: str | Path, cfg: FippConfig, fmt: str | None =
         with staged_dir(out) as tmp:
             write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
             Session(tmp).write_info(checked)
-        for stale in (POSES_FILE, VISIBILITY_FILE, DETECTIONS_FILE):
+        for stale in (POSES_FILE, VISIBILITY_FILE, DETECTIONS_FILE, DETECTION_FRAME_FILE):
             (out / stale).unlink(missing_ok=True)
         return IngestResult(Session(out), checked)
     assert form.opener is not None
@@ -241,7 +243,8 @@ def _ingest_recording(
         info["cloud"] = _cloud_info(clouds, visibility, plan.cloud, cfg)
         progress(plan.total, plan.total)
         _write_recording_session(out, tracks, info, clouds, visibility,
-                                 detected.detections.table if detected is not None else None)
+                                 detected.detections.table if detected is not None else None,
+                                 detected.snapshot if detected is not None else None)
     except TransformError as exc:
         if exc.path is None:  # raised by the tf buffer, which does not know the file
             raise TransformError(exc.message, path) from None
@@ -439,7 +442,7 @@ def _cloud_info(
 
 def _write_recording_session(
     out: Path, tracks: Tracks, info: dict[str, Any], clouds: _CloudStream | None, visibility: _Visibility | None,
-    detections: pd.DataFrame | None = None,
+    detections: pd.DataFrame | None = None, snapshot: dict[str, np.ndarray] | None = None,
 ) -> None:
     """Tracks (and the detections they came from), robot poses and visibility (when there are
     clouds) and session.json, all at once; files left from an earlier ingest are removed."""
@@ -447,6 +450,8 @@ def _write_recording_session(
         write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
         if detections is not None:
             write_parquet_atomic(tmp / DETECTIONS_FILE, detections)
+        if snapshot is not None:
+            write_npz_atomic(tmp / DETECTION_FRAME_FILE, **snapshot)
         if visibility is not None and clouds is not None:
             poses = pd.DataFrame(clouds.spool.poses, columns=["t", "x", "y", "z", "yaw"])
             write_parquet_atomic(tmp / POSES_FILE, poses)
@@ -457,6 +462,8 @@ def _write_recording_session(
             (out / stale).unlink(missing_ok=True)
     if detections is None:
         (out / DETECTIONS_FILE).unlink(missing_ok=True)
+    if snapshot is None:
+        (out / DETECTION_FRAME_FILE).unlink(missing_ok=True)
 
 
 def _lay_grid(spool: VisibilitySpool, tracks: Tracks, cfg: FippConfig, path: Path) -> Grid:

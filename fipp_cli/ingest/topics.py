@@ -8,7 +8,7 @@ from typing import Any
 
 from ..errors import UsageError
 from ..recordings.base import TopicInfo
-from ..recordings.messages import POINTCLOUD_TYPES, is_track_type
+from ..recordings.messages import LASERSCAN_TYPES, POINTCLOUD_TYPES, is_track_type
 
 _TRACK_PREFERENCE = ("hdl_people_tracking", "hdl_people_tracking_msgs", "spencer_tracking_msgs", "people_msgs")
 
@@ -65,3 +65,53 @@ def _named(topics: list[TopicInfo], name: str, kind: str, ok: Callable[[str], bo
     if not ok(t.msgtype):
         raise UsageError(f"topic {name!r} is {t.msgtype}, not a {kind} type fipp reads")
     return TopicChoice(t.name, t.msgtype, f"{t.msgtype}: named on the command line")
+
+
+def choose_scan(topics: list[TopicInfo], override: str | None) -> TopicChoice:
+    """The 2D laser topic: the named one, else the LaserScan topic with most messages."""
+    if override:
+        return _named(topics, override, "laser scan", lambda m: m in LASERSCAN_TYPES)
+    cands = [t for t in topics if t.msgtype in LASERSCAN_TYPES]
+    return _pick(cands, "sensor_msgs/msg/LaserScan", lambda t: (-t.count, t.name))
+
+
+def is_ground_truth(topic: str) -> bool:
+    """A topic that holds a simulator's ground truth, not a tracker's output."""
+    name = topic.lower()
+    return "ground_truth" in name or "groundtruth" in name
+
+
+@dataclass(frozen=True)
+class TrackerChoice:
+    """Where the people come from: a recorded track topic, or detection in clouds or scans, and why."""
+
+    source: str  # "topic", "clouds" or "scan"
+    tracks: TopicChoice  # the track topic (source "topic")
+    sensor: TopicChoice | None  # the cloud or scan topic detection reads (source "clouds" or "scan")
+    why: str
+
+
+def choose_tracker(topics: list[TopicInfo], tracker: str, tracks_topic: str | None, cloud_topic: str | None,
+                   scan_topic: str | None) -> TrackerChoice:
+    """Resolve ``--tracker``: auto = the recorded track topic when there is one (a named one, or one
+    that is not a simulator's ground truth), else the PointCloud2 topic, else a LaserScan topic."""
+    tracks = choose_tracks(topics, tracks_topic)
+    if tracker == "topic":
+        return TrackerChoice("topic", tracks, None, "tracker output (--tracker topic)")
+    if tracker == "clouds":
+        cloud = choose_cloud(topics, cloud_topic)
+        return TrackerChoice("clouds", tracks, cloud, "people detected in point clouds (--tracker clouds)")
+    if tracker == "scan":
+        scan = choose_scan(topics, scan_topic)
+        return TrackerChoice("scan", tracks, scan, "people detected in 2D laser scans (--tracker scan)")
+    if tracks.topic is not None and (tracks_topic or not is_ground_truth(tracks.topic)):
+        return TrackerChoice("topic", tracks, None, "tracker output: the recording has a people-track topic")
+    gt = " (only a ground-truth track topic, which is not tracker output)" if tracks.topic else ""
+    cloud = choose_cloud(topics, cloud_topic)
+    if cloud.topic is not None:
+        return TrackerChoice("clouds", tracks, cloud, f"people detected in point clouds: no tracker output{gt}")
+    scan = choose_scan(topics, scan_topic)
+    if scan.topic is not None:
+        return TrackerChoice("scan", tracks, scan, f"people detected in 2D laser scans: no tracker output "
+                                                   f"and no point clouds{gt}")
+    return TrackerChoice("topic", tracks, None, "no tracker output, point clouds or laser scans")

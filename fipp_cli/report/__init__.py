@@ -12,6 +12,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # pragma: no cover
+    import pandas as pd
+
     from ..config import FippConfig
     from ..flow.field import FlowField
     from ..session import Session
@@ -52,6 +54,7 @@ def write_report(
         recording_figure(data.tracks, data.poses, data.info.fixed_frame, session.file(RECORDING_PNG))
         figures["recording"] = RECORDING_PNG
         written["figure_recording"] = session.file(RECORDING_PNG)
+        written.update(_people_figures(session, data.tracks, data.info.fixed_frame, figures))
     tick(1, steps)
     if data.field is not None and len(data.field.times):
         if not (session.file(layout.FLOW_MEAN_PNG).is_file() and session.file(layout.FLOW_FRAME_PNG).is_file()):
@@ -82,3 +85,25 @@ def write_report(
 
 
 __all__ = ["REPORT_HTML", "REPORT_MD", "write_report"]
+
+
+def _people_figures(session: Session, tracks: pd.DataFrame, frame: str, figures: dict[str, str]) -> dict[str, Path]:
+    """The detection figures of a session whose people fipp detected (none otherwise)."""
+    import numpy as np
+    import pandas as pd
+
+    from .figures.detection import detection_figure, track_count_figure
+
+    det_path, snap_path = session.file(layout.DETECTIONS), session.file(layout.DETECTION_FRAME)
+    if not det_path.is_file():
+        return {}
+    detections = pd.read_parquet(det_path)
+    written = {"figure_track_count": track_count_figure(tracks, detections, session.file(layout.TRACK_COUNT_PNG))}
+    figures["track_count"] = layout.TRACK_COUNT_PNG
+    if snap_path.is_file():
+        with np.load(snap_path, allow_pickle=False) as z:
+            snapshot = {k: z[k] for k in ("t", "points", "sensor_pose")}
+        written["figure_detection"] = detection_figure(snapshot, detections, tracks, frame,
+                                                       session.file(layout.DETECTION_PNG))
+        figures["detection"] = layout.DETECTION_PNG
+    return written

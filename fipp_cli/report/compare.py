@@ -69,6 +69,16 @@ RULES: tuple[Rule, ...] = (
     Rule("plan.*.counterflow_m", "lower", abs=0.2, rel=0.05),
     Rule("plan.*cost", "lower", abs=0.1, rel=0.05),  # cost, flow_cost, fipp_cost
     Rule("plan.*.expanded", "lower", abs=10, rel=0.25),  # work done by the search
+    Rule("tracking.mota", "higher", abs=0.01),  # tracks against ground truth
+    Rule("tracking.idf1", "higher", abs=0.01),
+    Rule("tracking.precision", "higher", abs=0.01),
+    Rule("tracking.recall", "higher", abs=0.01),
+    Rule("tracking.motp_m", "lower", abs=0.005, rel=0.05),
+    Rule("tracking.id_switches", "lower", abs=1),
+    Rule("tracking.false_positives", "lower", abs=2, rel=0.05),
+    Rule("tracking.misses", "lower", abs=2, rel=0.05),
+    Rule("tracking.*", "match"),  # the truth counted and the gate
+    Rule("detect.*", "match", abs=1, rel=0.02),  # what the detector found
     Rule("recording.*", "match", rel=1e-4),  # the same input read the same way
     Rule("flow.frames", "match"),
     Rule("flow.grid_*", "match"),

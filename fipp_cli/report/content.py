@@ -77,9 +77,43 @@ def _utc(t: Any) -> str:
 
 def build_sections(data: ReportData, figures: dict[str, str]) -> list[Section]:
     """Sections in report order. ``figures`` maps a role to a PNG name that exists in the session."""
-    out = [_summary(data), _recording(data, figures), _flow(data, figures), _validation(data), _planning(data, figures),
-           _configuration(data)]
+    out = [_summary(data), _recording(data, figures), _people(data, figures), _flow(data, figures), _validation(data),
+           _planning(data, figures), _configuration(data)]
     return [s for s in out if s is not None]
+
+
+def _people(data: ReportData, figures: dict[str, str]) -> Section | None:
+    """Where the people came from when fipp detected them, and how good the tracks are."""
+    m, det, score = data.metrics, data.info.detection, data.info.summary("score")
+    if not det and not score:
+        return None
+    s = Section("People", "people")
+    if det:
+        s.paragraphs.append(
+            f"The recording holds no tracker output, so fipp detected people in {det.get('topic')} "
+            f"({'3D point clouds' if det.get('kind') == 'clouds' else '2D laser scans'}) and tracked them offline: "
+            f"{fmt(m.get('detect.person_detections'))} person detections in {fmt(m.get('detect.scans'))} scans, "
+            f"{fmt(m.get('detect.tracks'))} tracks (velocities from the smoothed filter). See docs/detection.md.")
+        if m.get("detect.damaged_messages"):
+            s.paragraphs.append(f"{fmt(m['detect.damaged_messages'])} damaged sensor messages were skipped.")
+    if score.get("scored"):
+        s.tables.append(Table(["MOTA", "MOTP", "IDF1", "ID switches", "false positives", "misses", "precision",
+                               "recall"],
+                              [[fmt(m.get("tracking.mota")), fmt(m.get("tracking.motp_m"), " m"),
+                                fmt(m.get("tracking.idf1")), fmt(m.get("tracking.id_switches")),
+                                fmt(m.get("tracking.false_positives")), fmt(m.get("tracking.misses")),
+                                fmt(m.get("tracking.precision")), fmt(m.get("tracking.recall"))]],
+                              f"Tracks against {score.get('truth')} ({fmt(m.get('tracking.truth_people'))} people "
+                              f"{score.get('counted', '')}; gate {fmt(m.get('tracking.gate_m'), ' m', 2)}; "
+                              "CLEAR-MOT and IDF1 by motmetrics)"))
+    elif score:
+        s.paragraphs.append(f"Tracks not scored: {score.get('why', 'no ground truth')}.")
+    if "detection" in figures:
+        s.figures.append(Figure(figures["detection"], "One scan seen from above: its points (grey), the clusters told "
+                                                      "to be people (red crosses) and the tracks then (blue)."))
+    if "track_count" in figures:
+        s.figures.append(Figure(figures["track_count"], "People tracked and detected per scan."))
+    return s
 
 
 def _summary(data: ReportData) -> Section:

@@ -233,6 +233,7 @@ def compute_metrics(data: ReportData) -> tuple[dict[str, Any], dict[str, str]]:
         _validation_part(data.validate),
         _plan_part(data.plans, data.start_s),
         _stage_times_part(data.info),
+        _people_part(data.info),
     )
     metrics: dict[str, Any] = {}
     labels: dict[str, str] = {}
@@ -388,6 +389,25 @@ def _versus_shortest_metrics(by_planner: dict[str, dict[str, Any]]) -> dict[str,
                 None if value is None or baseline is None else _num(value - baseline)
             )
     return metrics
+
+
+def _people_part(info: SessionInfo) -> _Part:
+    """``detect.*`` (what the detector made of the sensor topic) and ``tracking.*`` (the tracks'
+    scores against ground truth, when the score stage found a truth)."""
+    m: dict[str, Any] = {}
+    labels: dict[str, str] = {}
+    det = info.detection
+    if det:
+        labels["detect.kind"] = str(det.get("kind", ""))
+        for key in ("scans", "detections", "person_detections", "tracks", "damaged_messages"):
+            m[f"detect.{key}"] = _num(det.get(key))
+    score = info.summary("score")
+    if score.get("scored"):
+        for key in ("mota", "motp_m", "idf1", "id_switches", "false_positives", "misses", "precision", "recall",
+                    "truth_people", "truth_objects"):
+            m[f"tracking.{key}"] = _num(score.get(key))
+        m["tracking.gate_m"] = _num(score.get("gate_m"))
+    return m, labels
 
 
 def _stage_times_part(info: SessionInfo) -> _Part:

@@ -345,6 +345,8 @@ def _write_frame(
     tracks = rig.tracker.step(t, clock.dt if frame else 0.0, detections)
     tally.tracked += len(tracks.ids)
     tally.write(w, TOPIC_TRUTH, TRACK_TYPE, ns, _ground_truth(w, ns, state, 0.5 * cfg.crowd.body_height_m, t, frame))
+    if not cfg.tracker.output:  # a raw-LiDAR recording: no tracker output
+        return
     if cfg.tracker.frame == SENSOR:
         published = _to_frame(pose.rotation, pose.sensor_origin, tracks)
     else:
