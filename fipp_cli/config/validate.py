@@ -35,12 +35,12 @@ class ValidateConfig:
             raise ValueError("threshold_m must be > 0")
         if self.min_duration_s < 0:
             raise ValueError("min_duration_s must be >= 0")
-        if not self.max_step_s > 0:
-            raise ValueError("max_step_s must be > 0")
+        if not self.max_step_s >= 1e-4:
+            raise ValueError("max_step_s must be >= 0.0001 (a guard: smaller steps multiply the work without bound)")
         if not self.horizons_s:
             raise ValueError("horizons_s must name at least one horizon")
-        if any(not h > 0 for h in self.horizons_s):
-            raise ValueError("horizons_s must all be > 0")
+        if any(not 0 < h <= 86_400 for h in self.horizons_s):
+            raise ValueError("horizons_s must all be > 0 and at most 86400 s")
         if not self.forecast_stride_s > 0:
             raise ValueError("forecast_stride_s must be > 0")
         if self.forecast_history_s < 0:

@@ -261,6 +261,8 @@ class TfBuffer:
 
 #: largest accepted deviation of a tf rotation quaternion's norm from 1
 QUAT_NORM_TOLERANCE = 1e-3
+#: m: a tf translation farther than this (a thousand kilometres) is damage
+MAX_TRANSLATION_M = 1e6
 
 
 def check_transform(parent: str, child: str, stamp_ns: int, values: tuple[float, ...]) -> None:
@@ -268,6 +270,10 @@ def check_transform(parent: str, child: str, stamp_ns: int, values: tuple[float,
     where = f"transform '{parent}' -> '{child}' at {stamp_ns / 1e9:.3f} s"
     if not all(math.isfinite(v) for v in values):
         raise TransformError(f"{where} holds a non-finite value ({', '.join(f'{v:g}' for v in values)})")
+    if max(abs(v) for v in values[:3]) > MAX_TRANSLATION_M:
+        shown = ", ".join(f"{v:g}" for v in values[:3])
+        raise TransformError(f"{where} moves by more than {MAX_TRANSLATION_M:g} m ({shown}): no robot's frame "
+                             "is that far")
     norm = math.sqrt(sum(v * v for v in values[3:]))
     if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
         raise TransformError(f"{where} has a rotation quaternion of norm {norm:.6g}, not a unit quaternion")

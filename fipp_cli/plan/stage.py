@@ -103,6 +103,12 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
     (and, with ``request.compare``, ``report.compare_planners``); write the files."""
     where = str(session.file(layout.FLOW))
     vis = session.read_visibility()
+    if request.time is not None and len(field.times):
+        lo, hi = float(field.times[0]), float(field.times[-1])
+        slack = max(1.0, 0.1 * (hi - lo))
+        if not lo - slack <= request.time <= hi + slack:
+            raise UsageError(f"--time {request.time:g} s is outside the recording's field ({lo:.3f} .. {hi:.3f} s, "
+                             "the session's clock)")
     if request.start is not None and request.goal is not None:
         t, choice = request.time, "given"
         if t is None:  # the last frame may be empty (the crowd left): the frame the automatic query uses

@@ -98,6 +98,8 @@ def detect_format(path: str | Path, override: str | None = None) -> Format:
     path = Path(path)
     if not path.exists():
         raise BadInputError("no such file or folder", path)
+    if not (path.is_file() or path.is_dir()):  # a FIFO nobody writes to would block forever
+        raise BadInputError("not a regular file or folder (a FIFO, socket or device); fipp reads files", path)
     if override is not None:
         if override not in FORMATS:
             raise UsageError(f"unknown format {override!r}; known: {', '.join(FORMAT_NAMES)}")

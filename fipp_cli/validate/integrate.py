@@ -12,11 +12,16 @@ from typing import Literal
 
 import numpy as np
 
+from ..errors import BadInputError
 from ..flow.field import FlowField
 
 #: ``velocity(p, t, idx) -> (m, 2)``: velocity of particles ``idx`` at positions ``p`` (m, 2), time ``t`` (s).
 VelocityFn = Callable[[np.ndarray, float, np.ndarray], np.ndarray]
 
+
+
+#: most integration substeps one integration may take (a guard against stamps far apart)
+MAX_SUBSTEPS = 2e7
 
 def field_velocity(
     field: FlowField, time: Literal["linear", "hold"] = "linear",
@@ -93,6 +98,14 @@ def integrate_paths(
     p = starts.copy()
     out[np.arange(n), start_idx] = starts
     k_first, k_last = int(start_idx.min()), int(end_idx.max())
+    spans = np.diff(np.asarray(t_axis, dtype=np.float64)[k_first:k_last + 1])
+    with np.errstate(over="ignore", invalid="ignore"):
+        steps = float(np.sum(np.maximum(1.0, np.ceil(spans / max_step_s - 1e-9))))
+    if not steps <= MAX_SUBSTEPS:
+        raise BadInputError(
+            f"integrating these tracks would take {steps:.3g} steps of at most validate.max_step_s = {max_step_s:g} s "
+            f"over {float(spans.sum()):.4g} s, more than the guard of {MAX_SUBSTEPS:g}; the stamps are too far apart "
+            "(raise validate.max_step_s, or check the table's --dt)")
     for k in range(k_first, k_last):
         act = np.flatnonzero((start_idx <= k) & (end_idx > k))
         if act.size == 0:

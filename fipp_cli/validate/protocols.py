@@ -430,7 +430,11 @@ class _LeadCurve:
 
     @classmethod
     def empty(cls, period: float, longest_horizon_s: float) -> _LeadCurve:
-        n_bins = int(math.ceil(longest_horizon_s / period)) + 2
+        bins = math.ceil(longest_horizon_s / period) + 2 if period > 0 else math.inf
+        if not bins <= 10_000_000:
+            raise BadInputError(f"the forecast lead curve would need {bins:.3g} bins of the stamp period {period:g} s "
+                                f"up to {longest_horizon_s:g} s; lower validate.horizons_s")
+        n_bins = int(bins)
         return cls(period, {p: np.zeros(n_bins) for p in PREDICTORS}, np.zeros(n_bins, dtype=np.int64))
 
     def add(self, lead: NDArray[np.float64], errors: Mapping[str, NDArray[np.float64]]) -> None:
