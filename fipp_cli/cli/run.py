@@ -22,7 +22,7 @@ from .common import (
 from .render import batch_lines
 
 #: option -> setting
-SETTINGS: OptionTable = {"dt": "ingest.dt_s"}
+SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker"}
 
 
 @click.command("run")
@@ -36,11 +36,15 @@ SETTINGS: OptionTable = {"dt": "ingest.dt_s"}
               help="Plan a given query on the flow frame nearest this time (s, recording clock; default: the last).")
 @format_option
 @dt_option
+@click.option("--tracker", type=click.Choice(["auto", "topic", "clouds", "scan"]), default=None,
+              help="Where people come from (default auto: tracker output, else detected in clouds or scans; "
+                   "see fipp ingest --help).")
 @click.option("--check", is_flag=True, help="Exit 1 when a recording fails the validation check (after the report).")
 @config_option
 @json_option
 def command(recordings: tuple[str, ...], out: str | None, start: str | None, goal: str | None, t: float | None,
-            fmt: str | None, dt: float | None, check: bool, config_path: str | None, as_json: bool) -> None:
+            fmt: str | None, dt: float | None, tracker: str | None, check: bool, config_path: str | None,
+            as_json: bool) -> None:
     """Ingest, extract, validate, plan and report every RECORDING.
 
     RECORDING is a recording (ROS1 bag, MCAP, ROS2 bag folder, trajectory table), a session,
