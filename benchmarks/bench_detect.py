@@ -15,8 +15,11 @@ clustering (``scipy.ndimage.label``) against open3d's DBSCAN on the same points,
 per scan and the resulting tracking scores.
 
 Last line: one JSON object with the worst case over the settings:
-``{"mota", "idf1", "motp_m", "x_real_time"}``.
-Usage: python benchmarks/bench_detect.py [--seconds 30] [--no-clustering]
+``{"mota", "idf1", "motp_m", "x_real_time", "x_real_time_detect"}``: ``x_real_time`` is the
+whole ingest stage (``--ingest``, on by default: fipp-simulated raw recordings read, decoded,
+placed through tf, visibility, detection and tracking, written), ``x_real_time_detect`` detection
+and tracking alone on the cylinder world.
+Usage: python benchmarks/bench_detect.py [--seconds 30] [--no-clustering] [--no-ingest]
 """
 
 from __future__ import annotations
@@ -75,10 +78,35 @@ def run(scans, truth, seconds: float, cfg: DetectConfig) -> dict:
             "x_real_time": seconds / (t2 - t0)}
 
 
+def ingest_run(motion: str, people: int, seconds: float, seed: int, tmp: Path) -> dict[str, float]:
+    """The whole ingest stage on a raw recording from fipp's own simulator (VLP-16, 0.2 deg, every scan
+    at 10 Hz, no tracker output): reading, decoding, tf, visibility, both detection passes, tracking,
+    writing. Scored by the score stage (truth in observed cells)."""
+    from fipp_cli.config import config_from_dict
+    from fipp_cli.detect.stage import ScoreRequest
+    from fipp_cli.pipeline import run_stages
+    from fipp_cli.sim.simulate import simulate
+
+    rec = tmp / f"raw-{motion}-{people}.mcap"
+    sim = config_from_dict({"simulate": {"format": "mcap", "duration_s": seconds, "seed": seed,
+                                         "crowd": {"pedestrians": people}, "robot": {"motion": motion},
+                                         "tracker": {"output": False}}})
+    res = simulate(sim.simulate, rec)
+    cfg = config_from_dict({})
+    t0 = time.perf_counter()
+    out = run_stages(rec, cfg, until="ingest", out=tmp / f"s-{motion}-{people}")
+    t1 = time.perf_counter()
+    run_stages(out.session, cfg, until="score", params={"score": ScoreRequest.make(required=True)})
+    s = out.session.info.summary("score")
+    return {"mota": s["mota"], "idf1": s["idf1"], "motp_m": s["motp_m"], "x_real_time": seconds / (t1 - t0),
+            "points_per_scan": res.mean_points_per_cloud, "mb": rec.stat().st_size / 1e6}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=30.0, help="recording length per setting (s)")
     ap.add_argument("--no-clustering", action="store_true", help="skip the ndimage.label vs DBSCAN measurement")
+    ap.add_argument("--no-ingest", action="store_true", help="skip the whole ingest stage on fipp-simulated recordings")
     args = ap.parse_args()
     cfg = DetectConfig()
     results = {}
@@ -105,11 +133,24 @@ def main() -> None:
             print(f"clustering on {st['name']}: ndimage.label detect {r['detect_ms_per_scan']:.1f} ms/scan "
                   f"(MOTA {r['mota']:.3f}, IDF1 {r['idf1']:.3f}); open3d DBSCAN detect {d['detect_ms_per_scan']:.1f} "
                   f"ms/scan (MOTA {d['mota']:.3f}, IDF1 {d['idf1']:.3f})", flush=True)
+    ingest: dict[str, dict[str, float]] = {}
+    if not args.no_ingest:
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="fipp-bench-detect-") as tmp:
+            for motion, people, seed in (("static", 30, 201), ("moving", 30, 202)):
+                r = ingest_run(motion, people, min(args.seconds, 20.0), seed, Path(tmp))
+                ingest[f"ingest-{motion}-{people}"] = r
+                print(f"ingest {motion:>6} {people}: {r['points_per_scan']:7.0f} pts/scan, {r['mb']:.0f} MB  "
+                      f"MOTA {r['mota']:.3f}  IDF1 {r['idf1']:.3f}  MOTP {r['motp_m']:.3f} m  "
+                      f"{r['x_real_time']:.1f}x real time (the whole ingest stage)", flush=True)
     worst = {
         "mota": min(r["mota"] for r in results.values()),
         "idf1": min(r["idf1"] for r in results.values()),
         "motp_m": max(r["motp_m"] for r in results.values()),
-        "x_real_time": min(r["x_real_time"] for r in results.values()),
+        # recording seconds per wall-clock second of the whole ingest stage (reading included), when measured
+        "x_real_time": min(r["x_real_time"] for r in (ingest or results).values()),
+        "x_real_time_detect": min(r["x_real_time"] for r in results.values()),  # detection + tracking alone
     }
     print("worst case over " + ", ".join(results) + ":")
     print(json.dumps({k: round(v, 4) for k, v in worst.items()}))
