@@ -62,5 +62,6 @@ def test_every_figure_loads_in_chromium(sample_run: RunResult, tmp_path: Path) -
     n_img = len(re.findall(r"<img\s", html))
     assert result["images"] == n_img >= 8
     assert result["loaded"] == result["images"], result["bad"]
-    assert result["sections"] == 6
+    # summary, recording, people (tracks scored against the ground truth), flow, validation, planning, configuration
+    assert result["sections"] == 7
     assert result["width"] <= 1366 + 20  # readable on a laptop screen: no page-wide horizontal scroll

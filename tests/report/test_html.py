@@ -26,7 +26,8 @@ def test_html_is_self_contained(sample_run: RunResult) -> None:
 def test_html_has_every_section_and_figure(sample_run: RunResult) -> None:
     s = sample_run.session
     text = s.file("report.html").read_text()
-    for title in ("Summary", "Recording", "Flow field", "Validation", "Planning", "Configuration and versions"):
+    titles = ("Summary", "Recording", "People", "Flow field", "Validation", "Planning", "Configuration and versions")
+    for title in titles:
         assert f">{title}<" in text
     for topic in s.info.topics:
         assert topic.name in text
