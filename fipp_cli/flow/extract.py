@@ -4,14 +4,17 @@ Per frame: pedestrians are mapped to grid cells, the chosen model (``fipp_cli.fl
 gives a velocity at every cell with someone within ``h`` (fresh, in view or not: the tracker
 sees them), visible cells with nobody near are zeroed (``paper``, or ``empty_cells: zero``)
 or held, and a cell without a fresh estimate keeps its last one for ``memory_s`` seconds. Frames are
-processed in time order, streaming, so
-only the output frames are held in memory.
+processed in time order, streaming: the extract stage hands each output frame to a
+``FlowWriter`` as it is computed (``flow.npz``, a chunked store: one chunk in memory whatever
+the recording's length); ``compute_field`` without a writer (validate's fields of subsets of
+the tracks) holds the output frames in memory.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,6 +29,7 @@ from ..tracks import Tracks, finite_difference_velocities
 from .field import FlowField
 from .grid import Grid
 from .models import MODELS, neighbours
+from .store import FlowWriter
 
 Progress = Callable[[int, int], None]
 
@@ -124,6 +128,7 @@ def compute_field(
     visibility: VisibilityMap | None = None,
     times: np.ndarray | None = None,
     progress: Progress | None = None,
+    writer: FlowWriter | None = None,
 ) -> FlowField:
     """The flow field of a track table (any subset of rows) on ``grid``.
 
@@ -131,7 +136,27 @@ def compute_field(
     ``cfg.output_rate_hz``); a stored frame at ``t`` is the state after all stamps <= t.
     ``visibility`` (the visibility map) tells which cells are seen empty in each frame
     (zeroed by ``paper`` and ``empty_cells: zero``); without it every cell counts as seen.
+    With ``writer`` every output frame goes to it as it is computed and the result is the
+    finished store, loaded lazily (``max_output_mb`` then caps its bytes on disk); without,
+    the frames are held in memory (``max_output_mb`` caps their raw size).
     """
+    try:
+        return _compute_field(tracks, grid, cfg, visibility, times, progress, writer)
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+
+
+def _compute_field(
+    tracks: Tracks,
+    grid: Grid,
+    cfg: ExtractConfig,
+    visibility: VisibilityMap | None,
+    times: np.ndarray | None,
+    progress: Progress | None,
+    writer: FlowWriter | None,
+) -> FlowField:
     model = MODELS[cfg.model]
     t_all, pos_all, vel_all = _rows(tracks, cfg)
     stamps, first = np.unique(t_all, return_index=True)
@@ -139,20 +164,24 @@ def compute_field(
     out_t = output_times(stamps, cfg, times)
     T, n = len(out_t), grid.nx * grid.ny
     mb = T * n * 9 / 1e6  # u, v float32 + known bool
-    if mb > cfg.max_output_mb:
+    if writer is None and mb > cfg.max_output_mb:
         raise UsageError(
             f"a field of {T} frames x {n} cells needs {mb:.0f} MB, more than extract.max_output_mb="
             f"{cfg.max_output_mb:g}; lower extract.output_rate_hz or use a coarser --resolution"
         )
-    U = np.zeros((T, grid.ny, grid.nx), dtype=np.float32)
-    V = np.zeros((T, grid.ny, grid.nx), dtype=np.float32)
-    K = np.zeros((T, grid.ny, grid.nx), dtype=bool)
+    held = 0 if writer is not None else T  # frames held in memory (none when streaming to a store)
+    U = np.zeros((held, grid.ny, grid.nx), dtype=np.float32)
+    V = np.zeros((held, grid.ny, grid.nx), dtype=np.float32)
+    K = np.zeros((held, grid.ny, grid.nx), dtype=bool)
+    frame_u = np.zeros(n, dtype=np.float32)  # the frame being emitted, when streaming
+    frame_v = np.zeros(n, dtype=np.float32)
+    frame_k = np.zeros(n, dtype=bool)
     view = _View(visibility, grid)
     last_u = np.zeros(n, dtype=np.float32)  # the stored precision
     last_v = np.zeros(n, dtype=np.float32)
     last_t = np.full(n, -np.inf)
     if T == 0:
-        return FlowField(grid, out_t, U, V, K, cfg.model, {})
+        return _finish(writer, grid, out_t, (U, V, K), cfg.model, {})
     # only stamps that can influence a stored frame through the memory
     lo = int(np.searchsorted(stamps, out_t[0] - cfg.memory_s - 1e-9, side="left"))
     hi = int(np.searchsorted(stamps, out_t[-1] + 1e-9, side="right"))
@@ -164,10 +193,13 @@ def compute_field(
         nonlocal k_out
         while k_out < T and out_t[k_out] < t_limit:
             tau = out_t[k_out]
-            known = K[k_out].reshape(-1)
+            fu, fv, known = (frame_u, frame_v, frame_k) if writer is not None else (
+                U[k_out].reshape(-1), V[k_out].reshape(-1), K[k_out].reshape(-1))
             np.greater_equal(last_t, tau - cfg.memory_s - 1e-9, out=known)
-            np.multiply(last_u, known, out=U[k_out].reshape(-1))
-            np.multiply(last_v, known, out=V[k_out].reshape(-1))
+            np.multiply(last_u, known, out=fu)
+            np.multiply(last_v, known, out=fv)
+            if writer is not None:
+                writer.add(fu, fv, known)
             k_out += 1
 
     for j, s in enumerate(range(lo, hi)):
@@ -190,7 +222,17 @@ def compute_field(
             progress(j + 1, total)
     emit_until(np.inf)
     meta = {"model": cfg.model, "extract": _section(cfg), "frames_processed": total}
-    return FlowField(grid, out_t, U, V, K, cfg.model, meta)
+    return _finish(writer, grid, out_t, (U, V, K), cfg.model, meta)
+
+
+def _finish(writer: FlowWriter | None, grid: Grid, times: np.ndarray,
+            frames: tuple[np.ndarray, np.ndarray, np.ndarray], model: str,
+            meta: dict[str, Any]) -> FlowField:
+    """The field as computed (in memory), or, streamed to ``writer``, its finished store loaded lazily."""
+    if writer is None:
+        return FlowField(grid, times, frames[0], frames[1], frames[2], model, meta)
+    writer.finish(times, model, meta)
+    return FlowField.load(writer.dest)
 
 
 def _rows(tracks: Tracks, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -245,18 +287,28 @@ def _section(cfg: ExtractConfig) -> dict[str, Any]:
     return result
 
 
-def extract(session: Session, cfg: FippConfig, progress: Progress | None = None) -> FlowField:
-    """Read a session's tracks (and visibility map) and compute its flow field (nothing written)."""
+def extract(session: Session, cfg: FippConfig, progress: Progress | None = None,
+            dest: str | Path | None = None) -> FlowField:
+    """Read a session's tracks (and visibility map) and compute its flow field: in memory
+    (nothing written), or, with ``dest``, streamed into the chunked store ``dest`` (memory
+    flat in the recording's length; ``extract.max_output_mb`` caps its size on disk) and
+    returned loaded lazily from it."""
     session.require()
     t0 = time.perf_counter()
     tracks = session.read_tracks()
     vis = session.read_visibility()
     grid = grid_for(tracks, cfg.extract, vis)
-    field = compute_field(tracks, grid, cfg.extract, vis, progress=progress)
-    field.meta.update({"config": cfg.to_dict(), "seconds": round(time.perf_counter() - t0, 3)})
+
+    def provenance() -> dict[str, Any]:
+        return {"config": cfg.to_dict(), "seconds": round(time.perf_counter() - t0, 3)}
+
+    writer = FlowWriter(dest, grid, cfg.extract.max_output_mb, provenance) if dest is not None else None
+    field = compute_field(tracks, grid, cfg.extract, vis, progress=progress, writer=writer)
+    if writer is None:
+        field.meta.update(provenance())
     return field
 
 
 def write_flow(session: Session, field: FlowField) -> None:
-    """Write ``SESSION/flow.npz`` atomically (the runner records the stage in session.json)."""
+    """Write ``SESSION/flow.npz`` atomically, a chunked store (the runner records the stage in session.json)."""
     field.save(session.file(layout.FLOW))

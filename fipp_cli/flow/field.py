@@ -1,23 +1,37 @@
 """``FlowField``: a time-dependent 2D velocity field on a grid, as validate and plan use it.
 
-Stored as ``flow.npz`` (plain numpy, no fipp needed to read it): ``u``, ``v`` (T, ny, nx)
-float32 m/s, ``known`` (T, ny, nx) bool (cells with an estimate), ``times`` (T,) float64 s,
-``grid_origin``, ``grid_resolution``, ``grid_shape``, ``model`` (str) and ``meta_json``
-(the effective configuration and provenance as a JSON string).
+Stored as ``flow.npz``, a chunked store (``fipp_cli.flow.store``; plain numpy, no fipp needed
+to read it): the frames in chunks ``u_00000``, ``v_00000``, ``known_00000``, ... of
+``chunk_frames`` frames each, and ``times`` (T,) float64 s, ``grid_origin``,
+``grid_resolution``, ``grid_shape``, ``model`` (str), ``meta_json`` (the effective
+configuration and provenance as a JSON string) and per-frame counts and the time average.
+:meth:`FlowField.load` reads it lazily (a chunk when a frame of it is asked for), and reads
+an old single-array ``flow.npz`` (``u``, ``v``, ``known`` (T, ny, nx)) whole.
+
+``u``, ``v`` and ``known`` are numpy arrays (a field computed in memory) or
+``store.LazyFrames`` (a loaded one): both give frame ``k`` as ``field.u[k]``; whole-field
+summaries go through :meth:`FlowField.mean`, :meth:`known_counts`, :meth:`moving_counts`
+and :meth:`known_share`, which never hold more than a chunk.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 
 from ..errors import BadInputError
-from ..session import write_npz_atomic
 from .grid import Grid
+from .store import MAX_FLOW_SPEED_MPS, FlowStore, FlowWriter, LazyFrames, is_chunked
+
+#: what ``FlowField.u`` / ``.v`` / ``.known`` are: an array in memory or a store's lazy frames
+Frames: TypeAlias = np.ndarray | LazyFrames
+
+__all__ = ["MAX_FLOW_SPEED_MPS", "FlowField", "Frames", "check_grid"]
 
 
 @dataclass(frozen=True)
@@ -26,11 +40,13 @@ class FlowField:
 
     grid: Grid
     times: np.ndarray  # (T,) float64, ascending
-    u: np.ndarray  # (T, ny, nx) float32
-    v: np.ndarray  # (T, ny, nx) float32
-    known: np.ndarray  # (T, ny, nx) bool
+    u: Frames  # (T, ny, nx) float32
+    v: Frames  # (T, ny, nx) float32
+    known: Frames  # (T, ny, nx) bool
     model: str = "unknown"
     meta: dict[str, Any] = field(default_factory=dict)
+    #: what a store's writer computed (``known_count``, ``moving_count``, ``mean_u``, ``mean_v``, ``known_ever``)
+    stats: dict[str, np.ndarray] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         T = len(self.times)
@@ -75,6 +91,17 @@ class FlowField:
         result: np.ndarray = a
         return result
 
+    @staticmethod
+    def _frames_at(arr: Frames, k0: np.ndarray, k1: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray]:
+        """``arr`` restricted to the frames ``k0``/``k1`` name, and the indices into it: a lazy
+        field reads only those (an in-memory one is indexed as it is)."""
+        if isinstance(arr, np.ndarray):
+            return arr, k0, k1
+        ks, inv = np.unique(np.concatenate([k0.ravel(), k1.ravel()]), return_inverse=True)
+        sub = np.stack([arr.frame(int(k)) for k in ks])
+        inv = inv.reshape(2, -1)
+        return sub, inv[0].reshape(k0.shape), inv[1].reshape(k1.shape)
+
     def sample(self, x: Any, y: Any, t: Any) -> tuple[np.ndarray, np.ndarray]:
         """Velocity (u, v) at points: bilinear between cell centres, linear between frames.
 
@@ -87,8 +114,9 @@ class FlowField:
         k0, k1, w = self._time_weights(t)
         out = []
         for arr in (self.u, self.v):
-            a0 = self._bilinear(arr, k0, x, y)
-            a1 = self._bilinear(arr, k1, x, y)
+            sub, j0, j1 = self._frames_at(arr, k0, k1)
+            a0 = self._bilinear(sub, j0, x, y)
+            a1 = self._bilinear(sub, j1, x, y)
             out.append((1 - w) * a0 + w * a1)
         g = self.grid
         inside = (x >= g.x0) & (x <= g.x0 + g.nx * g.resolution) & (y >= g.y0) & (y <= g.y0 + g.ny * g.resolution)
@@ -103,42 +131,93 @@ class FlowField:
     def at(self, t: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u, v, known) grids of the frame nearest ``t`` (default: the last frame)."""
         k = len(self.times) - 1 if t is None else self.frame_index(t)
+        return self.frame(k)
+
+    def frame(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(u, v, known) grids of frame ``k``."""
         return self.u[k], self.v[k], self.known[k]
+
+    def chunks(self) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        """(first frame, u, v, known) blocks ``(c, ny, nx)`` covering every frame in order: a
+        store's chunks (one decoded at a time), or the whole in-memory arrays."""
+        u, v, known = self.u, self.v, self.known
+        if isinstance(u, LazyFrames) and isinstance(v, LazyFrames) and isinstance(known, LazyFrames):
+            for (k0, bu), (_, bv), (_, bk) in zip(u.chunks(), v.chunks(), known.chunks(), strict=True):
+                yield k0, bu, bv, bk
+            return
+        yield 0, np.asarray(u), np.asarray(v), np.asarray(known)
+
+    def known_counts(self) -> np.ndarray:
+        """Known cells per frame, (T,) int64."""
+        if "known_count" in self.stats:
+            return self.stats["known_count"]
+        parts = [bk.reshape(len(bk), -1).sum(axis=1) for _, _, _, bk in self.chunks()]
+        return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
+
+    def moving_counts(self) -> np.ndarray:
+        """Known cells with a non-zero velocity per frame, (T,) int64."""
+        if "moving_count" in self.stats:
+            return self.stats["moving_count"]
+        parts = [(bk & ((bu != 0) | (bv != 0))).reshape(len(bk), -1).sum(axis=1) for _, bu, bv, bk in self.chunks()]
+        return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
+
+    def known_share(self) -> float:
+        """Share of known cells over every frame and cell (``known.mean()``)."""
+        size = len(self.times) * self.grid.nx * self.grid.ny
+        return float(self.known_counts().sum() / size) if size else float("nan")
 
     def mean(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Time average over the frames where each cell was known; (u, v, known-ever)."""
-        cnt = self.known.sum(axis=0)
+        if "mean_u" in self.stats:
+            return self.stats["mean_u"], self.stats["mean_v"], self.stats["known_ever"]
+        if isinstance(self.u, np.ndarray) and isinstance(self.v, np.ndarray) and isinstance(self.known, np.ndarray):
+            cnt = self.known.sum(axis=0)
+            su = (self.u * self.known).sum(axis=0)
+            sv = (self.v * self.known).sum(axis=0)
+        else:  # frame after frame: the same float32 sums as numpy's over axis 0
+            cnt = np.zeros(self.grid.shape, np.int64)
+            su = np.zeros(self.grid.shape, np.float32)
+            sv = np.zeros(self.grid.shape, np.float32)
+            for _, bu, bv, bk in self.chunks():
+                for k in range(len(bk)):
+                    su += bu[k] * bk[k]
+                    sv += bv[k] * bk[k]
+                    cnt += bk[k]
         with np.errstate(invalid="ignore", divide="ignore"):
-            u = np.where(cnt > 0, (self.u * self.known).sum(axis=0) / cnt, 0.0)
-            v = np.where(cnt > 0, (self.v * self.known).sum(axis=0) / cnt, 0.0)
+            u = np.where(cnt > 0, su / cnt, 0.0)
+            v = np.where(cnt > 0, sv / cnt, 0.0)
         return u.astype(np.float32), v.astype(np.float32), cnt > 0
 
     # -- storage ----------------------------------------------------------------------
     def save(self, path: str | Path) -> None:
-        """Write ``flow.npz`` atomically (float32, compressed)."""
-        write_npz_atomic(
-            path,
-            u=self.u.astype(np.float32),
-            v=self.v.astype(np.float32),
-            known=self.known.astype(bool),
-            times=np.asarray(self.times, dtype=np.float64),
-            model=np.array(self.model),
-            meta_json=np.array(json.dumps(self.meta, default=str)),
-            **self.grid.to_arrays(),
-        )
+        """Write ``flow.npz`` atomically as a chunked store (float32, compressed)."""
+        writer = FlowWriter(path, self.grid)
+        try:
+            for _, bu, bv, bk in self.chunks():
+                writer.add_block(bu, bv, bk)
+        except BaseException:
+            writer.abort()
+            raise
+        writer.finish(np.asarray(self.times, dtype=np.float64), self.model, self.meta)
 
     @classmethod
     def load(cls, path: str | Path) -> FlowField:
-        """Read a ``flow.npz`` written by :meth:`save`."""
-        from ..schema import VisibilityMap
+        """Read a ``flow.npz``: a chunked store lazily, an old single-array one whole."""
+        path = Path(path)
+        if is_chunked(path):
+            store = FlowStore(path)
+            try:
+                return cls(store.grid, store.times, LazyFrames(store, "u"), LazyFrames(store, "v"),
+                           LazyFrames(store, "known"), store.model, store.meta, store.stats)
+            except (ValueError, TypeError) as exc:
+                raise BadInputError(f"inconsistent flow field: {exc}", path) from None
         from ..session import load_npz
 
-        path = Path(path)
         d = load_npz(path, "flow field")
         missing = {"u", "v", "known", "times", "grid_origin", "grid_resolution", "grid_shape"} - set(d)
         if missing:
             raise BadInputError(f"flow field lacks {', '.join(sorted(missing))}", path)
-        _check_geometry(d, path, VisibilityMap)
+        _check_geometry(d, path)
         try:
             return cls(
                 Grid.from_arrays(d),
@@ -153,12 +232,8 @@ class FlowField:
             raise BadInputError(f"inconsistent flow field: {exc}", path) from None
 
 
-#: m/s: a stored flow faster than this is damage, not a crowd
-MAX_FLOW_SPEED_MPS = 100.0
-
-
-def _check_geometry(d: dict[str, np.ndarray], path: Path, vis: Any) -> None:
-    """Grid, times and velocities of a flow.npz as fipp writes them, else BadInputError naming the array."""
+def check_grid(d: dict[str, np.ndarray], path: Path) -> None:
+    """Grid and times of a flow store as fipp writes them, else BadInputError naming the array."""
     origin = np.asarray(d["grid_origin"]).reshape(-1)
     res = np.asarray(d["grid_resolution"]).reshape(-1)
     shape = np.asarray(d["grid_shape"]).reshape(-1)
@@ -171,6 +246,13 @@ def _check_geometry(d: dict[str, np.ndarray], path: Path, vis: Any) -> None:
     times = np.asarray(d["times"])
     if times.dtype.kind not in "fiu" or times.ndim != 1 or not np.isfinite(times.astype(float)).all():
         raise BadInputError("times: expected finite numbers", path)
+
+
+def _check_geometry(d: dict[str, np.ndarray], path: Path) -> None:
+    """Grid, times and velocities of an old flow.npz as fipp wrote them, else BadInputError naming the array."""
+    check_grid(d, path)
+    times = np.asarray(d["times"])
+    shape = np.asarray(d["grid_shape"]).reshape(-1)
     want = (len(times), int(shape[0]), int(shape[1]))
     for name in ("u", "v", "known"):
         arr = np.asarray(d[name])

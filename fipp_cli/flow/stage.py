@@ -1,4 +1,4 @@
-"""The extract stage: a session's tracks (and visibility map) -> ``flow.npz`` and its figures."""
+"""The extract stage: a session's tracks (and visibility map) -> ``flow.npz`` (a chunked store) and its figures."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import Any
 
 from .. import layout
 from ..stages import StageContext, StageOutput
-from .extract import extract, write_flow
+from .extract import extract
 from .field import FlowField
 
 
@@ -29,7 +29,7 @@ def flow_summary(field: FlowField, radius_m: float) -> dict[str, Any]:
         "grid_shape": [g.ny, g.nx],
         "resolution_m": g.resolution,
         "radius_m": radius_m,
-        "known_share": round(float(field.known.mean()), 4) if field.known.size else 0.0,
+        "known_share": round(field.known_share(), 4) if len(field.times) else 0.0,
         "config": field.meta.get("extract", {}),
     }
 
@@ -37,8 +37,7 @@ def flow_summary(field: FlowField, radius_m: float) -> dict[str, Any]:
 def compute(ctx: StageContext) -> StageOutput:
     """Extract the field, write flow.npz (and flow_frame.png, flow_mean.png); result: the field."""
     request = ctx.params if isinstance(ctx.params, ExtractRequest) else ExtractRequest()
-    field = extract(ctx.session, ctx.cfg, ctx.progress)
-    write_flow(ctx.session, field)
+    field = extract(ctx.session, ctx.cfg, ctx.progress, dest=ctx.session.file(layout.FLOW))  # streamed to disk
     ctx.shared["field"] = field
     outputs = [layout.FLOW]
     if request.figures:

@@ -156,7 +156,7 @@ def busiest_time(field: FlowField) -> float:
     """The time of the field frame with the most known cells (the frame ``auto_query`` plans on)."""
     if len(field.times) == 0:
         raise BadInputError("flow field has no frames")
-    k = int(np.argmax(field.known.reshape(len(field.times), -1).sum(axis=1)))
+    k = int(np.argmax(field.known_counts()))
     return float(field.times[k])
 
 
@@ -271,7 +271,7 @@ def auto_query(field: FlowField, visibility: VisibilityMap | None, cfg: FippConf
     if length < rc.query_min_length_m:
         raise UsageError(f"the crossing of the dominant flow is only {length:.2f} m long (report.query_min_length_m "
                          f"= {rc.query_min_length_m:g}); give --start X,Y and --goal X,Y", where)
-    k = int(np.argmax(field.known.reshape(len(field.times), -1).sum(axis=1)))
+    k = int(np.argmax(field.known_counts()))
     angle = float(np.degrees(np.arctan2(d[1], d[0])))
     detail = {"flow_direction_deg": round(angle, 3), "flow_centroid": [round(float(c[0]), 4), round(float(c[1]), 4)],
               "flow_cells": int(moving.sum()), "frame": k}

@@ -293,7 +293,7 @@ def _flow_part(flow: FlowField | None) -> _Part:
         "flow.grid_nx": grid.nx,
         "flow.grid_ny": grid.ny,
         "flow.resolution_m": _num(grid.resolution),
-        "flow.known_share": _num(flow.known.mean()),
+        "flow.known_share": _num(flow.known_share()),
         "flow.known_ever_share": _num(ever.mean()),
         "flow.mean_speed_mps": _num(speed[ever].mean()) if ever.any() else None,
         "flow.p90_speed_mps": _num(np.percentile(speed[ever], 90)) if ever.any() else None,

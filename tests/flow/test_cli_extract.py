@@ -41,7 +41,8 @@ def test_extract_table_ingests_first_and_draws(tmp_path: Path) -> None:
     for p in out["figures"]:
         assert Path(p).stat().st_size > 1000
     with np.load(out["output"], allow_pickle=False) as z:  # plain numpy reads it
-        assert z["u"].dtype == np.float32 and z["times"].shape[0] == out["frames"]
+        assert z["u_00000"].dtype == np.float32 and z["times"].shape[0] == out["frames"]  # chunks of frames
+        assert z["known_count"].shape == z["times"].shape
 
 
 def assert_one_line_error(res: Result, exit_code: int, *parts: str) -> None:

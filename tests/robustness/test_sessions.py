@@ -66,7 +66,8 @@ def _npz_of(kind: str, path: Path) -> None:
     elif kind == "huge-u":
         with np.load(path) as z:
             d = {k: z[k] for k in z.files}
-        d["u"] = np.full_like(d["u"], 1e30)
+        key = "u" if "u" in d else "u_00000"  # an old flow.npz, or the first chunk of a chunked one
+        d[key] = np.full_like(d[key], 1e30)
         np.savez(path, **d)
 
 
@@ -77,7 +78,7 @@ def test_a_tampered_flow_npz_is_refused_by_report_and_recomputed_by_plan(session
     assert_refused(fipp("report", session), flow, "changed since extract")
     _npz_of(kind, flow)
     with pytest.raises(BadInputError) as err:  # read directly: still a clear refusal, never unpickled
-        FlowField.load(flow)
+        FlowField.load(flow).frame(0)  # (a chunk is checked when first read)
     assert str(flow) in str(err.value) and "allow_pickle" not in str(err.value)
 
 

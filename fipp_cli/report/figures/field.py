@@ -76,8 +76,7 @@ def field_figures(field: FlowField, out_dir: str | Path, frame: int | None = Non
     and ``flow_mean.png`` (time average) into ``out_dir``; return their paths."""
     out_dir = Path(out_dir)
     if frame is None and len(field.times):
-        moving = field.known & ((field.u != 0) | (field.v != 0))
-        frame = int(np.argmax(moving.reshape(len(field.times), -1).sum(axis=1)))
+        frame = int(np.argmax(field.moving_counts()))
     paths = []
     for name, fr in ((layout.FLOW_FRAME_PNG, frame), (layout.FLOW_MEAN_PNG, None)):
         fig, ax = plt.subplots(figsize=(7, 6))
