@@ -11,7 +11,7 @@ from ..config.simulate import SCENARIOS
 from ..errors import UsageError
 from ..recordings.tables import TABLE_FORMATS
 from ..recordings.writers import CONTAINER_FORMATS
-from .common import OptionTable, config_option, configure, echo_json, json_option, progress_bar
+from .common import OptionTable, config_option, configure, default, echo_json, json_option, progress_bar
 
 #: option -> setting
 SETTINGS: OptionTable = {
@@ -52,14 +52,19 @@ SETTINGS: OptionTable = {
     help="replay: seconds between consecutive frame numbers of the table (needed for ETH/UCY, e.g. 0.4).",
 )
 @click.option(
-    "--start", type=float, default=None, help="replay: seconds after the table's first time to start at (default 0)."
+    "--start",
+    type=float,
+    default=None,
+    help=f"replay: seconds after the table's first time to start at (default {default('simulate.replay.start_s')}).",
 )
-@click.option("--duration", type=float, default=None, help="Seconds to simulate (default 30).")
+@click.option(
+    "--duration", type=float, default=None, help=f"Seconds to simulate (default {default('simulate.duration_s')})."
+)
 @click.option(
     "--rate",
     type=float,
     default=None,
-    help="Frames per second: LiDAR revolutions, tf, tracks, ground truth (default 10).",
+    help=f"Frames per second: LiDAR revolutions, tf, tracks, ground truth (default {default('simulate.rate_hz')}).",
 )
 @click.option(
     "--cloud-rate",
@@ -68,13 +73,16 @@ SETTINGS: OptionTable = {
     help="Point clouds written per second (default: every frame). The tracker still sees every frame.",
 )
 @click.option(
-    "--pedestrians", type=int, default=None, help="Generated scenarios: people in the area at any time (default 40)."
+    "--pedestrians",
+    type=int,
+    default=None,
+    help=f"Generated scenarios: people in the area at any time (default {default('simulate.crowd.pedestrians')}).",
 )
 @click.option(
     "--seed",
     type=int,
     default=None,
-    help="Random seed; the same seed and settings give the same recording (default 0).",
+    help=f"Random seed; the same seed and settings give the same recording (default {default('simulate.seed')}).",
 )
 @click.option(
     "--lidar",
@@ -83,9 +91,18 @@ SETTINGS: OptionTable = {
     help="vlp16: 16 rings over -15..+15 deg; none: no clouds, tracks of everyone within range.",
 )
 @click.option(
-    "--azimuth-step", type=float, default=None, help="Degrees between LiDAR columns (default 0.2, VLP-16 at 10 Hz)."
+    "--azimuth-step",
+    type=float,
+    default=None,
+    help=f"Degrees between LiDAR columns (default {default('simulate.lidar.azimuth_step_deg')}, VLP-16 at 10 Hz).",
 )
-@click.option("--range", "max_range", type=float, default=None, help="Maximum LiDAR range in metres (default 100).")
+@click.option(
+    "--range",
+    "max_range",
+    type=float,
+    default=None,
+    help=f"Maximum LiDAR range in metres (default {default('simulate.lidar.max_range_m')}).",
+)
 @click.option(
     "--robot",
     type=click.Choice(["static", "moving"]),
@@ -106,9 +123,12 @@ SETTINGS: OptionTable = {
     help="Container (default bag): bag = ROS1 LZ4 bag, ros2 = ROS2 bag folder with mcap storage, "
     "ros2-sqlite3, mcap = bare MCAP (cdr), mcap-ros1 = bare MCAP (ros1 encoding).",
 )
-@click.option("--raw", is_flag=True,
-              help="A raw-LiDAR recording: every scan, no tracker output (clouds, tf and ground truth only); "
-                   "fipp ingest then detects and tracks the people itself.")
+@click.option(
+    "--raw",
+    is_flag=True,
+    help="A raw-LiDAR recording: every scan, no tracker output (clouds, tf and ground truth only); "
+    "fipp ingest then detects and tracks the people itself.",
+)
 @config_option
 @json_option
 def command(output: str, config_path: str | None, as_json: bool, **options: Any) -> None:
