@@ -44,8 +44,9 @@ def load(config_path: str | None) -> FippConfig:
 OptionTable = Mapping[str, "str | tuple[str, Callable[[Any], Any]]"]
 
 
-def configure(config_path: str | None, table: OptionTable, values: Mapping[str, Any]) -> FippConfig:
-    """Defaults, the --config file, then every option of ``table`` that was given (not None)."""
+def configure(config_path: str | None, table: OptionTable, values: Mapping[str, Any],
+              base: FippConfig | None = None) -> FippConfig:
+    """Defaults (or ``base``), the --config file, then every option of ``table`` that was given (not None)."""
     changes: dict[str, Any] = {}
     for option, target in table.items():
         value = values.get(option)
@@ -61,7 +62,7 @@ def configure(config_path: str | None, table: OptionTable, values: Mapping[str, 
         for part in parents:
             node = node.setdefault(part, {})
         node[leaf] = value
-    cfg = load(config_path)
+    cfg = base if base is not None and config_path is None else load(config_path)
     return config_from_dict(changes, cfg) if changes else cfg
 
 

@@ -5,8 +5,11 @@ from __future__ import annotations
 import click
 
 from ..errors import BadInputError
-from .common import config_option, echo_json, json_option, load, stage_bars
+from .common import OptionTable, config_option, configure, echo_json, json_option, stage_bars
 from .render import report_lines
+
+#: option -> setting
+SETTINGS: OptionTable = {"no_mcap": ("report.mcap", lambda flag: False if flag else None)}
 
 
 @click.command("report")
@@ -32,7 +35,6 @@ def command(session_dir: str, no_mcap: bool, config_path: str | None, as_json: b
     else the one the session's latest stage recorded. Stages that did not run are reported
     as missing. See docs/report.md.
     """
-    from ..config import replace_path
     from ..pipeline import run_stages
     from ..report.metrics import recorded_config
     from ..report.stage import ReportRequest
@@ -42,12 +44,11 @@ def command(session_dir: str, no_mcap: bool, config_path: str | None, as_json: b
     if not session.exists():
         raise BadInputError("not a fipp session (no session.json); run 'fipp run' or 'fipp ingest' first", session_dir)
     if config_path:
-        cfg, source = load(config_path), f"--config {config_path}"
+        recorded, source = None, f"--config {config_path}"
     else:
-        cfg, source = recorded_config(session)
+        recorded, source = recorded_config(session)
         source = f"as recorded in {source}" if source != "defaults" else "the defaults (no stage recorded one)"
-    if no_mcap:
-        cfg = replace_path(cfg, "report.mcap", False)
+    cfg = configure(config_path, SETTINGS, locals(), base=recorded)
     res = run_stages(session, cfg, until="report", upstream=False, force={"report"},
                      params={"report": ReportRequest(source)}, bars=stage_bars(not as_json))
     out = {k: str(v) for k, v in res.outputs["report"].result.items()}
