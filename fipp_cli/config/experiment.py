@@ -42,9 +42,9 @@ class ExperimentConfig:
     flow_resolution_m: float = 0.25
     lookahead_m: float = 1.0
     safety_horizon_s: float = 1.0
-    social_weight: float = 0.0
+    social_weight: float = 3.0
     social_sigma_m: float = 0.6
-    social_horizon_s: float = 0.0
+    social_horizon_s: float = 1.0
     time_frame_s: float = 1.0
     time_horizon_s: float = 8.0
     workers: int = 0
