@@ -8,7 +8,9 @@ runs one fipp command on it and is classified:
 - ``salvaged``: exit 0 and a ``fipp: warning:`` line (something was dropped, sorted or salvaged);
 - ``unaffected``: exit 0, no warning, and the result equals the undamaged input's;
 - the failures: ``internal`` (exit 3 or a Python exception), ``unclear`` (a refusal that is not one
-  line naming the file), ``silent`` (exit 0, no word, a result that differs), ``hang`` (campaign only).
+  line naming the file), ``silent`` (exit 0, no word, tracks that differ), ``hang`` (campaign only);
+- ``silent-clouds``: exit 0, no word, the tracks unaffected but the visibility map moved (a damaged
+  point-cloud payload in a ROS1 bag, which carries no checksum: docs/robustness.md).
 """
 
 from __future__ import annotations
@@ -53,12 +55,18 @@ def classify(r: Result, damaged: Path, out: Path | None, reference: Path | None)
         return "salvaged"
     if out is None or reference is None:
         return "unaffected"
-    return "unaffected" if _same_session(out, reference) else "silent"
+    if not _same_tracks(out, reference):
+        return "silent"
+    return "unaffected" if _same_session(out, reference) else "silent-clouds"
+
+
+def _same_tracks(a: Path, b: Path) -> bool:
+    ta, tb = pd.read_parquet(a / "tracks.parquet"), pd.read_parquet(b / "tracks.parquet")
+    return ta.shape == tb.shape and bool(np.allclose(ta.to_numpy(float), tb.to_numpy(float), equal_nan=True))
 
 
 def _same_session(a: Path, b: Path) -> bool:
-    ta, tb = pd.read_parquet(a / "tracks.parquet"), pd.read_parquet(b / "tracks.parquet")
-    if ta.shape != tb.shape or not np.allclose(ta.to_numpy(float), tb.to_numpy(float), equal_nan=True):
+    if not _same_tracks(a, b):
         return False
     va, vb = a / "visibility.npz", b / "visibility.npz"
     if va.is_file() != vb.is_file():

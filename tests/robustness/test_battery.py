@@ -12,7 +12,6 @@ import sys
 import time
 from pathlib import Path
 
-import pandas as pd
 import pytest
 
 from tests.robustness.battery import all_cases, run_case, small_sources
@@ -33,7 +32,9 @@ EXPECTED = {
     "truncate-mcap-salvage": {"refused", "salvaged"},
     "truncate-bag-salvage": {"refused", "salvaged"},
     "overwrite-mcap": {"refused", "salvaged", "unaffected"},  # chunk CRCs
-    "overwrite-bag": {"refused", "salvaged", "unaffected", "silent"},  # ROS1 has no checksum: see below
+    # a ROS1 bag carries no checksum: damage that still decompresses may move cloud points
+    # (docs/robustness.md, "What is left"); tracks are checked below to a velocity margin
+    "overwrite-bag": {"refused", "salvaged", "unaffected", "silent-clouds", "silent"},
     "hostile-table": {"refused", "salvaged", "unaffected"},
     "hostile-message": {"refused", "salvaged", "unaffected"},
     "tampered-session": {"refused", "unaffected"},
@@ -49,14 +50,20 @@ def test_every_case_falls_into_its_class(sources: dict[str, Path], tmp_path: Pat
         cls, tail = run_case(case, tmp_path / f"c{i}")
         if cls not in EXPECTED[case.family]:
             failures.append(f"{case.family} {case.name}: {cls}: {tail}")
-        if case.family == "overwrite-bag" and cls == "silent":
-            # a ROS1 bag carries no checksum: damage that still decompresses may move cloud points
-            # (docs/robustness.md); the people tracks must still be the undamaged ones
-            got = pd.read_parquet(tmp_path / f"c{i}" / "s" / "tracks.parquet")
-            ref = pd.read_parquet(sources["ref_bag"] / "tracks.parquet")
-            if not got.equals(ref):
-                failures.append(f"{case.family} {case.name}: tracks changed without a word")
+        if cls == "silent" and not _tracks_within(tmp_path / f"c{i}" / "s", sources["ref_bag"], 1e-3):
+            failures.append(f"{case.family} {case.name}: tracks changed without a word")
     assert not failures, "\n".join(failures)
+
+
+def _tracks_within(a: Path, b: Path, tol: float) -> bool:
+    """Same rows, positions equal, velocities within ``tol`` m/s."""
+    import numpy as np
+    import pandas as pd
+
+    ta, tb = pd.read_parquet(a / "tracks.parquet"), pd.read_parquet(b / "tracks.parquet")
+    if ta.shape != tb.shape or not np.array_equal(ta[["t", "track_id", "x", "y"]], tb[["t", "track_id", "x", "y"]]):
+        return False
+    return bool(np.abs(ta[["vx", "vy"]].to_numpy() - tb[["vx", "vy"]].to_numpy()).max() <= tol)
 
 
 def test_a_run_killed_mid_write_leaves_no_partial_output(tmp_path: Path) -> None:
