@@ -12,7 +12,9 @@ import hashlib
 import io
 import json
 import os
+import re
 import shutil
+import socket
 import tempfile
 import zipfile
 from collections.abc import Iterator
@@ -27,13 +29,56 @@ from .errors import BadInputError
 from .schema import SessionInfo, StageRecord, VisibilityMap
 from .tracks import Tracks, validate_table
 
+_TMP_OWNER = re.compile(re.escape(layout.TMP_PREFIX) + r"(\d+)@([^~/]+)~")
+
+
+def tmp_prefix(name: str) -> str:
+    """The prefix of a temporary file or folder for ``name``: it names the process that owns it
+    (``.fipp-tmp-<pid>@<host>~<name>.``), so a later run can tell a temporary left by a killed
+    run from one a running process is still writing."""
+    return f"{layout.TMP_PREFIX}{os.getpid()}@{socket.gethostname()}~{name}."
+
+
+def sweep_stale_temporaries(folder: str | Path) -> list[Path]:
+    """Remove the temporaries in ``folder`` whose owning process (on this host) no longer runs
+    (left by a run killed with SIGKILL or a power loss); return what was removed. Temporaries of
+    live processes, of other hosts (a shared file system) and anything else are left alone."""
+    folder = Path(folder)
+    removed: list[Path] = []
+    if not folder.is_dir():
+        return removed
+    host = socket.gethostname()
+    for entry in folder.iterdir():
+        m = _TMP_OWNER.match(entry.name)
+        if m is None or m.group(2) != host or _alive(int(m.group(1))):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            with contextlib.suppress(FileNotFoundError):
+                entry.unlink()
+        removed.append(entry)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
 
 @contextlib.contextmanager
 def atomic_path(dest: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``dest``; rename it onto ``dest`` only on success."""
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f"{layout.TMP_PREFIX}{dest.name}.", dir=dest.parent)
+    fd, tmp = tempfile.mkstemp(prefix=tmp_prefix(dest.name), dir=dest.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -103,7 +148,7 @@ def staged_dir(dest: str | Path) -> Iterator[Path]:
     """
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f"{layout.TMP_PREFIX}{dest.name}.", dir=dest.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=tmp_prefix(dest.name), dir=dest.parent))
     try:
         yield tmp
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700

@@ -14,11 +14,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .. import layout
+from .. import layout, notices
 from ..config import FippConfig
 from ..errors import BadInputError, FippError
 from ..schema import StageRecord
-from ..session import Session, file_hash
+from ..session import Session, file_hash, sweep_stale_temporaries
 from ..stages import Progress, Stage, StageContext, StageOutput, digest, plan_until, settings_hash, stage
 
 StageBars = Callable[[str], "contextlib.AbstractContextManager[Progress]"]
@@ -176,6 +176,9 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
     bars = bars or _no_bar
     emit = events or (lambda event: None)
     session, source = _resolve(target, out)
+    for folder in {session.path, session.path.parent}:  # temporaries of runs killed before they could clean up
+        for stale in sweep_stale_temporaries(folder):
+            notices.warn(f"removed {stale.name}, left by a killed run", folder)
     shared: dict[str, Any] = {}
     runs: list[StageRun] = []
     outputs: dict[str, StageOutput] = {}
