@@ -40,11 +40,17 @@ SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker"}
               help="Where people come from (default auto: tracker output, else detected in clouds or scans; "
                    "see fipp ingest --help).")
 @click.option("--check", is_flag=True, help="Exit 1 when a recording fails the validation check (after the report).")
+@click.option("--workers", type=int, default=1, show_default=True, metavar="N",
+              help="Run the recordings N at a time on a local Dask cluster (N worker processes; 1: one after the "
+                   "other in this process).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run the recordings on an existing Dask cluster (e.g. tcp://host:8786, started with "
+                   "'dask scheduler' and 'dask worker ADDRESS'); inputs and -o OUT on a file system the workers share.")
 @config_option
 @json_option
 def command(recordings: tuple[str, ...], out: str | None, start: str | None, goal: str | None, t: float | None,
-            fmt: str | None, dt: float | None, tracker: str | None, check: bool, config_path: str | None,
-            as_json: bool) -> None:
+            fmt: str | None, dt: float | None, tracker: str | None, check: bool, workers: int, scheduler: str | None,
+            config_path: str | None, as_json: bool) -> None:
     """Ingest, extract, validate, plan and report every RECORDING.
 
     RECORDING is a recording (ROS1 bag, MCAP, ROS2 bag folder, trajectory table), a session,
@@ -62,6 +68,11 @@ def command(recordings: tuple[str, ...], out: str | None, start: str | None, goa
     validate or plan stage that cannot run (no track long enough, no flow to cross, no
     path) is shown in the report and makes the command exit 2 after writing it.
 
+    With --workers N (N > 1) the recordings run N at a time on a local Dask cluster, with
+    --scheduler on an existing one; the sessions are the same as a serial run's, a recording
+    that fails is listed (index.html, exit 2) and the others go on, and progress shows the
+    recordings done and running.
+
     Example: fipp run sample_data/single_flow.bag -o out/demo
     """
     from ..pipeline.batch import run_batch
@@ -74,13 +85,24 @@ def command(recordings: tuple[str, ...], out: str | None, start: str | None, goa
                       bars=lambda i: stage_bars(not as_json, prefix="  "),
                       events=lambda i, rec: _stage_printer(say, as_json),
                       on_recording=lambda i, n, rec, batch: say(f"[{i + 1}/{n}] {rec}" if batch else str(rec)),
-                      on_failure=lambda rec, exc: say(f"  failed: {exc}"))
+                      on_failure=lambda rec, exc: say(f"  failed: {exc}"),
+                      workers=workers, scheduler=scheduler, on_progress=_progress_printer(say))
     if as_json:
         echo_json(batch.summary())
     else:
         for line in batch_lines(batch):
             click.echo(line)
     batch.raise_for_failures(check)
+
+
+def _progress_printer(say: Callable[[str], None]) -> Callable[..., None]:
+    """One line on stderr per recording finished on the cluster: done and running counts."""
+
+    def progress(done: int, running: int, total: int, rec: Any, error: Any) -> None:
+        what = "ok" if error is None else f"failed: {error}"
+        say(f"[{done}/{total} done, {running} running] {rec}: {what}")
+
+    return progress
 
 
 def _say(quiet: bool) -> Callable[[str], None]:

@@ -1,7 +1,11 @@
 """``fipp run`` over many recordings: which recordings, where each session goes, the index page.
 
 ``run_batch`` runs the whole job on every recording, one session each; a recording that
-fails is recorded and does not stop the others.
+fails is recorded and does not stop the others. With ``workers > 1`` the recordings run on a
+local Dask cluster (``dask.distributed.LocalCluster``, one process per worker), with
+``scheduler`` on an existing one (``dask scheduler`` / ``dask worker``; inputs and outputs on
+a file system the workers share): each worker runs ``fipp_cli.pipeline.run`` on one
+recording at a time, exactly as the serial loop does, so the sessions are the same.
 """
 
 from __future__ import annotations
@@ -103,19 +107,32 @@ class BatchResult:
                                    "check: " + ", ".join(str(r.session.path) for r in failed_check))
 
 
+#: progress of a distributed batch: (recordings done, running, total, the recording just finished, its error)
+BatchProgress = Callable[[int, int, int, Path, "FippError | None"], None]
+
+
 def run_batch(recordings: tuple[str, ...], out: str | Path | None, cfg: FippConfig,
               start: tuple[float, float] | None = None, goal: tuple[float, float] | None = None,
               t: float | None = None, fmt: str | None = None,
               bars: Callable[[int], StageBars] | None = None,
               events: Callable[[int, Path], StageEvents] | None = None,
               on_recording: Callable[[int, int, Path, bool], None] | None = None,
-              on_failure: Callable[[Path, FippError], None] | None = None) -> BatchResult:
+              on_failure: Callable[[Path, FippError], None] | None = None,
+              workers: int = 1, scheduler: str | None = None,
+              on_progress: BatchProgress | None = None) -> BatchResult:
     """The whole job on every recording: one session each (``OUT/<name>/`` and ``OUT/index.html``
     for a batch). ``bars(i)``/``events(i, recording)`` give recording ``i``'s progress bars and
     event sink; ``on_recording(i, n, path, is_batch)`` is told when recording ``i`` of ``n`` starts,
-    ``on_failure(path, error)`` when one fails as a whole."""
+    ``on_failure(path, error)`` when one fails as a whole.
+
+    ``workers > 1`` runs the recordings on a local Dask cluster of that many worker processes,
+    ``scheduler`` (an address) on an existing Dask cluster; then ``on_progress(done, running,
+    total, recording, error)`` is told as each recording finishes (stage bars and events stay
+    on the workers)."""
     from . import run
 
+    if workers < 1:
+        raise UsageError(f"--workers must be at least 1, not {workers}")
     if (start is None) != (goal is None):
         raise UsageError("give both --start and --goal, or neither (automatic query)")
     paths, is_batch = expand_inputs(recordings)
@@ -125,6 +142,25 @@ def run_batch(recordings: tuple[str, ...], out: str | Path | None, cfg: FippConf
                                else [Path(out) if out is not None else None])
     results: list[RunResult] = []
     failures: list[tuple[Path, FippError]] = []
+    if workers > 1 or scheduler is not None:
+        from .distributed import run_distributed
+
+        done = run_distributed(paths, outs, cfg, start, goal, t, fmt, workers, scheduler, on_progress)
+        for rec, item in zip(paths, done, strict=True):
+            if isinstance(item, FippError):
+                if not is_batch:
+                    raise item
+                failures.append((rec, item))
+                if on_failure is not None:
+                    on_failure(rec, item)
+                continue
+            results.append(item)
+            for stage, stage_error in item.errors:
+                failures.append((rec, type(stage_error)(f"{stage}: {stage_error.message}", stage_error.path)))
+        failed = [(rec, e) for rec, e in zip(paths, done, strict=True) if isinstance(e, FippError)]
+        index = write_index(Path(out), results, failed) if is_batch and out is not None else None
+        return BatchResult(tuple(paths), tuple(results), tuple(failures), index, is_batch)
+    whole: list[tuple[Path, FippError]] = []  # recordings that failed as a whole (no report)
     for i, (rec, dest) in enumerate(zip(paths, outs, strict=False)):
         if on_recording is not None:
             on_recording(i, len(paths), rec, is_batch)
@@ -135,21 +171,26 @@ def run_batch(recordings: tuple[str, ...], out: str | Path | None, cfg: FippConf
             if not is_batch:
                 raise
             failures.append((rec, exc))
+            whole.append((rec, exc))
             if on_failure is not None:
                 on_failure(rec, exc)
             continue
         results.append(res)
         for stage, stage_error in res.errors:  # the report was written; the recording still counts as failed
             failures.append((rec, type(stage_error)(f"{stage}: {stage_error.message}", stage_error.path)))
-    index = write_index(Path(out), results) if is_batch and results and out is not None else None
+    index = write_index(Path(out), results, whole) if is_batch and out is not None else None
     return BatchResult(tuple(paths), tuple(results), tuple(failures), index, is_batch)
 
 
-def write_index(out: Path, results: list[RunResult]) -> Path:
-    """OUT/index.html linking every recording's report, with its main metrics."""
+def write_index(out: Path, results: list[RunResult],
+                failures: list[tuple[Path, FippError]] | None = None) -> Path:
+    """OUT/index.html linking every recording's report, with its main metrics, and a row per
+    recording of ``failures`` (those that failed as a whole: no report) with its error."""
     from ..report.html import write_index as write_index_html
 
-    entries = []
+    entries: list[dict[str, Any]] = []
+    for rec, exc in failures or []:
+        entries.append({"name": rec.name, "report": None, "metrics": {}, "labels": {}, "error": str(exc)})
     for r in results:
         m = r.session.file(layout.METRICS)
         doc: dict[str, Any] = {}
@@ -160,4 +201,5 @@ def write_index(out: Path, results: list[RunResult]) -> Path:
                 doc = {}
         entries.append({"name": doc.get("recording", r.session.path.name), "report": r.session.file(layout.REPORT_HTML),
                         "metrics": doc.get("metrics", {}), "labels": doc.get("labels", {})})
-    return write_index_html(entries, out / layout.INDEX_HTML)
+    failed = entries[:len(entries) - len(results)]
+    return write_index_html(entries[len(failed):] + failed, out / layout.INDEX_HTML)

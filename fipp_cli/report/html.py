@@ -125,6 +125,10 @@ def write_index(entries: Sequence[dict[str, Any]], dest: str | Path) -> Path:
     dest = Path(dest)
     rows = []
     for e in entries:
+        if e.get("error"):  # a recording that failed as a whole: no report to link
+            rows.append(f'<tr><td>{html.escape(e["name"])}</td><td colspan="8"><span class="badge fail">FAILED</span> '
+                        f'{html.escape(str(e["error"]))}</td></tr>')
+            continue
         m, lab = e.get("metrics") or {}, e.get("labels") or {}
         main = lab.get("plan.main", "")
         link = os.path.relpath(e["report"], dest.parent) if e.get("report") else ""
