@@ -7,10 +7,11 @@ import shutil
 from pathlib import Path
 
 import numpy as np
-from click.testing import CliRunner, Result
+from click.testing import CliRunner
 
 from fipp_cli.cli.main import cli
 from fipp_cli.flow.field import FlowField
+from tests.cliutil import assert_one_line_error
 
 from .conftest import DATA
 
@@ -43,17 +44,6 @@ def test_extract_table_ingests_first_and_draws(tmp_path: Path) -> None:
     with np.load(out["output"], allow_pickle=False) as z:  # plain numpy reads it
         assert z["u_00000"].dtype == np.float32 and z["times"].shape[0] == out["frames"]  # chunks of frames
         assert z["known_count"].shape == z["times"].shape
-
-
-def assert_one_line_error(res: Result, exit_code: int, *parts: str) -> None:
-    """The command failed with ``exit_code``, printed nothing on stdout, and said why in one
-    stderr line holding every one of ``parts`` (the file and the cause)."""
-    assert res.exit_code == exit_code, res.output
-    assert res.stdout == ""
-    lines = res.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("fipp: error: "), res.stderr
-    for part in parts:
-        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
 
 
 def test_bad_option_is_exit_2(zara_session) -> None:

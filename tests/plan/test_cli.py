@@ -7,9 +7,10 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from click.testing import CliRunner, Result
+from click.testing import CliRunner
 
 from fipp_cli.cli.main import cli
+from tests.cliutil import assert_one_line_error
 
 KEYS = (
     "planner",
@@ -78,17 +79,6 @@ def test_other_planners_run(session: Path, planner: str) -> None:
     assert res.exit_code == 0, res.output
     assert json.loads(res.output)["planner"] == planner
     assert (session / "plan_policy.npz").is_file() == (planner == "lao")
-
-
-def assert_one_line_error(res: Result, exit_code: int, *parts: str) -> None:
-    """The command failed with ``exit_code``, printed nothing on stdout, and said why in one
-    stderr line holding every one of ``parts`` (the file and the cause)."""
-    assert res.exit_code == exit_code, res.output
-    assert res.stdout == ""
-    lines = res.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("fipp: error: "), res.stderr
-    for part in parts:
-        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
 
 
 def test_bad_queries_exit_2_with_the_cause(session: Path) -> None:

@@ -7,10 +7,11 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from click.testing import CliRunner, Result
+from click.testing import CliRunner
 
 from fipp_cli.cli.main import cli
 from fipp_cli.session import Session
+from tests.cliutil import assert_one_line_error
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -50,17 +51,6 @@ def test_fail_exits_1_after_writing_and_json_has_the_keys(session_dir: Path) -> 
     assert f["cases"] > 0 and all(f[k] is not None for k in ("flow_ade_m", "cvm_ade_m", "flow_fde_m", "cvm_fde_m"))
     assert (session_dir / "validation.parquet").is_file()
     assert "exceeds the threshold" in res.stderr
-
-
-def assert_one_line_error(res: Result, exit_code: int, *parts: str) -> None:
-    """The command failed with ``exit_code``, printed nothing on stdout, and said why in one
-    stderr line holding every one of ``parts`` (the file and the cause)."""
-    assert res.exit_code == exit_code, res.output
-    assert res.stdout == ""
-    lines = res.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("fipp: error: "), res.stderr
-    for part in parts:
-        assert part in lines[0], f"{part!r} not in {lines[0]!r}"
 
 
 def test_bad_input_exits_2(tmp_path: Path) -> None:
