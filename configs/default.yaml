@@ -113,13 +113,21 @@ extract:
   output_rate_hz: null        # Hz: store at most this many frames per second (the first stamp nearest each 1/rate slot); null = every track stamp
   max_output_frames: 20000    # refuse to store more frames than this (set output_rate_hz)
   max_output_mb: 2000.0       # MB: refuse fields larger than this in memory (frames x cells x 9 bytes); lower output_rate_hz or coarsen
+  dynamics_resolution_m: 1.0  # m: cell size of the map of dynamics (fipp_cli/flow/dynamics.py)
+  dynamics_bins: 8            # direction sectors per cell of the map (one mixture component each)
+  dynamics_tau_s: 600.0       # s: a map observation's weight decays as exp(-age / tau)
+  dynamics_min_speed_mps: 0.1 # m/s: slower observations count as still in the map
+  dynamics_beta_rad: 1.0      # rad: heading agreement kernel exp(-dtheta^2 / (2 beta^2)) of the map-of-dynamics predictor
+  dynamics_speed_pull: 0.0    # share of the heading pull also applied to the speed (0 = keep the own speed)
+  dynamics_prior_weight: 2.0  # observations: a map cell's confidence is W / (W + this)
+  dynamics_step_s: 0.4        # s: step of the map-of-dynamics predictor
 
 validate:
   threshold_m: 0.2            # m: the paper's check passes when the mean reconstruction error is at most this
   min_duration_s: 2.0         # s: tracks shorter than this are not validated
   integrator: rk4             # rk4 or rk2 (midpoint): how pedestrians are moved through the field
   max_step_s: 0.1             # s: longest integration step (frame gaps are split into substeps)
-  time_sampling: linear       # linear = interpolate between field frames (FlowField.sample); hold = latest frame at or before t
+  time_sampling: advect       # advect = between frames along the motion (fipp_cli/flow/advect.py); linear = at fixed points (FlowField.sample); hold = latest frame
   sampling: plain             # plain = unknown cells count as 0 m/s (FlowField.sample); normalised = only known cells contribute
   horizons_s: [4.8, 20.0]     # s: forecast horizons (ADE/FDE reported per horizon)
   forecast_stride_s: 4.0      # s between forecast origins t0
@@ -128,6 +136,11 @@ validate:
   blend_tau_s: 2.0            # s: blended predictor weighs the own velocity by exp(-lead/blend_tau_s), the flow by the rest
   loo_max_tracks: 0           # leave-one-out on at most this many tracks, evenly spread over the ids; 0 = every track
   figure_tracks: 40           # tracks drawn in the paths figure
+  worst_tracks: 10            # reconstructions listed (and drawn) as the worst tracks, with where they left the track
+  departure_m: 0.5            # m: a reconstruction has left its track from the stamp after which it stays farther than this
+  jump_speed_mps: 3.0         # m/s: a worst track with a faster step before it was left is labelled "jump"
+  gap_s: 1.0                  # s: ... one whose departure follows a gap between rows longer than this, "gap"
+  crowd_m: 1.0                # m: ... one with somebody this near when it was left, "crowd" (else "field")
   cliff_min_speed_mps: 0.05   # m/s: CLiFF comparison ignores cells where our mean flow is slower than this
 
 plan:

@@ -32,6 +32,7 @@ VALIDATION_PATHS_PNG = "validation_paths.png"
 VALIDATION_ERRORS_PNG = "validation_errors.png"
 VALIDATION_HORIZON_PNG = "validation_horizon.png"
 VALIDATION_CLIFF_PNG = "validation_cliff.png"
+VALIDATION_WORST_PNG = "validation_worst.png"
 
 PLAN_CSV = "plan.csv"
 PLAN_JSON = "plan.json"

@@ -35,6 +35,15 @@ class ExtractConfig:
     output_rate_hz: float | None = None
     max_output_frames: int = 20_000
     max_output_mb: float = 2000.0
+    # the map of dynamics (fipp_cli/flow/dynamics.py; docs/flow-model.md measures each)
+    dynamics_resolution_m: float = 1.0  # m: cell size of the map
+    dynamics_bins: int = 8  # direction sectors per cell (one mixture component each)
+    dynamics_tau_s: float = 600.0  # s: an observation's weight decays as exp(-age / tau)
+    dynamics_min_speed_mps: float = 0.1  # m/s: slower observations count as still (not in a direction)
+    dynamics_beta_rad: float = 1.0  # rad: width of the heading agreement exp(-dtheta^2 / (2 beta^2))
+    dynamics_speed_pull: float = 0.0  # share of the heading pull also applied to the speed (0 = keep the own speed)
+    dynamics_prior_weight: float = 2.0  # observations: a cell's confidence is W / (W + this)
+    dynamics_step_s: float = 0.4  # s: prediction step (the heading and speed are pulled once per step)
 
     def validate(self) -> None:
         """Raise ValueError on a setting out of range."""
@@ -66,3 +75,12 @@ class ExtractConfig:
             raise ValueError("max_output_frames must be >= 1")
         if self.max_output_mb <= 0:
             raise ValueError("max_output_mb must be > 0")
+        if not (self.dynamics_resolution_m > 0 and self.dynamics_tau_s > 0 and self.dynamics_beta_rad > 0
+                and self.dynamics_step_s > 0):
+            raise ValueError("dynamics_resolution_m, dynamics_tau_s, dynamics_beta_rad, dynamics_step_s must be > 0")
+        if not 1 <= self.dynamics_bins <= 360:
+            raise ValueError("dynamics_bins must be 1..360")
+        if not 0 <= self.dynamics_speed_pull <= 1:
+            raise ValueError("dynamics_speed_pull must be in [0, 1]")
+        if self.dynamics_min_speed_mps < 0 or self.dynamics_prior_weight < 0:
+            raise ValueError("dynamics_min_speed_mps and dynamics_prior_weight must be >= 0")

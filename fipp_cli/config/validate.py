@@ -18,7 +18,7 @@ class ValidateConfig:
     min_duration_s: float = 2.0
     integrator: Literal["rk4", "rk2"] = "rk4"
     max_step_s: float = 0.1
-    time_sampling: Literal["linear", "hold"] = "linear"
+    time_sampling: Literal["linear", "hold", "advect"] = "advect"
     sampling: Literal["plain", "normalised"] = "plain"
     horizons_s: tuple[float, ...] = (4.8, 20.0)
     forecast_stride_s: float = 4.0
@@ -27,6 +27,11 @@ class ValidateConfig:
     blend_tau_s: float = 2.0
     loo_max_tracks: int = 0
     figure_tracks: int = 40
+    worst_tracks: int = 10
+    departure_m: float = 0.5
+    jump_speed_mps: float = 3.0
+    gap_s: float = 1.0
+    crowd_m: float = 1.0
     cliff_min_speed_mps: float = 0.05
 
     def validate(self) -> None:
@@ -53,5 +58,9 @@ class ValidateConfig:
             raise ValueError("loo_max_tracks must be >= 0 (0 = every track)")
         if self.figure_tracks < 0:
             raise ValueError("figure_tracks must be >= 0")
+        if self.worst_tracks < 0:
+            raise ValueError("worst_tracks must be >= 0")
+        if not (self.departure_m > 0 and self.jump_speed_mps > 0 and self.gap_s > 0 and self.crowd_m >= 0):
+            raise ValueError("departure_m, jump_speed_mps and gap_s must be > 0, crowd_m >= 0")
         if self.cliff_min_speed_mps < 0:
             raise ValueError("cliff_min_speed_mps must be >= 0")

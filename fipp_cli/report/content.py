@@ -317,11 +317,27 @@ def _validation(data: ReportData) -> Section:
                 "displacement errors, all predictors on the same cases",
             )
         )
+    worst = [w for w in (val.get("worst_tracks") or []) if isinstance(w, dict)]
+    if worst:
+        s.tables.append(
+            Table(
+                ["track", "mean error", "final error", "left the track at", "where (x, y)", "largest gap",
+                 "fastest step", "nearest other", "cause"],
+                [[fmt(w.get("id")), fmt(w.get("error_m"), " m"), fmt(w.get("final_error_m"), " m"),
+                  fmt(w.get("left_at_s"), " s", 1),
+                  "n/a" if w.get("left_x_m") is None
+                  else f"{fmt(w.get('left_x_m'), '', 1)}, {fmt(w.get('left_y_m'), '', 1)}",
+                  fmt(w.get("largest_gap_s"), " s", 1), fmt(w.get("fastest_step_mps"), " m/s", 1),
+                  fmt(w.get("nearest_other_m"), " m", 2), str(w.get("cause", ""))] for w in worst],
+                "The worst reconstructions: where and when each left its track, and what the track shows there",
+            )
+        )
     captions = {
         layout.VALIDATION_PATHS_PNG: "Tracked (blue) and reconstructed (red) paths over the time-averaged field.",
         layout.VALIDATION_ERRORS_PNG: "Per-track mean errors: reconstruction and leave-one-out, with the threshold.",
         layout.VALIDATION_HORIZON_PNG: "Mean forecast error against lead time: flow, CVM and blend.",
         layout.VALIDATION_CLIFF_PNG: "CLiFF-map dominant directions against the mean flow.",
+        layout.VALIDATION_WORST_PNG: "The worst reconstructions and where each left its track.",
     }
     for name in val.get("figures") or []:
         if data.session.recorded(name):

@@ -13,6 +13,7 @@ from typing import Literal
 import numpy as np
 
 from ..errors import BadInputError
+from ..flow.advect import sample_advected
 from ..flow.field import FlowField
 
 #: ``velocity(p, t, idx) -> (m, 2)``: velocity of particles ``idx`` at positions ``p`` (m, 2), time ``t`` (s).
@@ -24,13 +25,14 @@ VelocityFn = Callable[[np.ndarray, float, np.ndarray], np.ndarray]
 MAX_SUBSTEPS = 2e7
 
 def field_velocity(
-    field: FlowField, time: Literal["linear", "hold"] = "linear",
+    field: FlowField, time: Literal["linear", "hold", "advect"] = "linear",
     sampling: Literal["plain", "normalised"] = "plain",
 ) -> VelocityFn:
     """The velocity function of a flow field (its ``sample``; 0 outside the grid).
 
     ``time="linear"`` interpolates linearly between frames (``FlowField.sample``);
-    ``"hold"`` uses the latest frame at or before ``t`` (a frame rules until the next one).
+    ``"hold"`` uses the latest frame at or before ``t`` (a frame rules until the next one);
+    ``"advect"`` interpolates between frames along the motion (``fipp_cli.flow.advect``).
     ``sampling="plain"`` mixes unknown cells in as 0 (``FlowField.sample``);
     ``"normalised"`` divides by the interpolated known share (normalised convolution), so
     only known cells contribute (0 where none is).
@@ -42,7 +44,10 @@ def field_velocity(
         if time == "hold" and len(times):
             k = max(int(np.searchsorted(times, t + 1e-12, side="right")) - 1, 0)
             t = float(times[k])
-        u, v = field.sample(p[:, 0], p[:, 1], t)
+        if time == "advect":
+            u, v = sample_advected(field, p[:, 0], p[:, 1], t)
+        else:
+            u, v = field.sample(p[:, 0], p[:, 1], t)
         out = np.stack([u, v], axis=1)
         if conf is not None:
             c = conf(p, t)

@@ -39,16 +39,20 @@ from ..tracks import Tracks, finite_difference_velocities
 from .integrate import VelocityFn, field_velocity, integrate_paths, known_sampler
 
 PROTOCOLS: tuple[str, ...] = ("reconstruction", "loo", "forecast")
-PREDICTORS: tuple[str, ...] = ("flow", "cvm", "blend", "static")
+PREDICTORS: tuple[str, ...] = ("flow", "cvm", "blend", "static", "dynamics")
 
 #: ``builder(tracks, times) -> FlowField``: a field from a subset of the tracks, on ``times`` only.
 FieldBuilder = Callable[[Tracks, np.ndarray], FlowField]
+#: ``forecaster(observed, t0, start (m, 2), velocity (m, 2), leads (L,)) -> positions (m, L, 2)``: the
+#: map-of-dynamics predictor, given only the rows observed up to ``t0``.
+Forecaster = Callable[[Tracks, float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 Progress = Callable[[int, int], None]
 
 ROW_COLUMNS: tuple[str, ...] = (
     "protocol", "id", "t0_s", "horizon_s", "n_points",
     "flow_ade_m", "flow_fde_m", "flow_max_m",
     "cvm_ade_m", "cvm_fde_m", "blend_ade_m", "blend_fde_m", "static_ade_m", "static_fde_m",
+    "dynamics_ade_m", "dynamics_fde_m",
 )
 _EPS = 1e-6
 
@@ -90,6 +94,8 @@ class HorizonSummary:
     blend_fde_m: float | None
     static_ade_m: float | None = None
     static_fde_m: float | None = None
+    dynamics_ade_m: float | None = None
+    dynamics_fde_m: float | None = None
 
     @property
     def flow_beats_cvm(self) -> bool | None:
@@ -136,6 +142,7 @@ class ValidationResult:
     model: str
     config: dict[str, Any] = field(default_factory=dict)
     forecast_origins: int = 0
+    worst: tuple[dict[str, Any], ...] = ()
 
     @property
     def passed(self) -> bool | None:
@@ -164,6 +171,7 @@ class ValidationResult:
             "loo_median_error_m": None if lo is None else lo.median_error_m,
             "loo_p90_error_m": None if lo is None else lo.p90_error_m,
             "forecast_origins": self.forecast_origins,
+            "worst_tracks": [dict(w) for w in self.worst],
             "forecast": {_hkey(h): s.to_dict() for h, s in sorted(self.forecast.items())},
             "config": self.config,
         }
@@ -290,6 +298,68 @@ def reconstruct(
     )
     paths = PathSet(dense.ids[sel], dense.times, dense.pos[sel], pred, ade)
     return rows, ErrorSummary.of(ade, fde), paths
+
+
+def worst_tracks(
+    paths: PathSet, dense: DenseTracks, sel: np.ndarray, cfg: ValidateConfig
+) -> tuple[dict[str, Any], ...]:
+    """The ``worst_tracks`` reconstructions with the largest mean error, worst first, and
+    where they went wrong: ``left_at_s`` / ``left_x_m, left_y_m`` is the first tracked stamp
+    (and the tracked position there) from which the reconstruction stays farther than
+    ``departure_m`` from the track (None when it never does); ``largest_gap_s`` the longest
+    time between two rows of the track, ``fastest_step_mps`` its fastest step between rows,
+    ``nearest_other_m`` the distance from the track to the nearest other tracked pedestrian
+    at the last stamp before it was left. ``cause`` reads these: ``jump`` (a step faster than
+    ``jump_speed_mps`` up to the departure), ``gap`` (a gap longer than ``gap_s`` ends within
+    one gap before it), ``crowd`` (somebody within ``crowd_m`` when it was left), else ``field``."""
+    n = min(cfg.worst_tracks, len(sel))
+    if n == 0:
+        return ()
+    err = np.where(np.isfinite(paths.error_m), paths.error_m, -np.inf)
+    order = np.argsort(-err, kind="stable")[:n]
+    out: list[dict[str, Any]] = []
+    times = dense.times
+    for j in order:
+        i = int(sel[j])
+        k = np.flatnonzero(np.isfinite(dense.pos[i, :, 0]))
+        d = np.linalg.norm(paths.predicted[j, k] - dense.pos[i, k], axis=1)
+        far = ~(d <= cfg.departure_m)  # NaN counts as far
+        stays = np.flatnonzero(far & np.flip(np.logical_and.accumulate(np.flip(far))))
+        left = int(k[stays[0]]) if stays.size else None
+        dt = np.diff(times[k])
+        steps = np.linalg.norm(np.diff(dense.pos[i, k], axis=0), axis=1) / np.where(dt > 0, dt, np.inf)
+        upto = len(k) - 1 if left is None else max(int(stays[0]), 1)
+        before = int(k[max(int(stays[0]) - 1, 0)]) if stays.size else int(k[-1])
+        others = np.linalg.norm(dense.pos[:, before] - dense.pos[i, before], axis=1)
+        others[i] = np.nan
+        nearest = float(np.nanmin(others)) if np.isfinite(others).any() else None
+        gap_end = times[k[1:]][dt > cfg.gap_s]
+        gap_len = dt[dt > cfg.gap_s]
+        if left is None:
+            cause = "none"
+        elif steps[:upto].size and float(steps[:upto].max()) > cfg.jump_speed_mps:
+            cause = "jump"
+        elif np.any((gap_end <= times[left] + _EPS) & (times[left] - gap_end <= gap_len + _EPS)):
+            cause = "gap"
+        elif nearest is not None and nearest <= cfg.crowd_m:
+            cause = "crowd"
+        else:
+            cause = "field"
+        out.append({
+            "id": int(dense.ids[i]),
+            "error_m": float(paths.error_m[j]),
+            "final_error_m": float(d[-1]) if np.isfinite(d[-1]) else None,
+            "start_s": float(times[k[0]]),
+            "end_s": float(times[k[-1]]),
+            "left_at_s": None if left is None else float(times[left]),
+            "left_x_m": None if left is None else float(dense.pos[i, left, 0]),
+            "left_y_m": None if left is None else float(dense.pos[i, left, 1]),
+            "largest_gap_s": float(dt.max()) if dt.size else 0.0,
+            "fastest_step_mps": float(steps.max()) if steps.size else 0.0,
+            "nearest_other_m": nearest,
+            "cause": cause,
+        })
+    return tuple(out)
 
 
 def leave_one_out(
@@ -470,6 +540,7 @@ def forecast(
     progress: Progress | None = None,
     done0: int = 0,
     total: int = 0,
+    forecaster: Forecaster | None = None,
 ) -> tuple[pd.DataFrame, dict[float, HorizonSummary], pd.DataFrame]:
     """Flow, CVM and blended forecasts from each origin, all pedestrians of an origin at once."""
     period = _stamp_period(dense)
@@ -484,7 +555,7 @@ def forecast(
             continue  # no stamp a velocity window back (and, as ever, no progress tick)
         cases = _origin_cases(dense, seen, int(origin), window_stamp, horizons, half_period)
         if cases is not None:
-            errors = _predictor_errors(tracks, dense, builder, cfg, cases)
+            errors = _predictor_errors(tracks, dense, builder, cfg, cases, forecaster)
             curve.add(cases.lead, errors)
             for horizon_s in horizons:
                 rows = _horizon_rows(dense, seen, cases, errors, horizon_s, half_period)
@@ -569,9 +640,11 @@ def _predictor_errors(
     builder: FieldBuilder,
     cfg: ValidateConfig,
     cases: _OriginCases,
+    forecaster: Forecaster | None = None,
 ) -> dict[str, NDArray[np.float64]]:
     """Distance to the tracked position of every predictor, per case and window stamp (m, L)."""
-    field = forecast_field(builder, observed_until(tracks, cases.t0), dense.times, cases.t0, cfg.forecast_history_s)
+    observed = observed_until(tracks, cases.t0)
+    field = forecast_field(builder, observed, dense.times, cases.t0, cfg.forecast_history_s)
     n_cases = cases.tracks.size
     velocity = _blended_velocity(
         field_velocity(field, "linear", cfg.sampling),
@@ -595,7 +668,13 @@ def _predictor_errors(
     cvm = cases.start[:, None, :] + cases.velocity[:, None, :] * cases.lead[None, :, None]
     cvm = np.where((window[None, :] <= cases.last_offset[:, None])[..., None], cvm, np.nan)
     truth = dense.pos[cases.tracks, cases.origin : cases.origin + len(cases.window_times)]
+    if forecaster is not None:
+        dyn = forecaster(observed, cases.t0, cases.start, cases.velocity, cases.lead)
+        dyn = np.where((window[None, :] <= cases.last_offset[:, None])[..., None], dyn, np.nan)
+    else:
+        dyn = np.full(truth.shape, np.nan)
     return {
+        "dynamics": np.linalg.norm(dyn - truth, axis=-1),
         "flow": np.linalg.norm(moved[:n_cases] - truth, axis=-1),
         "blend": np.linalg.norm(moved[n_cases:] - truth, axis=-1),
         "static": np.linalg.norm(cases.start[:, None, :] - truth, axis=-1),
@@ -680,7 +759,8 @@ def _horizon_summaries(rows: pd.DataFrame, horizons: list[float]) -> dict[float,
         at_h = rows[np.isclose(rows["horizon_s"].to_numpy(dtype=float), h)]
 
         def mean_of(column: str, at_h: pd.DataFrame = at_h) -> float | None:
-            return float(at_h[column].mean()) if len(at_h) else None
+            value = float(at_h[column].mean()) if len(at_h) else math.nan
+            return value if math.isfinite(value) else None
 
         summaries[h] = HorizonSummary(
             h,
@@ -693,6 +773,8 @@ def _horizon_summaries(rows: pd.DataFrame, horizons: list[float]) -> dict[float,
             mean_of("blend_fde_m"),
             mean_of("static_ade_m"),
             mean_of("static_fde_m"),
+            mean_of("dynamics_ade_m"),
+            mean_of("dynamics_fde_m"),
         )
     return summaries
 
@@ -721,6 +803,7 @@ def run_validation(
     progress: Progress | None = None,
     effective_config: Mapping[str, Any] | None = None,
     source: str | None = None,
+    forecaster: Forecaster | None = None,
 ) -> ValidationResult:
     """Run the chosen protocols (reconstruction always: it is the pass/fail check).
 
@@ -749,6 +832,7 @@ def run_validation(
     origins = forecast_origins(dense, cfg) if "forecast" in chosen else np.zeros(0, dtype=np.int64)
     total = 1 + len(loo_sel) + len(origins)
     rows_r, rec, paths = reconstruct(field, dense, sel, cfg)
+    worst = worst_tracks(paths, dense, sel, cfg)
     if progress is not None:
         progress(1, total)
     parts = [rows_r]
@@ -761,7 +845,8 @@ def run_validation(
     curve = pd.DataFrame({"lead_s": [], "cases": [], **{f"{p}_m": [] for p in PREDICTORS}})
     if "forecast" in chosen:
         assert builder is not None
-        rows_f, fc, curve = forecast(tracks, dense, builder, cfg, origins, progress, 1 + len(loo_sel), total)
+        rows_f, fc, curve = forecast(tracks, dense, builder, cfg, origins, progress, 1 + len(loo_sel), total,
+                                     forecaster)
         parts.append(rows_f)
     rows = pd.concat([p for p in parts if len(p)], ignore_index=True) if any(len(p) for p in parts) else _empty_rows()
     return ValidationResult(
@@ -776,4 +861,5 @@ def run_validation(
         model=field.model,
         config=dict(effective_config) if effective_config is not None else {"validate": dataclasses.asdict(cfg)},
         forecast_origins=int(len(origins)),
+        worst=worst,
     )

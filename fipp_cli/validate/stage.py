@@ -12,6 +12,7 @@ import numpy as np
 
 from .. import layout
 from ..config import FippConfig
+from ..flow.dynamics import dynamics_forecaster
 from ..flow.field import FlowField
 from ..schema import VisibilityMap
 from ..session import Session, file_hash, write_parquet_atomic
@@ -86,6 +87,7 @@ def validate_session(
     return run_validation(
         tracks, field, cfg.validate, builder, protocols, progress,
         effective_config=cfg.to_dict(), source=str(session.path),
+        forecaster=dynamics_forecaster(field.grid, cfg.extract),
     )
 
 

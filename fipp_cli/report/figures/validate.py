@@ -19,6 +19,7 @@ PATHS_PNG = layout.VALIDATION_PATHS_PNG
 HIST_PNG = layout.VALIDATION_ERRORS_PNG
 HORIZON_PNG = layout.VALIDATION_HORIZON_PNG
 CLIFF_PNG = layout.VALIDATION_CLIFF_PNG
+WORST_PNG = layout.VALIDATION_WORST_PNG
 
 
 def _save(fig: Any, dest: Path) -> Path:
@@ -98,7 +99,8 @@ def horizon_figure(result: ValidationResult, dest: Path) -> Path:
     if len(c):
         for p, color, label in (("flow", "tab:red", "flow field"), ("cvm", "k", "constant velocity (CVM)"),
                                 ("blend", "tab:green", "blend (own velocity, then flow)"),
-                                ("static", "tab:grey", "static (stays at p(t0))")):
+                                ("static", "tab:grey", "static (stays at p(t0))"),
+                                ("dynamics", "tab:purple", "map of dynamics (CLiFF-LHMP style)")):
             if f"{p}_m" in c:
                 ax.plot(c["lead_s"], c[f"{p}_m"], "--" if p == "static" else "-", color=color, label=label)
         ax2 = ax.twinx()
@@ -141,11 +143,44 @@ def cliff_figure(cmp: CliffComparison, field: FlowField, dest: Path) -> Path:
     return _save(fig, dest)
 
 
+def worst_figure(result: ValidationResult, field: FlowField, dest: Path) -> Path:
+    """The worst reconstructions: tracked (blue) and moved (red) paths, where each left its
+    track (x), labelled with id, error and the cause read from the track."""
+    fig, ax = plt.subplots(figsize=(8, 7))
+    _draw_background(ax, field)
+    p = result.paths
+    if p is not None and result.worst:
+        where = {int(i): j for j, i in enumerate(p.ids)}
+        for w in result.worst:
+            j = where.get(int(w["id"]))
+            if j is None:
+                continue
+            tr, pr = p.tracked[j], p.predicted[j]
+            ok, okp = np.isfinite(tr[:, 0]), np.isfinite(pr[:, 0])
+            ax.plot(tr[ok, 0], tr[ok, 1], "-", color="tab:blue", lw=2.4, alpha=0.8)
+            ax.plot(pr[okp, 0], pr[okp, 1], "-", color="tab:red", lw=1.2)
+            if w["left_x_m"] is not None:
+                ax.plot([w["left_x_m"]], [w["left_y_m"]], "x", color="k", ms=8, mew=2)
+                ax.annotate(f"{w['id']}: {w['error_m']:.2f} m, {w['cause']}, t={w['left_at_s']:.1f} s",
+                            (w["left_x_m"], w["left_y_m"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
+        ax.plot([], [], "-", color="tab:blue", label="tracked")
+        ax.plot([], [], "-", color="tab:red", label="moved through the field")
+        ax.plot([], [], "x", color="k", label="where it left the track")
+        ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"the {len(result.worst)} worst reconstructions ({result.model})")
+    g = field.grid
+    ax.set_xlim(g.extent[0], g.extent[1])
+    ax.set_ylim(g.extent[2], g.extent[3])
+    return _save(fig, dest)
+
+
 def validation_figures(result: ValidationResult, field: FlowField, out_dir: str | Path,
                        cliff: CliffComparison | None = None, n_tracks: int = 40) -> list[Path]:
     """Write the validation PNGs into ``out_dir``; return their paths."""
     out_dir = Path(out_dir)
     paths = [paths_figure(result, field, out_dir / PATHS_PNG, n_tracks), error_histogram(result, out_dir / HIST_PNG)]
+    if result.worst:
+        paths.append(worst_figure(result, field, out_dir / WORST_PNG))
     if "forecast" in result.protocols:
         paths.append(horizon_figure(result, out_dir / HORIZON_PNG))
     if cliff is not None:
