@@ -8,7 +8,8 @@
 3. Improved LAO* against Gauss-Seidel value iteration (numba too, started from the
    geometric admissible heuristic) on a 200x200 MDP where the flow makes moves drift
    (MDP build excluded for both), over random start/goal pairs (fixed seed); the ratio is
-   of the summed times. LAO*'s own heuristic (h_min, a bounded backward Dijkstra) is
+   of the summed times. LAO*'s own heuristic (``hexp``, a bounded backward Dijkstra of
+   expected-cost lower bounds) and its state-major copy of the MDP (built once per MDP) are
    inside its time.
 
 Every numba kernel is run once on a small instance first, so compile time is excluded.
@@ -168,7 +169,7 @@ def bench_lao(repeat: int, queries: int = 6) -> dict:
     rows = []
     for _ in range(queries):  # random start and goal, as in the paper's simulation runs
         start, goal = (tuple(int(c) for c in cells[i]) for i in rng.choice(len(cells), 2, replace=False))
-        def lao(kind: str = "hmin", s: Any = start, g: Any = goal) -> Any:
+        def lao(kind: str = "hexp", s: Any = start, g: Any = goal) -> Any:
             return lao_star(mdp, s, g, C.H_OCTILE, res, 1.0, lmax, eps, heuristic_kind=kind)
 
         def vi(init: str = "distance", g: Any = goal) -> Any:
@@ -176,6 +177,7 @@ def bench_lao(repeat: int, queries: int = 6) -> dict:
 
         t_l, r, t_v, (V, _, sweeps) = paired(lao, vi, repeat)
         t_ld, rd = best_of(lambda: lao("distance"), repeat)
+        t_lh, rh = best_of(lambda: lao("hmin"), repeat)
         t_vh, (_, _, _sweeps_h) = best_of(lambda: vi("hmin"), repeat)
         s = start[0] * n + start[1]
         on = solution_graph(mdp, r.policy, s, goal[0] * n + goal[1])
@@ -187,6 +189,8 @@ def bench_lao(repeat: int, queries: int = 6) -> dict:
                 "lao_s": t_l,
                 "vi_s": t_v,
                 "lao_distance_s": t_ld,
+                "lao_hmin_s": t_lh,
+                "expanded_hmin": rh.expanded,
                 "vi_hmin_s": t_vh,
                 "lao_value": r.cost,
                 "vi_value": float(V[s]),
@@ -195,10 +199,11 @@ def bench_lao(repeat: int, queries: int = 6) -> dict:
                 "expanded": r.expanded,
                 "traversals": r.iterations,
                 "sweeps": int(sweeps),
-                "same": bool(abs(r.cost - V[s]) <= 1e-6 and abs(rd.cost - V[s]) <= 1e-6 and r.converged),
+                "same": bool(abs(r.cost - V[s]) <= 1e-6 and abs(rd.cost - V[s]) <= 1e-6 and abs(rh.cost - V[s]) <= 1e-6
+                             and r.converged),
             }
         )
-    tot = {k: sum(r[k] for r in rows) for k in ("lao_s", "vi_s", "lao_distance_s", "vi_hmin_s")}
+    tot = {k: sum(r[k] for r in rows) for k in ("lao_s", "vi_s", "lao_distance_s", "lao_hmin_s", "vi_hmin_s")}
     return {
         "n": n,
         "states": int(free.sum()),
@@ -260,7 +265,8 @@ def main() -> None:
     mdp3 = build_mdp(c3, np.zeros((3, 3)), np.zeros((3, 3)), m8.table, m8.ux, m8.uy, 0.3, 1.0)
     for init in ("distance", "hmin"):
         value_iteration(mdp3, (2, 2), C.H_OCTILE, 1.0, 1.0, 1.5, init=init)
-    lao_star(mdp3, (0, 0), (2, 2), C.H_OCTILE, 1.0, 1.0, 1.5, heuristic_kind="distance")
+    for kind in ("distance", "hmin"):
+        lao_star(mdp3, (0, 0), (2, 2), C.H_OCTILE, 1.0, 1.0, 1.5, heuristic_kind=kind)
     print(f"warm-up (numba compile or cache load, excluded from all timings): {time.perf_counter() - t0:.2f} s")
 
     d = bench_dijkstra(args.repeat)
@@ -285,7 +291,7 @@ def main() -> None:
     for r in lao["rows"]:
         print(
             f"    {r['start']} -> {r['goal']} ({r['distance_m']:.1f} m): LAO* {r['lao_s'] * 1e3:.1f} ms "
-            f"({r['expanded']} expanded, {r['traversals']} traversals), "
+            f"({r['expanded']} expanded, {r['traversals']} traversals; with h_min {r['expanded_hmin']}), "
             f"VI {r['vi_s'] * 1e3:.1f} ms ({r['sweeps']} sweeps); "
             f"V(start) {r['lao_value']:.9f} vs {r['vi_value']:.9f}, largest difference over the {r['graph_states']} "
             f"states of LAO*'s solution graph {r['diff_graph']:.1e}; ratio {r['lao_s'] / r['vi_s']:.3f}"
@@ -296,7 +302,9 @@ def main() -> None:
     )
     print(
         f"    for reference: LAO* with the plain distance heuristic {lao['lao_distance_s'] * 1e3:.1f} ms "
-        f"(ratio {lao['lao_distance_s'] / lao['vi_s']:.3f}); value iteration started from LAO*'s h_min "
+        f"(ratio {lao['lao_distance_s'] / lao['vi_s']:.3f}), with the all-outcomes h_min "
+        f"{lao['lao_hmin_s'] * 1e3:.1f} ms "
+        f"(ratio {lao['lao_hmin_s'] / lao['vi_s']:.3f}); value iteration started from h_min "
         f"{lao['vi_hmin_s'] * 1e3:.1f} ms (LAO* / that {lao['lao_s'] / lao['vi_hmin_s']:.3f})"
     )
     ok = d["same_cost"] and p["same_cost"] and lao["same_values"]

@@ -12,14 +12,17 @@ Improved LAO*: repeat a depth-first traversal of the best partial solution graph
 start; in postorder expand each unexpanded tip and back up every visited state
 (``V(s) = min_a c(s,a) + (1-p) V(s_a) + p V(drift_a)``); stop when a traversal expands
 nothing and the final solution graph has no unexpanded state and Bellman residuals below
-``epsilon``. Values start at an admissible heuristic: by default the cost to the goal
-when the robot may choose each move's outcome (one backward Dijkstra), else path length
-times the smallest cost per metre; states outside the solution graph stay unexpanded.
+``epsilon``. Values start at an admissible heuristic: by default a lower bound of the
+expected cost settled like Dijkstra (:func:`hexp_kernel`: a move that may be pushed back
+costs ``c / (1 - p)`` on top of its intended cell), else the cost to the goal when the robot
+may choose each move's outcome (:func:`hmin_kernel`), else path length times the smallest
+cost per metre; states outside the solution graph stay unexpanded.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numba
 import numpy as np
@@ -39,6 +42,17 @@ class Mdp:
     shape: tuple[int, int]
     table: np.ndarray  # (K, 6) the move set (see costs.Moves)
     drift_cost: np.ndarray  # (K, N) cheapest action of a state whose drift lands on its neighbour k (inf: none)
+
+    @cached_property
+    def by_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``succ, drift, p_drift, cost`` as (N, K) copies: a backup reads one row of each.
+
+        LAO* and its heuristic visit states in search order, not index order; with the
+        (K, N) layout every backup touches 4 K cache lines, with this one 4 (measured 1.3x
+        to 2x faster on ``benchmarks/bench_plan.py``). Value iteration sweeps states in
+        index order and keeps the (K, N) arrays. Built on first use, kept with the MDP.
+        """
+        return tuple(np.ascontiguousarray(a.T) for a in (self.succ, self.drift, self.p_drift, self.cost))  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -142,6 +156,25 @@ def _backup(
     return best, arg
 
 
+
+@numba.njit(cache=True, inline="always")
+def _backup_s(
+    a: int, succ: np.ndarray, drift: np.ndarray, pd: np.ndarray, cost: np.ndarray, V: np.ndarray,
+) -> tuple[float, int]:
+    K = succ.shape[1]
+    best = np.inf
+    arg = -1
+    for k in range(K):
+        b = succ[a, k]
+        if b < 0:
+            continue
+        p = pd[a, k]
+        q = cost[a, k] + (1.0 - p) * V[b] + p * V[drift[a, k]]
+        if q < best:
+            best = q
+            arg = k
+    return best, arg
+
 @numba.njit(cache=True)
 def heuristic_values(
     shape_y: int, shape_x: int, hmode: int, gy: int, gx: int, res: float, scale: float, lmax: float,
@@ -228,6 +261,109 @@ def hmin_kernel(
 
 
 @numba.njit(cache=True)
+def hexp_kernel(
+    succ: np.ndarray, drift: np.ndarray, pd: np.ndarray, cost: np.ndarray, table: np.ndarray, nx: int, goal: int,
+    start: int, factor: float, floor_h: np.ndarray, prev: np.ndarray,
+) -> np.ndarray:
+    """A lower bound of the optimal expected cost to the goal, settled like Dijkstra (default heuristic).
+
+    States are settled in increasing label order. When the cheapest unsettled state is
+    settled at label ``m``, every other unsettled state's optimal value is at least ``m``, so
+    an action's expected cost is at least ``x_k = (c + sum_settled P L) / sum_settled P``: its
+    settled outcomes at their labels, the unsettled ones at the value being settled (the
+    solution of ``x = c + sum_settled P L + (1 - sum_settled P) x``). A state's tentative label
+    is ``min_k x_k``; by induction every settled label is at most the optimal value (the
+    unsettled state of least optimal value ``V*`` has ``V* >= x_k* >= its tentative >= m``).
+    Against the flow a move that may be pushed back costs ``c / (1 - p)`` on top of its
+    intended cell's label, which the all-outcomes relaxation (:func:`hmin_kernel`) misses:
+    there the robot picks the cheaper outcome. Labels are also at least ``floor_h``. The
+    search stops once the frontier passes ``factor`` times the start's label (``factor`` <= 0:
+    never); unsettled states then get the frontier value, still a lower bound. ``prev`` is
+    another admissible heuristic: an unsettled outcome ``u`` also counts at least
+    ``prev[u]`` (the root of ``x = c + sum_settled P L + P_u max(x, prev[u])``), so a second
+    pass with ``prev`` the first one's labels is tighter (measured: not worth its time).
+    Arrays are state-major (:attr:`Mdp.by_state`).
+    """
+    N, K = succ.shape
+    ny = N // nx
+    lab = np.full(N, np.inf)  # tentative, then settled labels
+    accp = np.zeros((N, K))  # settled probability of action k at state a
+    accc = np.zeros((N, K))  # its settled part of the expected cost
+    pos = np.full(N, -1, dtype=np.int64)
+    H = np.zeros((N, 3))
+    lab[goal] = 0.0
+    H[0, 2] = goal
+    pos[goal] = 0
+    size = 1
+    bound = np.inf
+    while size > 0:
+        b = int(H[0, 2])
+        if H[0, 0] > bound:
+            front = H[0, 0]
+            for a in range(N):
+                if pos[a] != -2 and front < lab[a]:
+                    lab[a] = front
+            break
+        size -= 1
+        pos[b] = -2
+        if size > 0:
+            H[0, 0] = H[size, 0]
+            H[0, 2] = H[size, 2]
+            _down(H, pos, 0, size)
+        if floor_h[b] > lab[b]:
+            lab[b] = floor_h[b]
+        lb = lab[b]
+        if b == start and factor > 0.0:
+            bound = factor * lb
+        by = b // nx
+        bx = b - by * nx
+        for j in range(K):  # neighbours a of b: b is an outcome of some action of a
+            ay = by - table[j, 0]
+            ax = bx - table[j, 1]
+            if ay < 0 or ay >= ny or ax < 0 or ax >= nx:
+                continue
+            a = ay * nx + ax
+            pa = pos[a]
+            if pa == -2:
+                continue
+            best = lab[a]
+            for k in range(K):
+                p = pd[a, k]
+                w = 0.0
+                if k == j and succ[a, k] == b:  # the move from a to b is move j
+                    w += 1.0 - p
+                if p > 0.0 and drift[a, k] == b:
+                    w += p
+                if w <= 0.0:
+                    continue
+                accp[a, k] += w
+                accc[a, k] += w * lb
+                ws = accp[a, k]
+                x = (cost[a, k] + accc[a, k]) / ws
+                if ws < 1.0 - 1e-12:  # one outcome unsettled: its value is also at least prev
+                    u = succ[a, k] if pos[succ[a, k]] != -2 else drift[a, k]
+                    x2 = cost[a, k] + accc[a, k] + (1.0 - ws) * prev[u]
+                    if x2 > x:
+                        x = x2
+                if x < best:
+                    best = x
+            if best < lab[a]:
+                lab[a] = best
+                if pa == -1:
+                    H[size, 0] = best
+                    H[size, 2] = a
+                    size += 1
+                    _up(H, pos, size - 1)
+                else:
+                    H[pa, 0] = best
+                    _up(H, pos, pa)
+    for a in range(N):
+        if floor_h[a] > lab[a]:
+            lab[a] = floor_h[a]
+    return lab
+
+
+@numba.njit(cache=True)
 def _check(
     succ: np.ndarray, drift: np.ndarray, pd: np.ndarray, cost: np.ndarray, V: np.ndarray, policy: np.ndarray,
     expanded: np.ndarray, stamp: np.ndarray, stack: np.ndarray, start: int, goal: int, mark: int,
@@ -246,20 +382,20 @@ def _check(
         k = policy[a]
         if not expanded[a] or k < 0:
             return True, np.inf
-        q, _ = _backup(a, succ, drift, pd, cost, V)
-        p = pd[k, a]
-        qk = cost[k, a] + (1.0 - p) * V[succ[k, a]] + p * V[drift[k, a]]
+        q, _ = _backup_s(a, succ, drift, pd, cost, V)
+        p = pd[a, k]
+        qk = cost[a, k] + (1.0 - p) * V[succ[a, k]] + p * V[drift[a, k]]
         # V must equal the backup of the marked action, which must be (near) the best
         r = max(abs(qk - V[a]), qk - q)
         if r > resid:
             resid = r
-        b = succ[k, a]
+        b = succ[a, k]
         if stamp[b] != mark:
             stamp[b] = mark
             stack[top] = b
             top += 1
-        d = drift[k, a]
-        if pd[k, a] > 0.0 and stamp[d] != mark:
+        d = drift[a, k]
+        if pd[a, k] > 0.0 and stamp[d] != mark:
             stamp[d] = mark
             stack[top] = d
             top += 1
@@ -278,7 +414,7 @@ def lao_kernel(
     or to known states); otherwise tips are expanded in postorder as in Hansen and
     Zilberstein's Table 4. Both keep values admissible and stop on the same test.
     """
-    _K, N = succ.shape
+    N, _K = succ.shape
     V = h.copy()
     V[goal] = 0.0
     expanded = np.zeros(N, dtype=np.uint8)
@@ -313,7 +449,7 @@ def lao_kernel(
                     expanded[a] = 1
                     n_expanded += 1
                     new_tips += 1
-                    q, arg = _backup(a, succ, drift, pd, cost, V)
+                    q, arg = _backup_s(a, succ, drift, pd, cost, V)
                     backups += 1
                     r = abs(q - V[a]) if np.isfinite(q) else np.inf
                     if r > resid:
@@ -322,14 +458,14 @@ def lao_kernel(
                     policy[a] = arg
                 k = policy[a]
                 if expanded[a] and k >= 0:
-                    b = succ[k, a]
+                    b = succ[a, k]
                     if stamp[b] != it:
                         stamp[b] = it
                         st_node[top] = b
                         st_phase[top] = 0
                         top += 1
-                    d = drift[k, a]
-                    if pd[k, a] > 0.0 and stamp[d] != it:
+                    d = drift[a, k]
+                    if pd[a, k] > 0.0 and stamp[d] != it:
                         stamp[d] = it
                         st_node[top] = d
                         st_phase[top] = 0
@@ -339,12 +475,12 @@ def lao_kernel(
                     expanded[a] = 1
                     n_expanded += 1
                     new_tips += 1
-                q, arg = _backup(a, succ, drift, pd, cost, V)
+                q, arg = _backup_s(a, succ, drift, pd, cost, V)
                 backups += 1
                 k0 = policy[a]
                 if k0 >= 0 and arg != k0:  # keep the current action on a tie
-                    p0 = pd[k0, a]
-                    q0 = cost[k0, a] + (1.0 - p0) * V[succ[k0, a]] + p0 * V[drift[k0, a]]
+                    p0 = pd[a, k0]
+                    q0 = cost[a, k0] + (1.0 - p0) * V[succ[a, k0]] + p0 * V[drift[a, k0]]
                     if q0 <= q + 1e-12 * abs(q):
                         arg = k0
                 r = abs(q - V[a]) if np.isfinite(q) else np.inf
@@ -424,27 +560,34 @@ def _likely_path(
 
 def lao_star(
     mdp: Mdp, start: tuple[int, int], goal: tuple[int, int], hmode: int, res: float, hscale: float,
-    lmax: float, epsilon: float = 1e-6, max_iterations: int = 1_000_000, heuristic_kind: str = "hmin",
-    eager: bool = False, hmin_factor: float = 0.0,
+    lmax: float, epsilon: float = 1e-6, max_iterations: int = 1_000_000, heuristic_kind: str = "hexp",
+    eager: bool = True, h_factor: float = 1.1,
 ) -> LaoResult:
     """Solve the MDP from ``start`` to ``goal`` (cells (iy, ix)) with improved LAO*.
 
-    ``heuristic_kind``: ``hmin`` (default) the all-outcomes relaxation (:func:`hmin_kernel`,
-    over all states, or up to ``hmin_factor`` times the start's value when > 0), at least
-    the geometric heuristic ``hmode`` of the cost model; ``distance`` that heuristic alone.
+    ``heuristic_kind``: ``hexp`` (default) the expected-cost bound settled like Dijkstra
+    (:func:`hexp_kernel`), ``hmin`` the all-outcomes relaxation (:func:`hmin_kernel`); both
+    settled up to ``h_factor`` times the start's value (<= 0: over all states; the rest get
+    the frontier value) and at least the geometric heuristic ``hmode`` of the cost model;
+    ``distance`` that heuristic alone.
+    ``eager`` (default): tips are expanded when the traversal meets them and it continues
+    below them (fewer traversals over the growing graph); else in postorder (Table 4).
     """
     ny, nx = mdp.shape
     s = int(start[0]) * nx + int(start[1])
     g = int(goal[0]) * nx + int(goal[1])
     hd = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
-    if heuristic_kind == "hmin":
-        h = hmin_kernel(mdp.succ, mdp.drift_cost, mdp.cost, mdp.table, nx, g, s, float(hmin_factor), hd)
+    succ, drift, pd, cost = mdp.by_state
+    if heuristic_kind == "hexp":
+        h = hexp_kernel(succ, drift, pd, cost, mdp.table, nx, g, s, float(h_factor), hd, hd)
+    elif heuristic_kind == "hmin":
+        h = hmin_kernel(mdp.succ, mdp.drift_cost, mdp.cost, mdp.table, nx, g, s, float(h_factor), hd)
     elif heuristic_kind == "distance":
         h = hd
     else:
         raise ValueError(f"unknown heuristic {heuristic_kind!r}")
     V, policy, n_exp, it, backups, conv = lao_kernel(
-        mdp.succ, mdp.drift, mdp.p_drift, mdp.cost, h, s, g, float(epsilon), int(max_iterations), bool(eager)
+        succ, drift, pd, cost, h, s, g, float(epsilon), int(max_iterations), bool(eager)
     )
     cells, ok = _likely_path(mdp.succ, mdp.drift, mdp.p_drift, policy, s, g, nx)
     return LaoResult(float(V[s]), V, policy, cells, int(n_exp), int(it), int(backups), bool(conv), bool(ok))

@@ -170,6 +170,45 @@ def test_lao_matches_value_iteration_with_drift(start, goal, upwind: bool) -> No
         assert lao.cost >= det.cost - 1e-9
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_expected_cost_heuristic_is_admissible_and_tighter_than_all_outcomes(seed: int) -> None:
+    """hexp <= the optimal values (value iteration) on every state that reaches the goal, with and
+    without the early stop, and >= h_min (it is the bound LAO* starts from)."""
+    from fipp_cli.plan.lao import heuristic_values, hexp_kernel, hmin_kernel
+
+    rng = np.random.default_rng(seed)
+    ny, nx = 24, 30
+    free = rng.random((ny, nx)) > 0.15
+    y = np.arange(ny)[:, None] * np.ones((1, nx))
+    u = np.where(y < ny / 2, 1.2, -1.2) + 0.4 * rng.normal(size=(ny, nx))  # two opposite lanes, noisy
+    v = 0.4 * rng.normal(size=(ny, nx))
+    m = C.moves(8)
+    prm = np.array([2.0, 1.0, 2.0])
+    costs = C.edge_cost_array(free.astype(np.uint8), u, v, np.ones((1, 1)), m.table, m.length, m.ux, m.uy,
+                              C.MODE_FIPP, prm, 0.0, 0.0, 0.5, 0, 0, 0, 0)
+    mdp = build_mdp(costs, u, v, m.table, m.ux, m.uy, 0.4, 1.0)
+    assert (mdp.p_drift > 0.3).any()
+    cells = np.argwhere(free)
+    start, goal = (tuple(int(c) for c in cells[i]) for i in rng.choice(len(cells), 2, replace=False))
+    lmax = float(m.length.max() * 0.5)
+    s, g = start[0] * nx + start[1], goal[0] * nx + goal[1]
+    hd = heuristic_values(ny, nx, C.H_OCTILE, goal[0], goal[1], 0.5, 1.0, lmax)
+    V, _, _ = value_iteration(mdp, goal, C.H_OCTILE, 0.5, 1.0, lmax, 1e-11, init="zero")
+    hmin = hmin_kernel(mdp.succ, mdp.drift_cost, mdp.cost, mdp.table, nx, g, s, 0.0, hd)
+    proper = free.ravel() & np.isfinite(hmin)  # value iteration leaves the others at 0
+    for factor in (0.0, 1.1):
+        h = hexp_kernel(*mdp.by_state, mdp.table, nx, g, s, factor, hd, hd)
+        assert np.all(h[proper] <= V[proper] + 1e-9)
+        # a second pass with the first as the floor of unsettled outcomes is still admissible
+        h2 = hexp_kernel(*mdp.by_state, mdp.table, nx, g, s, factor, hd, h)
+        assert np.all(h2[proper] <= V[proper] + 1e-9)
+    h = hexp_kernel(*mdp.by_state, mdp.table, nx, g, s, 0.0, hd, hd)
+    assert np.all(h[proper] >= hmin[proper] - 1e-9)
+    assert (h[proper] > hmin[proper] + 1e-6).any()  # strictly tighter where moves can be pushed back
+    lao = lao_star(mdp, start, goal, C.H_OCTILE, 0.5, 1.0, lmax, 1e-10)
+    assert lao.converged and lao.cost == pytest.approx(V[s], abs=1e-6)
+
+
 
 @settings(max_examples=200, deadline=None)
 @given(fx=st.floats(-3, 3), fy=st.floats(-3, 3), ang=st.floats(0, 2 * np.pi))
