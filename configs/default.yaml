@@ -159,6 +159,8 @@ plan:
   lao_epsilon: 1.0e-06        # LAO*: convergence threshold on the largest value change (cost units)
   lao_max_iterations: 1000000 # LAO*: most depth-first traversals
   baseline: true              # also plan flow-unaware A* on the same query and compare in plan.json
+  through_time: false         # A* through time (--through-time): a move's flow cost uses the field frame of the time the robot starts it (at robot_speed_mps from the plan time)
+  time_horizon_s: 60.0        # s: through time, the field frames up to this long after the plan time (the last one holds after)
   rollout:
     max_speed_mps: 1.0        # m/s: largest sampled forward speed
     max_yaw_rate_rps: 1.5     # rad/s: largest sampled turn rate (both directions)

@@ -43,6 +43,7 @@ SETTINGS: OptionTable = {
     "cost_model": "plan.cost",
     "connectivity": ("plan.connectivity", int),
     "no_baseline": ("plan.baseline", lambda flag: False if flag else None),
+    "through_time": ("plan.through_time", lambda flag: True if flag else None),
     "dt": "ingest.dt_s",
 }
 
@@ -69,13 +70,18 @@ SETTINGS: OptionTable = {
               help="Session folder to ingest a RECORDING into (default ./<name>.fipp); not for a session.")
 @format_option
 @dt_option
+@click.option("--through-time", is_flag=True,
+              help="A* through time (planner astar-time): a move costs the flow of the field frame at the time the "
+                   "robot would start it (leaving at --time at plan.robot_speed_mps; the recorded frames up to "
+                   f"plan.time_horizon_s = {default('plan.time_horizon_s')} s later, then the last) instead of one "
+                   "frozen frame. fipp cost, 4 or 8 moves.")
 @click.option("--no-baseline", is_flag=True, help="Skip the flow-unaware comparison plan.")
 @click.option("--no-figure", is_flag=True, help="Do not draw plan.png.")
 @config_option
 @json_option
 def command(target: str, start: str, goal: str, t: str | None, planner: str | None, cost_model: str | None,
-            connectivity: str | None, out: str | None, fmt: str | None, dt: float | None, no_baseline: bool,
-            no_figure: bool, config_path: str | None, as_json: bool) -> None:
+            connectivity: str | None, out: str | None, fmt: str | None, dt: float | None, through_time: bool,
+            no_baseline: bool, no_figure: bool, config_path: str | None, as_json: bool) -> None:
     """Plan a path from --start to --goal on the crowd's flow field.
 
     SESSION|RECORDING is a session folder or a recording (ingested first, into -o).
@@ -83,7 +89,9 @@ def command(target: str, start: str, goal: str, t: str | None, planner: str | No
     The search runs on the field's grid frozen at one frame, with the static obstacles of
     visibility.npz inflated by the robot radius. The default cost makes a move cost its
     length, plus up to (flow_weight x flow speed / flow_ref_speed) times its length when
-    it goes against the flow; A* with a distance heuristic stays optimal.
+    it goes against the flow; A* with a distance heuristic stays optimal. With
+    --through-time the frame changes along the path: each move uses the frame of the
+    time the robot gets there.
 
     Writes SESSION/plan.csv (x, y of the path), SESSION/plan.json (metrics, the
     flow-unaware baseline on the same query and the effective configuration) and

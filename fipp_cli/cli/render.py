@@ -61,6 +61,10 @@ def plan_lines(outcome: PlanOutcome) -> list[str]:
     g = problem.grid
     lines = [f"plan     {main.planner} ({main.cost_model}) on frame {problem.frame} (t = {problem.time:.2f} s, "
              f"{outcome.relative_time:.1f} s into the field), {g.nx}x{g.ny} cells of {g.resolution:g} m"]
+    if main.extra.get("through_time"):
+        x = main.extra
+        lines.append(f"time     through time: {x['time_frames']} flow frames every {x['time_frame_s']:g} s from this "
+                     f"one, arrival after {x['arrival_s']:.1f} s; the metrics below are measured on this frame")
     if outcome.query.time_choice == "most_known_cells":
         lines.append(f"frame    chosen: the one with the most known cells ({int(problem.known.sum())}); "
                      "--time T for another, --time all to compare several")

@@ -63,6 +63,10 @@ class PlanConfig:
     lao_epsilon: float = 1e-6
     lao_max_iterations: int = 1_000_000
     baseline: bool = True
+    # A* through time (``fipp plan --through-time``, planner ``astar``): a move's flow cost uses the
+    # field's frame at the time the robot, leaving at the plan time at robot_speed_mps, starts it
+    through_time: bool = False
+    time_horizon_s: float = 60.0  # s: through time, the frames up to this long after the plan's (then the last)
     rollout: RolloutConfig = RolloutConfig()
 
     def validate(self) -> None:
@@ -81,6 +85,8 @@ class PlanConfig:
             raise ValueError("counterflow_min_speed_mps and crowd_min_speed_mps must be >= 0")
         if not 0 <= self.drift_max_prob < 1:
             raise ValueError("drift_max_prob must be in [0, 1)")
+        if self.time_horizon_s < 0:
+            raise ValueError("time_horizon_s must be >= 0")
         if self.lao_max_iterations < 1:
             raise ValueError("lao_max_iterations must be >= 1")
         self.rollout.validate()

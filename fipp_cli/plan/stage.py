@@ -6,6 +6,7 @@ its flow-unaware baseline and the report's comparison planners; write ``plan.*``
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from ..flow.grid import Grid
 from ..schema import VisibilityMap
 from ..session import Session, file_hash, write_json_atomic
 from ..stages import StageContext, StageOutput
+from . import costs as C
 from .planner import (
     NoPathError,
     Plan,
@@ -28,10 +30,14 @@ from .planner import (
     build_problem,
     obstacles_on_grid,
     plan,
+    plan_metrics,
     plan_with_baseline,
+    warm_up,
     write_outputs,
 )
 from .rollout import Pedestrians
+from .timed import field_frames, timed_astar
+from .timed import warm_up as warm_up_timed
 
 
 @dataclass(frozen=True)
@@ -123,7 +129,11 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
     total = 2 + len(names)
     tick = progress or (lambda done, total: None)
     tick(0, total)
-    main, base = plan_with_baseline(problem, cfg.plan, pedestrians=peds)
+    if cfg.plan.through_time:
+        main = plan_through_time(field, problem, cfg, peds)
+        base = plan(problem, cfg.plan, "shortest", None, peds) if cfg.plan.baseline else None
+    else:
+        main, base = plan_with_baseline(problem, cfg.plan, pedestrians=peds)
     tick(2, total)
     flow_path = session.file(layout.FLOW)
     inputs = {"session": str(session.path), "flow_hash": file_hash(flow_path) if flow_path.is_file() else None,
@@ -131,7 +141,8 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
     rel = problem.time - float(field.times[0])
     title = ""
     if not request.compare:
-        title = f"{main.planner} ({main.cost_model}) and flow-unaware A* on the flow frame at t = {rel:.1f} s"
+        frames = "the flow frames from" if cfg.plan.through_time else "the flow frame at"
+        title = f"{main.planner} ({main.cost_model}) and flow-unaware A* on {frames} t = {rel:.1f} s"
         title = title if base is not None else title.replace(" and flow-unaware A*", "")
     written = write_outputs(session.path, problem, main, base, cfg.to_dict(), inputs, figure=request.figure,
                             title=title)
@@ -150,6 +161,39 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
         written["compare_json"] = str(session.file(layout.PLAN_COMPARE_JSON))
         written["compare_figure"] = str(session.file(layout.PLAN_COMPARE_PNG))
     return PlanOutcome(problem, main, base, tuple(plans), written, query, rel, sweep)
+
+
+#: the name of ``fipp plan --through-time``'s planner in plan.json, the summary and the figure
+THROUGH_TIME = "astar-time"
+
+
+def plan_through_time(field: FlowField, problem: PlanProblem, cfg: FippConfig, pedestrians: Pedestrians | None) -> Plan:
+    """A* through time (``fipp_cli.plan.timed``): the move from a cell the robot reaches at time
+    ``t`` (leaving at the plan time, ``plan.robot_speed_mps``) costs the fipp cost on the field's
+    frame nearest ``t`` (the recorded frames up to ``plan.time_horizon_s`` after the plan's, the
+    last one after that). No social term. Needs the fipp cost and 4 or 8 moves (octile distance is
+    its heuristic). The metrics are those of every planner (measured on the plan's frame)."""
+    pc = cfg.plan
+    if pc.planner != "astar" or pc.cost != "fipp" or pc.connectivity == 16:
+        raise UsageError(f"--through-time plans A* on the fipp cost with 4 or 8 moves, not planner {pc.planner!r}, "
+                         f"cost {pc.cost!r}, connectivity {pc.connectivity}")
+    warm_up()
+    warm_up_timed()
+    m = C.moves(pc.connectivity)
+    U, V, period = field_frames(field, problem.frame, pc.time_horizon_s)
+    S = np.zeros_like(U)
+    prm = np.array([pc.flow_weight, pc.flow_ref_speed_mps, pc.flow_saturation_mps])
+    t0 = time.perf_counter()
+    r = timed_astar(~problem.blocked, U, V, S, period, pc.robot_speed_mps, m.table, m.length, m.ux, m.uy, prm,
+                    problem.grid.resolution, problem.start_cell, problem.goal_cell)
+    ms = (time.perf_counter() - t0) * 1e3
+    if not r.found:
+        raise NoPathError(f"no path from start to goal through time on {len(U)} frames", problem.where)
+    xy = problem.cell_xy(r.cells)
+    metrics = plan_metrics(problem, xy, pc, pedestrians)
+    extra = {"through_time": True, "time_frames": len(U), "time_frame_s": round(period, 6),
+             "time_horizon_s": pc.time_horizon_s, "arrival_s": round(float(r.times[-1]), 3)}
+    return Plan(THROUGH_TIME, "fipp", xy, r.cost, r.expanded, ms, metrics, extra)
 
 
 def busiest_time(field: FlowField) -> float:
@@ -181,7 +225,8 @@ def time_sweep(field: FlowField, query: Query, cfg: FippConfig, vis: VisibilityM
     rows = []
     for t in sweep_times(field, sweep):
         problem = build_problem(field, query.start, query.goal, cfg.plan, t, vis, where=where)
-        main = plan(problem, cfg.plan, None, None, peds)
+        main = plan_through_time(field, problem, cfg, peds) if cfg.plan.through_time else plan(
+            problem, cfg.plan, None, None, peds)
         base = plan(problem, cfg.plan, "shortest", None, peds)
         rows.append({
             "time_s": problem.time, "frame": problem.frame, "known_cells": int(problem.known.sum()),

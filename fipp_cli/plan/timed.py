@@ -27,6 +27,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from ..flow.field import FlowField
 from ..flow.grid import Grid
 from ..flow.models import disk_stencil
 from .astar import _down, _up
@@ -159,6 +160,23 @@ def timed_astar(
     return TimedResult(float(cost), path, times, int(expanded))
 
 
+_WARM = False
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernel once, so that timings exclude it."""
+    global _WARM
+    if _WARM:
+        return
+    from .costs import moves
+
+    m = moves(8)
+    z = np.zeros((1, 3, 3))
+    timed_astar(np.ones((3, 3), bool), z, z, z, 1.0, 1.0, m.table, m.length, m.ux, m.uy, np.array([2.0, 1.0, 2.0]),
+                1.0, (0, 0), (2, 2))
+    _WARM = True
+
+
 def social_map(grid: Grid, xy: F64, weight: float, sigma_m: float) -> F64:
     """Social penalty per metre (ny, nx): ``weight * sum_j exp(-d_j^2 / (2 sigma^2))`` over the
     pedestrians ``xy`` (m, 2), cut at 3 sigma (a disk stencil around each one's cell; no loop
@@ -192,3 +210,16 @@ def add_node_cost(costs: F64, node: F64, table: NDArray[np.int64], length: F64, 
         shifted = pad[2 + dy : 2 + dy + ny, 2 + dx : 2 + dx + nx]
         out[k] += length[k] * res * shifted
     return out
+
+
+def field_frames(field: FlowField, k: int, horizon_s: float) -> tuple[F64, F64, float]:
+    """Flow frames (T, ny, nx) of ``field`` from frame ``k`` to the last within ``horizon_s`` after it,
+    and their period (s, the median spacing of those frames; 1 s with one frame)."""
+    t = np.asarray(field.times, dtype=np.float64)
+    k2 = int(np.searchsorted(t, t[k] + horizon_s + 1e-9, side="right"))
+    idx = range(k, max(k + 1, k2))
+    frames = [field.frame(i) for i in idx]
+    U = np.stack([np.asarray(f[0], dtype=np.float64) for f in frames])
+    V = np.stack([np.asarray(f[1], dtype=np.float64) for f in frames])
+    period = float(np.median(np.diff(t[k : k + len(frames)]))) if len(frames) > 1 else 1.0
+    return U, V, period if period > 0 else 1.0

@@ -81,6 +81,26 @@ def test_other_planners_run(session: Path, planner: str) -> None:
     assert (session / "plan_policy.npz").is_file() == (planner == "lao")
 
 
+def test_through_time_changes_the_planner_and_says_so(session: Path) -> None:
+    args = ["plan", str(session), "--start", "0,3", "--goal", "15,6", "--time", "20", "--no-figure"]
+    res = CliRunner().invoke(cli, [*args, "--through-time", "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    assert out["planner"] == "astar-time" and out["through_time"] is True
+    assert out["time_frames"] > 1 and out["time_frame_s"] == pytest.approx(0.4)
+    assert out["baseline"]["planner"] == "shortest"
+    doc = json.loads((session / "plan.json").read_text())
+    assert doc["summary"]["planner"] == "astar-time" and doc["config"]["plan"]["through_time"] is True
+    text = CliRunner().invoke(cli, [*args, "--through-time"])
+    assert text.exit_code == 0 and "astar-time" in text.output and "through time:" in text.output
+    # the frames differ along the path: not the frozen-frame A* path
+    frozen = json.loads(CliRunner().invoke(cli, [*args, "--json"]).output)
+    assert frozen["planner"] == "astar" and "through_time" not in frozen
+    assert json.loads((session / "plan.json").read_text())["config"]["plan"]["through_time"] is False
+    r = CliRunner().invoke(cli, [*args, "--through-time", "--planner", "lao"])
+    assert_one_line_error(r, 2, "--through-time plans A* on the fipp cost")
+
+
 def test_bad_queries_exit_2_with_the_cause(session: Path) -> None:
     before = {name: (session / name).read_bytes() for name in ("plan.json", "plan.csv")}
     r = CliRunner().invoke(cli, ["plan", str(session), "--start", "0,3", "--goal", "150,6"])
@@ -109,4 +129,4 @@ def test_unusable_table_names_the_file_and_the_cause(tmp_path: Path) -> None:
 
 def test_help_explains(session: Path) -> None:
     r = CliRunner().invoke(cli, ["plan", "--help"])
-    assert r.exit_code == 0 and "flow-unaware" in r.output and "--planner" in r.output
+    assert r.exit_code == 0 and "flow-unaware" in r.output and "--planner" in r.output and "--through-time" in r.output
