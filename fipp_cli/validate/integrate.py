@@ -13,7 +13,7 @@ from typing import Literal
 import numpy as np
 
 from ..errors import BadInputError
-from ..flow.advect import sample_advected
+from ..flow.advect import AdvectedSampler
 from ..flow.field import FlowField
 
 #: ``velocity(p, t, idx) -> (m, 2)``: velocity of particles ``idx`` at positions ``p`` (m, 2), time ``t`` (s).
@@ -39,13 +39,14 @@ def field_velocity(
     """
     times = np.asarray(field.times, dtype=np.float64)
     conf = known_sampler(field) if sampling == "normalised" else None
+    advected = AdvectedSampler(field) if time == "advect" else None
 
     def vel(p: np.ndarray, t: float, idx: np.ndarray) -> np.ndarray:
         if time == "hold" and len(times):
             k = max(int(np.searchsorted(times, t + 1e-12, side="right")) - 1, 0)
             t = float(times[k])
-        if time == "advect":
-            u, v = sample_advected(field, p[:, 0], p[:, 1], t)
+        if advected is not None:
+            u, v = advected(p[:, 0], p[:, 1], t)
         else:
             u, v = field.sample(p[:, 0], p[:, 1], t)
         out = np.stack([u, v], axis=1)

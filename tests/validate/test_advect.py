@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from fipp_cli.flow.advect import sample_advected
@@ -66,3 +68,47 @@ def test_worst_tracks_say_where_the_reconstruction_left() -> None:
     assert [w["id"] for w in worst] == [2, 1]
     assert worst[0]["left_at_s"] is not None and 2.0 < worst[0]["left_at_s"] <= 2.8
     assert worst[1]["left_at_s"] is None and worst[1]["cause"] == "none"
+
+
+def _reference(f: FlowField, x: np.ndarray, y: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """The fixed-point iteration written with ``FlowField.sample`` only (8 calls), as first shipped."""
+    times = f.times
+    if not times[0] < t < times[-1]:
+        return f.sample(x, y, t)
+    k1 = int(np.searchsorted(times, t, side="right"))
+    ta, tb = float(times[k1 - 1]), float(times[k1])
+    w, back, ahead = (t - ta) / (tb - ta), t - ta, tb - t
+
+    def fr(px: np.ndarray, py: np.ndarray, tk: float) -> np.ndarray:
+        return np.stack(f.sample(px, py, tk), axis=1)
+
+    def step(c: np.ndarray) -> np.ndarray:
+        return (1.0 - w) * fr(x - back * c[:, 0], y - back * c[:, 1], ta) + w * fr(
+            x + ahead * c[:, 0], y + ahead * c[:, 1], tb)
+
+    sa, sb = fr(x, y, ta), fr(x, y, tb)
+    na, nb = step(sa), step(sb)
+    use_a = np.linalg.norm(na - sa, axis=1) <= np.linalg.norm(nb - sb, axis=1)
+    c = step(np.where(use_a[:, None], na, nb))
+    return c[:, 0], c[:, 1]
+
+
+def test_fast_sampler_equals_the_reference_in_memory_and_stored(tmp_path: Path) -> None:
+    from fipp_cli.flow.advect import AdvectedSampler
+
+    rng = np.random.default_rng(3)
+    g = Grid(-1.0, 2.0, 0.25, 17, 11)
+    times = np.array([0.0, 0.4, 0.8, 1.6, 2.0])
+    u = rng.normal(0, 1.2, (5, 11, 17)).astype(np.float32)
+    v = rng.normal(0, 1.2, (5, 11, 17)).astype(np.float32)
+    f = FlowField(g, times, u, v, np.ones(u.shape, bool))
+    f.save(tmp_path / "flow.npz")
+    stored = FlowField.load(tmp_path / "flow.npz")
+    x = rng.uniform(-2.0, 4.0, 200)  # some outside the grid (0 there)
+    y = rng.uniform(1.0, 5.5, 200)
+    for field in (f, stored):
+        sampler = AdvectedSampler(field)
+        for t in (-0.5, 0.0, 0.13, 0.4, 0.61, 1.1, 1.59, 1.99, 2.0, 3.0):
+            got = sampler(x, y, t)
+            want = _reference(field, x, y, t)
+            assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
