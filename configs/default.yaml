@@ -102,6 +102,8 @@ extract:
   max_cells: 4000000          # refuse grids with more cells than this (memory guard)
   radius_m: 1.0               # m: h, the radius of influence; pedestrians within it are a cell's neighbours
   kernel_sigma_m: 0.1         # m: Gaussian width of the velocity estimate v at a cell (langevin, kernel)
+  kernel_weighting: distance  # neighbours of v: distance = Gaussian in distance; agreement = also by agreement with the nearest pedestrian's velocity; nearest = nearest pedestrian(s) only
+  agreement_mps: 0.5          # m/s: width of the velocity agreement exp(-|v_j - v_ref|^2 / (2 a^2)) (kernel_weighting: agreement)
   xi: 0.5                     # 1/s: self-propelling coefficient (Behera et al.)
   v_rel: mean                 # sum (as printed) or mean of the neighbours' velocities, m/s (langevin)
   alpha: speed                # alpha = |v_rel| / v_avg with v_avg the frame's mean speed (speed) or |mean velocity| (vector) (langevin)

@@ -24,6 +24,11 @@ class ExtractConfig:
     max_cells: int = 4_000_000
     radius_m: float = 1.0
     kernel_sigma_m: float = 0.1
+    # which neighbours make a cell's velocity v (langevin, kernel; docs/flow-model.md "Dense crowds"):
+    # distance = Gaussian in distance only; agreement = also exp(-|v_j - v_ref|^2 / (2 agreement_mps^2)),
+    # v_ref the velocity of the cell's nearest pedestrian(s); nearest = the nearest pedestrian(s) only
+    kernel_weighting: Literal["distance", "agreement", "nearest"] = "distance"
+    agreement_mps: float = 0.5  # m/s: width of the velocity agreement of kernel_weighting: agreement
     xi: float = 0.5
     v_rel: Literal["sum", "mean"] = "mean"
     alpha: Literal["vector", "speed"] = "speed"
@@ -61,6 +66,8 @@ class ExtractConfig:
             raise ValueError("radius_m must be at most 200 cells (radius_m / resolution_m <= 200)")
         if self.kernel_sigma_m <= 0:
             raise ValueError("kernel_sigma_m must be > 0")
+        if self.agreement_mps <= 0:
+            raise ValueError("agreement_mps must be > 0")
         if self.alpha_max < 0:
             raise ValueError("alpha_max must be >= 0")
         if self.force_gain_s < 0:

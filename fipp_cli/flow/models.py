@@ -189,10 +189,38 @@ def paper(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     return CellValues(nb.cells, _finish(force), everywhere=True)
 
 
+def _kernel_weights(nb: Neighbours, cfg: ExtractConfig) -> np.ndarray:
+    """Per pair weight of the velocity estimate ``v`` at a cell (``cfg.kernel_weighting``).
+
+    ``distance``: ``exp(-d^2 / (2 sigma^2))``. ``nearest``: that weight for the cell's nearest
+    pedestrian(s) only (several at the same cell-centre distance are averaged), 0 for the
+    others. ``agreement``: the distance weight times ``exp(-|v_j - v_ref|^2 / (2 a^2))``, ``v_ref``
+    the mean velocity of the cell's nearest pedestrian(s), ``a = agreement_mps``: a walker
+    coming the other way does not drag the estimate where somebody else is nearer. The
+    nearest pedestrians keep their distance weight, so the supported cells never change."""
+    w: np.ndarray = np.exp(-0.5 * (nb.dist / cfg.kernel_sigma_m) ** 2)
+    if cfg.kernel_weighting == "distance" or len(nb.dist) == 0:
+        return w
+    dmin = np.full(len(nb.cells), np.inf)
+    np.minimum.at(dmin, nb.pc, nb.dist)
+    nearest = nb.dist <= dmin[nb.pc] + 1e-9
+    if cfg.kernel_weighting == "nearest":
+        result: np.ndarray = np.where(nearest, w, 0.0)
+        return result
+    vx, vy = nb.pair_vel
+    n_near = np.maximum(_sum(nb, nearest.astype(np.float64)), 1.0)
+    rx = _sum(nb, np.where(nearest, vx, 0.0)) / n_near
+    ry = _sum(nb, np.where(nearest, vy, 0.0)) / n_near
+    dv2 = (vx - rx[nb.pc]) ** 2 + (vy - ry[nb.pc]) ** 2
+    agreement: np.ndarray = w * np.exp(-0.5 * dv2 / cfg.agreement_mps**2)
+    return agreement
+
+
 def kernel(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     """Baseline: Gaussian-weighted (``kernel_sigma_m``) mean velocity of the pedestrians
-    within ``h`` of each cell; supported where at least one is."""
-    w = np.exp(-0.5 * (nb.dist / cfg.kernel_sigma_m) ** 2)
+    within ``h`` of each cell (weighted as ``kernel_weighting`` says); supported where at
+    least one is."""
+    w = _kernel_weights(nb, cfg)
     wsum = _sum(nb, w)
     support = wsum > 0
     vel = _sum2(nb, w) / np.where(support, wsum, 1.0)[:, None]
@@ -209,9 +237,10 @@ def langevin(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     ``alpha = |v_rel| / v_avg`` with ``v_avg`` the frame's mean velocity vector's length
     (``vector``) or mean speed (``speed``), clipped to ``alpha_max``. The force
     ``F = -mu*v + alpha*(v - v_rel) + xi*v`` (per unit mass) acts for ``force_gain_s``:
-    the field is ``v + force_gain_s * F``, capped at ``max_speed_mps``.
+    the field is ``v + force_gain_s * F``, capped at ``max_speed_mps``. ``v`` weighs the
+    neighbours as ``kernel_weighting`` says (``_kernel_weights``).
     """
-    w = np.exp(-0.5 * (nb.dist / cfg.kernel_sigma_m) ** 2)
+    w = _kernel_weights(nb, cfg)
     wsum = _sum(nb, w)
     support = wsum > 0
     v_cell = _sum2(nb, w) / np.where(support, wsum, 1.0)[:, None]

@@ -116,3 +116,22 @@ def test_compute_field_finite_on_any_table(rows, model: str, velocities: str) ->
         f = compute_field(tr, GRID, cfg, times=np.array([0.0, 0.8, 1.6]))
     assert np.isfinite(f.u).all() and np.isfinite(f.v).all()
     assert f.u.shape == (3, GRID.ny, GRID.nx)
+
+
+@pytest.mark.parametrize("model", ["kernel", "langevin"])
+def test_agreement_and_nearest_keep_an_oncoming_walker_out(model: str) -> None:
+    """Two walkers 0.15 m apart, coming at each other at 1 m/s: with distance weights each one's
+    cell mixes in the other's velocity; weighted by agreement (or nearest only) it does not,
+    and the supported cells are the same."""
+    g = Grid(0.0, 0.0, 0.15, 20, 20)
+    pos = np.array([[1.5 + 0.01, 1.5 + 0.01], [1.65 + 0.01, 1.5 + 0.01]])
+    vel = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    nb = neighbours(g, pos, vel, 1.0)
+    own = int(np.floor((pos[0, 1] - g.y0) / g.resolution) * g.nx + np.floor((pos[0, 0] - g.x0) / g.resolution))
+    cfgs = {k: ExtractConfig(model=model, kernel_weighting=k) for k in ("distance", "agreement", "nearest")}
+    out = {k: MODELS[model](nb, c) for k, c in cfgs.items()}
+    at = {k: o.vel[np.searchsorted(o.cells, own), 0] for k, o in out.items()}
+    assert at["distance"] < 0.6
+    assert at["agreement"] > 0.99 and at["nearest"] > 0.99
+    for k in ("agreement", "nearest"):
+        assert np.array_equal(out[k].cells, out["distance"].cells) and np.isfinite(out[k].vel).all()
