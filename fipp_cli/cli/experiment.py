@@ -8,7 +8,17 @@ import click
 
 from ..config.experiment import EXPERIMENT_PLANNERS, EXPERIMENT_SCENARIOS
 from ..errors import UsageError
-from .common import config_option, configure, default, echo_json, json_option, parse_point, progress_bar
+from .common import (
+    config_option,
+    configure,
+    default,
+    dt_option,
+    echo_json,
+    format_option,
+    json_option,
+    parse_point,
+    progress_bar,
+)
 from .render import experiment_lines
 
 
@@ -37,6 +47,8 @@ SETTINGS: dict[str, Any] = {
     "start": ("experiment.start", lambda p: list(parse_point(p, "start"))),
     "goal": ("experiment.goal", lambda p: list(parse_point(p, "goal"))),
     "no_mcap": ("experiment.mcap", lambda flag: False if flag else None),
+    "queries": "experiment.replay_queries",
+    "dt": "ingest.dt_s",
 }
 
 
@@ -59,11 +71,22 @@ SETTINGS: dict[str, Any] = {
 @click.option("--goal", default=None, metavar="X,Y", help="Fixed goal in metres (with --start).")
 @click.option("--workers", type=int, default=None, help="Worker processes (default: one per core).")
 @click.option("--no-mcap", is_flag=True, help="Do not write experiment.mcap.")
+@click.option("--recording", default=None, metavar="REC|SESSION", type=click.Path(),
+              help="Replay: the planners among the recorded pedestrians of this recording or session (ingested "
+                   "into OUT/<name>.fipp first) instead of a simulated crowd. The recorded people cannot react to "
+                   "the robot. --queries start/goal pairs and departure times drawn where and when people are "
+                   "present (seeded by --first-seed); --scenario, --seeds, --people, --start, --goal do not apply.")
+@click.option("--queries", type=int, default=None,
+              help="Replay: queries (start, goal, departure time) per recording "
+                   f"(default {default('experiment.replay_queries')}).")
+@format_option
+@dt_option
 @config_option
 @json_option
 def command(out: str, scenario: str | None, planner: str | None, seeds: int | None, first_seed: int | None,
             people: int | None, non_reactive: bool, start: str | None, goal: str | None, workers: int | None,
-            no_mcap: bool, config_path: str | None, as_json: bool) -> None:
+            no_mcap: bool, recording: str | None, queries: int | None, fmt: str | None, dt: float | None,
+            config_path: str | None, as_json: bool) -> None:
     """The paper's closed-loop study: a robot crosses a simulated crowd with each planner.
 
     Per scenario and seed: the social-force crowd of `fipp simulate` (25-50 people unless
@@ -79,14 +102,29 @@ def command(out: str, scenario: str | None, planner: str | None, seeds: int | No
     Per scenario and planner: means with 95 % bootstrap intervals, success rate, and FIPP
     minus TR paired by seed. See docs/experiment.md.
 
+    With --recording REC|SESSION the crowd is a real recording replayed as it was
+    (counterfactual: would the planner have kept more distance from these people than
+    TR?); the planners see the recorded tracks up to the current time only and the field
+    extracted from them so far. A table needs --dt (ETH/UCY: 0.4).
+
     Errors (exit 2): an unknown scenario or planner, zero seeds, a start or goal outside
-    the scenario's area.
+    the scenario's area; a recording with too few people to draw queries.
     """
-    from ..experiment.run import run_experiment
+    from ..experiment.run import run_experiment, run_replay
 
     cfg = configure(config_path, SETTINGS, locals())
-    with progress_bar("episodes", enabled=not as_json) as bar:
-        res = run_experiment(cfg, out, bar)
+    if recording is not None:
+        from pathlib import Path
+
+        from ..pipeline import open_or_ingest
+
+        name = Path(recording).name.split(".")[0] or "recording"
+        session = open_or_ingest(recording, Path(out) / f"{name}.fipp", cfg, fmt)
+        with progress_bar("episodes", enabled=not as_json) as bar:
+            res = run_replay(cfg, session.path, out, bar)
+    else:
+        with progress_bar("episodes", enabled=not as_json) as bar:
+            res = run_experiment(cfg, out, bar)
     if as_json:
         doc = res.doc
         echo_json({"violation_distance_m": doc["violation_distance_m"], "scenarios": doc["scenarios"],

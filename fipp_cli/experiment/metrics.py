@@ -100,7 +100,8 @@ def aggregate(rows: Sequence[dict[str, Any]], resamples: int) -> dict[str, Any]:
 
 
 def paired(a: Sequence[dict[str, Any]], b: Sequence[dict[str, Any]], resamples: int) -> dict[str, Any]:
-    """``a`` minus ``b`` paired by seed (only seeds both have): violations and efficiency."""
+    """``a`` minus ``b`` paired by seed (only seeds both have): violations, violation time, efficiency,
+    minimum distance (seeds where both met someone) and time to goal (seeds both reached)."""
     by_seed = {r["seed"]: r for r in b}
     pairs = [(r, by_seed[r["seed"]]) for r in a if r["seed"] in by_seed]
     out: dict[str, Any] = {"pairs": len(pairs)}
@@ -108,6 +109,10 @@ def paired(a: Sequence[dict[str, Any]], b: Sequence[dict[str, Any]], resamples: 
         d = [float(x[key]) - float(y[key]) for x, y in pairs]
         out[f"{key}_diff_mean"] = _mean(d)
         out[f"{key}_diff_ci95"] = bootstrap_ci(d, resamples)
+    near = [float(x["min_distance_m"]) - float(y["min_distance_m"]) for x, y in pairs
+            if x.get("min_distance_m") is not None and y.get("min_distance_m") is not None]
+    out["min_distance_m_diff_mean"] = _mean(near)
+    out["min_distance_m_diff_ci95"] = bootstrap_ci(near, resamples)
     both = [(x, y) for x, y in pairs if x["time_to_goal_s"] is not None and y["time_to_goal_s"] is not None]
     out["time_to_goal_s_diff_mean"] = _mean([x["time_to_goal_s"] - y["time_to_goal_s"] for x, y in both])
     out["time_to_goal_pairs"] = len(both)

@@ -57,8 +57,10 @@ def bars_figure(doc: dict[str, Any], dest: Path) -> None:
     plt.close(fig)
 
 
-def paths_figure(cfg: FippConfig, episodes: list[EpisodeResult], dest: Path) -> None:
-    """One panel per scenario: the first seed's robot path of each planner over its pedestrians."""
+def paths_figure(cfg: FippConfig, episodes: list[EpisodeResult], dest: Path,
+                 area: list[float] | None = None) -> None:
+    """One panel per scenario: the first seed's robot path of each planner over its pedestrians
+    (``area`` x0, y0, x1, y1: the limits of a replay; default the simulated area)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -85,8 +87,12 @@ def paths_figure(cfg: FippConfig, episodes: list[EpisodeResult], dest: Path) -> 
                     zorder=3)
         ax.plot(*ref.start, "o", color="#d62728", ms=8, zorder=4)
         ax.plot(*ref.goal, "*", color="#2ca02c", ms=12, zorder=4)
-        ax.set_xlim(-c.area_length_m / 2, c.area_length_m / 2)
-        ax.set_ylim(-c.area_width_m / 2, c.area_width_m / 2)
+        if area is not None:
+            ax.set_xlim(area[0], area[2])
+            ax.set_ylim(area[1], area[3])
+        else:
+            ax.set_xlim(-c.area_length_m / 2, c.area_length_m / 2)
+            ax.set_ylim(-c.area_width_m / 2, c.area_width_m / 2)
         ax.set_aspect("equal")
         ax.set_title(f"{sc}, seed {e.first_seed} ({ref.people} people; grey: pedestrians of the {ref.spec.planner} "
                      "episode)", fontsize=9)
@@ -108,14 +114,28 @@ def sections(cfg: FippConfig, doc: dict[str, Any]) -> list[Section]:
     e = cfg.experiment
     react = ("Pedestrians react to the robot as to another person (social force)." if e.reactive else
              "Pedestrians do not react to the robot (--non-reactive).")
-    intro = Section("Set-up", "setup", [
-        f"{len(e.scenarios)} scenarios x {len(e.planners)} planners x {e.seeds} seeds "
-        f"({doc['seeds'][0]}..{doc['seeds'][1]}); per seed one start and goal and one crowd size for every planner "
-        f"(paired). {react} Planners see only the simulated tracker's tracks and the flow field extracted from "
-        f"them so far, and replan every {e.replan_s:g} s; the robot (radius {e.robot_radius_m:g} m, at most "
-        f"{e.max_speed_mps:g} m/s) has {e.time_limit_s:g} s. A violation is one entry of a pedestrian's centre "
-        f"into {doc['violation_distance_m']:g} m of the robot's centre.",
-        f"Wall time {doc.get('wall_s', 0):.1f} s with {doc.get('workers', 1)} worker process(es)."])
+    rp = doc.get("replay")
+    if rp:
+        intro = Section("Set-up", "setup", [
+            f"Replay of the recording {rp['recording']} ({rp['people']} people, {rp['frames']} frames): "
+            f"{len(e.planners)} planners x {e.seeds} queries (seeds {doc['seeds'][0]}..{doc['seeds'][1]}), each a "
+            "departure time with people present and a start and goal where people walked, the same for every "
+            "planner (paired). The recorded pedestrians cannot react to the robot (they were recorded without "
+            "it): the numbers answer 'would this planner have kept more distance from these people than TR?'. "
+            "Planners see the recorded tracks up to the current time only and the flow field extracted from them "
+            f"so far, and replan every {e.replan_s:g} s; the robot (radius {e.robot_radius_m:g} m, at most "
+            f"{e.max_speed_mps:g} m/s) has {e.time_limit_s:g} s or until the recording ends. A violation is one "
+            f"entry of a pedestrian's centre into {doc['violation_distance_m']:g} m of the robot's centre.",
+            f"Wall time {doc.get('wall_s', 0):.1f} s with {doc.get('workers', 1)} worker process(es)."])
+    else:
+        intro = Section("Set-up", "setup", [
+            f"{len(e.scenarios)} scenarios x {len(e.planners)} planners x {e.seeds} seeds "
+            f"({doc['seeds'][0]}..{doc['seeds'][1]}); per seed one start and goal and one crowd size for every planner "
+            f"(paired). {react} Planners see only the simulated tracker's tracks and the flow field extracted from "
+            f"them so far, and replan every {e.replan_s:g} s; the robot (radius {e.robot_radius_m:g} m, at most "
+            f"{e.max_speed_mps:g} m/s) has {e.time_limit_s:g} s. A violation is one entry of a pedestrian's centre "
+            f"into {doc['violation_distance_m']:g} m of the robot's centre.",
+            f"Wall time {doc.get('wall_s', 0):.1f} s with {doc.get('workers', 1)} worker process(es)."])
     header = ["scenario", "planner", "episodes", "violations", "95 % CI", "violation time s", "min distance m",
               "success", "time to goal s", "path m", "efficiency m/s", "95 % CI", "planning ms"]
     rows = []
@@ -134,11 +154,12 @@ def sections(cfg: FippConfig, doc: dict[str, Any]) -> list[Section]:
             drows.append([sc, name.replace("_minus_", " - "), fmt(d["pairs"]),
                           fmt(d["violations_diff_mean"], digits=2), _ci(d["violations_diff_ci95"]),
                           fmt(d["efficiency_mps_diff_mean"], digits=3), _ci(d["efficiency_mps_diff_ci95"], 3),
+                          fmt(d.get("min_distance_m_diff_mean"), digits=2), _ci(d.get("min_distance_m_diff_ci95")),
                           fmt(d["time_to_goal_s_diff_mean"], digits=1)])
     diff = Section("FIPP minus TR, paired by seed", "paired",
                    ["Negative violations and positive efficiency favour FIPP."],
                    [Table(["scenario", "difference", "pairs", "violations", "95 % CI", "efficiency m/s", "95 % CI",
-                           "time to goal s (both reached)"], drows)])
+                           "min distance m", "95 % CI", "time to goal s (both reached)"], drows)])
     paths = Section("Paths", "paths", [], [], [Figure(PATHS_PNG, "First seed of each scenario: every planner's path")])
     return [intro, results, diff, paths]
 
@@ -146,7 +167,7 @@ def sections(cfg: FippConfig, doc: dict[str, Any]) -> list[Section]:
 def write_report(cfg: FippConfig, out: Path, doc: dict[str, Any], episodes: list[EpisodeResult]) -> dict[str, str]:
     """Draw the figures and write report.html and report.md into ``out``."""
     bars_figure(doc, out / BARS_PNG)
-    paths_figure(cfg, episodes, out / PATHS_PNG)
+    paths_figure(cfg, episodes, out / PATHS_PNG, (doc.get("replay") or {}).get("area"))
     secs = sections(cfg, doc)
     title = "fipp experiment"
     nav = "".join(f'<a href="#{s.anchor}">{html.escape(s.title)}</a>' for s in secs)

@@ -9,6 +9,7 @@ timings is identical for any number of workers.
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import os
 import time
@@ -64,22 +65,29 @@ def workers_of(cfg: FippConfig, n_jobs: int) -> int:
 
 def run_episodes(cfg: FippConfig, specs: list[EpisodeSpec], progress: Progress | None = None) -> list[EpisodeResult]:
     """Run ``specs`` (in worker processes when there are several workers); results in spec order."""
+    return run_jobs(cfg, _episode, [(cfg, s) for s in specs], specs, progress)
+
+
+def run_jobs(cfg: FippConfig, fn: Callable[[Any], EpisodeResult], jobs: list[Any], specs: list[EpisodeSpec],
+             progress: Progress | None = None) -> list[EpisodeResult]:
+    """``fn(job)`` for every job (``specs[i]`` is job i's episode), in worker processes when there
+    are several workers; results in spec order."""
     tick = progress or (lambda done, total: None)
-    n = workers_of(cfg, len(specs))
+    n = workers_of(cfg, len(jobs))
     order = {s: i for i, s in enumerate(specs)}
     out: list[EpisodeResult] = []
-    tick(0, len(specs))
+    tick(0, len(jobs))
     if n == 1:
-        for i, s in enumerate(specs):
-            out.append(run_episode(cfg, s))
-            tick(i + 1, len(specs))
+        for i, job in enumerate(jobs):
+            out.append(fn(job))
+            tick(i + 1, len(jobs))
     else:
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=n, mp_context=ctx) as ex:
-            futures = [ex.submit(_episode, (cfg, s)) for s in specs]
+            futures = [ex.submit(fn, job) for job in jobs]
             for i, f in enumerate(as_completed(futures)):
                 out.append(f.result())
-                tick(i + 1, len(specs))
+                tick(i + 1, len(jobs))
     out.sort(key=lambda r: order[r.spec])
     return out
 
@@ -160,3 +168,38 @@ def write_outputs(cfg: FippConfig, out: Path, doc: dict[str, Any], episodes: lis
     write_json_atomic(out / EXPERIMENT_JSON, {**doc, "outputs": {**written, "json": str(out / EXPERIMENT_JSON)}})
     written["json"] = str(out / EXPERIMENT_JSON)
     return written
+
+
+def run_replay(cfg: FippConfig, session_path: str | Path, out: str | Path,
+               progress: Progress | None = None) -> ExperimentResult:
+    """The planners among a session's recorded pedestrians (``experiment/replay.py``): one query per
+    seed (``experiment.replay_queries`` of them from ``first_seed``), every planner on each; the
+    same metrics and outputs as ``run_experiment``, the recording's name as the scenario."""
+    from .replay import draw_queries, load_recorded, replay_job
+
+    cfg.experiment.validate()
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise BadInputError("output exists and is not a folder", out)
+    session_path = Path(session_path)
+    name = session_path.name.removesuffix(".fipp")
+    e = dataclasses.replace(cfg.experiment, scenarios=(name,), seeds=cfg.experiment.replay_queries, reactive=False)
+    rcfg = dataclasses.replace(cfg, experiment=e)
+    rec = load_recorded(str(session_path), name)
+    queries = draw_queries(rec, rcfg)
+    specs = [EpisodeSpec(name, pl, q.seed) for pl in e.planners for q in queries]
+    by_seed = {q.seed: q for q in queries}
+    jobs = [(rcfg, str(session_path), name, s, by_seed[s.seed]) for s in specs]
+    t0 = time.perf_counter()
+    episodes = run_jobs(rcfg, replay_job, jobs, specs, progress)
+    wall = time.perf_counter() - t0
+    doc = summarise(rcfg, episodes)
+    doc["replay"] = {
+        "recording": name, "session": str(session_path), "people_react": False,
+        "area": list(rec.area), "frames": len(rec.times), "people": len(rec.ids),
+        "queries": [{"seed": q.seed, "t0_s": q.t0, "start": list(q.start), "goal": list(q.goal)} for q in queries],
+    }
+    doc["wall_s"] = round(wall, 3)
+    doc["workers"] = workers_of(rcfg, len(specs))
+    written = write_outputs(rcfg, out, doc, episodes)
+    return ExperimentResult(doc, episodes, written, wall)
