@@ -114,7 +114,7 @@ extract:
   memory_s: 10.0              # s: how long a cell without a fresh estimate (out of view, or empty with hold) keeps its last one
   output_rate_hz: null        # Hz: store at most this many frames per second (the first stamp nearest each 1/rate slot); null = every track stamp
   max_output_frames: 20000    # refuse to store more frames than this (set output_rate_hz)
-  max_output_mb: 2000.0       # MB: refuse fields larger than this in memory (frames x cells x 9 bytes); lower output_rate_hz or coarsen
+  max_output_mb: 2000.0       # MB: disk guard of flow.npz (extract stops once the compressed store grows past it); caps fields built in memory (validate) at this raw size
   dynamics_resolution_m: 1.0  # m: cell size of the map of dynamics (fipp_cli/flow/dynamics.py)
   dynamics_bins: 8            # direction sectors per cell of the map (one mixture component each)
   dynamics_tau_s: 600.0       # s: a map observation's weight decays as exp(-age / tau)
