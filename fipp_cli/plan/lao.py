@@ -54,6 +54,14 @@ class Mdp:
         """
         return tuple(np.ascontiguousarray(a.T) for a in (self.succ, self.drift, self.p_drift, self.cost))  # type: ignore[return-value]
 
+    @cached_property
+    def drift_mask(self) -> np.ndarray:
+        """(N, K) bit masks: bit k of ``[a, j]`` when action k of state a may drift to a + move j
+        (:func:`hexp_kernel` finds the actions a settled state is an outcome of without a loop
+        over every action of every neighbour). Built on first use."""
+        _, drift, pd, _ = self.by_state
+        return _drift_mask(drift, pd, self.table, self.shape[1])
+
 
 @dataclass(frozen=True)
 class LaoResult:
@@ -135,6 +143,26 @@ def build_mdp(
         np.ascontiguousarray(v, dtype=np.float64), table, ux, uy, float(drift_max_prob), float(drift_speed),
     )
     return Mdp(succ, drift, pd, cost, costs.shape[1:], np.ascontiguousarray(table, dtype=np.int64), dcost)
+
+
+@numba.njit(cache=True)
+def _drift_mask(drift: np.ndarray, pd: np.ndarray, table: np.ndarray, nx: int) -> np.ndarray:
+    """(N, K) int64: bit k of ``[a, j]`` set when action k of a may drift to its neighbour a + move j."""
+    N, K = drift.shape
+    out = np.zeros((N, K), dtype=np.int64)
+    for a in range(N):
+        ay = a // nx
+        ax = a - ay * nx
+        for k in range(K):
+            if pd[a, k] <= 0.0:
+                continue
+            d = drift[a, k]
+            dy = d // nx - ay
+            dx = d - (d // nx) * nx - ax
+            for j in range(K):
+                if table[j, 0] == dy and table[j, 1] == dx:
+                    out[a, j] |= 1 << k
+    return out
 
 
 @numba.njit(cache=True, inline="always")
@@ -263,7 +291,7 @@ def hmin_kernel(
 @numba.njit(cache=True)
 def hexp_kernel(
     succ: np.ndarray, drift: np.ndarray, pd: np.ndarray, cost: np.ndarray, table: np.ndarray, nx: int, goal: int,
-    start: int, factor: float, floor_h: np.ndarray, prev: np.ndarray,
+    start: int, factor: float, floor_h: np.ndarray, prev: np.ndarray, dmask: np.ndarray,
 ) -> np.ndarray:
     """A lower bound of the optimal expected cost to the goal, settled like Dijkstra (default heuristic).
 
@@ -282,13 +310,11 @@ def hexp_kernel(
     another admissible heuristic: an unsettled outcome ``u`` also counts at least
     ``prev[u]`` (the root of ``x = c + sum_settled P L + P_u max(x, prev[u])``), so a second
     pass with ``prev`` the first one's labels is tighter (measured: not worth its time).
-    Arrays are state-major (:attr:`Mdp.by_state`).
+    Arrays are state-major (:attr:`Mdp.by_state`); ``dmask`` is :attr:`Mdp.drift_mask`.
     """
     N, K = succ.shape
     ny = N // nx
     lab = np.full(N, np.inf)  # tentative, then settled labels
-    accp = np.zeros((N, K))  # settled probability of action k at state a
-    accc = np.zeros((N, K))  # its settled part of the expected cost
     pos = np.full(N, -1, dtype=np.int64)
     H = np.zeros((N, 3))
     lab[goal] = 0.0
@@ -327,22 +353,37 @@ def hexp_kernel(
             if pa == -2:
                 continue
             best = lab[a]
-            for k in range(K):
+            # the actions of a with b as an outcome: move j (a to b) and those drifting to b
+            mask = dmask[a, j] | ((1 << j) if succ[a, j] == b else 0)
+            while mask:
+                k = 0
+                while not (mask >> k) & 1:
+                    k += 1
+                mask &= ~(1 << k)
+                # its settled outcomes (b among them) at their labels: at most two outcomes, so
+                # no accumulators are needed
                 p = pd[a, k]
-                w = 0.0
-                if k == j and succ[a, k] == b:  # the move from a to b is move j
-                    w += 1.0 - p
-                if p > 0.0 and drift[a, k] == b:
-                    w += p
-                if w <= 0.0:
+                sk = succ[a, k]
+                ws = 0.0
+                sc = 0.0
+                u = -1
+                if pos[sk] == -2:
+                    ws += 1.0 - p
+                    sc += (1.0 - p) * lab[sk]
+                else:
+                    u = sk
+                if p > 0.0:
+                    dk = drift[a, k]
+                    if pos[dk] == -2:
+                        ws += p
+                        sc += p * lab[dk]
+                    else:
+                        u = dk
+                if ws <= 0.0:
                     continue
-                accp[a, k] += w
-                accc[a, k] += w * lb
-                ws = accp[a, k]
-                x = (cost[a, k] + accc[a, k]) / ws
-                if ws < 1.0 - 1e-12:  # one outcome unsettled: its value is also at least prev
-                    u = succ[a, k] if pos[succ[a, k]] != -2 else drift[a, k]
-                    x2 = cost[a, k] + accc[a, k] + (1.0 - ws) * prev[u]
+                x = (cost[a, k] + sc) / ws
+                if u >= 0:  # one outcome unsettled: its value is also at least prev
+                    x2 = cost[a, k] + sc + (1.0 - ws) * prev[u]
                     if x2 > x:
                         x = x2
                 if x < best:
@@ -579,7 +620,7 @@ def lao_star(
     hd = heuristic_values(ny, nx, int(hmode), int(goal[0]), int(goal[1]), float(res), float(hscale), float(lmax))
     succ, drift, pd, cost = mdp.by_state
     if heuristic_kind == "hexp":
-        h = hexp_kernel(succ, drift, pd, cost, mdp.table, nx, g, s, float(h_factor), hd, hd)
+        h = hexp_kernel(succ, drift, pd, cost, mdp.table, nx, g, s, float(h_factor), hd, hd, mdp.drift_mask)
     elif heuristic_kind == "hmin":
         h = hmin_kernel(mdp.succ, mdp.drift_cost, mdp.cost, mdp.table, nx, g, s, float(h_factor), hd)
     elif heuristic_kind == "distance":

@@ -197,12 +197,12 @@ def test_expected_cost_heuristic_is_admissible_and_tighter_than_all_outcomes(see
     hmin = hmin_kernel(mdp.succ, mdp.drift_cost, mdp.cost, mdp.table, nx, g, s, 0.0, hd)
     proper = free.ravel() & np.isfinite(hmin)  # value iteration leaves the others at 0
     for factor in (0.0, 1.1):
-        h = hexp_kernel(*mdp.by_state, mdp.table, nx, g, s, factor, hd, hd)
+        h = hexp_kernel(*mdp.by_state, mdp.table, nx, g, s, factor, hd, hd, mdp.drift_mask)
         assert np.all(h[proper] <= V[proper] + 1e-9)
         # a second pass with the first as the floor of unsettled outcomes is still admissible
-        h2 = hexp_kernel(*mdp.by_state, mdp.table, nx, g, s, factor, hd, h)
+        h2 = hexp_kernel(*mdp.by_state, mdp.table, nx, g, s, factor, hd, h, mdp.drift_mask)
         assert np.all(h2[proper] <= V[proper] + 1e-9)
-    h = hexp_kernel(*mdp.by_state, mdp.table, nx, g, s, 0.0, hd, hd)
+    h = hexp_kernel(*mdp.by_state, mdp.table, nx, g, s, 0.0, hd, hd, mdp.drift_mask)
     assert np.all(h[proper] >= hmin[proper] - 1e-9)
     assert (h[proper] > hmin[proper] + 1e-6).any()  # strictly tighter where moves can be pushed back
     lao = lao_star(mdp, start, goal, C.H_OCTILE, 0.5, 1.0, lmax, 1e-10)
