@@ -34,7 +34,7 @@ from fipp_cli.recordings.writers import RecordingWriter  # noqa: E402
 T0 = 1_700_000_000_000_000_000
 
 
-def make(path: Path, fmt: str, frames: int, points: int, people: int = 30) -> None:
+def make(path: Path, fmt: str, frames: int, points: int, people: int = 30, compress: bool = True) -> None:
     rng = np.random.default_rng(0)
     rings = 16
     az = points // rings
@@ -44,7 +44,7 @@ def make(path: Path, fmt: str, frames: int, points: int, people: int = 30) -> No
     dirs = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3)
     p0 = rng.uniform(-15, 15, (people, 2))
     v = rng.normal(0, 0.8, (people, 2))
-    with RecordingWriter(path, fmt) as w:  # type: ignore[arg-type]
+    with RecordingWriter(path, fmt, compress=compress) as w:  # type: ignore[arg-type]
         T = w.types
         V3, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
 

@@ -12,6 +12,8 @@ observed up to one cell beyond the farthest return of its sector.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba
 import numpy as np
 
@@ -110,19 +112,43 @@ def scan_kernel(
 
 
 @numba.njit(cache=True, nogil=True)
+def scan_batch_kernel(
+    xs: Any, ys: Any, zs: Any, R: np.ndarray, t: np.ndarray, resolution: float, max_range: float, bins: int,
+    rc: int, ground_max_z: float, obstacle_max_z: float, reach32: np.ndarray, hits: np.ndarray,
+) -> None:
+    """``scan_kernel`` over a batch of scans in one call (one GIL hand-off per batch).
+
+    ``xs, ys, zs``: typed lists of the scans' coordinate arrays (views of the messages'
+    buffers); scan ``b`` at pose ``R[b], t[b]`` gives ``reach32[b]`` (its reach as
+    float32, the spool's precision) and ``hits[b]``.
+    """
+    nscan = len(xs)
+    nmax = 1
+    for b in range(nscan):
+        nmax = max(nmax, xs[b].shape[0])
+    reach2 = np.zeros(bins)
+    wbuf = np.empty((nmax, 3))
+    for b in range(nscan):
+        scan_kernel(xs[b], ys[b], zs[b], R[b], t[b], resolution, max_range, bins, rc, ground_max_z, obstacle_max_z,
+                    reach2, wbuf, hits[b])
+        for j in range(bins):
+            reach32[b, j] = np.float32(reach2[j])
+
+
+@numba.njit(cache=True, nogil=True)
 def replay_kernel(
-    reach2: np.ndarray, hits: np.ndarray, st_index: np.ndarray, st_range: np.ndarray, st_sector: np.ndarray,
-    resolution: float, sx0: np.ndarray, sy0: np.ndarray, side: int, nx: int, ny: int, x0: float, y0: float,
-    people_off: np.ndarray, people_xy: np.ndarray, clear2: float, out_rows: np.ndarray, obs_count: np.ndarray,
-    hit_count: np.ndarray,
+    reach2: np.ndarray, hits: np.ndarray, st_index: np.ndarray, st_gx: np.ndarray, st_gy: np.ndarray,
+    st_reach2: np.ndarray, st_sector: np.ndarray, resolution: float, sx0: np.ndarray, sy0: np.ndarray, nx: int,
+    ny: int, x0: float, y0: float, people_off: np.ndarray, people_xy: np.ndarray, clear2: float,
+    out_rows: np.ndarray, obs_count: np.ndarray, hit_count: np.ndarray,
 ) -> None:
     """Lay a chunk of spooled scans onto the global grid.
 
     Per scan ``f``: cells no farther than the reach of their sector (one cell of
-    tolerance) or hit are observed: set in ``out_rows[f]`` (packed, zeroed by the caller)
-    and counted in ``obs_count``. Hit cells farther than ``sqrt(clear2)`` from every
-    tracked person of that scan (``people_xy[people_off[f]:people_off[f+1]]``) are counted
-    in ``hit_count``.
+    tolerance: ``st_reach2``, see ``Stencil``) or hit are observed: set in ``out_rows[f]``
+    (packed, zeroed by the caller) and counted in ``obs_count``. Hit cells farther than
+    ``sqrt(clear2)`` from every tracked person of that scan
+    (``people_xy[people_off[f]:people_off[f+1]]``) are counted in ``hit_count``.
     """
     m = reach2.shape[0]
     for f in range(m):
@@ -130,13 +156,13 @@ def replay_kernel(
         oy = sy0[f]
         row = out_rows[f]
         hb = hits[f]
+        rf = reach2[f]
         for j in range(st_index.shape[0]):
             k = st_index[j]
-            r = st_range[j] - resolution
             hit = (hb[k >> 3] & (128 >> (k & 7))) != 0
-            if hit or r <= 0.0 or r * r <= reach2[f, st_sector[j]]:
-                gx = ox + k % side
-                gy = oy + k // side
+            if hit or st_reach2[j] <= rf[st_sector[j]]:
+                gx = ox + st_gx[j]
+                gy = oy + st_gy[j]
                 if 0 <= gx < nx and 0 <= gy < ny:
                     g = gy * nx + gx
                     row[g >> 3] |= np.uint8(128 >> (g & 7))
@@ -170,5 +196,11 @@ class Stencil:
         self.index = np.flatnonzero(inside).astype(np.int64)
         self.range = r[inside]
         self.sector = np.minimum((pseudo_angle(dx[inside], dy[inside]) * (bins / 4.0)).astype(np.int64), bins - 1)
+        # column and row of each cell in the stencil, and the squared range less one cell of
+        # tolerance (-1 when that is <= 0: such a cell is always observed, reach2 being >= 0)
+        self.gx = self.index % self.side
+        self.gy = self.index // self.side
+        less = self.range - resolution
+        self.reach2 = np.where(less <= 0.0, -1.0, less * less)
         self.bins = bins
         self.nbytes = (self.side * self.side + 7) // 8

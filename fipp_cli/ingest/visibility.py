@@ -8,26 +8,45 @@ tracked person at that time are the person, not an obstacle. A cell hit in at le
 ``static_min_hit_ratio`` of the frames that observed it (and in two frames at least) is a
 static obstacle.
 
-Each scan is reduced at once (compiled loop, see ``scan.py``) to the reach of each azimuth
+Each scan is reduced (compiled loop, see ``scan.py``) to the reach of each azimuth
 sector and a bitmap of obstacle candidates in a sensor-centred stencil, which are spooled
-to a temporary file; the clouds themselves are dropped. When the stream ends, the grid is laid over everything
-seen and the spool is
-replayed into global per-frame masks. Memory stays flat however long the recording.
+to a temporary file; the clouds themselves are dropped. Scans are handed over in batches (views
+of the messages' buffers, never copied) to a worker thread that reduces a whole batch in one
+call of a kernel running without the GIL, while the reader decompresses the next chunk. When the stream ends,
+the grid is laid over everything seen and the spool is replayed into global per-frame masks.
+Memory stays flat however long the recording.
 """
 
 from __future__ import annotations
 
 import os
+import queue
 import tempfile
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
+from numba.typed import List
 
 from ..config.ingest import VisibilityConfig
 from ..flow.grid import Grid
-from .scan import Stencil, replay_kernel, scan_kernel
+from .scan import Stencil, replay_kernel, scan_batch_kernel
+
+
+def _numba_type(a: np.ndarray) -> Any:
+    """numba's type of an array (a typed list holds arrays of one type)."""
+    return numba.typeof(a)  # type: ignore[no-untyped-call]
+
+
+def _call_into(fn: Callable[..., object], args: tuple[Any, ...], failed: list[BaseException]) -> None:
+    """``fn(*args)`` on a helper thread; an exception goes to ``failed``."""
+    try:
+        fn(*args)
+    except BaseException as exc:  # re-raised by the caller
+        failed.append(exc)
 
 
 class VisibilitySpool:
@@ -36,6 +55,9 @@ class VisibilitySpool:
     Spool and output masks live in plain temporary files written and read with positional
     I/O (no memory maps), so resident memory does not grow with the recording.
     """
+
+    BATCH_SCANS = 16  # scans per hand-off to the worker thread
+    BATCH_POINTS = 1 << 20  # and at most about this many points
 
     def __init__(self, cfg: VisibilityConfig, max_frames: int, spool_dir: Path | None = None) -> None:
         self.cfg = cfg
@@ -48,10 +70,19 @@ class VisibilitySpool:
         self._max = max(max_frames, 1)
         self._cells: list[tuple[int, int]] = []
         self._poses: list[tuple[float, float, float, float, float]] = []
-        self._reach2 = np.zeros(cfg.azimuth_bins)
-        self._wbuf = np.zeros((0, 3))
-        self._hits = np.zeros(self._nb, np.uint8)
         self._out_path: Path | None = None
+        # the batch being filled: typed lists of x, y, z arrays (of one numba type), poses, first record
+        self._kind: Any = None
+        self._xyz: tuple[Any, Any, Any] | None = None
+        self._points = 0
+        self._R: list[np.ndarray] = []
+        self._t: list[np.ndarray] = []
+        self._keep: list[Any] = []
+        self._k0 = 0
+        self._queue: queue.Queue[tuple[int, tuple[Any, Any, Any], np.ndarray, np.ndarray, list[Any]] | None] = (
+            queue.Queue(2))
+        self._worker: threading.Thread | None = None
+        self._error: BaseException | None = None
 
     def __len__(self) -> int:
         return len(self._poses)
@@ -61,33 +92,81 @@ class VisibilitySpool:
         k = len(self._poses)
         if k >= self._max:
             raise RuntimeError("more point clouds than the recording announced")
-        self._reduce(k, R, t, x, y, z)
+        self._queue_scan(R, t, x, y, z)
         res = self.cfg.resolution_m
         self._cells.append((int(np.floor(t[0] / res)), int(np.floor(t[1] / res))))
         self._poses.append((stamp_s, float(t[0]), float(t[1]), float(t[2]), float(np.arctan2(R[1, 0], R[0, 0]))))
 
-    def _reduce(self, k: int, R: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> None:
-        """One scan -> its sector reach and hit bitmap, record ``k`` of the spool."""
-        if len(self._wbuf) < len(x):
-            self._wbuf = np.zeros((max(len(x), 2 * len(self._wbuf)), 3))
+    def _queue_scan(self, R: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> None:
+        """Add one scan to the batch as it is (native float32 views of the message); other
+        coordinates (float64, integers, big-endian) as float64, which holds them exactly, so
+        the kernel sees the same values. Hand the batch over when full."""
+        kind = _numba_type(x)
+        if not (x.dtype == np.float32 and x.dtype.isnative and _numba_type(y) == kind == _numba_type(z)):
+            x, y, z = (np.ascontiguousarray(a, np.float64) for a in (x, y, z))
+            kind = _numba_type(x)
+        if self._R and kind != self._kind:
+            self._submit()
+        if self._xyz is None:
+            self._kind = kind
+            self._xyz = (List.empty_list(kind), List.empty_list(kind), List.empty_list(kind))
+        for lst, a in zip(self._xyz, (x, y, z), strict=True):
+            lst.append(a)
+        self._keep.append(x.base if x.base is not None else x)  # the message buffers, alive until reduced
+        self._R.append(R)
+        self._t.append(t)
+        self._points += len(x)
+        if len(self._R) >= self.BATCH_SCANS or self._points >= self.BATCH_POINTS:
+            self._submit()
+
+    def _submit(self) -> None:
+        """Hand the filled batch to the worker thread (started on first use)."""
+        if not self._R or self._xyz is None:
+            return
+        if self._error is not None:
+            raise self._error
+        if self._worker is None:
+            self._worker = threading.Thread(target=self._work, name="fipp-scan-reduce", daemon=True)
+            self._worker.start()
+        self._queue.put((self._k0, self._xyz, np.stack(self._R).astype(np.float64),
+                         np.stack(self._t).astype(np.float64), self._keep))
+        self._k0 += len(self._R)
+        self._xyz, self._kind, self._points = None, None, 0
+        self._R, self._t, self._keep = [], [], []
+
+    def _work(self) -> None:
+        """The worker: reduce each batch without the GIL, write its records at once."""
         c, st = self.cfg, self.stencil
-        scan_kernel(
-            x,
-            y,
-            z,
-            R,
-            t,
-            c.resolution_m,
-            c.max_range_m,
-            c.azimuth_bins,
-            st.rc,
-            c.ground_max_z_m,
-            c.obstacle_max_z_m,
-            self._reach2,
-            self._wbuf,
-            self._hits,
-        )
-        os.pwrite(self._fd, self._reach2.astype(np.float32).tobytes() + self._hits.tobytes(), k * self._rec)
+        bins = c.azimuth_bins
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                if self._error is not None:
+                    continue
+                k0, (xs, ys, zs), R, t, _ = item
+                m = len(R)
+                rec = np.empty((m, self._rec), np.uint8)
+                reach32 = np.empty((m, bins), np.float32)
+                hits = np.empty((m, self._nb), np.uint8)
+                scan_batch_kernel(xs, ys, zs, R, t, c.resolution_m, c.max_range_m, bins, st.rc, c.ground_max_z_m,
+                                  c.obstacle_max_z_m, reach32, hits)
+                rec[:, : 4 * bins] = reach32.view(np.uint8)
+                rec[:, 4 * bins :] = hits
+                os.pwrite(self._fd, rec.data, k0 * self._rec)
+            except BaseException as exc:  # reported by the next add or by sync
+                self._error = exc
+            finally:
+                self._queue.task_done()
+
+    def sync(self) -> None:
+        """Wait until every scan added so far is in the spool."""
+        self._submit()
+        if self._worker is not None:
+            self._queue.join()
+        if self._error is not None:
+            raise self._error
 
     @property
     def poses(self) -> np.ndarray:
@@ -113,15 +192,20 @@ class VisibilitySpool:
         Returns the small arrays of visibility.npz and, for ``write_npz_streamed``, the
         per-frame ``observed`` masks as a raw file (valid until ``close()``).
         """
+        self.sync()
         n = len(self._poses)
         st = self.stencil
-        side, rc, bins = st.side, st.rc, st.bins
+        rc, bins = st.rc, st.bins
         ncell = grid.nx * grid.ny
         out_nb = (ncell + 7) // 8
         fd, name = tempfile.mkstemp(prefix=".fipp-tmp-observed.", suffix=".bin", dir=self._path.parent)
         self._out_path = Path(name)
         obs_count = np.zeros(ncell, np.int32)
         hit_count = np.zeros(ncell, np.int32)
+        # half of each chunk's frames are laid by a second thread (the kernel runs without the
+        # GIL) into counts of its own, added at the end (integers: the same sums); not when the
+        # grid is so large that a second pair of counts would weigh
+        side_counts = (np.zeros(ncell, np.int32), np.zeros(ncell, np.int32)) if ncell <= 4_000_000 else None
         gx0 = int(round(grid.x0 / grid.resolution))
         gy0 = int(round(grid.y0 / grid.resolution))
         clear2 = self.cfg.person_clearance_m**2
@@ -139,30 +223,32 @@ class VisibilitySpool:
                 off[1:] = np.cumsum([len(p) for p in people])
                 pxy = np.concatenate(people).astype(np.float64) if off[-1] else np.zeros((0, 2))
                 rows = np.zeros((m, out_nb), np.uint8)
-                replay_kernel(
-                    reach2,
-                    hits,
-                    st.index,
-                    st.range,
-                    st.sector,
-                    st.resolution,
-                    cells[:, 0] - rc - gx0,
-                    cells[:, 1] - rc - gy0,
-                    side,
-                    grid.nx,
-                    grid.ny,
-                    grid.x0,
-                    grid.y0,
-                    off,
-                    pxy,
-                    clear2,
-                    rows,
-                    obs_count,
-                    hit_count,
-                )
+                sx0, sy0 = cells[:, 0] - rc - gx0, cells[:, 1] - rc - gy0
+                fixed = (st.index, st.gx, st.gy, st.reach2, st.sector, st.resolution)
+                where = (grid.nx, grid.ny, grid.x0, grid.y0)
+                h = m // 2 if side_counts is not None else 0  # frames [h:m] on a second thread
+                helper: threading.Thread | None = None
+                failed: list[BaseException] = []
+                if h:
+                    assert side_counts is not None
+                    args = (reach2[h:], hits[h:], *fixed, sx0[h:], sy0[h:], *where, off[h:], pxy, clear2, rows[h:],
+                            *side_counts)
+                    helper = threading.Thread(target=_call_into, args=(replay_kernel, args, failed))
+                    helper.start()
+                try:
+                    replay_kernel(reach2[: h or m], hits[: h or m], *fixed, sx0[: h or m], sy0[: h or m], *where,
+                                  off, pxy, clear2, rows[: h or m], obs_count, hit_count)
+                finally:
+                    if helper is not None:
+                        helper.join()
+                if failed:
+                    raise failed[0]
                 os.write(fd, rows.tobytes())
         finally:
             os.close(fd)
+        if side_counts is not None:
+            obs_count += side_counts[0]
+            hit_count += side_counts[1]
         ratio = np.where(obs_count > 0, hit_count / np.maximum(obs_count, 1), 0.0)
         static = (ratio >= self.cfg.static_min_hit_ratio) & (hit_count >= 2)
         small = {
@@ -175,7 +261,11 @@ class VisibilitySpool:
         return small, {"observed": (self._out_path, np.dtype(np.uint8), (n, out_nb))}
 
     def close(self) -> None:
-        """Drop the spool files."""
+        """Stop the worker and drop the spool files."""
+        if self._worker is not None:
+            self._queue.put(None)
+            self._worker.join()
+            self._worker = None
         try:
             os.close(self._fd)
         except OSError:
