@@ -35,10 +35,18 @@ from ..config.ingest import VisibilityConfig
 from ..flow.grid import Grid
 from .scan import Stencil, replay_kernel, scan_batch_kernel
 
+_TYPES: dict[tuple[Any, ...], Any] = {}
+
 
 def _numba_type(a: np.ndarray) -> Any:
-    """numba's type of an array (a typed list holds arrays of one type)."""
-    return numba.typeof(a)  # type: ignore[no-untyped-call]
+    """numba's type of an array (a typed list holds arrays of one type), cached by what it
+    depends on (``numba.typeof`` costs about 20 us)."""
+    f = a.flags
+    key = (a.dtype.str, a.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned)
+    kind = _TYPES.get(key)
+    if kind is None:
+        kind = _TYPES[key] = numba.typeof(a)  # type: ignore[no-untyped-call]
+    return kind
 
 
 def _call_into(fn: Callable[..., object], args: tuple[Any, ...], failed: list[BaseException]) -> None:
