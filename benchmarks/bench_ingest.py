@@ -8,6 +8,8 @@ times, in the same run and on the same file:
 - fipp: ``fipp ingest`` as a library call (both passes, visibility map, outputs).
 
 Prints both times and their ratio (target <= 1.3); the last line is one JSON object.
+``--resolution`` / ``--max-range`` set ``ingest.visibility.resolution_m`` / ``max_range_m``
+(a coarser or smaller stencil: other results, so an option, never the default).
 Usage: python benchmarks/bench_ingest.py [--frames 300] [--points 30000] [--format bag]
 """
 
@@ -19,6 +21,7 @@ import shutil
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -87,10 +90,10 @@ def baseline(path: Path) -> float:
     return time.perf_counter() - t
 
 
-def ours(path: Path, out: Path) -> float:
+def ours(path: Path, out: Path, cfg: FippConfig | None = None) -> float:
     shutil.rmtree(out, ignore_errors=True)
     t = time.perf_counter()
-    ingest(path, out, FippConfig())
+    ingest(path, out, cfg or FippConfig())
     return time.perf_counter() - t
 
 
@@ -100,18 +103,25 @@ def main() -> None:
     ap.add_argument("--points", type=int, default=30000)
     ap.add_argument("--format", default="bag", choices=["bag", "ros2"])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--resolution", type=float, default=None, help="ingest.visibility.resolution_m (m)")
+    ap.add_argument("--max-range", type=float, default=None, help="ingest.visibility.max_range_m (m)")
     a = ap.parse_args()
+    cfg = FippConfig()
+    vis = cfg.ingest.visibility
+    vis = replace(vis, resolution_m=a.resolution or vis.resolution_m, max_range_m=a.max_range or vis.max_range_m)
+    cfg = replace(cfg, ingest=replace(cfg.ingest, visibility=vis))
     with tempfile.TemporaryDirectory() as d:
         rec = Path(d) / ("rec.bag" if a.format == "bag" else "rec")
         make(rec, a.format, a.frames, a.points)
         size = sum(p.stat().st_size for p in ([rec] if rec.is_file() else rec.rglob("*")) if p.is_file())
         print(f"recording: {a.frames} frames x {a.points} points, {size / 1e6:.1f} MB ({a.format})")
         base = min(baseline(rec) for _ in range(a.repeat))
-        mine = min(ours(rec, Path(d) / "session") for _ in range(a.repeat))
+        mine = min(ours(rec, Path(d) / "session", cfg) for _ in range(a.repeat))
     ratio = mine / base
     print(f"rosbags read+deserialize: {base:.3f} s   fipp ingest: {mine:.3f} s   ratio {ratio:.2f} (target <= 1.3)")
     print(json.dumps({"ratio_vs_rosbags": round(ratio, 3), "ingest_s": round(mine, 3), "rosbags_s": round(base, 3),
-                      "frames": a.frames, "points_per_frame": a.points}))
+                      "frames": a.frames, "points_per_frame": a.points, "resolution_m": vis.resolution_m,
+                      "max_range_m": vis.max_range_m}))
 
 
 if __name__ == "__main__":

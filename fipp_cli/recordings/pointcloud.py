@@ -8,6 +8,7 @@ endianness, ``point_step`` padding) and views the data buffer; rows padded beyon
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -20,27 +21,34 @@ POINTFIELD_FLOAT32 = 7
 
 
 def cloud_dtype(msg: Any) -> np.dtype:
-    """The structured dtype of one point, from the message's fields."""
-    order = ">" if msg.is_bigendian else "<"
+    """The structured dtype of one point, from the message's fields (built once per layout:
+    a stream's clouds share one)."""
+    fields = tuple((f.name, int(f.offset), int(f.datatype), int(f.count)) for f in msg.fields)
+    return _dtype_of(bool(msg.is_bigendian), int(msg.point_step), fields)
+
+
+@functools.lru_cache(maxsize=64)
+def _dtype_of(bigendian: bool, point_step: int, fields: tuple[tuple[str, int, int, int], ...]) -> np.dtype:
+    order = ">" if bigendian else "<"
     names, formats, offsets = [], [], []
-    for f in msg.fields:
-        if f.datatype not in _DATATYPES:
-            raise ValueError(f"PointField {f.name!r} has unknown datatype {f.datatype}")
-        if f.name in names or not f.name:
+    for name, offset, datatype, count in fields:
+        if datatype not in _DATATYPES:
+            raise ValueError(f"PointField {name!r} has unknown datatype {datatype}")
+        if name in names or not name:
             continue
-        base = np.dtype(order + _DATATYPES[f.datatype])
-        names.append(f.name)
-        formats.append(base if f.count <= 1 else (base, (f.count,)))
-        offsets.append(f.offset)
-    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": msg.point_step})
+        base = np.dtype(order + _DATATYPES[datatype])
+        names.append(name)
+        formats.append(base if count <= 1 else (base, (count,)))
+        offsets.append(offset)
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
 
 
 def cloud_to_array(msg: Any) -> np.ndarray:
     """Structured array (height*width,) viewing the message data (a copy only if rows are padded)."""
     n = int(msg.height) * int(msg.width)
-    if n == 0:
-        return np.zeros(0, dtype=cloud_dtype(msg))
     dt = cloud_dtype(msg)
+    if n == 0:
+        return np.zeros(0, dtype=dt)
     data = np.asarray(msg.data, dtype=np.uint8)
     row_bytes = int(msg.width) * int(msg.point_step)
     if int(msg.row_step) < row_bytes or data.size < int(msg.row_step) * (int(msg.height) - 1) + row_bytes:
