@@ -123,6 +123,7 @@ extract:
   dynamics_speed_pull: 0.0    # share of the heading pull also applied to the speed (0 = keep the own speed)
   dynamics_prior_weight: 2.0  # observations: a map cell's confidence is W / (W + this)
   dynamics_step_s: 0.4        # s: step of the map-of-dynamics predictor
+  dynamics_pull_gain: 0.2     # share of the agreed heading pull applied per step (1 = all the way, as CLiFF-LHMP)
 
 validate:
   threshold_m: 0.2            # m: the paper's check passes when the mean reconstruction error is at most this

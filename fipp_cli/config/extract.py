@@ -49,6 +49,7 @@ class ExtractConfig:
     dynamics_speed_pull: float = 0.0  # share of the heading pull also applied to the speed (0 = keep the own speed)
     dynamics_prior_weight: float = 2.0  # observations: a cell's confidence is W / (W + this)
     dynamics_step_s: float = 0.4  # s: prediction step (the heading and speed are pulled once per step)
+    dynamics_pull_gain: float = 0.2  # share of the agreed heading pull applied per step (1 = all the way, CLiFF-LHMP)
 
     def validate(self) -> None:
         """Raise ValueError on a setting out of range."""
@@ -87,6 +88,8 @@ class ExtractConfig:
             raise ValueError("dynamics_resolution_m, dynamics_tau_s, dynamics_beta_rad, dynamics_step_s must be > 0")
         if not 1 <= self.dynamics_bins <= 360:
             raise ValueError("dynamics_bins must be 1..360")
+        if not 0 <= self.dynamics_pull_gain <= 1:
+            raise ValueError("dynamics_pull_gain must be in [0, 1]")
         if not 0 <= self.dynamics_speed_pull <= 1:
             raise ValueError("dynamics_speed_pull must be in [0, 1]")
         if self.dynamics_min_speed_mps < 0 or self.dynamics_prior_weight < 0:

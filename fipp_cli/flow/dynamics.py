@@ -18,7 +18,8 @@ Prediction (``predict``) follows CLiFF-LHMP (Zhu et al. 2023): a walker starts w
 own current velocity; every ``dynamics_step_s`` the component of their cell that best
 agrees with their current heading (mixture weight times ``exp(-dtheta^2 / (2 beta^2))``,
 ``beta = dynamics_beta_rad``) pulls the heading and the speed toward its own, by that
-agreement times the cell's confidence ``W / (W + dynamics_prior_weight)``. Where the map
+agreement times the cell's confidence ``W / (W + dynamics_prior_weight)`` times
+``dynamics_pull_gain`` (1: the whole way in one step, as CLiFF-LHMP). Where the map
 knows nothing (or the walker stands still) the velocity is kept: the constant-velocity
 model. ``to_flow_field`` exposes the dominant component as a one-frame ``FlowField`` for
 planners.
@@ -219,7 +220,7 @@ def predict(dmap: DynamicsMap, start: np.ndarray, velocity: np.ndarray, leads: n
         score = pi[iyc, ixc] * np.exp(-(d**2) / two_b2)
         c = np.argmax(score, axis=1)
         dth = d[rows, c]
-        pull = np.exp(-(dth**2) / two_b2) * conf[iyc, ixc] * (pi[iyc, ixc, c] > 0)
+        pull = cfg.dynamics_pull_gain * np.exp(-(dth**2) / two_b2) * conf[iyc, ixc] * (pi[iyc, ixc, c] > 0)
         pull = np.where(inside & (s_cur >= dmap.min_speed_mps), pull, 0.0)
         th_new = th + pull * dth
         s_new = s_cur + cfg.dynamics_speed_pull * pull * (speed[iyc, ixc, c] - s_cur)

@@ -29,10 +29,15 @@ def test_empty_map_is_the_constant_velocity_model() -> None:
 def test_lane_pulls_heading_not_speed_by_default() -> None:
     t, xy, vel = _lane()
     m = DynamicsMap.empty(GRID, CFG).advance(t, xy, vel, float(t[-1]))
-    out = predict(m, np.array([[1.0, 5.2]]), np.array([[0.5, 0.2]]), np.array([4.8]), CFG)
+    full = dataclasses.replace(CFG, dynamics_pull_gain=1.0)  # CLiFF-LHMP: all the way each step
+    out = predict(m, np.array([[1.0, 5.2]]), np.array([[0.5, 0.2]]), np.array([4.8]), full)
     # heading pulled onto the lane (+x): y stays near the lane, speed |v| = 0.539 kept
     assert abs(out[0, 0, 1] - 5.2) < 0.3
     assert out[0, 0, 0] > 1.0 + 0.9 * 0.539 * 4.8 * 0.9
+    # the default pulls a share per step: between the full pull and CVM (y = 5.2 + 0.2 * 4.8)
+    part = predict(m, np.array([[1.0, 5.2]]), np.array([[0.5, 0.2]]), np.array([4.8]), CFG)
+    assert out[0, 0, 1] < part[0, 0, 1] < 5.2 + 0.2 * 4.8 - 0.1
+    assert np.isclose(np.hypot(*(part[0, 0] - [1.0, 5.2])), 0.539 * 4.8, rtol=0.05)
 
 
 def test_map_is_causal_and_decays() -> None:
