@@ -117,9 +117,11 @@ def command(out: str, scenario: str | None, planner: str | None, seeds: int | No
         from pathlib import Path
 
         from ..pipeline import open_or_ingest
+        from ..pipeline.runner import is_session_dir
 
         name = Path(recording).name.split(".")[0] or "recording"
-        session = open_or_ingest(recording, Path(out) / f"{name}.fipp", cfg, fmt)
+        into = None if is_session_dir(Path(recording)) else Path(out) / f"{name}.fipp"  # a session is used as is
+        session = open_or_ingest(recording, into, cfg, fmt)
         with progress_bar("episodes", enabled=not as_json) as bar:
             res = run_replay(cfg, session.path, out, bar)
     else:

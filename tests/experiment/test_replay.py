@@ -100,3 +100,15 @@ def test_replay_of_a_sample_recording(tmp_path: Path, repo_root: Path) -> None:
     doc = json.loads((out / "experiment.json").read_text())
     assert list(doc["scenarios"]) == ["replay_zara01_ros2"] and len(doc["episodes"]) == 2
     assert "fipp-time - tr" in r.output
+
+
+def test_replay_of_a_session_uses_it_as_is(zara: tuple[Path, dict], tmp_path: Path) -> None:
+    out, _ = zara
+    session = out / "zara01_head.fipp"
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(SHORT)
+    r = CliRunner().invoke(cli, ["experiment", "--recording", str(session), "-o", str(tmp_path / "o2"), "--queries",
+                                 "1", "--planner", "fipp,tr", "--no-mcap", "--config", str(cfg)])
+    assert r.exit_code == 0, r.output
+    doc = json.loads((tmp_path / "o2" / "experiment.json").read_text())
+    assert doc["replay"]["session"] == str(session) and not (tmp_path / "o2" / "zara01_head.fipp").exists()
