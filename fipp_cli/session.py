@@ -176,15 +176,25 @@ def write_npz_streamed(dest: str | Path, arrays: dict[str, np.ndarray],
     with atomic_path(dest) as tmp:
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
             for name, arr in arrays.items():
-                with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                with zf.open(zip_member(f"{name}.npy"), "w", force_zip64=True) as fh:
                     np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
             for name, (raw, dtype, shape) in streamed.items():
-                with zf.open(f"{name}.npy", "w", force_zip64=True) as fh, open(raw, "rb") as src:
+                with zf.open(zip_member(f"{name}.npy"), "w", force_zip64=True) as fh, open(raw, "rb") as src:
                     header = {"descr": np.lib.format.dtype_to_descr(np.dtype(dtype)), "fortran_order": False,
                               "shape": tuple(int(v) for v in shape)}
                     np.lib.format.write_array_header_2_0(fh, header)
                     while block := src.read(chunk):
                         fh.write(block)
+
+
+def zip_member(name: str, level: int | None = None) -> zipfile.ZipInfo:
+    """A deflated zip member with a fixed timestamp: the same arrays give the same bytes, so a
+    stage rerun on unchanged inputs writes an unchanged file (and what reads it stays current)."""
+    info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
+    info.compress_type = zipfile.ZIP_DEFLATED
+    if level is not None:
+        info._compresslevel = level  # type: ignore[attr-defined]  # ZipFile.open reads it for this member
+    return info
 
 
 def file_hash(path: str | Path, chunk: int = 1 << 20) -> str:

@@ -95,11 +95,15 @@ def test_a_deleted_output_reruns_its_stage_and_what_follows(session: Path) -> No
 
 
 def test_a_replaced_output_is_not_taken_as_current(session: Path, tmp_path: Path) -> None:
+    own = file_hash(session / "flow.npz")
     other = tmp_path / "other"
     run(TABLE, other, replace_path(config_from_dict(FAST), "extract.radius_m", 1.2))
     shutil.copy(other / "flow.npz", session / "flow.npz")
     res = run(TABLE, session, config_from_dict(FAST))
-    assert {n for n, s in _statuses(res).items() if s == "ran"} == {"extract", "validate", "plan", "report"}
+    # extract reruns; its output is byte-identical to the recorded one (deterministic files), so what
+    # read it stays current
+    assert {n for n, s in _statuses(res).items() if s == "ran"} == {"extract"}
+    assert file_hash(session / "flow.npz") == own
 
 
 def test_a_stage_that_cannot_run_is_recorded_reported_and_retried(session: Path, tmp_path: Path) -> None:

@@ -12,7 +12,6 @@ the tracks) holds the output frames in memory.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -294,13 +293,12 @@ def extract(session: Session, cfg: FippConfig, progress: Progress | None = None,
     flat in the recording's length; ``extract.max_output_mb`` caps its size on disk) and
     returned loaded lazily from it."""
     session.require()
-    t0 = time.perf_counter()
     tracks = session.read_tracks()
     vis = session.read_visibility()
     grid = grid_for(tracks, cfg.extract, vis)
 
-    def provenance() -> dict[str, Any]:
-        return {"config": cfg.to_dict(), "seconds": round(time.perf_counter() - t0, 3)}
+    def provenance() -> dict[str, Any]:  # no timing: the same inputs give the same bytes (the record has it)
+        return {"config": cfg.to_dict()}
 
     writer = FlowWriter(dest, grid, cfg.extract.max_output_mb, provenance) if dest is not None else None
     field = compute_field(tracks, grid, cfg.extract, vis, progress=progress, writer=writer)

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import BadInputError, UsageError
-from ..session import atomic_path
+from ..session import atomic_path, zip_member
 from .grid import Grid
 
 FORMAT = "fipp-flow-chunked/1"
@@ -83,6 +83,7 @@ class FlowWriter:
         self.dest = Path(dest)
         self.grid = grid
         self.max_mb = max_mb
+        self._level = compresslevel
         self.extra_meta = extra_meta
         n = grid.nx * grid.ny
         self.c = int(chunk_frames) if chunk_frames else chunk_frames_for(n)
@@ -146,7 +147,7 @@ class FlowWriter:
                 self.dest)
 
     def _write(self, name: str, arr: np.ndarray) -> None:
-        with self._zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+        with self._zf.open(zip_member(f"{name}.npy", self._level), "w", force_zip64=True) as fh:
             np.lib.format.write_array(fh, np.asarray(arr), allow_pickle=False)
 
     def finish(self, times: np.ndarray, model: str, meta: dict[str, Any]) -> None:
