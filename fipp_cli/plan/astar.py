@@ -58,6 +58,20 @@ def _up(
 
 
 @numba.njit(cache=True, inline="always")
+def pop_min(H: np.ndarray, pos: np.ndarray, size: int) -> tuple[int, int]:
+    """Remove the packed heap's top node: (its node, the new size); ``pos`` marks it closed (-2)."""
+    a = int(H[0, 2])
+    size -= 1
+    pos[a] = -2
+    if size > 0:
+        H[0, 0] = H[size, 0]
+        H[0, 1] = H[size, 1]
+        H[0, 2] = H[size, 2]
+        _down(H, pos, 0, size)
+    return a, size
+
+
+@numba.njit(cache=True, inline="always")
 def _down(
     H: np.ndarray, pos: np.ndarray, i: int, size: int,
 ) -> None:
@@ -126,14 +140,7 @@ def astar_kernel(
     expanded = 0
     found = False
     while size > 0:
-        a = int(H[0, 2])
-        size -= 1
-        pos[a] = -2
-        if size > 0:
-            H[0, 0] = H[size, 0]
-            H[0, 1] = H[size, 1]
-            H[0, 2] = H[size, 2]
-            _down(H, pos, 0, size)
+        a, size = pop_min(H, pos, size)
         expanded += 1
         if a == goal:
             found = True

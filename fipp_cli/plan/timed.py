@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from ..flow.field import FlowField
 from ..flow.grid import Grid
 from ..flow.models import disk_stencil
-from .astar import _down, _up
+from .astar import _up, pop_min
 from .costs import flow_penalty, heuristic
 
 F64 = NDArray[np.float64]
@@ -78,14 +78,7 @@ def timed_astar_kernel(free, U, V, S, frame_s, speed, table, length, ux, uy, prm
     expanded = 0
     found = False
     while size > 0:
-        a = int(H[0, 2])
-        size -= 1
-        pos[a] = -2
-        if size > 0:
-            H[0, 0] = H[size, 0]
-            H[0, 1] = H[size, 1]
-            H[0, 2] = H[size, 2]
-            _down(H, pos, 0, size)
+        a, size = pop_min(H, pos, size)
         expanded += 1
         if a == goal:
             found = True
