@@ -125,6 +125,12 @@ def _summary(data: ReportData) -> Section:
     bits = [
         f"{fmt(m.get('recording.duration_s'), ' s', 1)} of recording, {fmt(m.get('recording.people'))} people tracked"
     ]
+    if m.get("detect.tracks") is not None:
+        sensor = "point clouds" if data.labels.get("detect.kind") == "clouds" else "2D scans"
+        bits.append(f"people detected in the {sensor} (no tracker output)")
+    if m.get("tracking.mota") is not None:
+        bits.append(f"tracks against the ground truth: MOTA {fmt(m['tracking.mota'])}, "
+                    f"IDF1 {fmt(m.get('tracking.idf1'))}")
     if "flow.frames" in m:
         bits.append(
             f"flow field ({data.labels.get('flow.model', '')}) on {m['flow.grid_nx']} x {m['flow.grid_ny']} cells "
