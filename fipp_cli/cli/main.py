@@ -129,8 +129,11 @@ def _one_line_warnings() -> Iterator[None]:
 def cli(ctx: click.Context, debug: bool) -> None:
     """fipp: crowd flow fields and flow-informed path planning from robot recordings.
 
-    A typical run: `fipp ingest` a recording into a session folder, `fipp extract`
-    its flow field, `fipp validate` the field against the tracks, `fipp plan` a path.
+    `fipp run RECORDING` does the whole job: `fipp ingest` a recording into a session
+    folder (people from its tracker output, or detected in its clouds or scans), `fipp
+    extract` its flow field, `fipp validate` the field against the tracks, `fipp plan` a
+    path, `fipp score` the tracks against ground truth, `fipp report`. `fipp experiment`
+    runs the paper's closed-loop study.
 
     Exit codes: 0 ok, 1 a check failed, 2 bad usage or bad input, 3 internal error.
     """
