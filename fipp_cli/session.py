@@ -197,17 +197,33 @@ def zip_member(name: str, level: int | None = None) -> zipfile.ZipInfo:
     return info
 
 
+#: the identity of the files hashed (name, device, inode, size, mtime ns) -> their hash, so that one
+#: process reads a file once however many stages check it (a skipped ``fipp run`` asks for
+#: ``flow.npz`` four times, the recording twice)
+_DIGESTS: dict[tuple[tuple[str, int, int, int, int], ...], str] = {}
+
+
 def file_hash(path: str | Path, chunk: int = 1 << 20) -> str:
-    """SHA-256 (first 16 hex digits) of a file or, for a folder, of its files in order."""
+    """SHA-256 (first 16 hex digits) of a file or, for a folder, of its files in order.
+    Files whose identity, size and modification time did not change are not read again."""
     path = Path(path)
-    h = hashlib.sha256()
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    stats = [f.stat() for f in files]
+    key = tuple((f.name, st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns) for f, st in zip(files, stats, strict=True))
+    cached = _DIGESTS.get(key)
+    if cached is not None:
+        return cached
+    h = hashlib.sha256()
     for f in files:
         h.update(f.name.encode())
         with open(f, "rb") as fh:
             while block := fh.read(chunk):
                 h.update(block)
-    return h.hexdigest()[:16]
+    digest = h.hexdigest()[:16]
+    if len(_DIGESTS) >= 4096:
+        _DIGESTS.clear()
+    _DIGESTS[key] = digest
+    return digest
 
 
 class Session:
