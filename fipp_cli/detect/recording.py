@@ -78,67 +78,69 @@ def _yaw(R: np.ndarray) -> float:
     return math.atan2(float(R[1, 0]), float(R[0, 0]))
 
 
+def _cloud_scan(msg: Any, t: float, R: np.ndarray, origin: np.ndarray) -> CloudScan | None:
+    """A PointCloud2 in the fixed frame (None when it cannot be decoded)."""
+    try:
+        cloud = cloud_to_array(msg)
+    except ValueError:
+        return None
+    if cloud.dtype.names is None or not {"x", "y", "z"} <= set(cloud.dtype.names):
+        return None
+    xyz = np.stack([np.asarray(cloud[k], dtype=np.float64) for k in ("x", "y", "z")], axis=1)
+    return CloudScan(t, xyz @ R.T + origin, (float(origin[0]), float(origin[1]), float(origin[2]), _yaw(R)))
+
+
+def _laser_scan(msg: Any, t: float, R: np.ndarray, origin: np.ndarray) -> LaserScan2D | None:
+    """A LaserScan with its frame's pose in the fixed frame (None when its fields are unusable)."""
+    try:
+        ranges = np.asarray(msg.ranges, dtype=np.float64)
+        angle_min, increment = float(msg.angle_min), float(msg.angle_increment)
+        range_min, range_max = float(msg.range_min), float(msg.range_max)
+    except (TypeError, ValueError, AttributeError):
+        return None
+    if not (math.isfinite(angle_min) and math.isfinite(increment) and increment != 0.0):
+        return None
+    return LaserScan2D(t, angle_min, increment, ranges, range_min, range_max,
+                       (float(origin[0]), float(origin[1]), _yaw(R)))
+
+
+def _people(kind: str, reader: RecordingReader, topic: str, buf: TfBuffer, fixed: str, cfg: DetectConfig,
+            use_log: bool, path: Path, progress: Callable[[int], None] | None) -> DetectedPeople:
+    """The passes over ``topic``: each message placed through tf at its stamp and made a scan of
+    ``kind`` (undecodable ones skipped and counted), detected, tracked, one snapshot kept."""
+    placer = _Placer(buf, fixed, path)
+    make = _cloud_scan if kind == "clouds" else _laser_scan
+    state: dict[str, Any] = {"frame": "", "damaged": 0}
+
+    def scans() -> Iterator[Any]:
+        damaged = 0
+        for message in reader.messages([topic]):
+            frame = str(message.msg.header.frame_id).lstrip("/")
+            ns = message.log_ns if use_log else stamp_ns(message.msg.header)
+            R, origin = placer.pose(frame, ns)
+            scan = make(message.msg, ns / 1e9, R, origin)
+            if scan is None:
+                damaged += 1
+                continue
+            state["frame"] = state["frame"] or frame
+            yield scan
+        state["damaged"] = damaged
+
+    table = detect_clouds(scans, cfg, progress) if kind == "clouds" else detect_scans(scans, cfg, progress)
+    people = _finish(kind, topic, str(state["frame"]), table, cfg, int(state["damaged"]), path)
+    return replace(people, snapshot=_snapshot(scans, people.tracks))
+
+
 def people_from_clouds(reader: RecordingReader, topic: str, buf: TfBuffer, fixed: str, cfg: DetectConfig,
                        use_log: bool, path: Path, progress: Callable[[int], None] | None = None) -> DetectedPeople:
     """Detect and track people in every PointCloud2 of ``topic`` (two passes over the topic)."""
-    placer = _Placer(buf, fixed, path)
-    state: dict[str, Any] = {"frame": "", "damaged": 0}
-
-    def scans() -> Iterator[CloudScan]:
-        damaged = 0
-        for message in reader.messages([topic]):
-            try:
-                cloud = cloud_to_array(message.msg)
-                if cloud.dtype.names is None or not {"x", "y", "z"} <= set(cloud.dtype.names):
-                    raise ValueError("no x/y/z fields")
-            except ValueError:
-                damaged += 1
-                continue
-            frame = message.msg.header.frame_id.lstrip("/")
-            state["frame"] = state["frame"] or frame
-            ns = message.log_ns if use_log else stamp_ns(message.msg.header)
-            R, t = placer.pose(frame, ns)
-            xyz = np.stack([np.asarray(cloud[k], dtype=np.float64) for k in ("x", "y", "z")], axis=1)
-            points = xyz @ R.T + t
-            yield CloudScan(ns / 1e9, points, (float(t[0]), float(t[1]), float(t[2]), _yaw(R)))
-        state["damaged"] = damaged
-
-    table = detect_clouds(scans, cfg, progress)
-    people = _finish("clouds", topic, str(state["frame"]), table, cfg, int(state["damaged"]), path)
-    return replace(people, snapshot=_snapshot(scans, people.tracks))
+    return _people("clouds", reader, topic, buf, fixed, cfg, use_log, path, progress)
 
 
 def people_from_scans(reader: RecordingReader, topic: str, buf: TfBuffer, fixed: str, cfg: DetectConfig,
                       use_log: bool, path: Path, progress: Callable[[int], None] | None = None) -> DetectedPeople:
     """Detect (legs, paired) and track people in every LaserScan of ``topic`` (two passes)."""
-    placer = _Placer(buf, fixed, path)
-    state: dict[str, Any] = {"frame": "", "damaged": 0}
-
-    def scans() -> Iterator[LaserScan2D]:
-        damaged = 0
-        for message in reader.messages([topic]):
-            msg = message.msg
-            try:
-                ranges = np.asarray(msg.ranges, dtype=np.float64)
-                angle_min, increment = float(msg.angle_min), float(msg.angle_increment)
-                range_min, range_max = float(msg.range_min), float(msg.range_max)
-            except (TypeError, ValueError, AttributeError):
-                damaged += 1
-                continue
-            if not (math.isfinite(angle_min) and math.isfinite(increment) and increment != 0.0):
-                damaged += 1
-                continue
-            frame = msg.header.frame_id.lstrip("/")
-            state["frame"] = state["frame"] or frame
-            ns = message.log_ns if use_log else stamp_ns(msg.header)
-            R, t = placer.pose(frame, ns)
-            yield LaserScan2D(ns / 1e9, angle_min, increment, ranges, range_min, range_max,
-                              (float(t[0]), float(t[1]), _yaw(R)))
-        state["damaged"] = damaged
-
-    table = detect_scans(scans, cfg, progress)
-    people = _finish("scan", topic, str(state["frame"]), table, cfg, int(state["damaged"]), path)
-    return replace(people, snapshot=_snapshot(scans, people.tracks))
+    return _people("scan", reader, topic, buf, fixed, cfg, use_log, path, progress)
 
 
 def busiest_stamp(tracks: pd.DataFrame) -> float:
