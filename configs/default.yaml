@@ -130,7 +130,7 @@ validate:
   min_duration_s: 2.0         # s: tracks shorter than this are not validated
   integrator: rk4             # rk4 or rk2 (midpoint): how pedestrians are moved through the field
   max_step_s: 0.1             # s: longest integration step (frame gaps are split into substeps)
-  time_sampling: advect       # advect = between frames along the motion (fipp_cli/flow/advect.py); linear = at fixed points (FlowField.sample); hold = latest frame
+  time_sampling: tracks       # tracks = between frames the people move and the extract model is evaluated where they are (fipp_cli/flow/between.py); advect = frames interpolated along the motion (flow/advect.py); linear = at fixed points (FlowField.sample); hold = latest frame
   sampling: plain             # plain = unknown cells count as 0 m/s (FlowField.sample); normalised = only known cells contribute
   horizons_s: [4.8, 20.0]     # s: forecast horizons (ADE/FDE reported per horizon)
   forecast_stride_s: 4.0      # s between forecast origins t0

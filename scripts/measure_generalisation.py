@@ -11,7 +11,7 @@ once; the copy's ids are offset).
 Usage:
   .venv/bin/python scripts/measure_generalisation.py OUT.jsonl [--sets hotel,...] [--parts first,second,whole]
       [--variants base,sub2,thin50,dense2] [--protocols reconstruction,loo,forecast] [--loo-tracks 40]
-      [--tag NAME] [--extra extract.kernel_sigma_m=0.05 ...]
+      [--tag NAME] [--extra extract.kernel_sigma_m=0.05 ...] [--other NAME=FILE ...]
   .venv/bin/python scripts/measure_generalisation.py --table OUT.jsonl [OTHER.jsonl ...]   # markdown tables
 
 Appends one JSON object per (set, part, variant) to OUT.jsonl: the ``fipp validate``
@@ -99,8 +99,15 @@ def measure(args: argparse.Namespace) -> None:
             value = val
         cfg = replace_path(cfg, key, value)
     out = Path(args.out)
-    for name in args.sets.split(","):
-        path, fmt, dt = SETS[name]
+    sets = dict(SETS)
+    for spec in args.other:  # other real crowds in the ETH/UCY layout, not shipped: NAME=PATH (0.4 s frames)
+        key, val = spec.split("=", 1)
+        sets[key] = (Path(val), "eth-ucy", 0.4)
+    names = args.sets.split(",") + [spec.split("=", 1)[0] for spec in args.other]
+    for name in names:
+        if not name:
+            continue
+        path, fmt, dt = sets[name]
         base = read_table(path, fmt, dt)
         for var in args.variants.split(","):
             for prt in args.parts.split(","):
@@ -118,7 +125,7 @@ def measure(args: argparse.Namespace) -> None:
                     return compute_field(sub, grid, cfg.extract, None, times)
 
                 res = run_validation(tracks, field, cfg.validate, build, args.protocols.split(","),
-                                     forecaster=dynamics_forecaster(grid, cfg.extract))
+                                     forecaster=dynamics_forecaster(grid, cfg.extract), extract=cfg.extract)
                 t2 = time.perf_counter()
                 summary = res.summary()
                 summary.pop("config", None)
@@ -166,6 +173,8 @@ def main() -> None:
     ap.add_argument("--loo-tracks", type=int, default=40)
     ap.add_argument("--tag", default="")
     ap.add_argument("--extra", action="append", default=[], metavar="PATH=VALUE")
+    ap.add_argument("--other", action="append", default=[], metavar="NAME=FILE",
+                    help="also measure this ETH/UCY-layout table (frame id x y, 0.4 s per 10 frames)")
     args = ap.parse_args()
     if args.table:
         tables(args.out)

@@ -18,7 +18,7 @@ class ValidateConfig:
     min_duration_s: float = 2.0
     integrator: Literal["rk4", "rk2"] = "rk4"
     max_step_s: float = 0.1
-    time_sampling: Literal["linear", "hold", "advect"] = "advect"
+    time_sampling: Literal["linear", "hold", "advect", "tracks"] = "tracks"
     sampling: Literal["plain", "normalised"] = "plain"
     horizons_s: tuple[float, ...] = (4.8, 20.0)
     forecast_stride_s: float = 4.0

@@ -102,6 +102,12 @@ class _View:
         return result
 
 
+def view_mask(visibility: VisibilityMap | None, grid: Grid) -> Callable[[float], np.ndarray] | None:
+    """The cells of ``grid`` in view at a time (flat mask) as the extractor sees them; None
+    without a visibility map (every cell counts as seen)."""
+    return None if visibility is None else _View(visibility, grid).mask
+
+
 def output_times(stamps: np.ndarray, cfg: ExtractConfig, times: np.ndarray | None) -> np.ndarray:
     """The frame times to store: ``times`` if given, else every stamp thinned to ``output_rate_hz``."""
     if times is not None:

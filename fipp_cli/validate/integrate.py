@@ -12,9 +12,12 @@ from typing import Literal
 
 import numpy as np
 
-from ..errors import BadInputError
+from ..config.extract import ExtractConfig
+from ..errors import BadInputError, UsageError
 from ..flow.advect import AdvectedSampler
+from ..flow.between import TrackedSampler, ViewMask
 from ..flow.field import FlowField
+from ..tracks import Tracks
 
 #: ``velocity(p, t, idx) -> (m, 2)``: velocity of particles ``idx`` at positions ``p`` (m, 2), time ``t`` (s).
 VelocityFn = Callable[[np.ndarray, float, np.ndarray], np.ndarray]
@@ -25,33 +28,48 @@ VelocityFn = Callable[[np.ndarray, float, np.ndarray], np.ndarray]
 MAX_SUBSTEPS = 2e7
 
 def field_velocity(
-    field: FlowField, time: Literal["linear", "hold", "advect"] = "linear",
+    field: FlowField, time: Literal["linear", "hold", "advect", "tracks"] = "linear",
     sampling: Literal["plain", "normalised"] = "plain",
+    tracks: Tracks | None = None, extract: ExtractConfig | None = None, view: ViewMask | None = None,
 ) -> VelocityFn:
     """The velocity function of a flow field (its ``sample``; 0 outside the grid).
 
     ``time="linear"`` interpolates linearly between frames (``FlowField.sample``);
     ``"hold"`` uses the latest frame at or before ``t`` (a frame rules until the next one);
-    ``"advect"`` interpolates between frames along the motion (``fipp_cli.flow.advect``).
+    ``"advect"`` interpolates between frames along the motion (``fipp_cli.flow.advect``);
+    ``"tracks"`` evaluates the extractor's model between frames with the people of ``tracks``
+    (the rows the field was built from) where they are at ``t`` (``fipp_cli.flow.between``;
+    needs ``tracks`` and ``extract``, the settings the field was built with).
     ``sampling="plain"`` mixes unknown cells in as 0 (``FlowField.sample``);
     ``"normalised"`` divides by the interpolated known share (normalised convolution), so
     only known cells contribute (0 where none is).
     """
     times = np.asarray(field.times, dtype=np.float64)
-    conf = known_sampler(field) if sampling == "normalised" else None
+    tracked = None
+    if time == "tracks":
+        if tracks is None or extract is None:
+            raise UsageError("validate.time_sampling: tracks needs the tracks and the extract settings of the field")
+        tracked = TrackedSampler(field, tracks, extract, view)
+    conf = known_sampler(field) if sampling == "normalised" and tracked is None else None
     advected = AdvectedSampler(field) if time == "advect" else None
 
     def vel(p: np.ndarray, t: float, idx: np.ndarray) -> np.ndarray:
         if time == "hold" and len(times):
             k = max(int(np.searchsorted(times, t + 1e-12, side="right")) - 1, 0)
             t = float(times[k])
-        if advected is not None:
+        if tracked is not None:
+            u, v = tracked(p[:, 0], p[:, 1], t)
+        elif advected is not None:
             u, v = advected(p[:, 0], p[:, 1], t)
         else:
             u, v = field.sample(p[:, 0], p[:, 1], t)
         out = np.stack([u, v], axis=1)
+        c = None
         if conf is not None:
             c = conf(p, t)
+        elif tracked is not None and sampling == "normalised":
+            c = tracked.known_share(p[:, 0], p[:, 1], t)
+        if c is not None:
             out = np.where((c > 1e-3)[:, None], out / np.maximum(c, 1e-3)[:, None], 0.0)
         return out
 

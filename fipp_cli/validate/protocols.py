@@ -32,8 +32,10 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from ..config.extract import ExtractConfig
 from ..config.validate import ValidateConfig
-from ..errors import BadInputError, UsageError
+from ..errors import BadInputError, FippError, UsageError
+from ..flow.between import ViewMask
 from ..flow.field import FlowField
 from ..tracks import Tracks, finite_difference_velocities
 from .integrate import VelocityFn, field_velocity, integrate_paths, known_sampler
@@ -272,12 +274,52 @@ def _rows(protocol: str, **cols: np.ndarray) -> pd.DataFrame:
 
 
 # ---------------------------------------------------------------------------- protocols
+@dataclass(frozen=True)
+class Between:
+    """What ``time_sampling: tracks`` needs beyond a field and its tracks: the extract
+    settings the field was built with and the cells in view at a time (None: all)."""
+
+    extract: ExtractConfig | None = None
+    view: ViewMask | None = None
+
+    def velocity(self, field: FlowField, tracks: Tracks, cfg: ValidateConfig) -> VelocityFn:
+        """``field_velocity`` of ``field`` (built from ``tracks``) as ``cfg`` samples it."""
+        return field_velocity(field, cfg.time_sampling, cfg.sampling, tracks, self.extract, self.view)
+
+
+def between_for(field: FlowField, extract: ExtractConfig | None, view: ViewMask | None,
+                cfg: ValidateConfig, source: str | None) -> Between:
+    """The ``Between`` of a validation: ``extract`` if given, else the settings the field
+    records (``meta["extract"]``, written by the extractor). ``time_sampling: tracks`` on a
+    field that records none and without ``extract`` is a usage error (no silent default)."""
+    if extract is None and cfg.time_sampling == "tracks":
+        recorded = field.meta.get("extract") if isinstance(field.meta, dict) else None
+        if isinstance(recorded, dict):
+            from ..config import FippConfig, config_from_dict
+
+            try:
+                extract = config_from_dict({"extract": recorded}, FippConfig()).extract
+            except FippError as exc:
+                raise UsageError(
+                    f"validate.time_sampling: tracks: the field's recorded extract settings: {exc}") from exc
+        else:
+            raise UsageError(
+                "validate.time_sampling: tracks evaluates the extract model between frames, and this field "
+                f"records no extract settings{'' if source is None else f' ({source})'}; "
+                "use time_sampling advect or linear")
+    return Between(extract, view)
+
+
 def reconstruct(
-    field: FlowField, dense: DenseTracks, sel: np.ndarray, cfg: ValidateConfig
+    field: FlowField, dense: DenseTracks, sel: np.ndarray, cfg: ValidateConfig,
+    tracks: Tracks | None = None, between: Between | None = None,
 ) -> tuple[pd.DataFrame, ErrorSummary, PathSet]:
-    """The paper's protocol on tracks ``sel`` (indices into ``dense``), all integrated at once."""
+    """The paper's protocol on tracks ``sel`` (indices into ``dense``), all integrated at once
+    (``tracks`` and ``between``: for ``time_sampling: tracks``)."""
+    velocity = ((between or Between()).velocity(field, tracks, cfg) if tracks is not None
+                else field_velocity(field, cfg.time_sampling, cfg.sampling))
     pred = integrate_paths(
-        field_velocity(field, cfg.time_sampling, cfg.sampling),
+        velocity,
         dense.pos[sel, dense.first[sel]],
         dense.times,
         dense.first[sel],
@@ -371,6 +413,7 @@ def leave_one_out(
     progress: Progress | None = None,
     done0: int = 0,
     total: int = 0,
+    between: Between | None = None,
 ) -> tuple[pd.DataFrame, ErrorSummary]:
     """Each track of ``sel`` through a field built without it, on its lifespan's frames only."""
     table = tracks.table
@@ -385,7 +428,7 @@ def leave_one_out(
         times = dense.times[a : b + 1]
         f = builder(others, times)
         pred = integrate_paths(
-            field_velocity(f, cfg.time_sampling, cfg.sampling),
+            (between or Between()).velocity(f, others, cfg),
             dense.pos[i : i + 1, a],
             times,
             np.array([0]),
@@ -804,11 +847,14 @@ def run_validation(
     effective_config: Mapping[str, Any] | None = None,
     source: str | None = None,
     forecaster: Forecaster | None = None,
+    extract: ExtractConfig | None = None,
+    view: ViewMask | None = None,
 ) -> ValidationResult:
     """Run the chosen protocols (reconstruction always: it is the pass/fail check).
 
     ``field`` is the in-sample field of all tracks; ``builder`` makes the fields of
     leave-one-out and forecast (required for those). ``source`` names the session in errors.
+    ``extract`` (default: what the field records) and ``view`` serve ``time_sampling: tracks``.
     """
     unknown = set(protocols) - set(PROTOCOLS)
     if unknown:
@@ -831,7 +877,8 @@ def run_validation(
     loo_sel = spread(sel, cfg.loo_max_tracks) if "loo" in chosen else np.zeros(0, dtype=np.int64)
     origins = forecast_origins(dense, cfg) if "forecast" in chosen else np.zeros(0, dtype=np.int64)
     total = 1 + len(loo_sel) + len(origins)
-    rows_r, rec, paths = reconstruct(field, dense, sel, cfg)
+    between = between_for(field, extract, view, cfg, source)
+    rows_r, rec, paths = reconstruct(field, dense, sel, cfg, tracks, between)
     worst = worst_tracks(paths, dense, sel, cfg)
     if progress is not None:
         progress(1, total)
@@ -839,7 +886,7 @@ def run_validation(
     loo = None
     if "loo" in chosen:
         assert builder is not None
-        rows_l, loo = leave_one_out(tracks, dense, loo_sel, builder, cfg, progress, 1, total)
+        rows_l, loo = leave_one_out(tracks, dense, loo_sel, builder, cfg, progress, 1, total, between)
         parts.append(rows_l)
     fc: dict[float, HorizonSummary] = {}
     curve = pd.DataFrame({"lead_s": [], "cases": [], **{f"{p}_m": [] for p in PREDICTORS}})

@@ -82,12 +82,16 @@ def validate_session(
 ) -> ValidationResult:
     """Run the protocols on a session's tracks against its flow field (nothing written)."""
     session.require()
+    from ..flow.extract import view_mask
+
     tracks = session.read_tracks()
-    builder = extract_builder(field, cfg, session.read_visibility())
+    visibility = session.read_visibility()
+    builder = extract_builder(field, cfg, visibility)
     return run_validation(
         tracks, field, cfg.validate, builder, protocols, progress,
         effective_config=cfg.to_dict(), source=str(session.path),
         forecaster=dynamics_forecaster(field.grid, cfg.extract),
+        extract=cfg.extract, view=view_mask(visibility, field.grid),
     )
 
 

@@ -63,7 +63,8 @@ def test_worst_tracks_say_where_the_reconstruction_left() -> None:
     tab = pd.DataFrame(rows, columns=["t", "frame", "id", "x", "y", "vx", "vy"])
     u = np.ones((len(t), 4, 20), np.float32)
     f = FlowField(g, t, u, np.zeros_like(u), np.ones(u.shape, bool))
-    res = run_validation(Tracks(tab, "world", "positions"), f, ValidateConfig(), protocols=["reconstruction"])
+    cfg = ValidateConfig(time_sampling="advect")  # a synthetic field records no extract settings
+    res = run_validation(Tracks(tab, "world", "positions"), f, cfg, protocols=["reconstruction"])
     worst = res.summary()["worst_tracks"]
     assert [w["id"] for w in worst] == [2, 1]
     assert worst[0]["left_at_s"] is not None and 2.0 < worst[0]["left_at_s"] <= 2.8

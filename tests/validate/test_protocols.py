@@ -16,7 +16,8 @@ from fipp_cli.validate.protocols import DenseTracks, observed_until
 
 from .conftest import straight_tracks, uniform_field
 
-CFG = ValidateConfig(horizons_s=(2.0, 4.0), forecast_stride_s=1.2)
+# synthetic fields record no extract settings, so they are sampled along the motion
+CFG = ValidateConfig(horizons_s=(2.0, 4.0), forecast_stride_s=1.2, time_sampling="advect")
 
 
 def test_reconstruction_is_exact_in_the_pedestrians_own_uniform_flow(tracks: Tracks) -> None:
@@ -135,7 +136,7 @@ def test_forecast_through_the_right_flow_beats_cvm_on_a_turn() -> None:
         v[:, north] = 1.0
         return FlowField(f.grid, f.times, u, v, f.known)
 
-    cfg = ValidateConfig(horizons_s=(4.0,), forecast_stride_s=0.8)
+    cfg = ValidateConfig(horizons_s=(4.0,), forecast_stride_s=0.8, time_sampling="advect")
     r = run_validation(tr, builder(tr, tr.times), cfg, builder, ("forecast",))
     s = r.forecast[4.0]
     assert s.cases > 0 and s.flow_ade_m < s.cvm_ade_m and s.flow_beats_cvm

@@ -1,0 +1,155 @@
+"""The flow field between its frames, with the people moving (``validate.time_sampling: tracks``).
+
+A stored frame is the field at a track stamp. Between two frames ``ta < t < tb`` the people
+have moved on: a walker covers 0.5-1 m between frames 0.4-0.8 s apart, and a walker coming
+the other way passes through the cells the first one is about to enter. Interpolating the
+frames in time at fixed cells (``linear``) mixes the two, and even interpolating along the
+motion (``advect``, ``fipp_cli/flow/advect.py``) has to guess which of the two frames' walkers
+a place belongs to (measured in ``docs/validation.md``: the tails of the reconstruction).
+
+Here the field at ``t`` is what the extractor would compute at a stamp ``t``: every person
+with two consecutive rows around ``t`` at most ``fill_gaps_s`` apart (the extractor's own rule
+for placing a person between their rows) stands at the linear interpolation of those rows,
+with the linear interpolation of their velocities, and the model (``extract.model``, same
+settings) refreshes the cells within ``h`` of them on top of the state of frame ``a`` (with
+``empty_cells: zero`` or the ``paper`` model, the cells in view at ``t`` are zeroed first, as
+at any stamp). At a stored stamp it is that frame exactly; outside the stored span times clamp
+as in ``FlowField.sample``. Memory ages are those of frame ``a``.
+
+Each distinct time costs one model evaluation over the people present (about a millisecond
+for 50 people); an integration asks for the same few times per step, so the last frames are
+cached. Nothing is held beyond that: memory does not grow with the recording.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..config.extract import ExtractConfig
+from ..tracks import Tracks, finite_difference_velocities
+from .field import FlowField
+from .models import MODELS, neighbours
+
+#: cells in view at a time (flat mask over the grid), as the extractor's visibility gives them
+ViewMask = Callable[[float], np.ndarray]
+
+_CACHE = 8
+
+
+def _frame_of(arr: Any, k: int) -> np.ndarray:
+    frame: np.ndarray = arr[k] if isinstance(arr, np.ndarray) else arr.frame(k)
+    return frame
+
+
+class TrackedSampler:
+    """Velocity of ``field`` at points and any time, the people of ``tracks`` moving between
+    frames (module docstring). ``tracks`` are the rows the field was built from; ``cfg`` the
+    extract settings it was built with; ``view`` the cells in view at a time (default: all)."""
+
+    def __init__(self, field: FlowField, tracks: Tracks, cfg: ExtractConfig, view: ViewMask | None = None) -> None:
+        self.field, self.cfg, self.view = field, cfg, view
+        self.model = MODELS[cfg.model]
+        self.times = np.asarray(field.times, dtype=np.float64)
+        g = field.grid
+        self._geom = (float(g.x0), float(g.y0), float(g.resolution), int(g.nx), int(g.ny))
+        tab = tracks.table
+        t = tab["t"].to_numpy(dtype=np.float64)
+        ok = np.isfinite(t) & np.isfinite(tab[["x", "y"]].to_numpy(dtype=np.float64)).all(axis=1)
+        tab = tab[ok].sort_values(["id", "t"], kind="stable").reset_index(drop=True)
+        t = tab["t"].to_numpy(dtype=np.float64)
+        pos = tab[["x", "y"]].to_numpy(dtype=np.float64)
+        vel = (finite_difference_velocities(tab) if cfg.velocities == "positions"
+               else tab[["vx", "vy"]].to_numpy(dtype=np.float64))
+        vel = np.where(np.isfinite(vel), vel, 0.0)
+        ids = tab["id"].to_numpy()
+        dt = np.diff(t)
+        seg = np.flatnonzero((ids[:-1] == ids[1:]) & (dt > 0) & (dt <= cfg.fill_gaps_s + 1e-9))
+        seg = seg[np.argsort(t[seg], kind="stable")]
+        # segment j: a person between rows seg[j] and seg[j] + 1 of the same track
+        self._t0, self._t1 = t[seg], t[seg + 1]
+        self._p0, self._dp = pos[seg], pos[seg + 1] - pos[seg]
+        self._v0, self._dv = vel[seg], vel[seg + 1] - vel[seg]
+        self._longest = float((self._t1 - self._t0).max()) if len(seg) else 0.0
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def people_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (m, 2) and velocities (m, 2) of the people between two of their rows at ``t``."""
+        lo = int(np.searchsorted(self._t0, t - self._longest, side="left"))
+        hi = int(np.searchsorted(self._t0, t, side="right"))
+        s = np.arange(lo, hi)
+        s = s[self._t1[s] > t]
+        w = ((t - self._t0[s]) / (self._t1[s] - self._t0[s]))[:, None]
+        return self._p0[s] + w * self._dp[s], self._v0[s] + w * self._dv[s]
+
+    def frame_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(velocity (cells, 2) float32, known (cells,)) of the field at ``t``, flat over the grid."""
+        key = float(t)  # exact: just before a stamp, people who appear at it are not there yet
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        f, times = self.field, self.times
+        T = len(times)
+        ka = int(np.searchsorted(times, t, side="right")) - 1
+        k = min(max(ka, 0), T - 1)
+        uv = np.empty((f.grid.nx * f.grid.ny, 2), dtype=np.float32)
+        uv[:, 0] = _frame_of(f.u, k).ravel()
+        uv[:, 1] = _frame_of(f.v, k).ravel()
+        known = np.array(_frame_of(f.known, k), dtype=bool).ravel()
+        if 0 <= ka < T - 1 and times[ka] < t:
+            pos, vel = self.people_at(t)
+            res = self.model(neighbours(f.grid, pos, vel, self.cfg.radius_m), self.cfg)
+            if res.everywhere or self.cfg.empty_cells != "hold":
+                in_view = np.ones(len(known), dtype=bool) if self.view is None else self.view(t)
+                uv[in_view] = 0.0
+                known[in_view] = True
+            uv[res.cells] = res.vel
+            known[res.cells] = True
+        if len(self._cache) >= _CACHE:
+            self._cache.clear()
+        self._cache[key] = (uv, known)
+        return uv, known
+
+    def _bilinear(self, values: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(m, c) of ``values`` (cells, c) at points, bilinear between cell centres as
+        ``FlowField.sample`` (0 outside the grid)."""
+        x0, y0, res, nx, ny = self._geom
+        fx = (x - x0) / res - 0.5
+        fy = (y - y0) / res - 0.5
+        ix0 = np.floor(fx).astype(np.int64)
+        iy0 = np.floor(fy).astype(np.int64)
+        ax = (fx - ix0)[:, None]
+        ay = (fy - iy0)[:, None]
+        ix0c = np.clip(ix0, 0, nx - 1)
+        ix1c = np.clip(ix0 + 1, 0, nx - 1)
+        iy0c = np.clip(iy0, 0, ny - 1) * nx
+        iy1c = np.clip(iy0 + 1, 0, ny - 1) * nx
+        a = values[iy0c + ix0c] * (1 - ax) * (1 - ay)
+        a = a + values[iy0c + ix1c] * ax * (1 - ay)
+        a = a + values[iy1c + ix0c] * (1 - ax) * ay
+        a = a + values[iy1c + ix1c] * ax * ay
+        inside = (x >= x0) & (x <= x0 + nx * res) & (y >= y0) & (y <= y0 + ny * res)
+        result: np.ndarray = np.where(inside[:, None], a, 0.0)
+        return result
+
+    def __call__(self, x: Any, y: Any, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Velocity (u, v) at points ``(x, y)`` at time ``t`` (one scalar)."""
+        x = np.asarray(x, dtype=np.float64).ravel()
+        y = np.asarray(y, dtype=np.float64).ravel()
+        if len(self.times) == 0:
+            return np.zeros(x.shape), np.zeros(x.shape)
+        uv, _ = self.frame_at(float(t))
+        a = self._bilinear(uv, x, y)
+        return a[:, 0], a[:, 1]
+
+    def known_share(self, x: Any, y: Any, t: float) -> np.ndarray:
+        """Bilinear share in [0, 1] of known cells at points at time ``t``."""
+        x = np.asarray(x, dtype=np.float64).ravel()
+        y = np.asarray(y, dtype=np.float64).ravel()
+        if len(self.times) == 0:
+            return np.zeros(x.shape)
+        _, known = self.frame_at(float(t))
+        result: np.ndarray = np.clip(self._bilinear(known[:, None].astype(np.float64), x, y)[:, 0], 0.0, 1.0)
+        return result
