@@ -37,6 +37,7 @@ from .models import MODELS, neighbours
 ViewMask = Callable[[float], np.ndarray]
 
 _CACHE = 8
+_SHARE_S = 1e-6
 
 
 def _frame_of(arr: Any, k: int) -> np.ndarray:
@@ -73,7 +74,16 @@ class TrackedSampler:
         self._p0, self._dp = pos[seg], pos[seg + 1] - pos[seg]
         self._v0, self._dv = vel[seg], vel[seg + 1] - vel[seg]
         self._longest = float((self._t1 - self._t0).max()) if len(seg) else 0.0
-        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._stamps = np.unique(t)  # where people appear, disappear or change segment
+        self._cache: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] = {}
+
+    def _key(self, t: float) -> tuple[int, float]:
+        """Cache key of ``t``: times within 1 us of each other share a frame (an RK4 step's end
+        and the next step's start), unless a row stamp lies within 1 us: just before a stamp,
+        people who appear at it are not there yet."""
+        j = int(np.searchsorted(self._stamps, t))
+        near = any(0 <= i < len(self._stamps) and abs(self._stamps[i] - t) <= _SHARE_S for i in (j - 1, j))
+        return (1, float(t)) if near else (0, float(round(t / _SHARE_S)))
 
     def people_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Positions (m, 2) and velocities (m, 2) of the people between two of their rows at ``t``."""
@@ -86,7 +96,7 @@ class TrackedSampler:
 
     def frame_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(velocity (cells, 2) float32, known (cells,)) of the field at ``t``, flat over the grid."""
-        key = float(t)  # exact: just before a stamp, people who appear at it are not there yet
+        key = self._key(t)
         hit = self._cache.get(key)
         if hit is not None:
             return hit
