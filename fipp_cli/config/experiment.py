@@ -8,6 +8,7 @@ and the measurements that chose the planner settings (on seeds 0-9).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 EXPERIMENT_SCENARIOS: tuple[str, ...] = ("chaotic", "single-flow", "double-flow", "intersection")
 EXPERIMENT_PLANNERS: tuple[str, ...] = ("fipp", "fipp-lao", "fipp-time", "tr", "shortest")
@@ -47,6 +48,7 @@ class ExperimentConfig:
     social_horizon_s: float = 1.0
     time_frame_s: float = 1.0
     time_horizon_s: float = 8.0
+    time_forecast: Literal["field", "dynamics"] = "field"
     workers: int = 0
     bootstrap_resamples: int = 2000
     mcap: bool = True

@@ -2,7 +2,8 @@
 
 - ``IncrementalField``: the extract stage's per-frame update (``fipp_cli.flow.extract.compute_field``:
   neighbours, the model, hold or zero, memory) applied one frame at a time as tracks arrive,
-  so a cycle costs one frame's work, never a recomputation of all frames.
+  so a cycle costs one frame's work, never a recomputation of all frames; beside it the map
+  of dynamics of everything tracked so far (``fipp_cli.flow.dynamics``, advanced each frame).
 - ``Sensing``: the simulated tracker (``fipp_cli.sim.tracker``, no LiDAR: everyone within
   range is detected at their true position plus noise) on the robot; its tracks are all a
   planner is given.
@@ -19,6 +20,7 @@ from numpy.typing import NDArray
 from ..config.experiment import ExperimentConfig
 from ..config.extract import ExtractConfig
 from ..config.simulate import TrackerConfig
+from ..flow.dynamics import DynamicsMap, dynamics_grid
 from ..flow.grid import Grid
 from ..flow.models import MODELS, neighbours
 from ..sim.tracker import Tracker, detect_without_sensor
@@ -28,13 +30,15 @@ F64 = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class FieldSnapshot:
-    """The flow field as known at ``time`` (u, v m/s; cells without an estimate hold 0)."""
+    """The flow field as known at ``time`` (u, v m/s; cells without an estimate hold 0), and
+    the map of dynamics of the tracks up to ``time`` (None when not kept)."""
 
     grid: Grid
     time: float
     u: F64
     v: F64
     known: NDArray[np.bool_]
+    dynamics: DynamicsMap | None = None
 
 
 class IncrementalField:
@@ -54,6 +58,7 @@ class IncrementalField:
         self.last_t = np.full(n, -np.inf)
         self.time = -np.inf
         self.frames = 0
+        self.dynamics = DynamicsMap.empty(dynamics_grid(grid, cfg), cfg)
 
     def update(self, t: float, pos: F64, vel: F64) -> None:
         """Add the tracks of one frame at ``t`` (every cell counts as in view: no occlusion model)."""
@@ -68,6 +73,8 @@ class IncrementalField:
         self.last_u[res.cells] = res.vel[:, 0]
         self.last_v[res.cells] = res.vel[:, 1]
         self.last_t[res.cells] = t
+        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+        self.dynamics = self.dynamics.advance(np.full(len(pos), float(t)), pos, vel, float(t))
         self.time = t
         self.frames += 1
 
@@ -77,7 +84,7 @@ class IncrementalField:
         shape = self.grid.shape
         u = np.where(known, self.last_u, 0.0).astype(np.float64).reshape(shape)
         v = np.where(known, self.last_v, 0.0).astype(np.float64).reshape(shape)
-        return FieldSnapshot(self.grid, float(self.time), u, v, known.reshape(shape))
+        return FieldSnapshot(self.grid, float(self.time), u, v, known.reshape(shape), self.dynamics)
 
 
 @dataclass(frozen=True)

@@ -103,3 +103,48 @@ def test_start_outside_the_area_is_refused(tiny: FippConfig) -> None:
     cfg = config_from_dict({"experiment": {"start": [40.0, 0.0], "goal": [0.0, 0.0]}}, tiny)
     with pytest.raises(BadInputError, match="start"):
         setup_for(cfg, "chaotic", 0)
+
+
+def test_incremental_map_of_dynamics_equals_the_batch_map_of_the_same_rows() -> None:
+    from fipp_cli.flow.dynamics import build_dynamics, dynamics_grid
+    from fipp_cli.sim.scenarios import Area
+
+    cfg = FippConfig().extract
+    grid = flow_grid(Area(-8, -5, 8, 5), 0.25)
+    inc = IncrementalField(grid, cfg)
+    rows = [(0.4 * k, pid, -6 + 1.1 * 0.4 * k + pid, -2.0 + pid, 1.1, 0.0) for k in range(10) for pid in range(3)]
+    tab = pd.DataFrame(rows, columns=["t", "id", "x", "y", "vx", "vy"])
+    for t, f in tab.groupby("t"):
+        inc.update(float(t), f[["x", "y"]].to_numpy(), f[["vx", "vy"]].to_numpy())
+    snap = inc.snapshot()
+    assert snap.dynamics is not None
+    ref = build_dynamics(Tracks(tab, "map", "message"), dynamics_grid(grid, cfg), cfg)
+    assert np.allclose(snap.dynamics.weight, ref.weight) and np.allclose(snap.dynamics.vx, ref.vx)
+    decayed = np.exp(-(tab["t"].max() - tab["t"].to_numpy()) / cfg.dynamics_tau_s).sum()  # 30 moving rows
+    assert np.isclose(snap.dynamics.weight.sum(), decayed)
+
+
+def test_time_forecast_dynamics_fills_what_the_field_does_not_know_with_the_usual_motion() -> None:
+    from fipp_cli.experiment.planners import GridController
+    from fipp_cli.experiment.world import Observation
+    from fipp_cli.sim.scenarios import Area
+
+    area = Area(-8, -5, 8, 5)
+    cfg = FippConfig()
+    grid = flow_grid(area, cfg.experiment.flow_resolution_m)
+    inc = IncrementalField(grid, cfg.extract)
+    # a lane at y = 0 walked +x for 20 s, then nobody for 15 s (past the field's 10 s memory)
+    for k in range(50):
+        t = 0.4 * k
+        xs = np.array([-6.0 + (1.2 * t) % 12.0])
+        inc.update(t, np.stack([xs, np.zeros(1)], axis=1), np.array([[1.2, 0.0]]))
+    inc.update(35.0, np.zeros((0, 2)), np.zeros((0, 2)))
+    snap = inc.snapshot()
+    assert not snap.known.any()
+    obs = Observation(35.0, np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)), snap)
+    iy, ix, _ = grid.index(np.array([0.0]), np.array([0.0]))
+    for forecast, want_later in (("field", 0.0), ("dynamics", 1.2)):
+        c = dataclasses.replace(cfg, experiment=dataclasses.replace(cfg.experiment, time_forecast=forecast))
+        U, _, _ = GridController("fipp-time", c, grid, (area.x0, area.y0, area.x1, area.y1))._frames(obs)
+        assert U[0, iy[0], ix[0]] == 0.0  # now: nothing is known
+        assert np.isclose(U[1:, iy[0], ix[0]], want_later, atol=0.05).all()
