@@ -285,7 +285,7 @@ experiment:
   social_horizon_s: 1.0       # s: also place each pedestrian this far ahead at constant velocity (frozen-frame planners)
   time_frame_s: 1.0           # s: fipp-time: spacing of the forecast frames
   time_horizon_s: 8.0         # s: fipp-time: forecast this far (then the last forecast frame holds)
-  time_forecast: field        # fipp-time beyond now: field = people moved through the current field, unknown cells 0; dynamics = people by the map-of-dynamics predictor, unknown cells from the map (docs/experiment.md)
+  time_forecast: dynamics     # fipp-time beyond now: field = people moved through the current field, unknown cells 0; dynamics = people by the map-of-dynamics predictor, unknown cells from the map (docs/experiment.md)
   workers: 0                  # worker processes; 0 = one per core
   bootstrap_resamples: 2000   # resamples of the 95 % bootstrap intervals
   mcap: true                  # write experiment.mcap (one episode per scenario)

@@ -48,7 +48,7 @@ class ExperimentConfig:
     social_horizon_s: float = 1.0
     time_frame_s: float = 1.0
     time_horizon_s: float = 8.0
-    time_forecast: Literal["field", "dynamics"] = "field"
+    time_forecast: Literal["field", "dynamics"] = "dynamics"
     workers: int = 0
     bootstrap_resamples: int = 2000
     mcap: bool = True

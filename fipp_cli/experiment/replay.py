@@ -189,6 +189,9 @@ def run_replay_episode(cfg: FippConfig, rec: Recorded, spec: EpisodeSpec, q: Rep
     dt = e.step_s
     fed = int(np.searchsorted(rec.times, q.t0 - e.warmup_s, side="left"))  # next frame to feed
     last = -1  # last frame fed
+    for j in range(fed):  # the recording before the warm-up: remembered by the map of dynamics only
+        ok = rec.present[j]
+        fld.remember(float(rec.times[j]), rec.xy[j][ok], rec.velocity(j)[ok])
 
     def sense(t: float) -> None:
         nonlocal fed, last

@@ -78,6 +78,12 @@ class IncrementalField:
         self.time = t
         self.frames += 1
 
+    def remember(self, t: float, pos: F64, vel: F64) -> None:
+        """Add one earlier frame at ``t`` to the map of dynamics only (a recording's past before
+        the field starts being fed: the memory of the crowd, not its current state)."""
+        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+        self.dynamics = self.dynamics.advance(np.full(len(pos), float(t)), pos, vel, float(t))
+
     def snapshot(self) -> FieldSnapshot:
         """The field now: cells updated within ``memory_s`` are known, the others hold 0."""
         known = self.last_t >= self.time - self.cfg.memory_s - 1e-9

@@ -75,6 +75,11 @@ def test_observations_are_causal(repo_root: Path) -> None:
         ok = rec.present[j]
         assert np.array_equal(np.sort(obs.track_ids), np.sort(rec.ids[ok]))
         assert np.allclose(obs.track_xy, rec.xy[j][ok])
+        # the map of dynamics remembers every recorded row up to now (decayed), before the warm-up too
+        m = obs.field.dynamics
+        assert m is not None and m.time_s <= obs.time + 1e-9
+        rows = int(rec.present[: j + 1].sum())
+        assert 0.95 * rows <= float(m.weight.sum() + m.still.sum()) <= rows + 1e-6
         if j > 0:  # backward differences: this frame and the one before, never the next
             both = ok & rec.present[j - 1]
             v = (rec.xy[j] - rec.xy[j - 1]) / (rec.times[j] - rec.times[j - 1])
