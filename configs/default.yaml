@@ -102,7 +102,7 @@ extract:
   max_cells: 4000000          # refuse grids with more cells than this (memory guard)
   radius_m: 1.0               # m: h, the radius of influence; pedestrians within it are a cell's neighbours
   kernel_sigma_m: 0.1         # m: Gaussian width of the velocity estimate v at a cell (langevin, kernel)
-  kernel_weighting: distance  # neighbours of v: distance = Gaussian in distance; agreement = also by agreement with the nearest pedestrian's velocity; nearest = nearest pedestrian(s) only
+  kernel_weighting: nearest   # neighbours of v: nearest = the nearest pedestrian(s) only, Gaussian-weighted (default since issue #13, docs/validation.md); distance = Gaussian in distance over all within h; agreement = distance times agreement with the nearest pedestrian's velocity
   agreement_mps: 0.5          # m/s: width of the velocity agreement exp(-|v_j - v_ref|^2 / (2 a^2)) (kernel_weighting: agreement)
   xi: 0.5                     # 1/s: self-propelling coefficient (Behera et al.)
   v_rel: mean                 # sum (as printed) or mean of the neighbours' velocities, m/s (langevin)
@@ -285,7 +285,8 @@ experiment:
   social_horizon_s: 1.0       # s: also place each pedestrian this far ahead at constant velocity (frozen-frame planners)
   time_frame_s: 1.0           # s: fipp-time: spacing of the forecast frames
   time_horizon_s: 8.0         # s: fipp-time: forecast this far (then the last forecast frame holds)
-  time_forecast: dynamics     # fipp-time beyond now: field = people moved through the current field, unknown cells 0; dynamics = people by the map-of-dynamics predictor, unknown cells from the map (docs/experiment.md)
+  time_forecast: dynamics     # fipp-time beyond now, the people: field = moved through the current field; dynamics = the map-of-dynamics predictor (docs/experiment.md)
+  time_unknown: dynamics      # fipp-time beyond now, cells the current field does not know: zero = 0 m/s; dynamics = the map's usual motion
   workers: 0                  # worker processes; 0 = one per core
   bootstrap_resamples: 2000   # resamples of the 95 % bootstrap intervals
   mcap: true                  # write experiment.mcap (one episode per scenario)

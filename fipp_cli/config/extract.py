@@ -27,7 +27,7 @@ class ExtractConfig:
     # which neighbours make a cell's velocity v (langevin, kernel; docs/flow-model.md "Dense crowds"):
     # distance = Gaussian in distance only; agreement = also exp(-|v_j - v_ref|^2 / (2 agreement_mps^2)),
     # v_ref the velocity of the cell's nearest pedestrian(s); nearest = the nearest pedestrian(s) only
-    kernel_weighting: Literal["distance", "agreement", "nearest"] = "distance"
+    kernel_weighting: Literal["distance", "agreement", "nearest"] = "nearest"
     agreement_mps: float = 0.5  # m/s: width of the velocity agreement of kernel_weighting: agreement
     xi: float = 0.5
     v_rel: Literal["sum", "mean"] = "mean"

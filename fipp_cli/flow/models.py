@@ -269,7 +269,8 @@ MODELS = {"paper": paper, "langevin": langevin, "kernel": kernel}
 
 
 def reference_loop(grid: Grid, pos: np.ndarray, vel: np.ndarray, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The same equations as ``MODELS[cfg.model]``, one grid cell at a time in plain Python.
+    """The same equations as ``MODELS[cfg.model]`` (and ``kernel_weighting``), one grid cell at a
+    time in plain Python.
 
     Slow by design: the ground truth for tests and the baseline of
     ``benchmarks/bench_extract.py``. Returns (vel (ncells, 2), support (ncells,))."""
@@ -322,8 +323,18 @@ def reference_loop(grid: Grid, pos: np.ndarray, vel: np.ndarray, cfg: ExtractCon
                 sup[c] = True
                 continue
             ws = wx = wy = 0.0
-            for k, d in own + near:
+            pairs = own + near
+            dmin = min((d for _, d in pairs), default=0.0)
+            closest = [k for k, d in pairs if d <= dmin + 1e-9]
+            rx_ref = sum(vel[k][0] for k in closest) / max(len(closest), 1)
+            ry_ref = sum(vel[k][1] for k in closest) / max(len(closest), 1)
+            for k, d in pairs:
                 w = math.exp(-0.5 * (d / cfg.kernel_sigma_m) ** 2)
+                if cfg.kernel_weighting == "nearest" and d > dmin + 1e-9:
+                    w = 0.0
+                elif cfg.kernel_weighting == "agreement":
+                    dv2 = (vel[k][0] - rx_ref) ** 2 + (vel[k][1] - ry_ref) ** 2
+                    w *= math.exp(-0.5 * dv2 / cfg.agreement_mps**2)
                 ws += w
                 wx += w * vel[k][0]
                 wy += w * vel[k][1]

@@ -28,13 +28,14 @@ def _run(model: str, pos: np.ndarray, vel: np.ndarray, **kw) -> tuple[np.ndarray
 
 @pytest.mark.parametrize("model", MODEL_NAMES)
 @pytest.mark.parametrize("v_rel, alpha", [("sum", "vector"), ("mean", "speed"), ("mean", "vector")])
-def test_vectorised_equals_loop(model: str, v_rel: str, alpha: str) -> None:
+@pytest.mark.parametrize("weighting", ["distance", "nearest", "agreement"])
+def test_vectorised_equals_loop(model: str, v_rel: str, alpha: str, weighting: str) -> None:
     rng = np.random.default_rng(3)
     pos = rng.uniform(-2, 6, (25, 2))
     pos[5] = pos[6]  # coincident pair
     vel = rng.normal(0, 1.0, (25, 2))
     cfg = dataclasses.replace(ExtractConfig(), model=model, v_rel=v_rel, alpha=alpha, alpha_max=3.0,
-                              force_gain_s=0.3, radius_m=1.1)
+                              force_gain_s=0.3, radius_m=1.1, kernel_weighting=weighting)
     got, sup = MODELS[model](neighbours(GRID, pos, vel, cfg.radius_m), cfg).dense(GRID.nx * GRID.ny)
     ref, ref_sup = reference_loop(GRID, pos, vel, cfg)
     np.testing.assert_allclose(got, ref, atol=1e-9, rtol=0)
