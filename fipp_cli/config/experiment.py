@@ -49,6 +49,7 @@ class ExperimentConfig:
     time_frame_s: float = 1.0
     time_horizon_s: float = 8.0
     time_forecast: Literal["field", "dynamics"] = "dynamics"
+    time_unknown: Literal["zero", "dynamics"] = "dynamics"
     workers: int = 0
     bootstrap_resamples: int = 2000
     mcap: bool = True

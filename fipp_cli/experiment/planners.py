@@ -8,8 +8,8 @@ gives a (speed, turn rate) command every step.
                costs; the robot follows its most likely path
 ``fipp-time``  A* through time: the cost of entering a cell uses the field (and the predicted
                pedestrians) at the time the robot would get there (``fipp_cli.plan.timed``);
-               with ``time_forecast: dynamics`` the map of dynamics predicts the pedestrians
-               and fills the cells the current field does not know
+               with ``time_forecast: dynamics`` the map of dynamics predicts the pedestrians,
+               with ``time_unknown: dynamics`` it fills the cells the current field does not know
 ``shortest``   flow-unaware A* (cost = length, no social term), followed the same way
 ``tr``         the trajectory-rollout planner of ``fipp plan --planner rollout``: one
                ``RolloutPlanner.choose`` per cycle on the tracks observed now
@@ -160,16 +160,14 @@ class GridController:
         V = np.repeat(f.v[None], T, axis=0)
         S = np.zeros((T, *self.grid.shape))
         S[0] = social_map(self.grid, obs.track_xy, social_w, e.social_sigma_m)
-        use_map = e.time_forecast == "dynamics" and f.dynamics is not None
-        if T > 1 and use_map:
-            assert f.dynamics is not None
+        if T > 1 and e.time_unknown == "dynamics" and f.dynamics is not None:
             # beyond the frame observed now: where it knows nothing, the crowd's usual motion
             mf = f.dynamics.to_flow_field(self.grid)
             U[1:] = np.where(f.known, f.u, mf.u[0])
             V[1:] = np.where(f.known, f.v, mf.v[0])
         if T > 1 and len(obs.track_xy):
             steps = T - 1
-            if use_map:
+            if e.time_forecast == "dynamics" and f.dynamics is not None:
                 assert f.dynamics is not None
                 leads = np.arange(1, T) * e.time_frame_s
                 fut = D.predict(f.dynamics, obs.track_xy, obs.track_v, leads, self.cfg.extract).transpose(1, 0, 2)

@@ -143,8 +143,8 @@ def test_time_forecast_dynamics_fills_what_the_field_does_not_know_with_the_usua
     assert not snap.known.any()
     obs = Observation(35.0, np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)), snap)
     iy, ix, _ = grid.index(np.array([0.0]), np.array([0.0]))
-    for forecast, want_later in (("field", 0.0), ("dynamics", 1.2)):
-        c = dataclasses.replace(cfg, experiment=dataclasses.replace(cfg.experiment, time_forecast=forecast))
+    for unknown, want_later in (("zero", 0.0), ("dynamics", 1.2)):
+        c = dataclasses.replace(cfg, experiment=dataclasses.replace(cfg.experiment, time_unknown=unknown))
         U, _, _ = GridController("fipp-time", c, grid, (area.x0, area.y0, area.x1, area.y1))._frames(obs)
         assert U[0, iy[0], ix[0]] == 0.0  # now: nothing is known
         assert np.isclose(U[1:, iy[0], ix[0]], want_later, atol=0.05).all()
