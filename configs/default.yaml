@@ -285,8 +285,8 @@ experiment:
   social_horizon_s: 1.0       # s: also place each pedestrian this far ahead at constant velocity (frozen-frame planners)
   time_frame_s: 1.0           # s: fipp-time: spacing of the forecast frames
   time_horizon_s: 8.0         # s: fipp-time: forecast this far (then the last forecast frame holds)
-  time_forecast: dynamics     # fipp-time beyond now, the people: field = moved through the current field; dynamics = the map-of-dynamics predictor (docs/experiment.md)
-  time_unknown: dynamics      # fipp-time beyond now, cells the current field does not know: zero = 0 m/s; dynamics = the map's usual motion
+  time_forecast: field        # fipp-time beyond now, the people: field = moved through the current field; dynamics = the map-of-dynamics predictor (docs/experiment.md)
+  time_unknown: zero          # fipp-time beyond now, cells the current field does not know: zero = 0 m/s; dynamics = the map's usual motion
   workers: 0                  # worker processes; 0 = one per core
   bootstrap_resamples: 2000   # resamples of the 95 % bootstrap intervals
   mcap: true                  # write experiment.mcap (one episode per scenario)

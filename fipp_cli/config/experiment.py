@@ -48,8 +48,8 @@ class ExperimentConfig:
     social_horizon_s: float = 1.0
     time_frame_s: float = 1.0
     time_horizon_s: float = 8.0
-    time_forecast: Literal["field", "dynamics"] = "dynamics"
-    time_unknown: Literal["zero", "dynamics"] = "dynamics"
+    time_forecast: Literal["field", "dynamics"] = "field"
+    time_unknown: Literal["zero", "dynamics"] = "zero"
     workers: int = 0
     bootstrap_resamples: int = 2000
     mcap: bool = True

@@ -148,3 +148,29 @@ def test_time_forecast_dynamics_fills_what_the_field_does_not_know_with_the_usua
         U, _, _ = GridController("fipp-time", c, grid, (area.x0, area.y0, area.x1, area.y1))._frames(obs)
         assert U[0, iy[0], ix[0]] == 0.0  # now: nothing is known
         assert np.isclose(U[1:, iy[0], ix[0]], want_later, atol=0.05).all()
+
+
+def test_time_forecast_dynamics_bends_predicted_people_toward_the_usual_motion() -> None:
+    from fipp_cli.experiment.planners import GridController
+    from fipp_cli.experiment.world import Observation
+    from fipp_cli.sim.scenarios import Area
+
+    area = Area(-10, -8, 10, 8)
+    cfg = FippConfig()
+    grid = flow_grid(area, cfg.experiment.flow_resolution_m)
+    inc = IncrementalField(grid, cfg.extract)
+    lane = np.stack([np.linspace(-9.0, 9.0, 37), np.zeros(37)], axis=1)  # people walked +x along y = 0 ...
+    for k in range(20):
+        inc.update(0.4 * k, lane, np.tile([1.2, 0.0], (len(lane), 1)))
+    inc.update(30.0, np.zeros((0, 2)), np.zeros((0, 2)))  # ... long enough ago for the field to forget
+    me, my_v = np.array([[-8.0, 0.0]]), np.array([[1.0, 0.5]])  # someone now, heading 27 deg off the lane
+    inc.update(30.4, me, my_v)
+    obs = Observation(30.4, np.array([1]), me, my_v, inc.snapshot())
+    peak_y = {}
+    for forecast in ("field", "dynamics"):
+        c = dataclasses.replace(cfg, experiment=dataclasses.replace(cfg.experiment, time_forecast=forecast))
+        _, _, S = GridController("fipp-time", c, grid, (area.x0, area.y0, area.x1, area.y1))._frames(obs)
+        iy, _ = np.unravel_index(np.argmax(S[-1]), S[-1].shape)
+        peak_y[forecast] = grid.y0 + (iy + 0.5) * grid.resolution
+    assert np.isclose(peak_y["field"], 0.5 * 8.0, atol=0.3)  # constant velocity where the field knows nothing
+    assert peak_y["dynamics"] < peak_y["field"] - 1.0  # pulled toward the lane's heading
