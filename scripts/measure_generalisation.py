@@ -100,9 +100,9 @@ def measure(args: argparse.Namespace) -> None:
         cfg = replace_path(cfg, key, value)
     out = Path(args.out)
     sets = dict(SETS)
-    for spec in args.other:  # other real crowds in the ETH/UCY layout, not shipped: NAME=PATH (0.4 s frames)
+    for spec in args.other:  # other real crowds, not shipped: NAME=PATH (.csv: THOR as CLiFF-LHMP ships it)
         key, val = spec.split("=", 1)
-        sets[key] = (Path(val), "eth-ucy", 0.4)
+        sets[key] = (Path(val), "thor", None) if val.endswith(".csv") else (Path(val), "eth-ucy", 0.4)
     names = args.sets.split(",") + [spec.split("=", 1)[0] for spec in args.other]
     for name in names:
         if not name:
@@ -111,7 +111,7 @@ def measure(args: argparse.Namespace) -> None:
         base = read_table(path, fmt, dt)
         for var in args.variants.split(","):
             for prt in args.parts.split(","):
-                tab = part(variant(base.table, var, name == "thor1"), prt)
+                tab = part(variant(base.table, var, fmt == "thor"), prt)
                 tab = tab.sort_values(["t", "id"], kind="stable").reset_index(drop=True)
                 v = finite_difference_velocities(tab)
                 tab = tab.assign(vx=v[:, 0], vy=v[:, 1])
@@ -174,7 +174,8 @@ def main() -> None:
     ap.add_argument("--tag", default="")
     ap.add_argument("--extra", action="append", default=[], metavar="PATH=VALUE")
     ap.add_argument("--other", action="append", default=[], metavar="NAME=FILE",
-                    help="also measure this ETH/UCY-layout table (frame id x y, 0.4 s per 10 frames)")
+                    help="also measure this table: ETH/UCY layout (frame id x y, 0.4 s per 10 frames), or a "
+                         "THOR .csv as CLiFF-LHMP ships it (time_s,person_id,x,y,speed,motion_angle)")
     args = ap.parse_args()
     if args.table:
         tables(args.out)
