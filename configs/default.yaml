@@ -124,6 +124,7 @@ extract:
   dynamics_prior_weight: 2.0  # observations: a map cell's confidence is W / (W + this)
   dynamics_step_s: 0.4        # s: step of the map-of-dynamics predictor
   dynamics_pull_gain: 0.2     # share of the agreed heading pull applied per step (1 = all the way, as CLiFF-LHMP)
+  dynamics_unknown: keep      # a predicted step into a cell where nobody was ever seen (walls, beyond the area): keep = go on at the own velocity (CLiFF-LHMP); stop = stop there
 
 validate:
   threshold_m: 0.2            # m: the paper's check passes when the mean reconstruction error is at most this

@@ -45,11 +45,17 @@ def main() -> None:
     ap.add_argument("--part", default="first", choices=["first", "second", "whole"])
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("settings", nargs="+", metavar="NAME=JSON")
+    ap.add_argument("--other", action="append", default=[], metavar="NAME=FILE",
+                    help="also this table (not shipped): ETH/UCY layout, or a THOR .csv as CLiFF-LHMP ships it")
     args = ap.parse_args()
+    sets = dict(SETS)
+    for spec in args.other:
+        key, val = spec.split("=", 1)
+        sets[key] = (Path(val), "thor", None) if val.endswith(".csv") else (Path(val), "eth-ucy", 0.4)
     variants = {k: json.loads(v) for k, v in (a.split("=", 1) for a in args.settings)}
     cfg = FippConfig()
-    for name in args.sets.split(","):
-        path, fmt, dt = SETS[name]
+    for name in [n for n in args.sets.split(",") if n] + [o.split("=", 1)[0] for o in args.other]:
+        path, fmt, dt = sets[name]
         base = read_table(path, fmt, dt)
         tab = part(base.table, args.part).sort_values(["t", "id"], kind="stable").reset_index(drop=True)
         v = finite_difference_velocities(tab)
@@ -65,7 +71,7 @@ def main() -> None:
         for label, over in variants.items():
             ecfg = dataclasses.replace(cfg.extract, **over)
             res = run_validation(tracks, empty(span), cfg.validate, lambda sub, times: empty(times),
-                                 ["forecast"], forecaster=dynamics_forecaster(grid, ecfg))
+                                 ["forecast"], forecaster=dynamics_forecaster(grid, ecfg), extract=ecfg)
             fc = res.summary()["forecast"]
             row = {"set": name, "part": args.part, "label": label, "settings": over,
                    **{h: {k: fc[h].get(k) for k in ("cases", "cvm_ade_m", "static_ade_m", "dynamics_ade_m")}

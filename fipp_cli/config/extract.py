@@ -50,6 +50,7 @@ class ExtractConfig:
     dynamics_prior_weight: float = 2.0  # observations: a cell's confidence is W / (W + this)
     dynamics_step_s: float = 0.4  # s: prediction step (the heading and speed are pulled once per step)
     dynamics_pull_gain: float = 0.2  # share of the agreed heading pull applied per step (1 = all the way, CLiFF-LHMP)
+    dynamics_unknown: Literal["keep", "stop"] = "keep"  # a step into a cell nobody was seen in: keep going, or stop
 
     def validate(self) -> None:
         """Raise ValueError on a setting out of range."""

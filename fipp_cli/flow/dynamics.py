@@ -21,8 +21,9 @@ agrees with their current heading (mixture weight times ``exp(-dtheta^2 / (2 bet
 agreement times the cell's confidence ``W / (W + dynamics_prior_weight)`` times
 ``dynamics_pull_gain`` (1: the whole way in one step, as CLiFF-LHMP). Where the map
 knows nothing (or the walker stands still) the velocity is kept: the constant-velocity
-model. ``to_flow_field`` exposes the dominant component as a one-frame ``FlowField`` for
-planners.
+model; with ``dynamics_unknown: stop`` a step into a cell where nobody was ever observed
+(a wall, beyond the area) stops the walker there instead. ``to_flow_field`` exposes the
+dominant component as a one-frame ``FlowField`` for planners.
 """
 
 from __future__ import annotations
@@ -211,6 +212,8 @@ def predict(dmap: DynamicsMap, start: np.ndarray, velocity: np.ndarray, leads: n
     p = start.copy()
     two_b2 = 2.0 * cfg.dynamics_beta_rad**2
     rows = np.arange(m)
+    seen = (total + dmap.still) > 0  # cells anybody was observed in, moving or not
+    stop_unknown = cfg.dynamics_unknown == "stop"
     for k in range(n_steps):
         iy, ix, inside = g.index(p[:, 0], p[:, 1])
         iyc, ixc = np.clip(iy, 0, g.ny - 1), np.clip(ix, 0, g.nx - 1)
@@ -225,6 +228,11 @@ def predict(dmap: DynamicsMap, start: np.ndarray, velocity: np.ndarray, leads: n
         th_new = th + pull * dth
         s_new = s_cur + cfg.dynamics_speed_pull * pull * (speed[iyc, ixc, c] - s_cur)
         vel = np.stack([s_new * np.cos(th_new), s_new * np.sin(th_new)], axis=1)
+        if stop_unknown:
+            q = p + vel * dt
+            jy, jx, ins = g.index(q[:, 0], q[:, 1])
+            into = ~(ins & seen[np.clip(jy, 0, g.ny - 1), np.clip(jx, 0, g.nx - 1)])
+            vel = np.where(into[:, None], 0.0, vel)  # nobody has ever walked there: stop, for good
         p = p + vel * dt
         pos[:, k + 1] = p
     return np.stack([_interp_rows(leads, step_t, pos[:, :, axis]) for axis in range(2)], axis=2)

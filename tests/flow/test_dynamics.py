@@ -69,3 +69,18 @@ def test_to_flow_field_points_along_the_lane() -> None:
     f = DynamicsMap.empty(GRID, CFG).advance(t, xy, vel, float(t[-1])).to_flow_field()
     u, v = f.sample(np.array([5.5]), np.array([5.5]), 0.0)
     assert u[0] > 0.5 and abs(v[0]) < 1e-6
+
+
+def test_stop_where_nobody_was_ever_seen() -> None:
+    """A walker leaving the lane (y = 5.2) straight up: with ``dynamics_unknown: stop`` it stops
+    at the first cell nobody was observed in (y >= 6), with ``keep`` it walks on."""
+    t, xy, vel = _lane()
+    m = DynamicsMap.empty(GRID, CFG).advance(t, xy, vel, float(t[-1]))
+    start, v = np.array([[3.5, 5.2]]), np.array([[0.0, 1.0]])
+    leads = np.array([0.4, 4.8])
+    keep = predict(m, start, v, leads, CFG)
+    stop = predict(m, start, v, leads, dataclasses.replace(CFG, dynamics_unknown="stop"))
+    assert keep[0, 1, 1] > 9.0  # on at its own speed (its heading bent a little by the lane cell it left)
+    assert 5.5 < stop[0, 1, 1] < 6.0  # the cells from y = 6 up never saw anybody
+    empty = predict(DynamicsMap.empty(GRID, CFG), start, v, leads, dataclasses.replace(CFG, dynamics_unknown="stop"))
+    assert np.allclose(empty[0], [start[0], start[0]])  # a map that saw nobody: nowhere to go
