@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .field import FlowField
+from .field import FlowField, bilinear_rows
 
 
 def _frame_of(arr: Any, k: int) -> np.ndarray:
@@ -79,24 +79,7 @@ class AdvectedSampler:
 
     def _bilinear(self, uv: np.ndarray, which: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """(m, 2) velocity of frame ``which`` (0 = a, 1 = b) at points; as ``FlowField.sample``."""
-        x0, y0, res, nx, ny = self._geom
-        fx = (x - x0) / res - 0.5
-        fy = (y - y0) / res - 0.5
-        ix0 = np.floor(fx).astype(np.int64)
-        iy0 = np.floor(fy).astype(np.int64)
-        ax = (fx - ix0)[:, None]
-        ay = (fy - iy0)[:, None]
-        ix0c = np.clip(ix0, 0, nx - 1)
-        ix1c = np.clip(ix0 + 1, 0, nx - 1)
-        iy0c = np.clip(iy0, 0, ny - 1) * nx
-        iy1c = np.clip(iy0 + 1, 0, ny - 1) * nx
-        a = uv[which, iy0c + ix0c] * (1 - ax) * (1 - ay)
-        a = a + uv[which, iy0c + ix1c] * ax * (1 - ay)
-        a = a + uv[which, iy1c + ix0c] * (1 - ax) * ay
-        a = a + uv[which, iy1c + ix1c] * ax * ay
-        inside = (x >= x0) & (x <= x0 + nx * res) & (y >= y0) & (y <= y0 + ny * res)
-        result: np.ndarray = np.where(inside[:, None], a, 0.0)
-        return result
+        return bilinear_rows(lambda cells: uv[which, cells], self._geom, x, y)
 
     def __call__(self, x: Any, y: Any, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Velocity (u, v) at points ``(x, y)`` at time ``t`` (module docstring)."""

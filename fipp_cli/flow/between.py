@@ -30,7 +30,7 @@ import numpy as np
 
 from ..config.extract import ExtractConfig
 from ..tracks import Tracks, finite_difference_velocities
-from .field import FlowField
+from .field import FlowField, bilinear_rows
 from .models import MODELS, neighbours
 
 #: cells in view at a time (flat mask over the grid), as the extractor's visibility gives them
@@ -123,26 +123,8 @@ class TrackedSampler:
         return uv, known
 
     def _bilinear(self, values: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """(m, c) of ``values`` (cells, c) at points, bilinear between cell centres as
-        ``FlowField.sample`` (0 outside the grid)."""
-        x0, y0, res, nx, ny = self._geom
-        fx = (x - x0) / res - 0.5
-        fy = (y - y0) / res - 0.5
-        ix0 = np.floor(fx).astype(np.int64)
-        iy0 = np.floor(fy).astype(np.int64)
-        ax = (fx - ix0)[:, None]
-        ay = (fy - iy0)[:, None]
-        ix0c = np.clip(ix0, 0, nx - 1)
-        ix1c = np.clip(ix0 + 1, 0, nx - 1)
-        iy0c = np.clip(iy0, 0, ny - 1) * nx
-        iy1c = np.clip(iy0 + 1, 0, ny - 1) * nx
-        a = values[iy0c + ix0c] * (1 - ax) * (1 - ay)
-        a = a + values[iy0c + ix1c] * ax * (1 - ay)
-        a = a + values[iy1c + ix0c] * (1 - ax) * ay
-        a = a + values[iy1c + ix1c] * ax * ay
-        inside = (x >= x0) & (x <= x0 + nx * res) & (y >= y0) & (y <= y0 + ny * res)
-        result: np.ndarray = np.where(inside[:, None], a, 0.0)
-        return result
+        """(m, c) of ``values`` (cells, c) at points, bilinear as ``FlowField.sample`` (0 outside)."""
+        return bilinear_rows(values.__getitem__, self._geom, x, y)
 
     def __call__(self, x: Any, y: Any, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Velocity (u, v) at points ``(x, y)`` at time ``t`` (one scalar)."""

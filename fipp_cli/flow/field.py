@@ -17,7 +17,7 @@ and :meth:`known_share`, which never hold more than a chunk.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeAlias
@@ -230,6 +230,32 @@ class FlowField:
             )
         except (ValueError, TypeError) as exc:
             raise BadInputError(f"inconsistent flow field: {exc}", path) from None
+
+
+def bilinear_rows(take: Callable[[np.ndarray], np.ndarray], geom: tuple[float, float, float, int, int],
+                  x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(m, c) values at points ``x, y`` (m,), bilinear between cell centres exactly as
+    ``FlowField.sample`` computes it (same weights, same order of operations, 0 outside the
+    grid); ``take(flat_cells)`` gives the (m, c) values of those cells, ``geom`` is
+    ``(x0, y0, resolution, nx, ny)``. Shared by the samplers that cache frames as flat arrays."""
+    x0, y0, res, nx, ny = geom
+    fx = (x - x0) / res - 0.5
+    fy = (y - y0) / res - 0.5
+    ix0 = np.floor(fx).astype(np.int64)
+    iy0 = np.floor(fy).astype(np.int64)
+    ax = (fx - ix0)[:, None]
+    ay = (fy - iy0)[:, None]
+    ix0c = np.clip(ix0, 0, nx - 1)
+    ix1c = np.clip(ix0 + 1, 0, nx - 1)
+    iy0c = np.clip(iy0, 0, ny - 1) * nx
+    iy1c = np.clip(iy0 + 1, 0, ny - 1) * nx
+    a = take(iy0c + ix0c) * (1 - ax) * (1 - ay)
+    a = a + take(iy0c + ix1c) * ax * (1 - ay)
+    a = a + take(iy1c + ix0c) * (1 - ax) * ay
+    a = a + take(iy1c + ix1c) * ax * ay
+    inside = (x >= x0) & (x <= x0 + nx * res) & (y >= y0) & (y <= y0 + ny * res)
+    result: np.ndarray = np.where(inside[:, None], a, 0.0)
+    return result
 
 
 def check_grid(d: dict[str, np.ndarray], path: Path) -> None:
