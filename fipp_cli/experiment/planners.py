@@ -168,7 +168,6 @@ class GridController:
         if T > 1 and len(obs.track_xy):
             steps = T - 1
             if e.time_forecast == "dynamics" and f.dynamics is not None:
-                assert f.dynamics is not None
                 leads = np.arange(1, T) * e.time_frame_s
                 fut = D.predict(f.dynamics, obs.track_xy, obs.track_v, leads, self.cfg.extract).transpose(1, 0, 2)
             else:

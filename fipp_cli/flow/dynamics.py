@@ -7,7 +7,8 @@ grid (``dynamics_resolution_m``) a mixture of motion components, one per directi
 observations fell in that sector, time-decayed), a mean velocity (direction and speed) and
 a speed spread; plus the decayed count of still observations. The components are the
 sector moments of the observed velocities, a discretised circular mixture: one numpy
-``bincount`` per update, no per-cell fit (docs/flow-model.md measures it).
+``bincount`` per update, no per-cell fit (docs/validation.md, "The map's fit", measures a
+fitted Gaussian mixture per cell against it: no better, 200-1200x slower).
 
 Causal by construction: a map ``at`` time ``t`` holds only rows with ``t_row <= t``, each
 weighted ``exp(-(t - t_row) / dynamics_tau_s)`` (no decay when ``tau`` is infinite).
