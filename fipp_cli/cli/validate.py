@@ -25,6 +25,7 @@ SETTINGS: OptionTable = {
     "loo_tracks": "validate.loo_max_tracks",
     "dt": "ingest.dt_s",
     "horizons": ("validate.horizons_s", list),
+    "time_sampling": "validate.time_sampling",
 }
 
 
@@ -45,6 +46,10 @@ SETTINGS: OptionTable = {
                    "recomputed if needed.")
 @click.option("--loo-tracks", type=click.IntRange(min=1), default=None, metavar="N",
               help="Leave-one-out on at most N tracks, evenly spread (default: every track).")
+@click.option("--time-sampling", type=click.Choice(["tracks", "advect", "linear", "hold"]), default=None,
+              help="The field between two frames: tracks = the people move and the model is evaluated where "
+                   "they are; advect = the frames interpolated along the motion; linear = at fixed cells; hold = "
+                   f"the earlier frame (default {default('validate.time_sampling')}; docs/validation.md).")
 @click.option("--cliff", "cliff_path", type=click.Path(dir_okay=False), default=None,
               help="A CLiFF-map CSV (e.g. thor1_cliff.csv) to compare directions with, per cell.")
 @format_option
@@ -54,8 +59,8 @@ SETTINGS: OptionTable = {
 @config_option
 @json_option
 def command(target: str, out: str | None, threshold: float | None, protocol: str, horizons: tuple[float, ...],
-            model: str | None, loo_tracks: int | None, cliff_path: str | None, fmt: str | None, dt: float | None,
-            figures: bool, config_path: str | None, as_json: bool) -> None:
+            model: str | None, loo_tracks: int | None, time_sampling: str | None, cliff_path: str | None,
+            fmt: str | None, dt: float | None, figures: bool, config_path: str | None, as_json: bool) -> None:
     """Check SESSION's flow field against its tracks (RECORDING: ingested and extracted first).
 
     \b

@@ -87,3 +87,16 @@ def test_help_explains_the_protocols() -> None:
     assert res.exit_code == 0
     for word in ("reconstruction", "loo", "forecast", "CVM", "--threshold", "--horizon"):
         assert word in res.output
+
+
+def test_time_sampling_option_is_recorded_and_changes_the_reconstruction(session_dir: Path) -> None:
+    means = {}
+    for mode in ("tracks", "linear"):
+        res = CliRunner().invoke(cli, ["validate", str(session_dir), "--model", "kernel", "--threshold", "100",
+                                       "--protocol", "reconstruction", "--time-sampling", mode, "--no-figures",
+                                       "--json"])
+        assert res.exit_code == 0, res.output
+        out = json.loads(res.stdout.splitlines()[0])
+        assert out["config"]["validate"]["time_sampling"] == mode
+        means[mode] = out["mean_error_m"]
+    assert means["tracks"] != means["linear"] and 0 < means["tracks"] < 0.2
