@@ -18,7 +18,11 @@ as in ``FlowField.sample``. Memory ages are those of frame ``a``.
 
 Each distinct time costs one model evaluation over the people present (about a millisecond
 for 50 people); an integration asks for the same few times per step, so the last frames are
-cached. Nothing is held beyond that: memory does not grow with the recording.
+cached. Nothing is held beyond that: memory does not grow with the recording. When only a
+few points are asked for (leave-one-out moves one pedestrian), the model is evaluated with
+the people near them only (within ``h`` plus the reach of the bilinear corners, plus a slack
+that later queries at the same time may move within), the frame averages still over
+everybody: the values at those points are the same, bit for bit (tested).
 """
 
 from __future__ import annotations
@@ -38,6 +42,10 @@ ViewMask = Callable[[float], np.ndarray]
 
 _CACHE = 8
 _SHARE_S = 1e-6
+#: at most this many query points use the local evaluation
+LOCAL_MAX_POINTS = 16
+#: m: a later query at the same time may move this far from the points a local frame was made for
+_SLACK_M = 0.5
 
 
 def _frame_of(arr: Any, k: int) -> np.ndarray:
@@ -75,7 +83,10 @@ class TrackedSampler:
         self._v0, self._dv = vel[seg], vel[seg + 1] - vel[seg]
         self._longest = float((self._t1 - self._t0).max()) if len(seg) else 0.0
         self._stamps = np.unique(t)  # where people appear, disappear or change segment
-        self._cache: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._cache: dict[tuple[int, float], tuple[np.ndarray, np.ndarray, np.ndarray | None]] = {}
+        # a person contributes to a cell within h of the person's cell centre (<= res / sqrt 2 away);
+        # a point reads the four cell centres around it (<= res * sqrt 2 away)
+        self._reach = cfg.radius_m + 1.5 * np.sqrt(2.0) * g.resolution
 
     def _key(self, t: float) -> tuple[int, float]:
         """Cache key of ``t``: times within 1 us of each other share a frame (an RK4 step's end
@@ -94,12 +105,25 @@ class TrackedSampler:
         w = ((t - self._t0[s]) / (self._t1[s] - self._t0[s]))[:, None]
         return self._p0[s] + w * self._dp[s], self._v0[s] + w * self._dv[s]
 
-    def frame_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(velocity (cells, 2) float32, known (cells,)) of the field at ``t``, flat over the grid."""
+    def frame_at(self, t: float, points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(velocity (cells, 2) float32, known (cells,)) of the field at ``t``, flat over the grid;
+        with at most ``LOCAL_MAX_POINTS`` ``points`` (m, 2), exact only near them (module docstring)."""
         key = self._key(t)
+        local = points is not None and len(points) <= LOCAL_MAX_POINTS
         hit = self._cache.get(key)
         if hit is not None:
-            return hit
+            uv, known, made_for = hit
+            if made_for is None:
+                return uv, known
+            if local and points is not None and len(made_for) and bool(_within(points, made_for, _SLACK_M).all()):
+                return uv, known
+        uv, known = self._compute(t, points if local else None)
+        if len(self._cache) >= _CACHE:
+            self._cache.clear()
+        self._cache[key] = (uv, known, None if not local or points is None else np.array(points, dtype=np.float64))
+        return uv, known
+
+    def _compute(self, t: float, points: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         f, times = self.field, self.times
         T = len(times)
         ka = int(np.searchsorted(times, t, side="right")) - 1
@@ -110,16 +134,18 @@ class TrackedSampler:
         known = np.array(_frame_of(f.known, k), dtype=bool).ravel()
         if 0 <= ka < T - 1 and times[ka] < t:
             pos, vel = self.people_at(t)
-            res = self.model(neighbours(f.grid, pos, vel, self.cfg.radius_m), self.cfg)
+            if points is None:
+                nb = neighbours(f.grid, pos, vel, self.cfg.radius_m)
+            else:
+                near = _within(pos, points, self._reach + _SLACK_M)
+                nb = neighbours(f.grid, pos[near], vel[near], self.cfg.radius_m, frame_vel=vel)
+            res = self.model(nb, self.cfg)
             if res.everywhere or self.cfg.empty_cells != "hold":
                 in_view = np.ones(len(known), dtype=bool) if self.view is None else self.view(t)
                 uv[in_view] = 0.0
                 known[in_view] = True
             uv[res.cells] = res.vel
             known[res.cells] = True
-        if len(self._cache) >= _CACHE:
-            self._cache.clear()
-        self._cache[key] = (uv, known)
         return uv, known
 
     def _bilinear(self, values: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -132,7 +158,7 @@ class TrackedSampler:
         y = np.asarray(y, dtype=np.float64).ravel()
         if len(self.times) == 0:
             return np.zeros(x.shape), np.zeros(x.shape)
-        uv, _ = self.frame_at(float(t))
+        uv, _ = self.frame_at(float(t), np.stack([x, y], axis=1))
         a = self._bilinear(uv, x, y)
         return a[:, 0], a[:, 1]
 
@@ -142,6 +168,15 @@ class TrackedSampler:
         y = np.asarray(y, dtype=np.float64).ravel()
         if len(self.times) == 0:
             return np.zeros(x.shape)
-        _, known = self.frame_at(float(t))
+        _, known = self.frame_at(float(t), np.stack([x, y], axis=1))
         result: np.ndarray = np.clip(self._bilinear(known[:, None].astype(np.float64), x, y)[:, 0], 0.0, 1.0)
         return result
+
+
+def _within(a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
+    """(len(a),) whether each point of ``a`` lies within ``r`` of some point of ``b`` (both few or small)."""
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros(len(a), dtype=bool)
+    d2 = ((a[:, None, :] - b[None, :, :]) ** 2).sum(axis=2)
+    result: np.ndarray = (d2 <= r * r).any(axis=1)
+    return result

@@ -38,7 +38,9 @@ class Neighbours:
     ``dist`` (P,) m, cell-centre distance (0 for the pedestrian's own cell);
     ``vel`` (n, 2) m/s of the pedestrians; ``ncells`` the grid's cell count;
     ``cells`` (m,) the distinct touched cells, ascending, and ``pc`` (P,) each pair's index
-    into ``cells``.
+    into ``cells``; ``frame_vel`` the velocities of everybody in the frame when ``vel`` is only
+    some of them (the frame's mean speed and velocity, which ``langevin`` and ``paper`` use,
+    are theirs), else None.
     """
 
     cell: np.ndarray
@@ -48,10 +50,16 @@ class Neighbours:
     ncells: int
     cells: np.ndarray
     pc: np.ndarray
+    frame_vel: np.ndarray | None = None
 
     @property
     def count(self) -> int:
         return len(self.vel)
+
+    @property
+    def everybody(self) -> np.ndarray:
+        """Velocities (k, 2) of everybody in the frame (the frame averages are over these)."""
+        return self.vel if self.frame_vel is None else self.frame_vel
 
     @property
     def pair_vel(self) -> tuple[np.ndarray, np.ndarray]:
@@ -84,13 +92,19 @@ def clean_inputs(pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return pos, np.clip(vel, -OUT_BOUND, OUT_BOUND)
 
 
-def neighbours(grid: Grid, pos: np.ndarray, vel: np.ndarray, radius_m: float) -> Neighbours:
-    """Pairs (cell, pedestrian) whose cell-centre distance is <= radius_m (vectorised)."""
+def neighbours(grid: Grid, pos: np.ndarray, vel: np.ndarray, radius_m: float,
+               frame_vel: np.ndarray | None = None) -> Neighbours:
+    """Pairs (cell, pedestrian) whose cell-centre distance is <= radius_m (vectorised).
+
+    ``frame_vel``: when ``pos, vel`` are only the people near the cells of interest, the
+    (finite) velocities of everybody in the frame, for the frame averages."""
     pos, vel = clean_inputs(pos, vel)
+    if frame_vel is not None:  # cleaned as ``vel`` is (their positions are finite)
+        frame_vel = clean_inputs(np.zeros((len(frame_vel), 2)), frame_vel)[1]
     ncells = grid.nx * grid.ny
     if len(pos) == 0:
         e = np.zeros(0, dtype=np.int64)
-        return Neighbours(e, e, np.zeros(0), vel, ncells, e, e)
+        return Neighbours(e, e, np.zeros(0), vel, ncells, e, e, frame_vel)
     # far-away pedestrians cannot reach the grid; keep indices in int64 range
     lim = 1e12
     fx = np.clip((pos[:, 0] - grid.x0) / grid.resolution, -lim, lim)
@@ -108,7 +122,7 @@ def neighbours(grid: Grid, pos: np.ndarray, vel: np.ndarray, radius_m: float) ->
     cells = np.flatnonzero(np.bincount(cell, minlength=ncells))
     lookup = np.empty(ncells, dtype=np.int64)
     lookup[cells] = np.arange(len(cells))
-    return Neighbours(cell, ped, dist, vel, ncells, cells, lookup[cell])
+    return Neighbours(cell, ped, dist, vel, ncells, cells, lookup[cell], frame_vel)
 
 
 @dataclass(frozen=True)
@@ -182,7 +196,8 @@ def paper(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     v_own = _sum2(nb, own.astype(np.float64)) / np.maximum(n_own, 1)[:, None]
     mu, _ = _friction(nb, others)
     v_rel = _sum2(nb, others.astype(np.float64))
-    v_avg = nb.vel.mean(axis=0) if nb.count else np.zeros(2)
+    everybody = nb.everybody
+    v_avg = everybody.mean(axis=0) if len(everybody) else np.zeros(2)
     s_avg = float(np.hypot(*v_avg))
     alpha = np.hypot(v_rel[:, 0], v_rel[:, 1]) / s_avg if s_avg > V_EPS else np.zeros(len(nb.cells))
     force = (cfg.xi - mu + alpha)[:, None] * v_own - alpha[:, None] * v_rel
@@ -249,11 +264,12 @@ def langevin(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     v_rel = _sum2(nb, others.astype(np.float64))
     if cfg.v_rel == "mean":
         v_rel = v_rel / np.maximum(cnt, 1)[:, None]
-    if nb.count:
+    everybody = nb.everybody
+    if len(everybody):
         if cfg.alpha == "vector":
-            s_avg = float(np.hypot(*nb.vel.mean(axis=0)))
+            s_avg = float(np.hypot(*everybody.mean(axis=0)))
         else:
-            s_avg = float(np.hypot(nb.vel[:, 0], nb.vel[:, 1]).mean())
+            s_avg = float(np.hypot(everybody[:, 0], everybody[:, 1]).mean())
     else:
         s_avg = 0.0
     if s_avg > V_EPS:

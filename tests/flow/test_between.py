@@ -116,3 +116,27 @@ def test_only_a_few_frames_are_kept() -> None:
     for t in np.linspace(0.05, 7.95, 200):
         s(np.array([5.0]), np.array([1.5]), float(t))
     assert len(s._cache) <= 8
+
+
+@pytest.mark.parametrize("model, empty", [("langevin", "hold"), ("langevin", "zero"), ("kernel", "hold"),
+                                          ("paper", "hold")])
+def test_a_few_points_read_the_same_values_as_the_whole_frame(model: str, empty: str) -> None:
+    """Leave-one-out moves one particle: the model is then evaluated with the people near it
+    only (the frame's averages still over everybody), and must give the very same values."""
+    rng = np.random.default_rng(5)
+    rows = []
+    for pid in range(30):
+        x0, y0 = rng.uniform(0.5, 11.5), rng.uniform(0.3, 2.7)
+        vx, vy = rng.normal(0, 1.0), rng.normal(0, 0.2)
+        rows += [(ti, pid, x0 + vx * ti, y0 + vy * ti) for ti in np.arange(0.0, 4.01, 0.4)]
+    tr = _tracks(rows)
+    cfg = dataclasses.replace(CFG, model=model, empty_cells=empty)
+    f = compute_field(tr, GRID, cfg)
+    whole, local = TrackedSampler(f, tr, cfg), TrackedSampler(f, tr, cfg)
+    many = np.stack([rng.uniform(0, 12, 40), rng.uniform(0, 3, 40)], axis=1)  # > LOCAL_MAX_POINTS: whole frame
+    for t in np.linspace(0.05, 3.95, 40):
+        p = np.stack([rng.uniform(0, 12, 2), rng.uniform(0, 3, 2)], axis=1)
+        for q in (p, p + 0.3):  # a second query at the same time, within the slack: the cached local frame
+            got = local(q[:, 0], q[:, 1], float(t))
+            ref = whole(np.r_[q[:, 0], many[:, 0]], np.r_[q[:, 1], many[:, 1]], float(t))
+            assert np.array_equal(got[0], ref[0][:2]) and np.array_equal(got[1], ref[1][:2])
