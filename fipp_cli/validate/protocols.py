@@ -273,6 +273,13 @@ def _rows(protocol: str, **cols: np.ndarray) -> pd.DataFrame:
     return pd.DataFrame(data)
 
 
+def _track_rows(protocol: str, dense: DenseTracks, sel: np.ndarray, ade: np.ndarray, fde: np.ndarray,
+                mx: np.ndarray, cnt: np.ndarray) -> pd.DataFrame:
+    """One row per track of ``sel`` (reconstruction, leave-one-out): the whole track is the horizon."""
+    return _rows(protocol, id=dense.ids[sel], t0_s=dense.times[dense.first[sel]], horizon_s=dense.duration[sel],
+                 n_points=cnt, flow_ade_m=ade, flow_fde_m=fde, flow_max_m=mx)
+
+
 # ---------------------------------------------------------------------------- protocols
 @dataclass(frozen=True)
 class Between:
@@ -282,7 +289,7 @@ class Between:
     extract: ExtractConfig | None = None
     view: ViewMask | None = None
 
-    def velocity(self, field: FlowField, tracks: Tracks, cfg: ValidateConfig) -> VelocityFn:
+    def velocity(self, field: FlowField, tracks: Tracks | None, cfg: ValidateConfig) -> VelocityFn:
         """``field_velocity`` of ``field`` (built from ``tracks``) as ``cfg`` samples it."""
         return field_velocity(field, cfg.time_sampling, cfg.sampling, tracks, self.extract, self.view)
 
@@ -315,11 +322,9 @@ def reconstruct(
     tracks: Tracks | None = None, between: Between | None = None,
 ) -> tuple[pd.DataFrame, ErrorSummary, PathSet]:
     """The paper's protocol on tracks ``sel`` (indices into ``dense``), all integrated at once
-    (``tracks`` and ``between``: for ``time_sampling: tracks``)."""
-    velocity = ((between or Between()).velocity(field, tracks, cfg) if tracks is not None
-                else field_velocity(field, cfg.time_sampling, cfg.sampling))
+    (``tracks``, the rows the field was built from, and ``between``: for ``time_sampling: tracks``)."""
     pred = integrate_paths(
-        velocity,
+        (between or Between()).velocity(field, tracks, cfg),
         dense.pos[sel, dense.first[sel]],
         dense.times,
         dense.first[sel],
@@ -328,16 +333,7 @@ def reconstruct(
         cfg.max_step_s,
     )
     ade, fde, mx, cnt = _errors(pred, dense.pos[sel], dense.first[sel])
-    rows = _rows(
-        "reconstruction",
-        id=dense.ids[sel],
-        t0_s=dense.times[dense.first[sel]],
-        horizon_s=dense.duration[sel],
-        n_points=cnt,
-        flow_ade_m=ade,
-        flow_fde_m=fde,
-        flow_max_m=mx,
-    )
+    rows = _track_rows("reconstruction", dense, sel, ade, fde, mx, cnt)
     paths = PathSet(dense.ids[sel], dense.times, dense.pos[sel], pred, ade)
     return rows, ErrorSummary.of(ade, fde), paths
 
@@ -440,17 +436,7 @@ def leave_one_out(
         ade[j], fde[j], mx[j], cnt[j] = e[0][0], e[1][0], e[2][0], e[3][0]
         if progress is not None:
             progress(done0 + j + 1, total)
-    rows = _rows(
-        "loo",
-        id=dense.ids[sel],
-        t0_s=dense.times[dense.first[sel]],
-        horizon_s=dense.duration[sel],
-        n_points=cnt,
-        flow_ade_m=ade,
-        flow_fde_m=fde,
-        flow_max_m=mx,
-    )
-    return rows, ErrorSummary.of(ade, fde)
+    return _track_rows("loo", dense, sel, ade, fde, mx, cnt), ErrorSummary.of(ade, fde)
 
 
 def forecast_origins(dense: DenseTracks, cfg: ValidateConfig) -> np.ndarray:
