@@ -72,6 +72,39 @@ def pop_min(H: np.ndarray, pos: np.ndarray, size: int) -> tuple[int, int]:
 
 
 @numba.njit(cache=True, inline="always")
+def push(H: np.ndarray, pos: np.ndarray, size: int, node: int, f: float, h: float) -> int:
+    """Add ``node`` keyed ``(f, h)`` to the packed heap of ``size`` rows; the new size."""
+    H[size, 0] = f
+    H[size, 1] = h
+    H[size, 2] = node
+    _up(H, pos, size)
+    return size + 1
+
+
+@numba.njit(cache=True, inline="always")
+def decrease(H: np.ndarray, pos: np.ndarray, slot: int, f: float) -> None:
+    """Lower the key of the node in heap row ``slot`` to ``f`` (its ``h`` stays)."""
+    H[slot, 0] = f
+    _up(H, pos, slot)
+
+
+@numba.njit(cache=True)
+def walk_back(parent: np.ndarray, goal: int) -> np.ndarray:
+    """The nodes from the start (``parent`` -1) to ``goal``, in order."""
+    n = 1
+    c = goal
+    while parent[c] != -1:
+        c = parent[c]
+        n += 1
+    nodes = np.empty(n, dtype=np.int64)
+    c = goal
+    for i in range(n - 1, -1, -1):
+        nodes[i] = c
+        c = parent[c]
+    return nodes
+
+
+@numba.njit(cache=True, inline="always")
 def _down(
     H: np.ndarray, pos: np.ndarray, i: int, size: int,
 ) -> None:
@@ -132,11 +165,7 @@ def astar_kernel(
     g[s] = 0.0
     parent[s] = -1
     h0 = heuristic(hmode, sy, sx, gy, gx, res, hscale, lmax)
-    H[0, 0] = h0
-    H[0, 1] = h0
-    H[0, 2] = s
-    pos[s] = 0
-    size = 1
+    size = push(H, pos, 0, s, h0, h0)
     expanded = 0
     found = False
     while size > 0:
@@ -177,30 +206,18 @@ def astar_kernel(
                 hb = heuristic(hmode, by, bx, gy, gx, res, hscale, lmax)
                 g[b] = gb
                 parent[b] = a
-                H[size, 0] = gb + hb
-                H[size, 1] = hb
-                H[size, 2] = b
-                size += 1
-                _up(H, pos, size - 1)
+                size = push(H, pos, size, b, gb + hb, hb)
             elif gb < g[b]:
-                hb = H[pb, 1]
                 g[b] = gb
                 parent[b] = a
-                H[pb, 0] = gb + hb
-                _up(H, pos, pb)
+                decrease(H, pos, pb, gb + H[pb, 1])
     if not found:
         return np.inf, np.zeros((0, 2), dtype=np.int64), expanded
-    n = 1
-    c = goal
-    while c != s:
-        c = parent[c]
-        n += 1
-    path = np.empty((n, 2), dtype=np.int64)
-    c = goal
-    for i in range(n - 1, -1, -1):
-        path[i, 0] = c // nx
-        path[i, 1] = c % nx
-        c = parent[c]
+    nodes = walk_back(parent, goal)
+    path = np.empty((len(nodes), 2), dtype=np.int64)
+    for i in range(len(nodes)):
+        path[i, 0] = nodes[i] // nx
+        path[i, 1] = nodes[i] % nx
     return g[goal], path, expanded
 
 

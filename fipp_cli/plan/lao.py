@@ -27,7 +27,7 @@ from functools import cached_property
 import numba
 import numpy as np
 
-from .astar import _down, _up
+from .astar import decrease, pop_min, push
 from .costs import heuristic
 
 
@@ -217,6 +217,22 @@ def heuristic_values(
     return out
 
 
+@numba.njit(cache=True, inline="always")
+def _raise_unsettled(pos: np.ndarray, value: np.ndarray, front: float) -> None:
+    """A search stopped at ``front``: every state not settled (``pos`` != -2) is worth at least it."""
+    for a in range(len(value)):
+        if pos[a] != -2 and front < value[a]:
+            value[a] = front
+
+
+@numba.njit(cache=True, inline="always")
+def _raise_to(value: np.ndarray, floor_h: np.ndarray) -> None:
+    """``value = max(value, floor_h)`` in place (another admissible heuristic as a floor)."""
+    for a in range(len(value)):
+        if floor_h[a] > value[a]:
+            value[a] = floor_h[a]
+
+
 @numba.njit(cache=True)
 def hmin_kernel(
     succ: np.ndarray, dcost: np.ndarray, cost: np.ndarray, table: np.ndarray, nx: int, goal: int, start: int,
@@ -238,24 +254,13 @@ def hmin_kernel(
     pos = np.full(N, -1, dtype=np.int64)
     H = np.zeros((N, 3))  # packed heap rows (f, h = 0, node), shared with A*
     dist[goal] = 0.0
-    H[0, 2] = goal
-    pos[goal] = 0
-    size = 1
+    size = push(H, pos, 0, goal, 0.0, 0.0)
     bound = np.inf
     while size > 0:
-        b = int(H[0, 2])
         if H[0, 0] > bound:
-            front = H[0, 0]
-            for a in range(N):
-                if pos[a] != -2 and front < dist[a]:
-                    dist[a] = front
+            _raise_unsettled(pos, dist, H[0, 0])
             break
-        size -= 1
-        pos[b] = -2
-        if size > 0:
-            H[0, 0] = H[size, 0]
-            H[0, 2] = H[size, 2]
-            _down(H, pos, 0, size)
+        b, size = pop_min(H, pos, size)
         db = dist[b]
         if b == start and factor > 0.0:
             bound = factor * db
@@ -277,16 +282,10 @@ def hmin_kernel(
             if da < dist[a]:
                 dist[a] = da
                 if pa == -1:
-                    H[size, 0] = da
-                    H[size, 2] = a
-                    size += 1
-                    _up(H, pos, size - 1)
+                    size = push(H, pos, size, a, da, 0.0)
                 else:
-                    H[pa, 0] = da
-                    _up(H, pos, pa)
-    for a in range(N):
-        if floor_h[a] > dist[a]:
-            dist[a] = floor_h[a]
+                    decrease(H, pos, pa, da)
+    _raise_to(dist, floor_h)
     return dist
 
 
@@ -318,26 +317,15 @@ def hexp_kernel(
     ny = N // nx
     lab = np.full(N, np.inf)  # tentative, then settled labels
     pos = np.full(N, -1, dtype=np.int64)
-    H = np.zeros((N, 3))
+    H = np.zeros((N, 3))  # packed heap rows (f, h = 0, node), shared with A*
     lab[goal] = 0.0
-    H[0, 2] = goal
-    pos[goal] = 0
-    size = 1
+    size = push(H, pos, 0, goal, 0.0, 0.0)
     bound = np.inf
     while size > 0:
-        b = int(H[0, 2])
         if H[0, 0] > bound:
-            front = H[0, 0]
-            for a in range(N):
-                if pos[a] != -2 and front < lab[a]:
-                    lab[a] = front
+            _raise_unsettled(pos, lab, H[0, 0])
             break
-        size -= 1
-        pos[b] = -2
-        if size > 0:
-            H[0, 0] = H[size, 0]
-            H[0, 2] = H[size, 2]
-            _down(H, pos, 0, size)
+        b, size = pop_min(H, pos, size)
         if floor_h[b] > lab[b]:
             lab[b] = floor_h[b]
         lb = lab[b]
@@ -393,16 +381,10 @@ def hexp_kernel(
             if best < lab[a]:
                 lab[a] = best
                 if pa == -1:
-                    H[size, 0] = best
-                    H[size, 2] = a
-                    size += 1
-                    _up(H, pos, size - 1)
+                    size = push(H, pos, size, a, best, 0.0)
                 else:
-                    H[pa, 0] = best
-                    _up(H, pos, pa)
-    for a in range(N):
-        if floor_h[a] > lab[a]:
-            lab[a] = floor_h[a]
+                    decrease(H, pos, pa, best)
+    _raise_to(lab, floor_h)
     return lab
 
 

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from ..flow.field import FlowField
 from ..flow.grid import Grid
 from ..flow.models import disk_stencil
-from .astar import _up, pop_min
+from .astar import decrease, pop_min, push, walk_back
 from .costs import flow_penalty, heuristic
 
 F64 = NDArray[np.float64]
@@ -70,11 +70,7 @@ def timed_astar_kernel(free, U, V, S, frame_s, speed, table, length, ux, uy, prm
     tarr[s] = 0.0
     parent[s] = -1
     h0 = heuristic(1, sy, sx, gy, gx, res, 1.0, lmax)
-    H[0, 0] = h0
-    H[0, 1] = h0
-    H[0, 2] = s
-    pos[s] = 0
-    size = 1
+    size = push(H, pos, 0, s, h0, h0)
     expanded = 0
     found = False
     while size > 0:
@@ -109,33 +105,22 @@ def timed_astar_kernel(free, U, V, S, frame_s, speed, table, length, ux, uy, prm
                 tarr[b] = ta + L / speed
                 parent[b] = a
                 hb = heuristic(1, by, bx, gy, gx, res, 1.0, lmax)
-                H[size, 0] = gb + hb
-                H[size, 1] = hb
-                H[size, 2] = b
-                size += 1
-                _up(H, pos, size - 1)
+                size = push(H, pos, size, b, gb + hb, hb)
             elif gb < g[b]:
                 g[b] = gb
                 tarr[b] = ta + L / speed
                 parent[b] = a
                 i = pos[b]
-                H[i, 0] = gb + H[i, 1]
-                _up(H, pos, i)
+                decrease(H, pos, i, gb + H[i, 1])
     if not found:
         return np.inf, np.zeros((0, 2), dtype=np.int64), np.zeros(0), expanded
-    n = 0
-    c = goal
-    while c != -1:
-        n += 1
-        c = parent[c]
-    path = np.empty((n, 2), dtype=np.int64)
-    times = np.empty(n)
-    c = goal
-    for i in range(n - 1, -1, -1):
-        path[i, 0] = c // nx
-        path[i, 1] = c - (c // nx) * nx
-        times[i] = tarr[c]
-        c = parent[c]
+    nodes = walk_back(parent, goal)
+    path = np.empty((len(nodes), 2), dtype=np.int64)
+    times = np.empty(len(nodes))
+    for i in range(len(nodes)):
+        path[i, 0] = nodes[i] // nx
+        path[i, 1] = nodes[i] - (nodes[i] // nx) * nx
+        times[i] = tarr[nodes[i]]
     return g[goal], path, times, expanded
 
 
