@@ -25,7 +25,7 @@ from ..flow.grid import Grid
 from ..schema import VisibilityMap
 from ..session import atomic_path, write_json_atomic, write_npz_atomic
 from . import costs as C
-from .astar import astar
+from .astar import SearchResult, astar
 from .lao import build_mdp, lao_star
 from .rollout import FlowFrame, Pedestrians, RolloutPlanner
 
@@ -210,26 +210,14 @@ def plan(
     # the paper heuristic's scale is the start-goal distance D (see costs.heuristic)
     hscale = float(np.hypot(*np.diff(problem.cell_xy(np.array([problem.start_cell, problem.goal_cell])), axis=0)[0]))
     hscale = hscale if hmode == C.H_PAPER else 1.0
+
+    def search(mode_: int, prm_: np.ndarray, hmode_: int, hscale_: float) -> SearchResult:
+        return astar(free, problem.u, problem.v, m.table, m.length, m.ux, m.uy, mode_, prm_, g.x0, g.y0,
+                     g.resolution, hmode_, hscale_, problem.start_cell, problem.goal_cell)
+
     t0 = time.perf_counter()
     if planner in ("astar", "shortest"):
-        r = astar(
-            free,
-            problem.u,
-            problem.v,
-            m.table,
-            m.length,
-            m.ux,
-            m.uy,
-            mode,
-            prm,
-            g.x0,
-            g.y0,
-            g.resolution,
-            hmode,
-            hscale,
-            problem.start_cell,
-            problem.goal_cell,
-        )
+        r = search(mode, prm, hmode, hscale)
         if not r.found:
             raise NoPathError(_no_path(problem), problem.where)
         xy, cost, expanded = problem.cell_xy(r.cells), r.cost, r.expanded
@@ -252,24 +240,7 @@ def plan(
             *problem.goal_cell,
         )
         # a proper policy exists exactly when the goal is reachable (moves are symmetric)
-        reach = astar(
-            free,
-            problem.u,
-            problem.v,
-            m.table,
-            m.length,
-            m.ux,
-            m.uy,
-            C.MODE_FIPP,
-            prm * [0, 1, 1],
-            g.x0,
-            g.y0,
-            g.resolution,
-            C.heuristic_for(cfg.connectivity, "fipp"),
-            1.0,
-            problem.start_cell,
-            problem.goal_cell,
-        )
+        reach = search(C.MODE_FIPP, prm * [0, 1, 1], C.heuristic_for(cfg.connectivity, "fipp"), 1.0)
         if not reach.found:
             raise NoPathError(_no_path(problem), problem.where)
         mdp = build_mdp(costs, problem.u, problem.v, m.table, m.ux, m.uy, cfg.drift_max_prob, cfg.drift_speed_mps)
