@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import FippConfig
-from ..config.experiment import EXPERIMENT_SCENARIOS
+from ..config.experiment import EXPERIMENT_SCENARIOS, ExperimentConfig
 from ..errors import BadInputError
 from ..flow.grid import Grid
 from ..sim.crowd import SocialForceCrowd
@@ -128,6 +128,24 @@ def flow_grid(area: Area, resolution: float) -> Grid:
     return Grid.covering(area.x0, area.x1, area.y0, area.y1, resolution)
 
 
+def replan_timed(ctrl: Controller, obs: Observation, robot: Robot, goal: F64, plan_ms: list[float]) -> int:
+    """One planning cycle, its wall time appended to ``plan_ms`` (ms); the states it expanded."""
+    t0 = time.perf_counter()
+    work = ctrl.replan(obs, robot, goal)
+    plan_ms.append((time.perf_counter() - t0) * 1e3)
+    return int(work.get("expanded", 0))
+
+
+def drive_within(ctrl: Controller, robot: Robot, goal: F64, e: ExperimentConfig,
+                 box: tuple[float, float, float, float]) -> None:
+    """One step of the controller's command, the robot's centre kept a radius inside ``box`` (x0, y0, x1, y1)."""
+    v_cmd, w_cmd = ctrl.command(robot, goal)
+    robot.drive(v_cmd, w_cmd, e.step_s, e)
+    r = e.robot_radius_m
+    robot.x = float(np.clip(robot.x, box[0] + r, box[2] - r))
+    robot.y = float(np.clip(robot.y, box[1] + r, box[3] - r))
+
+
 def run_episode(cfg: FippConfig, spec: EpisodeSpec, keep_observations: bool = False) -> EpisodeResult:
     """Run one episode (see the module docstring)."""
     e = cfg.experiment
@@ -165,7 +183,8 @@ def run_episode(cfg: FippConfig, spec: EpisodeSpec, keep_observations: bool = Fa
         advance(t)
     every = max(1, int(round(e.replan_s / dt)))
     n_steps = int(round(e.time_limit_s / dt)) + 1
-    ts, rxy, p_step, p_id, p_xy, plan_ms = [], [], [], [], [], []
+    ts, rxy, p_step, p_id, p_xy = [], [], [], [], []
+    plan_ms: list[float] = []
     observations: list[Observation] = []
     reached, t_goal, expanded = False, None, 0
     for i in range(n_steps):
@@ -186,15 +205,8 @@ def run_episode(cfg: FippConfig, spec: EpisodeSpec, keep_observations: bool = Fa
             obs = Observation(t, ids, xy, v, fld.snapshot())
             if keep_observations:
                 observations.append(obs)
-            t0 = time.perf_counter()
-            work = ctrl.replan(obs, robot, goal)
-            plan_ms.append((time.perf_counter() - t0) * 1e3)
-            expanded += work.get("expanded", 0)
-        v_cmd, w_cmd = ctrl.command(robot, goal)
-        robot.drive(v_cmd, w_cmd, dt, e)
-        r = e.robot_radius_m
-        robot.x = float(np.clip(robot.x, area.x0 + r, area.x1 - r))
-        robot.y = float(np.clip(robot.y, area.y0 + r, area.y1 - r))
+            expanded += replan_timed(ctrl, obs, robot, goal, plan_ms)
+        drive_within(ctrl, robot, goal, e, (area.x0, area.y0, area.x1, area.y1))
         advance(t)
     return EpisodeResult(
         spec, s.people, s.start, s.goal, np.asarray(ts), np.asarray(rxy), np.concatenate(p_step),

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -40,7 +39,7 @@ from .. import layout
 from ..config import FippConfig
 from ..errors import BadInputError
 from ..flow.grid import Grid
-from .episode import EpisodeResult, EpisodeSpec
+from .episode import EpisodeResult, EpisodeSpec, drive_within, replan_timed
 from .planners import Controller, make_controller
 from .world import F64, IncrementalField, Observation, Robot
 
@@ -203,7 +202,8 @@ def run_replay_episode(cfg: FippConfig, rec: Recorded, spec: EpisodeSpec, q: Rep
 
     every = max(1, int(round(e.replan_s / dt)))
     n_steps = int(np.floor(min(e.time_limit_s, float(rec.times[-1]) - q.t0) / dt + 1e-9)) + 1
-    ts, rxy, p_step, p_id, p_xy, plan_ms = [], [], [], [], [], []
+    ts, rxy, p_step, p_id, p_xy = [], [], [], [], []
+    plan_ms: list[float] = []
     observations: list[Observation] = []
     reached, t_goal, expanded = False, None, 0
     seen: set[int] = set()
@@ -231,15 +231,8 @@ def run_replay_episode(cfg: FippConfig, rec: Recorded, spec: EpisodeSpec, q: Rep
             obs = Observation(q.t0 + t, tid, txy, tv, fld.snapshot())
             if keep_observations:
                 observations.append(obs)
-            t0 = time.perf_counter()
-            work = ctrl.replan(obs, robot, goal)
-            plan_ms.append((time.perf_counter() - t0) * 1e3)
-            expanded += work.get("expanded", 0)
-        v_cmd, w_cmd = ctrl.command(robot, goal)
-        robot.drive(v_cmd, w_cmd, dt, e)
-        r = e.robot_radius_m
-        robot.x = float(np.clip(robot.x, x0 + r, x1 - r))
-        robot.y = float(np.clip(robot.y, y0 + r, y1 - r))
+            expanded += replan_timed(ctrl, obs, robot, goal, plan_ms)
+        drive_within(ctrl, robot, goal, e, rec.area)
     return EpisodeResult(
         spec, len(seen), q.start, q.goal, np.asarray(ts), np.asarray(rxy), np.concatenate(p_step),
         np.concatenate(p_id), np.concatenate(p_xy), reached, t_goal, np.asarray(plan_ms), expanded, len(plan_ms),
