@@ -113,9 +113,10 @@ def _track_msg(
     Q = T["geometry_msgs/msg/Quaternion"]
     n = len(pos)
     vv = vel if with_velocity else np.zeros_like(vel)
-    if kind == "hdl":
+    if kind in ("hdl", "hdl2"):  # the same Track under its ROS1 and its ROS2 package name
+        pkg = "hdl_people_tracking" if kind == "hdl" else "hdl_people_tracking_msgs"
         tracks = [
-            T["hdl_people_tracking/msg/Track"](
+            T[f"{pkg}/msg/Track"](
                 id=i + 1,
                 age=0.0,
                 pos=P(x=pos[i, 0], y=pos[i, 1], z=z),
@@ -126,25 +127,7 @@ def _track_msg(
             )
             for i in range(n)
         ]
-        return "hdl_people_tracking/msg/TrackArray", T["hdl_people_tracking/msg/TrackArray"](
-            header=w.header(ns, frame), tracks=tracks
-        )
-    if kind == "hdl2":
-        tracks = [
-            T["hdl_people_tracking_msgs/msg/Track"](
-                id=i + 1,
-                age=0.0,
-                pos=P(x=pos[i, 0], y=pos[i, 1], z=z),
-                vel=V3(x=vv[i, 0], y=vv[i, 1], z=0),
-                pos_cov=np.zeros(9),
-                vel_cov=np.zeros(9),
-                associated=[],
-            )
-            for i in range(n)
-        ]
-        return "hdl_people_tracking_msgs/msg/TrackArray", T["hdl_people_tracking_msgs/msg/TrackArray"](
-            header=w.header(ns, frame), tracks=tracks
-        )
+        return f"{pkg}/msg/TrackArray", T[f"{pkg}/msg/TrackArray"](header=w.header(ns, frame), tracks=tracks)
     if kind == "spencer":
         dur = T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
         tracks = [
