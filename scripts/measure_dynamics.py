@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def main() -> None:
-    from measure_generalisation import SETS, part
+    from measure_generalisation import SETS, part, with_others
 
     from fipp_cli.config import FippConfig
     from fipp_cli.flow.dynamics import dynamics_forecaster
@@ -48,13 +48,10 @@ def main() -> None:
     ap.add_argument("--other", action="append", default=[], metavar="NAME=FILE",
                     help="also this table (not shipped): ETH/UCY layout, or a THOR .csv as CLiFF-LHMP ships it")
     args = ap.parse_args()
-    sets = dict(SETS)
-    for spec in args.other:
-        key, val = spec.split("=", 1)
-        sets[key] = (Path(val), "thor", None) if val.endswith(".csv") else (Path(val), "eth-ucy", 0.4)
+    sets, names = with_others(args.other, args.sets)
     variants = {k: json.loads(v) for k, v in (a.split("=", 1) for a in args.settings)}
     cfg = FippConfig()
-    for name in [n for n in args.sets.split(",") if n] + [o.split("=", 1)[0] for o in args.other]:
+    for name in names:
         path, fmt, dt = sets[name]
         base = read_table(path, fmt, dt)
         tab = part(base.table, args.part).sort_values(["t", "id"], kind="stable").reset_index(drop=True)

@@ -104,7 +104,7 @@ def main() -> None:
     ap.add_argument("--other", action="append", default=[], metavar="NAME=FILE")
     args = ap.parse_args()
 
-    from measure_generalisation import SETS, part
+    from measure_generalisation import part, with_others
 
     from fipp_cli.config import FippConfig
     from fipp_cli.flow.dynamics import build_dynamics, dynamics_grid, predict
@@ -114,11 +114,7 @@ def main() -> None:
     from fipp_cli.validate.protocols import run_validation
 
     cfg = FippConfig()
-    sets = dict(SETS)
-    for spec in args.other:
-        key, val = spec.split("=", 1)
-        sets[key] = (Path(val), "thor", None) if val.endswith(".csv") else (Path(val), "eth-ucy", 0.4)
-    names = [n for n in args.sets.split(",") if n] + [s.split("=", 1)[0] for s in args.other]
+    sets, names = with_others(args.other, args.sets)
     for name in names:
         path, fmt, dt = sets[name]
         base = read_table(path, fmt, dt)

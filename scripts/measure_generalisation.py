@@ -33,15 +33,17 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-DATA = Path("/work/shared/data")
-SETS = {
-    "hotel": (DATA / "eth_ucy/biwi_hotel.txt", "eth-ucy", 0.4),
-    "zara01": (DATA / "eth_ucy/crowds_zara01.txt", "eth-ucy", 0.4),
-    "students003": (DATA / "eth_ucy/students003.txt", "eth-ucy", 0.4),
-    "hermes-uo": (DATA / "hermes/uo-180-180-120.txt", "hermes", None),
-    "hermes-bo": (DATA / "hermes/bo-360-090-090.txt", "hermes", None),
-    "thor1": (DATA / "thor/exp-1-run-2.csv", "thor", None),
-}
+from measure_validation import SETS  # the shared real sets: one table for every script
+
+
+def with_others(others: list[str], chosen: str) -> tuple[dict[str, tuple[Path, str, float | None]], list[str]]:
+    """The sets (the shared ones plus ``--other NAME=FILE`` tables: a THOR ``.csv`` as CLiFF-LHMP
+    ships it, else the ETH/UCY layout at 0.4 s per 10 frames) and the names to measure, in order."""
+    sets = dict(SETS)
+    for spec in others:
+        key, val = spec.split("=", 1)
+        sets[key] = (Path(val), "thor", None) if val.endswith(".csv") else (Path(val), "eth-ucy", 0.4)
+    return sets, [n for n in chosen.split(",") if n] + [spec.split("=", 1)[0] for spec in others]
 
 
 def variant(table: pd.DataFrame, name: str, asynchronous: bool) -> pd.DataFrame:
@@ -99,14 +101,8 @@ def measure(args: argparse.Namespace) -> None:
             value = val
         cfg = replace_path(cfg, key, value)
     out = Path(args.out)
-    sets = dict(SETS)
-    for spec in args.other:  # other real crowds, not shipped: NAME=PATH (.csv: THOR as CLiFF-LHMP ships it)
-        key, val = spec.split("=", 1)
-        sets[key] = (Path(val), "thor", None) if val.endswith(".csv") else (Path(val), "eth-ucy", 0.4)
-    names = args.sets.split(",") + [spec.split("=", 1)[0] for spec in args.other]
+    sets, names = with_others(args.other, args.sets)  # other real crowds are not shipped
     for name in names:
-        if not name:
-            continue
         path, fmt, dt = sets[name]
         base = read_table(path, fmt, dt)
         for var in args.variants.split(","):
