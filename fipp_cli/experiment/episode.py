@@ -31,7 +31,7 @@ from ..flow.grid import Grid
 from ..sim.crowd import SocialForceCrowd
 from ..sim.scenarios import Area, area_for, groups_for
 from .planners import Controller, make_controller
-from .world import F64, IncrementalField, Observation, Robot, Sensing
+from .world import F64, IncrementalField, Observation, Robot, Sensing, uses_dynamics
 
 FAR = np.array([1e6, 1e6])  # where a non-reactive crowd believes the robot is
 
@@ -157,7 +157,7 @@ def run_episode(cfg: FippConfig, spec: EpisodeSpec, keep_observations: bool = Fa
     sensing = Sensing(cfg.simulate.tracker, np.random.default_rng(s.track_seed), 0.5 * ccfg.body_height_m)
     grid = flow_grid(area, e.flow_resolution_m)
     ext = dataclasses.replace(cfg.extract, resolution_m=e.flow_resolution_m)
-    fld = IncrementalField(grid, ext)
+    fld = IncrementalField(grid, ext, uses_dynamics(spec.planner, e))
     box = (area.x0, area.y0, area.x1, area.y1)
     ctrl: Controller = make_controller(spec.planner, cfg, grid, box)
     goal = np.array(s.goal)
@@ -206,7 +206,7 @@ def run_episode(cfg: FippConfig, spec: EpisodeSpec, keep_observations: bool = Fa
             if keep_observations:
                 observations.append(obs)
             expanded += replan_timed(ctrl, obs, robot, goal, plan_ms)
-        drive_within(ctrl, robot, goal, e, (area.x0, area.y0, area.x1, area.y1))
+        drive_within(ctrl, robot, goal, e, box)
         advance(t)
     return EpisodeResult(
         spec, s.people, s.start, s.goal, np.asarray(ts), np.asarray(rxy), np.concatenate(p_step),

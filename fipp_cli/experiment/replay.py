@@ -41,7 +41,7 @@ from ..errors import BadInputError
 from ..flow.grid import Grid
 from .episode import EpisodeResult, EpisodeSpec, drive_within, replan_timed
 from .planners import Controller, make_controller
-from .world import F64, IncrementalField, Observation, Robot
+from .world import F64, IncrementalField, Observation, Robot, uses_dynamics
 
 
 @dataclass(frozen=True)
@@ -181,14 +181,15 @@ def run_replay_episode(cfg: FippConfig, rec: Recorded, spec: EpisodeSpec, q: Rep
     e = cfg.experiment
     x0, y0, x1, y1 = rec.area
     grid = Grid.covering(x0, x1, y0, y1, e.flow_resolution_m)
-    fld = IncrementalField(grid, dataclasses.replace(cfg.extract, resolution_m=e.flow_resolution_m))
+    fld = IncrementalField(grid, dataclasses.replace(cfg.extract, resolution_m=e.flow_resolution_m),
+                           uses_dynamics(spec.planner, e))
     ctrl: Controller = make_controller(spec.planner, cfg, grid, rec.area)
     goal = np.array(q.goal)
     robot = Robot(q.start[0], q.start[1], float(np.arctan2(goal[1] - q.start[1], goal[0] - q.start[0])))
     dt = e.step_s
     fed = int(np.searchsorted(rec.times, q.t0 - e.warmup_s, side="left"))  # next frame to feed
     last = -1  # last frame fed
-    for j in range(fed):  # the recording before the warm-up: remembered by the map of dynamics only
+    for j in range(fed if fld.dynamics is not None else 0):  # before the warm-up: the map of dynamics only
         ok = rec.present[j]
         fld.remember(float(rec.times[j]), rec.xy[j][ok], rec.velocity(j)[ok])
 

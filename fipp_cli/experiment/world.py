@@ -48,7 +48,7 @@ class IncrementalField:
     positions``) takes central differences, which need the next frame.
     """
 
-    def __init__(self, grid: Grid, cfg: ExtractConfig) -> None:
+    def __init__(self, grid: Grid, cfg: ExtractConfig, dynamics: bool = True) -> None:
         self.grid = grid
         self.cfg = cfg
         self.model = MODELS[cfg.model]
@@ -58,7 +58,8 @@ class IncrementalField:
         self.last_t = np.full(n, -np.inf)
         self.time = -np.inf
         self.frames = 0
-        self.dynamics = DynamicsMap.empty(dynamics_grid(grid, cfg), cfg)
+        # the map of dynamics, kept only for the planners that use it (``uses_dynamics``)
+        self.dynamics = DynamicsMap.empty(dynamics_grid(grid, cfg), cfg) if dynamics else None
 
     def update(self, t: float, pos: F64, vel: F64) -> None:
         """Add the tracks of one frame at ``t`` (every cell counts as in view: no occlusion model)."""
@@ -73,16 +74,16 @@ class IncrementalField:
         self.last_u[res.cells] = res.vel[:, 0]
         self.last_v[res.cells] = res.vel[:, 1]
         self.last_t[res.cells] = t
-        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
-        self.dynamics = self.dynamics.advance(np.full(len(pos), float(t)), pos, vel, float(t))
+        self.remember(t, pos, vel)
         self.time = t
         self.frames += 1
 
     def remember(self, t: float, pos: F64, vel: F64) -> None:
-        """Add one earlier frame at ``t`` to the map of dynamics only (a recording's past before
-        the field starts being fed: the memory of the crowd, not its current state)."""
-        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
-        self.dynamics = self.dynamics.advance(np.full(len(pos), float(t)), pos, vel, float(t))
+        """Add one frame at ``t`` to the map of dynamics only (also a recording's past before the
+        field starts being fed: the memory of the crowd, not its current state); nothing without a map."""
+        if self.dynamics is not None:
+            pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+            self.dynamics = self.dynamics.advance(np.full(len(pos), float(t)), pos, vel, float(t))
 
     def snapshot(self) -> FieldSnapshot:
         """The field now: cells updated within ``memory_s`` are known, the others hold 0."""
@@ -91,6 +92,11 @@ class IncrementalField:
         u = np.where(known, self.last_u, 0.0).astype(np.float64).reshape(shape)
         v = np.where(known, self.last_v, 0.0).astype(np.float64).reshape(shape)
         return FieldSnapshot(self.grid, float(self.time), u, v, known.reshape(shape), self.dynamics)
+
+
+def uses_dynamics(planner: str, cfg: ExperimentConfig) -> bool:
+    """Whether ``planner`` reads the map of dynamics (``fipp-time`` with a ``dynamics`` forecast)."""
+    return planner == "fipp-time" and "dynamics" in (cfg.time_forecast, cfg.time_unknown)
 
 
 @dataclass(frozen=True)

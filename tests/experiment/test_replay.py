@@ -63,10 +63,13 @@ def test_observations_are_causal(repo_root: Path) -> None:
     tab = pd.read_csv(repo_root / "tests/data/zara01_head.txt", sep=r"\s+", header=None, names=["f", "id", "x", "y"])
     tab["t"] = tab["f"] / 10 * 0.4
     rec = recorded_from_table(tab, "zara", "zara01_head.txt")
-    cfg = config_from_dict({"experiment": {"time_limit_s": 6.0, "seeds": 1, "bootstrap_resamples": 200}})
+    cfg = config_from_dict({"experiment": {"time_limit_s": 6.0, "seeds": 1, "bootstrap_resamples": 200,
+                                           "time_forecast": "dynamics"}})
     (q,) = draw_queries(rec, cfg)
     assert draw_queries(rec, cfg) == [q]  # seeded
-    res = run_replay_episode(cfg, rec, EpisodeSpec("zara", "fipp", 0), q, keep_observations=True)
+    plain = run_replay_episode(cfg, rec, EpisodeSpec("zara", "fipp", 0), q, keep_observations=True)
+    assert plain.observations and all(o.field.dynamics is None for o in plain.observations)  # fipp reads no map
+    res = run_replay_episode(cfg, rec, EpisodeSpec("zara", "fipp-time", 0), q, keep_observations=True)
     assert res.observations
     for obs in res.observations:
         assert obs.field.time <= obs.time + 1e-9
