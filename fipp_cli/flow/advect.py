@@ -34,13 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .field import FlowField, bilinear_rows
-
-
-def _frame_of(arr: Any, k: int) -> np.ndarray:
-    """Frame ``k`` of an in-memory array or of a store's lazy frames (``FlowField.u`` etc.)."""
-    frame: np.ndarray = arr[k] if isinstance(arr, np.ndarray) else arr.frame(k)
-    return frame
+from .field import FlowField, bilinear_rows, frame_of
 
 
 class AdvectedSampler:
@@ -72,8 +66,8 @@ class AdvectedSampler:
             f = self.field
             uv = np.empty((2, f.grid.ny * f.grid.nx, 2), dtype=np.float32)
             for j, k in enumerate((ka, kb)):
-                uv[j, :, 0] = _frame_of(f.u, k).ravel()
-                uv[j, :, 1] = _frame_of(f.v, k).ravel()
+                uv[j, :, 0] = frame_of(f.u, k).ravel()
+                uv[j, :, 1] = frame_of(f.v, k).ravel()
             self._uv, self._key = uv, (ka, kb)
         return self._uv
 

@@ -33,8 +33,9 @@ from typing import Any
 import numpy as np
 
 from ..config.extract import ExtractConfig
-from ..tracks import Tracks, finite_difference_velocities
-from .field import FlowField, bilinear_rows
+from ..tracks import Tracks
+from .extract import track_rows
+from .field import FlowField, bilinear_rows, frame_of
 from .models import MODELS, neighbours
 
 #: cells in view at a time (flat mask over the grid), as the extractor's visibility gives them
@@ -48,11 +49,6 @@ LOCAL_MAX_POINTS = 16
 _SLACK_M = 0.5
 
 
-def _frame_of(arr: Any, k: int) -> np.ndarray:
-    frame: np.ndarray = arr[k] if isinstance(arr, np.ndarray) else arr.frame(k)
-    return frame
-
-
 class TrackedSampler:
     """Velocity of ``field`` at points and any time, the people of ``tracks`` moving between
     frames (module docstring). ``tracks`` are the rows the field was built from; ``cfg`` the
@@ -64,16 +60,7 @@ class TrackedSampler:
         self.times = np.asarray(field.times, dtype=np.float64)
         g = field.grid
         self._geom = (float(g.x0), float(g.y0), float(g.resolution), int(g.nx), int(g.ny))
-        tab = tracks.table
-        t = tab["t"].to_numpy(dtype=np.float64)
-        ok = np.isfinite(t) & np.isfinite(tab[["x", "y"]].to_numpy(dtype=np.float64)).all(axis=1)
-        tab = tab[ok].sort_values(["id", "t"], kind="stable").reset_index(drop=True)
-        t = tab["t"].to_numpy(dtype=np.float64)
-        pos = tab[["x", "y"]].to_numpy(dtype=np.float64)
-        vel = (finite_difference_velocities(tab) if cfg.velocities == "positions"
-               else tab[["vx", "vy"]].to_numpy(dtype=np.float64))
-        vel = np.where(np.isfinite(vel), vel, 0.0)
-        ids = tab["id"].to_numpy()
+        ids, t, pos, vel = track_rows(tracks, cfg)  # the rows the extractor uses, sorted by track
         dt = np.diff(t)
         seg = np.flatnonzero((ids[:-1] == ids[1:]) & (dt > 0) & (dt <= cfg.fill_gaps_s + 1e-9))
         seg = seg[np.argsort(t[seg], kind="stable")]
@@ -129,9 +116,9 @@ class TrackedSampler:
         ka = int(np.searchsorted(times, t, side="right")) - 1
         k = min(max(ka, 0), T - 1)
         uv = np.empty((f.grid.nx * f.grid.ny, 2), dtype=np.float32)
-        uv[:, 0] = _frame_of(f.u, k).ravel()
-        uv[:, 1] = _frame_of(f.v, k).ravel()
-        known = np.array(_frame_of(f.known, k), dtype=bool).ravel()
+        uv[:, 0] = frame_of(f.u, k).ravel()
+        uv[:, 1] = frame_of(f.v, k).ravel()
+        known = np.array(frame_of(f.known, k), dtype=bool).ravel()
         if 0 <= ka < T - 1 and times[ka] < t:
             pos, vel = self.people_at(t)
             if points is None:

@@ -240,15 +240,10 @@ def _finish(writer: FlowWriter | None, grid: Grid, times: np.ndarray,
     return FlowField.load(writer.dest)
 
 
-def _rows(tracks: Tracks, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Times, positions and velocities of the usable rows, sorted by time.
-
-    Rows with a non-finite time or position are dropped. With ``velocities: positions`` the
-    velocities are central differences of each track's positions. With ``fill_gaps_s > 0``
-    a track is also placed, linearly interpolated, at every other stamp between two of its
-    observations at most that far apart, so asynchronous tables (THOR: every person on its
-    own clock) give every frame all the people present.
-    """
+def track_rows(tracks: Tracks, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Ids, times, positions and velocities of the usable rows, sorted by track and time: rows
+    with a non-finite time or position dropped, velocities as ``cfg.velocities`` says (central
+    differences of each track's positions, or the table's own)."""
     tab = tracks.table
     xy = tab[["x", "y"]].to_numpy(dtype=np.float64)
     t = tab["t"].to_numpy(dtype=np.float64)
@@ -260,9 +255,21 @@ def _rows(tracks: Tracks, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray, n
         vel = finite_difference_velocities(tab)
     else:
         vel = tab[["vx", "vy"]].to_numpy(dtype=np.float64)
+    return tab["id"].to_numpy(), t, pos, vel
+
+
+def _rows(tracks: Tracks, cfg: ExtractConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times, positions and velocities of the usable rows, sorted by time.
+
+    Rows with a non-finite time or position are dropped. With ``velocities: positions`` the
+    velocities are central differences of each track's positions. With ``fill_gaps_s > 0``
+    a track is also placed, linearly interpolated, at every other stamp between two of its
+    observations at most that far apart, so asynchronous tables (THOR: every person on its
+    own clock) give every frame all the people present.
+    """
+    ids, t, pos, vel = track_rows(tracks, cfg)
     if cfg.fill_gaps_s > 0 and len(t):
         stamps = np.unique(t)
-        ids = tab["id"].to_numpy()
         cut = np.flatnonzero(np.diff(ids)) + 1
         extra_t, extra_p, extra_v = [], [], []
         for a, b in zip(np.r_[0, cut], np.r_[cut, len(t)], strict=False):  # one numpy pass per track

@@ -232,6 +232,12 @@ class FlowField:
             raise BadInputError(f"inconsistent flow field: {exc}", path) from None
 
 
+def frame_of(arr: Frames, k: int) -> np.ndarray:
+    """Frame ``k`` of an in-memory array or of a store's lazy frames (``FlowField.u`` etc.)."""
+    frame: np.ndarray = arr[k] if isinstance(arr, np.ndarray) else arr.frame(k)
+    return frame
+
+
 def bilinear_rows(take: Callable[[np.ndarray], np.ndarray], geom: tuple[float, float, float, int, int],
                   x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """(m, c) values at points ``x, y`` (m,), bilinear between cell centres exactly as
