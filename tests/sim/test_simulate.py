@@ -18,6 +18,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from fipp_cli.config.simulate import CrowdConfig, LidarConfig, SimulateConfig
 from fipp_cli.sim.simulate import simulate
+from tests.approx import POSITION_ATOL_M, SENSOR_ATOL_M, messages_differ
 
 ROOT = Path(__file__).resolve().parents[2]
 TOPICS = {"/velodyne_points", "/hdl_people_tracking_nodelet/tracks", "/tf", "/tf_static",
@@ -214,5 +215,13 @@ def test_committed_sample_is_reproduced(tmp_path: Path, monkeypatch: pytest.Monk
         assert a.keys() == b.keys()
         cfg_a, cfg_b = (json.loads(x["/fipp/config"][0].data) for x in (a, b))
         assert cfg_a["simulate"] == cfg_b["simulate"]  # the fipp version may differ
-        for topic in set(a) - {"/fipp/config"}:
-            assert [repr(m) for m in a[topic]] == [repr(m) for m in b[topic]], topic
+        for topic in sorted(set(a) - {"/fipp/config"}):
+            # computed floats within a stated tolerance (tests/approx.py): the crowd's integration
+            # differs in the last bits between CPUs (1e-14 m after 20 s), the raycast LiDAR and the
+            # tracker fed by it by up to millimetres (Embree's SIMD paths)
+            sensed = topic in ("/velodyne_points", "/hdl_people_tracking_nodelet/tracks")
+            atol = SENSOR_ATOL_M if sensed else POSITION_ATOL_M
+            assert len(a[topic]) == len(b[topic]), topic
+            for k, (x, y) in enumerate(zip(a[topic], b[topic], strict=True)):
+                diff = messages_differ(x, y, atol=atol, cloud_atol=atol, where=f"{topic}[{k}]")
+                assert diff is None, diff
