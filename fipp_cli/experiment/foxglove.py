@@ -75,7 +75,7 @@ def write_experiment_mcap(cfg: FippConfig, out: Path, episodes: list[EpisodeResu
     dest = out / MCAP_NAME
     eps = chosen_episodes(cfg, episodes)
     with atomic_path(dest) as tmp, open(tmp, "wb") as fh:
-        w = Writer(fh, compression=CompressionType.ZSTD)
+        w = Writer(fh, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True)
         w.start(profile="", library=f"fipp {__version__}")
         schema = w.register_schema("foxglove.SceneUpdate", "jsonschema", json.dumps(SCENE_UPDATE_SCHEMA).encode())
         channels: dict[str, int] = {}

@@ -23,7 +23,7 @@ from typing import Literal
 from ..errors import BadInputError, UsageError
 from .base import RecordingReader
 from .mcap_file import McapFileReader
-from .rosbag import Db3Reader, Rosbag1Reader, Rosbag2Reader
+from .rosbag import Db3Reader, Rosbag1Reader, Rosbag2Reader, ros2_storage_files
 from .tables import TABLE_FORMATS, sniff_table
 
 BAG1_MAGIC = b"#ROSBAG V2.0\n"
@@ -40,8 +40,13 @@ def _head(path: Path, n: int = 16) -> bytes:
 
 
 def _open_rosbag2(path: Path) -> RecordingReader:
+    """A bare .db3, or a bag folder: plain .mcap storage through fipp's checked MCAP reader
+    (CRCs, summary, message indexes), the rest (sqlite3, compressed files) through rosbags."""
     if path.is_file():
         return Db3Reader(path)
+    files, plain_mcap = ros2_storage_files(path)
+    if plain_mcap:
+        return McapFileReader(path, files, fmt="rosbag2")
     return Rosbag2Reader(path)
 
 

@@ -8,17 +8,23 @@ tracker types. The format is decided by content (see ``registry.py``), not by su
 
 from __future__ import annotations
 
+import io
+import os
+import sqlite3
 from collections.abc import Collection, Iterator
 from pathlib import Path
 from types import TracebackType
 from typing import Any
+from urllib.parse import quote
 
+import yaml
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag2 import Reader as Reader2
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
+from .. import notices
 from ..errors import BadInputError
 from .base import Message, TopicInfo
 from .messages import Dialect, normalize_type, typestore_for
@@ -27,8 +33,40 @@ from .salvage import SALVAGE_HINT, cause_of
 _SEP = "=" * 80 + "\n"
 
 
-def _bad(path: Path, exc: BaseException) -> BadInputError:
-    return BadInputError(f"cannot read recording: {cause_of(exc)}; {SALVAGE_HINT}", path)
+def ros2_storage_files(folder: Path) -> tuple[list[Path], bool]:
+    """The storage files a ROS2 bag's ``metadata.yaml`` lists, in order, and whether fipp's own MCAP
+    reader can read them (plain ``.mcap`` files, no per-message or per-file compression).
+
+    A listing that is not a list of names, names a file twice or names one that is not there is
+    refused naming metadata.yaml (rosbags would read a twice-listed file twice, or fail).
+    """
+    meta_path = folder / "metadata.yaml"
+    try:
+        meta = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+        info = meta["rosbag2_bagfile_information"]
+        names = info["relative_file_paths"]
+    except Exception as exc:  # YAML errors, wrong shapes, bad bytes
+        raise BadInputError(f"cannot read recording: {cause_of(exc)}", meta_path) from None
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) and n for n in names):
+        raise BadInputError("cannot read recording: relative_file_paths is not a list of file names", meta_path)
+    files = [folder / n for n in names]
+    seen: set[Path] = set()
+    for name, f in zip(names, files, strict=True):
+        key = f.resolve()
+        if key in seen:
+            raise BadInputError(f"relative_file_paths lists the storage file {name!r} twice; a bag holds each file "
+                                "once (remove the duplicate line)", meta_path)
+        seen.add(key)
+        if not f.is_file():
+            raise BadInputError(f"relative_file_paths lists {name!r}, which is not a file in the bag's folder",
+                                meta_path)
+    mode = str(info.get("compression_mode") or "").lower() if isinstance(info, dict) else ""
+    plain = mode in ("", "none") and all(f.suffix == ".mcap" for f in files)
+    return files, plain
+
+
+def _bad(path: Path, exc: BaseException, r: Any = None) -> BadInputError:
+    return BadInputError(f"cannot read recording: {cause_of(exc)}{_overrun_cause(r)}; {SALVAGE_HINT}", path)
 
 
 def typestore_from_connections(conns: list[Any], dialect: Dialect, path: Path) -> Any:
@@ -57,6 +95,29 @@ def typestore_from_connections(conns: list[Any], dialect: Dialect, path: Path) -
     return store
 
 
+def warn_unknown_topic_ids(db3: Path) -> int:
+    """Warn about messages of a ``.db3`` whose ``topic_id`` its ``topics`` table does not hold.
+
+    rosbags joins messages with topics, so such messages (a damaged row, an edited table) would
+    vanish without a word; they cannot be decoded (no type), so they are counted and named.
+    Returns their number.
+    """
+    try:
+        con = sqlite3.connect(f"file:{quote(str(db3.resolve()))}?mode=ro", uri=True)
+        try:
+            unknown, total = con.execute(
+                "SELECT SUM(topic_id IS NULL OR topic_id NOT IN (SELECT id FROM topics)), COUNT(*) FROM messages"
+            ).fetchone()
+        finally:
+            con.close()
+    except sqlite3.Error as exc:
+        raise BadInputError(f"cannot read recording: {cause_of(exc)}", db3) from None
+    if unknown:
+        notices.warn(f"{int(unknown)} messages of unknown topic_id in {db3.name} (of {int(total)}; not in its "
+                     "topics table) are not read", db3)
+    return int(unknown or 0)
+
+
 class _RosbagsReader:
     """Shared logic over a rosbags reader object with ``connections`` and ``messages``."""
 
@@ -74,13 +135,14 @@ class _RosbagsReader:
         raise NotImplementedError
 
     def __enter__(self) -> _RosbagsReader:
+        r = None
         try:
             r = self._make()
             r.open()
         except BadInputError:
             raise
         except Exception as exc:  # rosbags raises assorted kinds on corrupt files
-            raise _bad(self.path, exc) from None
+            raise _bad(self.path, exc, r) from None
         self._r = r
         try:
             self._store = typestore_from_connections(list(r.connections), self.dialect, self.path)
@@ -134,7 +196,58 @@ class _RosbagsReader:
         except BadInputError:
             raise
         except Exception as exc:  # truncated chunks, bad payloads
-            raise _bad(self.path, exc) from None
+            raise _bad(self.path, exc, self._r) from None
+
+
+class _BoundedFile(io.BufferedReader):
+    """A file whose ``read(n)`` never asks for more than what is left of it.
+
+    rosbags reads a length from the bag and then that many bytes: a damaged length of up to
+    4 GiB would be allocated before the short read is noticed (``MemoryError`` under a memory
+    limit). Capped here, the read comes back short and rosbags says so ("Got only ...").
+    """
+
+    overrun: tuple[int, int] | None = None  # (byte, bytes asked) of the first read past the end
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(io.FileIO(path, "rb"))
+        self.size = os.fstat(self.fileno()).st_size
+
+    def read(self, size: int | None = -1, /) -> bytes:
+        if size is not None and size > 0:
+            at = self.tell()
+            if at + size > self.size:
+                if self.overrun is None:
+                    self.overrun = (at, size)
+                size = max(0, self.size - at)
+                if size == 0:
+                    return b""
+        return super().read(size)
+
+
+class _BoundedPath(type(Path())):  # type: ignore[misc]  # the concrete class of this platform
+    """A path whose ``open('rb')`` is a :class:`_BoundedFile` (rosbags' ROS1 reader opens it so)."""
+
+    opened: list[_BoundedFile]
+
+    def open(self, mode: str = "r", *args: Any, **kwargs: Any) -> Any:
+        if mode == "rb":
+            f = _BoundedFile(Path(self))
+            if not hasattr(self, "opened"):
+                self.opened = []
+            self.opened.append(f)
+            return f
+        return super().open(mode, *args, **kwargs)
+
+
+def _overrun_cause(r: Any) -> str:
+    """' (a length at byte B claims N bytes, past the end of the S-byte file)' when a read ran over."""
+    path = getattr(r, "path", None)
+    for f in getattr(path, "opened", ()):
+        if f.overrun is not None:
+            at, n = f.overrun
+            return f" (a length read before byte {at} claims {n} bytes, past the end of the {f.size}-byte file)"
+    return ""
 
 
 class Rosbag1Reader(_RosbagsReader):
@@ -146,7 +259,7 @@ class Rosbag1Reader(_RosbagsReader):
     dialect: Dialect = "ros1"
 
     def _make(self) -> Any:
-        return Reader1(self.path)
+        return Reader1(_BoundedPath(self.path))
 
     def _span(self) -> tuple[int, int]:
         r = self._r
@@ -164,6 +277,13 @@ class Rosbag2Reader(_RosbagsReader):
     def __enter__(self) -> Rosbag2Reader:
         super().__enter__()
         self.storage = _storage_of_folder(self.path)
+        try:
+            for f in ros2_storage_files(self.path)[0]:
+                if f.suffix == ".db3":
+                    warn_unknown_topic_ids(f)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
         return self
 
     def _span(self) -> tuple[int, int]:
@@ -180,6 +300,15 @@ class Db3Reader(_RosbagsReader):
 
     def _make(self) -> Any:
         return Sqlite3Reader(self.path)
+
+    def __enter__(self) -> Db3Reader:
+        super().__enter__()
+        try:
+            warn_unknown_topic_ids(self.path)
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
 
     def _span(self) -> tuple[int, int]:
         m = self._r.metadata

@@ -15,7 +15,6 @@ Without ``--salvage`` the ordinary readers refuse such files; their error names 
 from __future__ import annotations
 
 import bz2
-import io
 import struct
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
@@ -32,7 +31,6 @@ from .messages import Dialect, normalize_type, typestore_for
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 BAG1_MAGIC = b"#ROSBAG V2.0\n"
-MAX_RECORD = 1 << 31  # a record claiming more is damage, not data
 _SEP = "=" * 80 + "\n"
 
 SALVAGE_HINT = "fipp ingest --salvage reads every complete message before the damage"
@@ -99,13 +97,34 @@ class _McapState:
 
 
 def _walk_mcap(path: Path, report: SalvageReport, state: _McapState) -> Iterator[Any]:
-    """Top-level MCAP records, chunks broken up after their CRC check; stops at the damage."""
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel, Chunk, Footer, Schema
-    from mcap.records import Message as McapMessage
-    from mcap.stream_reader import breakup_chunk
+    """Top-level MCAP records, chunks broken up after their checks; stops at the damage.
+
+    A chunk that fails its CRC, does not decompress, or (having no CRC) fails the strict parse
+    of ``mcap_records.chunk_records`` or disagrees with the message index that follows it is
+    skipped and counted; its messages are held back until that index has been compared.
+    """
+    from . import mcap_records as mr
 
     report.size_bytes = path.stat().st_size
+    pending: list[Any] = []  # [chunk head, parsed records, {channel: index entries}]
+
+    def skip(offset: int, exc: BaseException) -> None:
+        report.skipped_chunks += 1
+        report.chunk_causes.append(f"chunk at byte {offset}: {exc}"[:160])
+
+    def flush() -> Iterator[Any]:
+        if not pending:
+            return
+        head, parsed, index = pending
+        pending.clear()
+        if head.crc == 0 and index:
+            try:
+                mr.check_message_index(head, parsed, index)
+            except mr.Damage as exc:
+                skip(head.offset, exc)
+                return
+        yield from parsed.messages
+
     with open(path, "rb") as fh:
         try:
             if fh.read(8) != MCAP_MAGIC:
@@ -118,44 +137,47 @@ def _walk_mcap(path: Path, report: SalvageReport, state: _McapState) -> Iterator
                 if len(head) < 9:
                     raise _Cut("cut inside a record header")
                 opcode, length = struct.unpack("<BQ", head)
-                if length > MAX_RECORD:
-                    raise _Cut(f"a record claims {length} bytes")
+                if report.ends_at_byte + 9 + length > report.size_bytes:
+                    raise _Cut(f"a record claims {length} bytes, past the end of the file")
                 content = _read_exact(fh, length, f"a record of {length} bytes")
-                stream = ReadDataStream(io.BytesIO(content))
+                where = report.ends_at_byte
+                if opcode != mr.OP_MESSAGE_INDEX:
+                    yield from flush()
                 try:
-                    if opcode == 0x03:
-                        rec = Schema.read(stream)
+                    if opcode == mr.OP_SCHEMA:
+                        rec = mr.parse_schema(content, where)
                         state.schemas[rec.id] = rec
-                    elif opcode == 0x04:
-                        rec = Channel.read(stream)
-                        state.channels[rec.id] = rec
-                    elif opcode == 0x05:
-                        yield McapMessage.read(stream, length)
-                    elif opcode == 0x06:
-                        chunk = Chunk.read(stream)
+                    elif opcode == mr.OP_CHANNEL:
+                        ch = mr.parse_channel(content, where)
+                        state.channels[ch.id] = ch
+                    elif opcode == mr.OP_MESSAGE:
+                        m = mr.parse_message(content, where)
+                        if m.channel_id not in state.channels:
+                            raise mr.Damage(f"a message of unknown channel {m.channel_id}", where)
+                        yield m
+                    elif opcode == mr.OP_CHUNK:
+                        chunk = mr.chunk_head(content, where)
+                        begin = chunk.data_offset - where - 9
                         try:
-                            records = breakup_chunk(chunk, validate_crc=True)
-                        except Exception as exc:  # CRC mismatch, undecompressible data
-                            report.skipped_chunks += 1
-                            report.chunk_causes.append(f"chunk at byte {report.ends_at_byte}: {cause_of(exc)}"[:160])
-                            records = []
-                        for r in records:
-                            if isinstance(r, Schema):
-                                state.schemas[r.id] = r
-                            elif isinstance(r, Channel):
-                                state.channels[r.id] = r
-                            elif isinstance(r, McapMessage):
-                                yield r
-                    elif opcode == 0x02:
-                        Footer.read(stream)
+                            raw = mr.decompress(chunk, content[begin:begin + chunk.compressed_size])
+                            parsed = mr.chunk_records(chunk, raw, state.channels)
+                        except mr.Damage as exc:  # CRC mismatch, undecompressible or malformed content
+                            skip(where, exc)
+                        else:
+                            state.schemas.update((r.id, r) for r in parsed.schemas)
+                            state.channels.update((r.id, r) for r in parsed.channels)
+                            pending[:] = [chunk, parsed, {}]
+                    elif opcode == mr.OP_MESSAGE_INDEX and pending:
+                        cid, entries = mr.parse_message_index(content, where)
+                        pending[2][cid] = entries
+                    elif opcode == mr.OP_FOOTER:
                         report.ends_at_byte += 9 + length
                         return
-                except _Cut:
-                    raise
-                except Exception as exc:
-                    raise _Cut(f"malformed record (opcode {opcode:#x}): {cause_of(exc)}") from None
+                except mr.Damage as exc:
+                    raise _Cut(f"malformed record (opcode {opcode:#x}): {exc}") from None
                 report.ends_at_byte += 9 + length
         except _Cut as cut:
+            yield from flush()
             report.cause = str(cut)[:200]
 
 
@@ -346,15 +368,16 @@ class Bag1SalvageReader:
                     if len(head) < 4:
                         raise _Cut("cut inside a record header")
                     (hlen,) = struct.unpack("<I", head)
-                    if hlen > MAX_RECORD:
-                        raise _Cut(f"a record header claims {hlen} bytes")
+                    left = report.size_bytes - report.ends_at_byte - 4  # lengths are checked before reading
+                    if hlen > left:
+                        raise _Cut(f"a record header claims {hlen} bytes, past the end of the file")
                     try:
                         header = _fields(_read_exact(fh, hlen, "a record header"))
                     except ValueError as exc:
                         raise _Cut(f"malformed record header: {exc}") from None
                     (dlen,) = struct.unpack("<I", _read_exact(fh, 4, "a record header"))
                     op = header.get("op", b"\xff")[:1]
-                    data = fh.read(dlen)
+                    data = fh.read(min(dlen, max(left - hlen - 4, 0)))
                     complete = len(data) == dlen
                     if not complete and op != b"\x05":
                         raise _Cut(f"cut inside a record of {dlen} bytes")
@@ -470,7 +493,7 @@ def _ros2_files(folder: Path) -> list[Path]:
     try:
         meta = yaml.safe_load((folder / "metadata.yaml").read_text())
         names = meta["rosbag2_bagfile_information"]["relative_file_paths"]
-        files = [folder / str(n) for n in names if (folder / str(n)).is_file()]
+        files = list(dict.fromkeys(folder / str(n) for n in names if (folder / str(n)).is_file()))
     except Exception:  # a damaged metadata.yaml: the files there are
         files = []
     return files or sorted(folder.glob("*.mcap"))

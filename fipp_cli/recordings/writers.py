@@ -4,7 +4,10 @@ storage), bare MCAP encoded ros2 (cdr) or ros1.
 Used by ``fipp simulate`` and by the tests, which make tiny recordings in ``tmp_path``.
 Messages are rosbags message objects built with ``writer.types[...]``; ``writer.header()``
 and ``writer.stamp()`` hide the ROS1/ROS2 differences of ``Header`` and ``Time``.
-Every container is written to a temporary path and renamed when complete.
+Every container is written to a temporary path and renamed when complete. Every MCAP
+(bare, or a ROS2 bag's storage file) carries CRCs of its chunks, data section and summary:
+the mcap library computes them; rosbags' writer leaves them 0, so :func:`mcap_records.add_crcs`
+fills them in before the rename (a chunk without CRC cannot show a damaged byte).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Bag2Writer
 
 from ..errors import BadInputError
+from .mcap_records import add_crcs
 from .messages import Dialect, typestore_for
 
 ContainerFormat = Literal["bag", "ros2", "ros2-sqlite3", "mcap", "mcap-ros1"]
@@ -97,7 +101,8 @@ class RecordingWriter:
             self._impl = w2
         else:
             self._fh = open(self._tmp, "wb")
-            mw = McapWriter(self._fh, compression=CompressionType.ZSTD if self.compress else CompressionType.NONE)
+            mw = McapWriter(self._fh, compression=CompressionType.ZSTD if self.compress else CompressionType.NONE,
+                            enable_crcs=True, enable_data_crcs=True)
             mw.start(profile="ros1" if self.dialect == "ros1" else "ros2", library="fipp")
             self._impl = mw
         return self
@@ -140,6 +145,9 @@ class RecordingWriter:
                 self._fh.close()
             else:
                 self._impl.close()
+                if exc_type is None and self.fmt == "ros2":
+                    for storage in sorted(self._tmp.glob("*.mcap")):
+                        add_crcs(storage)
         finally:
             if exc_type is None:
                 os.replace(self._tmp, self.path)
