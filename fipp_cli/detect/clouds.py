@@ -238,7 +238,8 @@ def _background(c: CloudDetectConfig) -> BackgroundGrid:
 
 
 def detect_clouds(scans: ScanSource, cfg: DetectConfig = DEFAULT_CONFIG,
-                  progress: Callable[[int], None] | None = None) -> DetectionTable:
+                  progress: Callable[[int], None] | None = None,
+                  settle: Callable[[], bool] | None = None) -> DetectionTable:
     """Person detections in every scan of a recording.
 
     ``scans`` is either a callable returning a fresh iterator over the scans (two passes:
@@ -247,18 +248,25 @@ def detect_clouds(scans: ScanSource, cfg: DetectConfig = DEFAULT_CONFIG,
     that are not already in the running background estimate (pruned every 50 scans), a
     few percent of the cloud; memory grows with the recording, so prefer the callable.
     ``progress`` (if given) is called with the number of scans done in each pass.
+    ``settle`` (callable source only) is called after the background pass; when it returns
+    True the source dropped scans that pass used, and the background is built again
+    without them.
     """
     c = cfg.cloud
     stats = DetectStats()
     grid = _background(c)
     times: list[float] = []
     if callable(scans):
-        for i, scan in enumerate(scans()):
-            o = obstacles_of(scan, c, grid, stats)
-            if o is not None:
-                grid.update(o.sensor_xy, o.xy, o.first)
-            if progress is not None:
-                progress(i + 1)
+        while True:
+            for i, scan in enumerate(scans()):
+                o = obstacles_of(scan, c, grid, stats)
+                if o is not None:
+                    grid.update(o.sensor_xy, o.xy, o.first)
+                if progress is not None:
+                    progress(i + 1)
+            if settle is None or not settle():
+                break
+            stats, grid = DetectStats(), _background(c)
         static = grid.static_mask(c.background_ratio, c.background_min_observed, c.background_dilate_cells)
         second = DetectStats()
         parts = []

@@ -20,6 +20,7 @@ Per scan (numpy over beams, a loop only over the few leg pairs):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable
 
 import numpy as np
@@ -29,6 +30,34 @@ from ..config.detect import DEFAULT_CONFIG, DetectConfig, LaserDetectConfig
 from ..errors import BadInputError
 from .background import BackgroundGrid, StaticMask
 from .types import DetectionTable, DetectStats, LaserScan2D, concat_detections, detections_frame
+
+#: how far ``angle_max`` may sit from ``angle_min + (len(ranges) - 1) * angle_increment``, in increments:
+#: one beam either way (``pointcloud_to_laserscan`` sizes ``ranges`` as ``ceil((angle_max - angle_min) /
+#: angle_increment)``, one beam short of the convention; some of its forks one beam more), plus 1 % for
+#: float32 rounding (real Hokuyo scans of 768 beams sit 2e-5 increments off)
+ANGLE_TOLERANCE_INCREMENTS = 1.01
+
+
+def scan_fault(angle_min: float, angle_max: float, angle_increment: float, n: int, range_min: float,
+               range_max: float) -> str | None:
+    """Why one ``sensor_msgs/LaserScan`` cannot be decoded as it declares itself (None when it can).
+
+    The ROS convention: beam ``i`` points at ``angle_min + i * angle_increment`` and
+    ``angle_max = angle_min + (len(ranges) - 1) * angle_increment`` (within
+    ``ANGLE_TOLERANCE_INCREMENTS``): an increment of the wrong sign, doubled, or ``ranges`` of
+    another length than the angles imply are refused, never decoded as if consistent. ``range_min``
+    must be finite and at least 0, ``range_max`` above it (``inf``: no limit). Per message, a few
+    floats: never per beam."""
+    if not (math.isfinite(angle_min) and math.isfinite(angle_max) and math.isfinite(angle_increment)) \
+            or (angle_increment == 0.0 and n > 1):
+        return "angle_min, angle_max or angle_increment not finite, or angle_increment 0"
+    if n > 0:
+        beams = (angle_max - angle_min) / angle_increment if angle_increment != 0.0 else 0.0
+        if not abs(beams - (n - 1)) <= ANGLE_TOLERANCE_INCREMENTS:
+            return "angle_increment disagrees with angle_min..angle_max and len(ranges)"
+    if not (math.isfinite(range_min) and range_min >= 0.0 and range_max > range_min) or math.isnan(range_max):
+        return "range_min/range_max not finite, negative or inverted"
+    return None
 
 
 class _Beams:
@@ -136,24 +165,31 @@ def _count(grid: BackgroundGrid, b: _Beams) -> None:
 
 
 def detect_scans(scans: LaserSource, cfg: DetectConfig = DEFAULT_CONFIG,
-                 progress: Callable[[int], None] | None = None) -> DetectionTable:
+                 progress: Callable[[int], None] | None = None,
+                 settle: Callable[[], bool] | None = None) -> DetectionTable:
     """Person detections in every 2D laser scan of a recording.
 
     ``scans`` is a callable returning a fresh iterator (two passes, memory flat) or a
     plain iterable read once (each scan's valid returns are kept until the background is
-    known; a 2D scan is small, ~16 bytes per beam)."""
+    known; a 2D scan is small, ~16 bytes per beam). ``settle`` (callable source only) is
+    called after the background pass; when it returns True the source dropped scans that
+    pass used, and the background is built again without them."""
     c = cfg.laser
     stats = DetectStats()
     grid = _grid(c)
     parts: list[pd.DataFrame] = []
     times: list[float] = []
     if callable(scans):
-        for i, s in enumerate(scans()):
-            b = _beams(s, c, stats)
-            if b is not None:
-                _count(grid, b)
-            if progress is not None:
-                progress(i + 1)
+        while True:
+            for i, s in enumerate(scans()):
+                b = _beams(s, c, stats)
+                if b is not None:
+                    _count(grid, b)
+                if progress is not None:
+                    progress(i + 1)
+            if settle is None or not settle():
+                break
+            stats, grid = DetectStats(), _grid(c)
         static = grid.static_mask(c.background_ratio, c.background_min_observed, c.background_dilate_cells)
         second = DetectStats()
         for i, s in enumerate(scans()):

@@ -10,22 +10,25 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from .. import notices
 from ..config import FippConfig
 from ..config.detect import DetectConfig
+from ..config.ingest import IngestConfig
 from ..errors import BadInputError, TransformError
 from ..ingest.frames import TfBuffer
+from ..recordings import door
 from ..recordings.base import RecordingReader
 from ..recordings.messages import stamp_ns
-from ..recordings.pointcloud import cloud_to_array
+from ..recordings.pointcloud import CloudLayoutError, cloud_points
 from .clouds import detect_clouds
-from .laser import detect_scans
+from .laser import detect_scans, scan_fault
 from .track import track
 from .types import CloudScan, DetectionTable, LaserScan2D
 
@@ -39,8 +42,9 @@ class DetectedPeople:
     sensor_frame: str
     detections: DetectionTable
     tracks: pd.DataFrame  # t, frame, id, x, y, vx, vy
-    damaged_messages: int  # messages that could not be decoded (skipped, counted)
+    damaged_messages: int  # messages that could not be decoded or repeat a stamp (skipped, counted)
     snapshot: dict[str, np.ndarray] | None = None  # one scan's points for the report (detection_frame.npz)
+    drops: dict[str, int] = field(default_factory=dict)  # those messages by reason
 
     def summary(self) -> dict[str, Any]:
         """What session.json records of the detector's work."""
@@ -54,6 +58,7 @@ class DetectedPeople:
             "person_detections": int(table["is_person"].sum()) if len(table) else 0,
             "tracks": int(self.tracks["id"].nunique()) if len(self.tracks) else 0,
             "damaged_messages": self.damaged_messages,
+            "dropped_messages": dict(self.drops),
             "stats": self.detections.stats.to_dict(),
         }
 
@@ -78,69 +83,197 @@ def _yaw(R: np.ndarray) -> float:
     return math.atan2(float(R[1, 0]), float(R[0, 0]))
 
 
-def _cloud_scan(msg: Any, t: float, R: np.ndarray, origin: np.ndarray) -> CloudScan | None:
-    """A PointCloud2 in the fixed frame (None when it cannot be decoded)."""
+class _Fault(Exception):
+    """A message that cannot be decoded as it declares itself; ``reason`` groups the counts."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+def _decode_cloud(msg: Any) -> np.ndarray:
+    """A PointCloud2's points (n, 3) float64 in its own frame, or :class:`_Fault` saying why not."""
     try:
-        cloud = cloud_to_array(msg)
-    except ValueError:
-        return None
-    if cloud.dtype.names is None or not {"x", "y", "z"} <= set(cloud.dtype.names):
-        return None
-    xyz = np.stack([np.asarray(cloud[k], dtype=np.float64) for k in ("x", "y", "z")], axis=1)
-    return CloudScan(t, xyz @ R.T + origin, (float(origin[0]), float(origin[1]), float(origin[2]), _yaw(R)))
+        cloud = cloud_points(msg)
+    except CloudLayoutError as exc:
+        raise _Fault(exc.reason) from None
+    return np.stack([np.asarray(cloud[k], dtype=np.float64) for k in ("x", "y", "z")], axis=1)
 
 
-def _laser_scan(msg: Any, t: float, R: np.ndarray, origin: np.ndarray) -> LaserScan2D | None:
-    """A LaserScan with its frame's pose in the fixed frame (None when its fields are unusable)."""
+def _decode_laser(msg: Any) -> tuple[np.ndarray, float, float, float, float]:
+    """A LaserScan's ranges, angle_min, angle_increment, range_min, range_max, or :class:`_Fault`
+    (``laser.scan_fault``: the angles and ranges must agree)."""
     try:
         ranges = np.asarray(msg.ranges, dtype=np.float64)
-        angle_min, increment = float(msg.angle_min), float(msg.angle_increment)
+        angle_min, angle_max, increment = float(msg.angle_min), float(msg.angle_max), float(msg.angle_increment)
         range_min, range_max = float(msg.range_min), float(msg.range_max)
     except (TypeError, ValueError, AttributeError):
-        return None
-    if not (math.isfinite(angle_min) and math.isfinite(increment) and increment != 0.0):
-        return None
+        raise _Fault("fields of the wrong type") from None
+    fault = scan_fault(angle_min, angle_max, increment, int(ranges.size), range_min, range_max)
+    if fault is not None or ranges.ndim != 1:
+        raise _Fault(fault or "ranges not a 1D array")
+    return ranges, angle_min, increment, range_min, range_max
+
+
+def _cloud_scan(points: np.ndarray, t: float, R: np.ndarray, origin: np.ndarray) -> CloudScan:
+    """Decoded cloud points placed in the fixed frame."""
+    return CloudScan(t, points @ R.T + origin, (float(origin[0]), float(origin[1]), float(origin[2]), _yaw(R)))
+
+
+def _laser_scan(fields: tuple[np.ndarray, float, float, float, float], t: float, R: np.ndarray,
+                origin: np.ndarray) -> LaserScan2D:
+    """A decoded LaserScan with its frame's pose in the fixed frame."""
+    ranges, angle_min, increment, range_min, range_max = fields
     return LaserScan2D(t, angle_min, increment, ranges, range_min, range_max,
                        (float(origin[0]), float(origin[1]), _yaw(R)))
 
 
-def _people(kind: str, reader: RecordingReader, topic: str, buf: TfBuffer, fixed: str, cfg: DetectConfig,
-            use_log: bool, path: Path, progress: Callable[[int], None] | None) -> DetectedPeople:
-    """The passes over ``topic``: each message placed through tf at its stamp and made a scan of
-    ``kind`` (undecodable ones skipped and counted), detected, tracked, one snapshot kept."""
-    placer = _Placer(buf, fixed, path)
-    make = _cloud_scan if kind == "clouds" else _laser_scan
-    state: dict[str, Any] = {"frame": "", "damaged": 0}
+class _SensorTopic:
+    """The messages of one sensor topic as scans in the fixed frame, for the detector's passes.
 
-    def scans() -> Iterator[Any]:
-        damaged = 0
-        for message in reader.messages([topic]):
-            frame = str(message.msg.header.frame_id).lstrip("/")
-            ns = message.log_ns if use_log else stamp_ns(message.msg.header)
-            R, origin = placer.pose(frame, ns)
-            scan = make(message.msg, ns / 1e9, R, origin)
-            if scan is None:
-                damaged += 1
+    The first pass records every message's header stamp and log time and decodes it; messages
+    that cannot be decoded are counted by reason. ``settle`` (after that pass) applies the
+    checks ``recordings/door.py`` applies to track topics (``door.check_stamps``: stamps off
+    their log time dropped, backward stamps sorted or refused), drops stamps repeating an earlier
+    message's (two scans cannot be taken at one instant), warns with the counts per topic and
+    refuses past ``ingest.max_dropped_share``; later passes read only the messages kept. A
+    message that tf cannot place is an error only if it is kept."""
+
+    def __init__(self, kind: str, reader: RecordingReader, topic: str, buf: TfBuffer, fixed: str,
+                 icfg: IngestConfig, use_log: bool, path: Path) -> None:
+        self.kind, self.reader, self.topic, self.icfg, self.use_log, self.path = \
+            kind, reader, topic, icfg, use_log, path
+        self.placer = _Placer(buf, fixed, path)
+        self.frame = ""
+        self.keep: np.ndarray | None = None
+        self.stamps: list[int] = []
+        self.logs: list[int] = []
+        self.faults: dict[int, str] = {}
+        self.unplaced: dict[int, TransformError] = {}
+        self.drops: dict[str, int] = {}
+        self.sorted = True
+
+    @property
+    def noun(self) -> str:
+        return "clouds" if self.kind == "clouds" else "scans"
+
+    def __call__(self) -> Iterator[Any]:
+        keep = self.keep
+        first = keep is None
+        decode = _decode_cloud if self.kind == "clouds" else _decode_laser
+        make: Callable[[Any, float, np.ndarray, np.ndarray], Any] = \
+            _cloud_scan if self.kind == "clouds" else _laser_scan
+        for i, message in enumerate(self.reader.messages([self.topic])):
+            if keep is not None and (i >= len(keep) or not keep[i]):
                 continue
-            state["frame"] = state["frame"] or frame
-            yield scan
-        state["damaged"] = damaged
+            header = message.msg.header
+            ns = stamp_ns(header)
+            if first:
+                self.stamps.append(ns)
+                self.logs.append(message.log_ns)
+            try:
+                decoded = decode(message.msg)
+            except _Fault as fault:
+                self.faults[i] = fault.reason
+                continue
+            if self.use_log:
+                ns = message.log_ns
+            frame = str(header.frame_id).lstrip("/")
+            try:
+                R, origin = self.placer.pose(frame, ns)
+            except TransformError as exc:
+                if not first:
+                    raise
+                self.unplaced.setdefault(i, exc)  # an error unless the stamp check drops the message
+                continue
+            self.frame = self.frame or frame
+            yield make(decoded, ns / 1e9, R, origin)
 
-    table = detect_clouds(scans, cfg, progress) if kind == "clouds" else detect_scans(scans, cfg, progress)
-    people = _finish(kind, topic, str(state["frame"]), table, cfg, int(state["damaged"]), path)
-    return replace(people, snapshot=_snapshot(scans, people.tracks))
+    def settle(self) -> bool:
+        """The checks after the first pass (see the class); True when messages that pass used are
+        dropped now, so that the background is built again without them."""
+        if self.keep is not None:
+            return False
+        n = len(self.stamps)
+        stamps = np.asarray(self.logs if self.use_log else self.stamps, dtype=np.int64)
+        logs = None if self.use_log else np.asarray(self.logs, dtype=np.int64)
+        in_time = door.check_stamps(stamps, logs, self.topic, self.path, self.icfg)
+        faulty = np.zeros(n, bool)
+        faulty[list(self.faults)] = True
+        for i, reason in self.faults.items():
+            if in_time[i]:  # counted once: under the stamp check when that dropped it already
+                self.drops[reason] = self.drops.get(reason, 0) + 1
+        keep = in_time & ~faulty
+        kept = np.flatnonzero(keep)
+        _, first_of = np.unique(stamps[kept], return_index=True)  # each stamp's first occurrence
+        repeated = np.ones(len(kept), bool)
+        repeated[first_of] = False
+        if repeated.any():
+            self.drops[f"a header stamp repeating an earlier {self.noun[:-1]}'s"] = int(repeated.sum())
+            keep[kept[repeated]] = False
+        self.sorted = bool(np.all(np.diff(stamps[keep]) >= 0))
+        self._report(n, int((~in_time).sum()))
+        for i, exc in self.unplaced.items():
+            if keep[i]:
+                raise exc
+        used_first = ~faulty
+        used_first[list(self.unplaced)] = False
+        self.keep = keep
+        return bool((used_first & ~keep).any())
+
+    def _report(self, n: int, off_stamps: int) -> None:
+        """One warning with the counts of the messages dropped for damage (or the refusal)."""
+        dropped = sum(self.drops.values())
+        if not dropped:
+            return
+        if len(self.drops) == 1:
+            parts = next(iter(self.drops))
+        else:
+            parts = ", ".join(f"{k} {reason}" for reason, k in self.drops.items())
+        share = (dropped + off_stamps) / max(n, 1)
+        line = f"{self.topic}: {dropped} of {n} {self.noun} dropped: {parts}"
+        if share > self.icfg.max_dropped_share:
+            hint = ("; if the sensor does not set its header stamps, use --time-source log"
+                    if any("repeating" in r for r in self.drops) and not self.use_log else "")
+            raise BadInputError(f"{line} ({share:.0%} of its messages unused); more than "
+                                f"ingest.max_dropped_share = {self.icfg.max_dropped_share:g}: the input looks "
+                                f"damaged{hint}", self.path)
+        notices.warn(line, str(self.path))
+
+
+def _people(kind: str, reader: RecordingReader, topic: str, buf: TfBuffer, fixed: str, cfg: DetectConfig,
+            use_log: bool, path: Path, progress: Callable[[int], None] | None,
+            icfg: IngestConfig | None = None) -> DetectedPeople:
+    """The passes over ``topic``: each message decoded (damaged ones dropped and counted), placed
+    through tf at its stamp, checked at the door (``_SensorTopic``), detected, tracked, one
+    snapshot kept."""
+    source = _SensorTopic(kind, reader, topic, buf, fixed, icfg or IngestConfig(), use_log, path)
+    if kind == "clouds":
+        table = detect_clouds(source, cfg, progress, settle=source.settle)
+    else:
+        table = detect_scans(source, cfg, progress, settle=source.settle)
+    if not source.sorted:  # door.check_stamps warned: "sorted by stamp"
+        order = np.argsort(table.scan_times, kind="stable")
+        table = DetectionTable(table.table.sort_values("t", kind="stable").reset_index(drop=True),
+                               table.scan_times[order], table.stats)
+    people = _finish(kind, topic, source.frame, table, cfg, sum(source.drops.values()), path)
+    people = replace(people, drops=dict(source.drops))
+    return replace(people, snapshot=_snapshot(source, people.tracks))
 
 
 def people_from_clouds(reader: RecordingReader, topic: str, buf: TfBuffer, fixed: str, cfg: DetectConfig,
-                       use_log: bool, path: Path, progress: Callable[[int], None] | None = None) -> DetectedPeople:
-    """Detect and track people in every PointCloud2 of ``topic`` (two passes over the topic)."""
-    return _people("clouds", reader, topic, buf, fixed, cfg, use_log, path, progress)
+                       use_log: bool, path: Path, progress: Callable[[int], None] | None = None,
+                       icfg: IngestConfig | None = None) -> DetectedPeople:
+    """Detect and track people in every PointCloud2 of ``topic`` (two passes over the topic);
+    ``icfg`` holds the door's settings (stamps, ``max_dropped_share``)."""
+    return _people("clouds", reader, topic, buf, fixed, cfg, use_log, path, progress, icfg)
 
 
 def people_from_scans(reader: RecordingReader, topic: str, buf: TfBuffer, fixed: str, cfg: DetectConfig,
-                      use_log: bool, path: Path, progress: Callable[[int], None] | None = None) -> DetectedPeople:
+                      use_log: bool, path: Path, progress: Callable[[int], None] | None = None,
+                      icfg: IngestConfig | None = None) -> DetectedPeople:
     """Detect (legs, paired) and track people in every LaserScan of ``topic`` (two passes)."""
-    return _people("scan", reader, topic, buf, fixed, cfg, use_log, path, progress)
+    return _people("scan", reader, topic, buf, fixed, cfg, use_log, path, progress, icfg)
 
 
 def busiest_stamp(tracks: pd.DataFrame) -> float:
@@ -193,7 +326,7 @@ def detect_people(reader: RecordingReader, source: str, topic: str, buf: TfBuffe
                   use_log: bool, path: Path) -> DetectedPeople:
     """People in ``topic`` of ``source`` ``clouds`` or ``scan``, in ``fixed``, with ``cfg.detect``."""
     if source == "clouds":
-        return people_from_clouds(reader, topic, buf, fixed, cfg.detect, use_log, path)
+        return people_from_clouds(reader, topic, buf, fixed, cfg.detect, use_log, path, icfg=cfg.ingest)
     if source == "scan":
-        return people_from_scans(reader, topic, buf, fixed, cfg.detect, use_log, path)
+        return people_from_scans(reader, topic, buf, fixed, cfg.detect, use_log, path, icfg=cfg.ingest)
     raise ValueError(f"not a detection source: {source}")

@@ -8,6 +8,7 @@ one at a time into the visibility accumulator. Clouds are never stored.
 from __future__ import annotations
 
 import datetime as _dt
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -29,7 +30,7 @@ from ..layout import VISIBILITY as VISIBILITY_FILE
 from ..recordings import door
 from ..recordings.base import Message, RecordingReader, TopicInfo
 from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, TrackBatch, decode_tracks, stamp_ns
-from ..recordings.pointcloud import cloud_to_array
+from ..recordings.pointcloud import CloudLayoutError, cloud_points
 from ..recordings.registry import detect_format
 from ..recordings.salvage import salvage_reader, salvage_reports
 from ..recordings.tables import read_table
@@ -107,34 +108,88 @@ def ingest(path: str | Path, out: str | Path, cfg: FippConfig, fmt: str | None =
 
 
 class _CloudStream:
-    """Point clouds waiting for their transform, reduced in batches as tf arrives."""
+    """Point clouds waiting for their transform, reduced in batches as tf arrives.
+
+    Before a batch is reduced, the door's stamp checks (``door.check_stamps``, as for track
+    topics) are applied as the stream allows: a cloud whose header stamp is off its log time by
+    more than ``ingest.max_stamp_jitter_s`` beyond the median offset (of the clouds queued and the
+    last 256 admitted: at least the first 32) is dropped; stamps running backwards are sorted
+    within the queue (``backward_stamps: sort``; one that comes after later clouds were reduced
+    is dropped, counted) or refused. ``report`` gives one warning per kind with the counts (none
+    for a topic people are detected in: the detector reports it, ``detect/recording.py``)."""
 
     BATCH = 32
     MAX_PENDING = 256  # beyond this, scans are placed with what tf there is (or fail clearly)
 
-    def __init__(self, cfg: FippConfig, buf: TfBuffer, n_clouds: int, path: Path) -> None:
+    def __init__(self, cfg: FippConfig, buf: TfBuffer, n_clouds: int, path: Path, topic: str = "",
+                 quiet: bool = False) -> None:
         self.cfg = cfg
         self.buf = buf
         self.path = path
+        self.topic = topic
+        self.quiet = quiet
         self.spool = VisibilitySpool(cfg.ingest.visibility, n_clouds)
-        self.pending: list[tuple[int, str, np.ndarray]] = []
+        self.pending: list[tuple[int, str, np.ndarray, int]] = []  # stamp, frame, points, stamp - log time
         self.fixed: str | None = None
         self.frame_id: str | None = None
+        self.seen = 0  # cloud messages read
+        self.drops: dict[str, int] = {}  # clouds dropped for damage, by reason
+        self._checked = 0  # pending[:_checked] passed the stamp checks
+        self._offsets: deque[int] = deque(maxlen=256)
+        self._prev: int | None = None  # the last admitted stamp, in arrival order
+        self._last = -(2**63)  # the latest stamp reduced
+        self.off = [0, 0.0]  # clouds off their log time, worst offset (s)
+        self.back = [0, 0.0, 0]  # backward steps, largest step back (s), clouds too late to sort in
 
-    def push(self, ns: int, frame: str, arr: np.ndarray) -> None:
+    def push(self, ns: int, frame: str, arr: np.ndarray, log_ns: int | None = None) -> None:
         if self.frame_id is None:
             self.frame_id = frame
-        self.pending.append((ns, frame, arr))
+        self.pending.append((ns, frame, arr, 0 if log_ns is None else ns - log_ns))
+
+    def _admit(self) -> None:
+        """The stamp checks on the clouds queued since the last flush (see the class)."""
+        fresh = self.pending[self._checked:]
+        if not fresh:
+            return
+        icfg = self.cfg.ingest
+        off = np.array([p[3] for p in fresh], dtype=np.int64)
+        ref = float(np.median(np.r_[off, np.array(self._offsets, dtype=np.int64)]))
+        dev = np.abs(off - ref) * 1e-9
+        ok = dev <= icfg.max_stamp_jitter_s
+        if not ok.all():
+            self.off[0] += int((~ok).sum())
+            self.off[1] = max(self.off[1], float(dev.max()))
+            fresh = [p for p, k in zip(fresh, ok, strict=True) if k]
+        self._offsets.extend(p[3] for p in fresh)
+        stamps = np.array([p[0] for p in fresh], dtype=np.int64)
+        steps = np.diff(stamps, prepend=stamps[0] if self._prev is None else self._prev) if len(stamps) else stamps
+        if (steps < 0).any():
+            self.back[0] += int((steps < 0).sum())
+            self.back[1] = max(self.back[1], float(-steps.min()) * 1e-9)
+            if icfg.backward_stamps == "refuse":
+                raise BadInputError(f"{self.topic}: header stamps run backwards (largest step back "
+                                    f"{self.back[1]:.3g} s); refused (ingest.backward_stamps: refuse)", self.path)
+            late = [p for p in fresh if p[0] < self._last]
+            self.back[2] += len(late)
+            fresh = [p for p in fresh if p[0] >= self._last]
+        if len(stamps):
+            self._prev = int(stamps[-1])
+        self.pending = sorted(self.pending[: self._checked] + fresh, key=lambda p: p[0])
+        self._checked = len(self.pending)
 
     def flush(self, final: bool) -> None:
-        """Reduce the pending scans whose transform is known (all of them when ``final``)."""
+        """Reduce the pending scans whose transform is known (all of them when ``final``), in
+        stamp order, once they passed the stamp checks."""
         force = final or len(self.pending) > self.MAX_PENDING
         if not self.pending or (self.fixed is None and not force):
+            return
+        self._admit()
+        if not self.pending:
             return
         self.buf.finalize()
         if self.fixed is None:  # no tracks yet: the top of the clouds' tf tree, checked at the end
             self.fixed = self.buf.root_of(self.pending[0][1]) or self.pending[0][1]
-        frames = {f for _, f, _ in self.pending}
+        frames = {p[1] for p in self.pending}
         ready_until: dict[str, int] = {}
         for f in frames:
             if force or f == self.fixed:
@@ -149,17 +204,47 @@ class _CloudStream:
         if not take:
             return
         self.pending = [p for p in self.pending if p[0] > ready_until[p[1]]]
+        self._checked = len(self.pending)
+        poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         for f in {p[1] for p in take}:
-            sel = [p for p in take if p[1] == f]
-            stamps = np.array([p[0] for p in sel], dtype=np.int64)
+            sel = [k for k, p in enumerate(take) if p[1] == f]
+            stamps = np.array([take[k][0] for k in sel], dtype=np.int64)
             try:
                 R, t = self.buf.lookup(self.fixed, f, stamps)
             except TransformError as exc:
                 raise TransformError(f"cannot place point clouds in '{self.fixed}': {exc.message}", self.path) from None
-            for (ns, _, arr), Rk, tk in zip(sel, R, t, strict=False):
-                self.spool.add(
-                    ns / 1e9, np.ascontiguousarray(Rk), np.ascontiguousarray(tk), arr["x"], arr["y"], arr["z"]
-                )
+            poses.update((k, (Rk, tk)) for k, Rk, tk in zip(sel, R, t, strict=True))
+        for k, (ns, _, arr, _) in enumerate(take):  # in stamp order: visibility frames are looked up by stamp
+            Rk, tk = poses[k]
+            self.spool.add(ns / 1e9, np.ascontiguousarray(Rk), np.ascontiguousarray(tk), arr["x"], arr["y"], arr["z"])
+        self._last = max(self._last, take[-1][0])
+
+    def report(self) -> None:
+        """The warnings of the clouds' checks, with their counts; refused past
+        ``ingest.max_dropped_share`` of the clouds read."""
+        icfg = self.cfg.ingest
+        damaged = sum(self.drops.values())
+        share = (damaged + self.off[0] + self.back[2]) / max(self.seen, 1)
+        lines = []
+        if self.off[0]:
+            lines.append(f"{self.topic}: {self.off[0]} of {self.seen} messages have a header stamp off their log "
+                         f"time by more than {icfg.max_stamp_jitter_s:g} s beyond the usual offset (worst "
+                         f"{self.off[1]:.3g} s; ingest.max_stamp_jitter_s): dropped")
+        if self.back[0]:
+            late = f"; {self.back[2]} that came after later clouds were placed dropped" if self.back[2] else ""
+            lines.append(f"{self.topic}: header stamps run backwards {self.back[0]} time(s) (largest step back "
+                         f"{self.back[1]:.3g} s): sorted by stamp (ingest.backward_stamps: sort){late}")
+        if damaged:
+            parts = next(iter(self.drops)) if len(self.drops) == 1 else ", ".join(
+                f"{k} {reason}" for reason, k in self.drops.items())
+            lines.append(f"{self.topic}: {damaged} of {self.seen} clouds dropped: {parts}")
+        if share > icfg.max_dropped_share:
+            raise BadInputError(f"{'; '.join(lines)} ({share:.0%} of its messages unused); more than "
+                                f"ingest.max_dropped_share = {icfg.max_dropped_share:g}: the input looks damaged",
+                                self.path)
+        if not self.quiet:
+            for line in lines:
+                notices.warn(line, self.path)
 
 
 @dataclass(frozen=True)
@@ -206,8 +291,10 @@ def _ingest_recording(
     topics = reader.topics()
     plan = _plan_topics(topics, icfg, path)
     hasher = _BackgroundHash(path)
-    buf = TfBuffer(icfg.tf_tolerance_s)
-    clouds = _CloudStream(cfg, buf, plan.n_clouds, path) if plan.n_clouds else None
+    buf = TfBuffer(icfg.tf_tolerance_s, icfg.max_link_speed_mps)
+    clouds = _CloudStream(cfg, buf, plan.n_clouds, path, plan.cloud.topic or "",
+                          quiet=plan.source == "clouds" and plan.tracks_topic == plan.cloud.topic) \
+        if plan.n_clouds else None
     if clouds is not None:
         clouds.fixed = icfg.fixed_frame
     try:
@@ -356,16 +443,16 @@ def _stream_messages(
 
 
 def _push_cloud(clouds: _CloudStream, message: Message, use_log: bool, path: Path) -> None:
-    """Decode one point cloud message and queue it for its transform."""
+    """Decode one point cloud message and queue it for its transform; a cloud whose layout does
+    not describe its data is dropped and counted by reason (``pointcloud.CloudLayoutError``)."""
+    clouds.seen += 1
     try:
-        cloud = cloud_to_array(message.msg)
-    except ValueError as exc:
-        raise BadInputError(f"point cloud {len(clouds.spool) + len(clouds.pending)}: {exc}", path) from None
-    if cloud.dtype.names is None or not {"x", "y", "z"} <= set(cloud.dtype.names):
-        raise BadInputError("point cloud lacks x/y/z fields", path)
-    clouds.push(
-        message.log_ns if use_log else stamp_ns(message.msg.header), message.msg.header.frame_id.lstrip("/"), cloud
-    )
+        cloud = cloud_points(message.msg)
+    except CloudLayoutError as exc:
+        clouds.drops[exc.reason] = clouds.drops.get(exc.reason, 0) + 1
+        return
+    stamp = message.log_ns if use_log else stamp_ns(message.msg.header)
+    clouds.push(stamp, message.msg.header.frame_id.lstrip("/"), cloud, message.log_ns)
 
 
 def _reduce_cloud_batch(clouds: _CloudStream, buf: TfBuffer, batches: list[TrackBatch]) -> None:
@@ -386,6 +473,7 @@ def _place_remaining_clouds(clouds: _CloudStream, fixed: str, path: Path) -> Non
         )
     clouds.fixed = fixed
     clouds.flush(final=True)
+    clouds.report()
 
 
 def _recording_info(
