@@ -6,6 +6,9 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+#: s: the accepted frame period of a table (``dt_s``, ``--dt``): 10 kHz to one frame an hour
+DT_RANGE_S = (1e-4, 3600.0)
+
 
 @dataclass(frozen=True)
 class VisibilityConfig:
@@ -36,6 +39,14 @@ class VisibilityConfig:
             raise ValueError("margin_m must be >= 0")
         if not 1 <= self.max_cells <= 2_000_000_000:
             raise ValueError("max_cells must be in [1, 2000000000]")
+        # the sensor's stencil (every cell within max_range_m of it) is built before any grid: guard it too
+        side = 2 * math.ceil(self.max_range_m / self.resolution_m) + 1
+        if side * side > self.max_cells:
+            reach = (math.isqrt(self.max_cells) - 1) // 2  # cells from the sensor to the stencil's edge
+            advice = f"use resolution_m >= {self.max_range_m / reach:.4g} m" if reach else "raise max_cells"
+            raise ValueError(
+                f"resolution_m = {self.resolution_m:g} m over max_range_m = {self.max_range_m:g} m makes a stencil of "
+                f"{side} x {side} cells, more than max_cells = {self.max_cells}; {advice}")
         if not 0 < self.static_min_hit_ratio <= 1:
             raise ValueError("static_min_hit_ratio must be in (0, 1]")
 
@@ -56,6 +67,8 @@ class IngestConfig:
     dt_s: float | None = None
     track_velocity: Literal["ground", "frame"] = "ground"
     tf_tolerance_s: float = 0.5
+    #: m/s: a tf or odometry link that moves faster than this (over 0.1 s at least) is a teleport: refused
+    max_link_speed_mps: float = 50.0
     min_track_points: int = 2
     # values checked at the door (docs/ingest.md, "Values at the door")
     #: m: positions farther than this from the sensor (tracks in a frame other than the fixed one) are dropped
@@ -79,16 +92,19 @@ class IngestConfig:
     visibility: VisibilityConfig = VisibilityConfig()
 
     def validate(self) -> None:
-        _finite(self, "tf_tolerance_s", "max_track_range_m", "max_track_extent_m", "max_person_speed_mps",
-                "max_dropped_share", "max_stamp_jitter_s", "max_duration_s")
+        _finite(self, "tf_tolerance_s", "max_link_speed_mps", "max_track_range_m", "max_track_extent_m",
+                "max_person_speed_mps", "max_dropped_share", "max_stamp_jitter_s", "max_duration_s")
         if self.dt_s is not None and not (math.isfinite(self.dt_s) and self.dt_s > 0):
             raise ValueError("dt_s must be > 0 and finite")
+        if self.dt_s is not None and not DT_RANGE_S[0] <= self.dt_s <= DT_RANGE_S[1]:
+            raise ValueError(f"dt_s must be between {DT_RANGE_S[0]:g} and {DT_RANGE_S[1]:g} s (the seconds between "
+                             f"consecutive frame numbers of a table, e.g. 0.4 for zara01), got {self.dt_s:g}")
         if self.tf_tolerance_s < 0:
             raise ValueError("tf_tolerance_s must be >= 0")
         if self.min_track_points < 1:
             raise ValueError("min_track_points must be >= 1")
-        for name in ("max_track_range_m", "max_track_extent_m", "max_person_speed_mps", "max_stamp_jitter_s",
-                     "max_duration_s"):
+        for name in ("max_link_speed_mps", "max_track_range_m", "max_track_extent_m", "max_person_speed_mps",
+                     "max_stamp_jitter_s", "max_duration_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0")
         if not 0 <= self.max_dropped_share <= 1:

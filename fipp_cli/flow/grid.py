@@ -7,8 +7,20 @@ arrays are indexed ``[iy, ix]`` (row = y). Centres are at ``x0 + (ix + 0.5) * re
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+
+from ..config import SettingError
+
+#: a grid must be at least this many cells across the narrower side of its area: a coarser one
+#: (``--resolution 1e308``: one cell over everything) is no field of the crowd, only its mean
+MIN_CELLS_ACROSS = 4
+
+#: m: a grid laid with ``local=True`` is aligned to multiples of its resolution counted from the multiple of
+#: this nearest its corner (0 for an area within 500 m of the frame's origin: the same grid as ``local=False``),
+#: so an area moved by whole kilometres (UTM-scale coordinates) gets the same cells, moved with it
+LOCAL_ORIGIN_UNIT_M = 1000.0
 
 
 @dataclass(frozen=True)
@@ -52,10 +64,14 @@ class Grid:
         return bool(inside[0])
 
     @classmethod
-    def covering(cls, xmin: float, xmax: float, ymin: float, ymax: float, resolution: float) -> Grid:
-        """The smallest grid of this resolution, aligned to multiples of it, covering the box."""
-        x0 = np.floor(xmin / resolution) * resolution
-        y0 = np.floor(ymin / resolution) * resolution
+    def covering(cls, xmin: float, xmax: float, ymin: float, ymax: float, resolution: float,
+                 local: bool = False) -> Grid:
+        """The smallest grid of this resolution, aligned to multiples of it, covering the box; counted
+        from a local origin when ``local`` (see :data:`LOCAL_ORIGIN_UNIT_M`), else from 0."""
+        u = LOCAL_ORIGIN_UNIT_M
+        ox, oy = (round(xmin / u) * u, round(ymin / u) * u) if local else (0.0, 0.0)
+        x0 = ox + np.floor((xmin - ox) / resolution) * resolution
+        y0 = oy + np.floor((ymin - oy) / resolution) * resolution
         nx = max(1, int(np.ceil((xmax - x0) / resolution - 1e-9)))
         ny = max(1, int(np.ceil((ymax - y0) / resolution - 1e-9)))
         return cls(float(x0), float(y0), float(resolution), nx, ny)
@@ -73,3 +89,22 @@ class Grid:
         ny, nx = (int(v) for v in z["grid_shape"])
         x0, y0 = (float(v) for v in z["grid_origin"])
         return cls(x0, y0, float(z["grid_resolution"]), nx, ny)
+
+
+def check_cell_size(box: tuple[float, float, float, float], resolution: float, setting: str,
+                    path: str | Path | None = None, max_cells: int | None = None, max_setting: str = "") -> None:
+    """Refuse a cell size for the area ``box = (xmin, xmax, ymin, ymax)`` before a grid is allocated:
+    too coarse (fewer than :data:`MIN_CELLS_ACROSS` cells across its narrower side) or, with
+    ``max_cells``, too fine (more cells than that); the refusal names ``setting`` and the limit."""
+    width, height = box[1] - box[0], box[3] - box[2]
+    narrow = min(width, height)
+    area = f"the {width:.4g} x {height:.4g} m area"
+    if not (np.isfinite(resolution) and resolution > 0):
+        raise SettingError(setting, f"must be a finite cell size > 0 m, got {resolution!r}", path, resolution)
+    if resolution * MIN_CELLS_ACROSS > narrow:
+        raise SettingError(setting, f"cells of {resolution:.4g} m leave fewer than {MIN_CELLS_ACROSS} cells across "
+                           f"{area}; use at most {narrow / MIN_CELLS_ACROSS:.4g} m", path, resolution)
+    cells = np.ceil(width / resolution + 1) * np.ceil(height / resolution + 1)  # in floats: no overflow
+    if max_cells is not None and cells > max_cells:
+        raise SettingError(setting, f"cells of {resolution:.4g} m give about {cells:.4g} cells over {area}, more "
+                           f"than {max_setting} = {max_cells}; use a coarser cell", path, resolution)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ..config.ingest import IngestConfig
 from ..errors import TransformError
 
 
@@ -60,8 +61,10 @@ class _Edge:
 class TfBuffer:
     """All transforms of a recording; collect with ``add``, then ``finalize`` and look up."""
 
-    def __init__(self, tolerance_s: float = 0.5) -> None:
+    def __init__(self, tolerance_s: float = 0.5,
+                 max_link_speed_mps: float = IngestConfig.max_link_speed_mps) -> None:
         self.tolerance_ns = int(tolerance_s * 1e9)
+        self.max_link_speed_mps = max_link_speed_mps
         self._raw: dict[tuple[str, str], list[tuple[int, tuple[float, ...], bool]]] = defaultdict(list)
         self._edges: dict[tuple[str, str], _Edge] = {}
         self._adj: dict[str, set[str]] = defaultdict(set)
@@ -107,7 +110,9 @@ class TfBuffer:
             order = np.argsort(times, kind="stable")
             times, arr = times[order], arr[order]
             uniq = np.r_[True, times[1:] != times[:-1]]
+            check_repeated(key[0], key[1], times, arr, uniq)
             self._edges[key] = _Edge(times[uniq], arr[uniq, :3], arr[uniq, 3:], static)
+            check_motion(key[0], key[1], self._edges[key], self.max_link_speed_mps)
             self._adj[key[0]].add(key[1])
             self._adj[key[1]].add(key[0])
         self._dirty = False
@@ -261,8 +266,9 @@ class TfBuffer:
 
 #: largest accepted deviation of a tf rotation quaternion's norm from 1
 QUAT_NORM_TOLERANCE = 1e-3
-#: m: a tf translation farther than this (a thousand kilometres) is damage
-MAX_TRANSLATION_M = 1e6
+#: m: a tf translation farther than this (20,000 km: beyond any UTM northing, 1e7 m, or Earth-centred
+#: coordinate) is damage; UTM-scale coordinates are fine (float64 keeps them to 1e-9 m)
+MAX_TRANSLATION_M = 2e7
 
 
 def check_transform(parent: str, child: str, stamp_ns: int, values: tuple[float, ...]) -> None:
@@ -277,6 +283,78 @@ def check_transform(parent: str, child: str, stamp_ns: int, values: tuple[float,
     norm = math.sqrt(sum(v * v for v in values[3:]))
     if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
         raise TransformError(f"{where} has a rotation quaternion of norm {norm:.6g}, not a unit quaternion")
+
+
+#: s: link speeds are measured over windows at least this long (tf stamps jitter by milliseconds, so
+#: a centimetre of noise between two stamps 1 ms apart is no 10 m/s motion)
+SPEED_WINDOW_S = 0.1
+#: m and rad: a static link (``/tf_static``) republished with a value off its first by more than these has moved
+STATIC_TOLERANCE_M = 0.01
+STATIC_TOLERANCE_RAD = 0.01
+
+
+def _turn(q: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """Rotation angles (rad) between quaternion rows ``q`` and ``q0`` (either sign)."""
+    a = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    b = q0 / np.linalg.norm(q0, axis=-1, keepdims=True)
+    result: np.ndarray = 2.0 * np.arccos(np.clip(np.abs(np.sum(a * b, axis=-1)), 0.0, 1.0))
+    return result
+
+
+def check_repeated(parent: str, child: str, times: np.ndarray, values: np.ndarray, first: np.ndarray) -> None:
+    """Refuse a link given two different values at one stamp (sorted ``times``; ``first`` marks the
+    first row of each stamp, the one kept): which one holds cannot be known, and keeping the first
+    silently would hide, e.g., a ``/tf_static`` republished with its old stamp and a moved sensor."""
+    if first.all():
+        return
+    kept = np.maximum.accumulate(np.where(first, np.arange(len(times)), 0))
+    rep = np.flatnonzero(~first)
+    moved = np.linalg.norm(values[rep, :3] - values[kept[rep], :3], axis=1)
+    turned = _turn(values[rep, 3:], values[kept[rep], 3:])
+    bad = (moved > STATIC_TOLERANCE_M) | (turned > STATIC_TOLERANCE_RAD)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise TransformError(
+            f"transform '{parent}' -> '{child}' has two values at {times[rep[k]] / 1e9:.3f} s, {moved[k]:.6g} m "
+            f"and {np.degrees(turned[k]):.3g} deg apart: which one holds cannot be known")
+
+
+def check_motion(parent: str, child: str, edge: _Edge, max_speed_mps: float) -> None:
+    """Refuse a link that teleports: a static one whose value changes, or a dynamic one that moves
+    faster than ``max_speed_mps`` over any window of at least :data:`SPEED_WINDOW_S`.
+
+    Such a jump (a map -> base_link of 50 m in one message, a sensor frame shifted by 100 m) would
+    move every track placed through the link without a word."""
+    n = len(edge.times)
+    if n < 2:
+        return
+    link = f"'{parent}' -> '{child}'"
+    if edge.static:
+        moved = np.linalg.norm(edge.trans - edge.trans[0], axis=1)
+        turned = _turn(edge.quat, edge.quat[:1])
+        bad = (moved > STATIC_TOLERANCE_M) | (turned > STATIC_TOLERANCE_RAD)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise TransformError(
+                f"static transform {link} changes at {edge.times[k] / 1e9:.3f} s by {moved[k]:.6g} m and "
+                f"{np.degrees(turned[k]):.3g} deg from its value at {edge.times[0] / 1e9:.3f} s: a static link "
+                "does not move (publish a moving one on /tf)")
+        return
+    window_ns = int(SPEED_WINDOW_S * 1e9)
+    j = np.minimum(np.searchsorted(edge.times, edge.times + window_ns, side="left"), n - 1)
+    i = np.flatnonzero(j > np.arange(n))
+    j = j[i]
+    dist = np.linalg.norm(edge.trans[j] - edge.trans[i], axis=1)
+    span = np.maximum((edge.times[j] - edge.times[i]) * 1e-9, SPEED_WINDOW_S)
+    speed = dist / span
+    fast = speed > max_speed_mps
+    if fast.any():
+        k = int(np.argmax(fast))
+        a, b = int(i[k]), int(j[k])
+        raise TransformError(
+            f"transform {link} moves {dist[k]:.6g} m between {edge.times[a] / 1e9:.3f} and "
+            f"{edge.times[b] / 1e9:.3f} s ({speed[k]:.4g} m/s), faster than ingest.max_link_speed_mps = "
+            f"{max_speed_mps:g}: a teleport in the tf (raise the setting if the frame really moves that fast)")
 
 
 def yaw_of(R: np.ndarray) -> np.ndarray:

@@ -19,6 +19,7 @@ naming the file and the cause.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..config.ingest import IngestConfig
+from .. import notices
+from ..config.ingest import DT_RANGE_S, IngestConfig
 from ..errors import BadInputError, UsageError
 from ..tracks import Tracks, VelocitySource, make_table
 from . import door
@@ -56,36 +58,96 @@ def _read_numeric(path: Path, sep: str | None, ncols: tuple[int, ...], header: b
     return df
 
 
-def frame_step(frames: np.ndarray) -> float:
-    """Spacing of the frame numbers present: the gcd of their differences (1 if only one)."""
+#: rows whose frame number is off the table's frame step are dropped (warned, naming their lines) up to
+#: this share of the rows; more is refused: the table's frames do not follow one step, so no time base fits
+MAX_OFF_STEP_SHARE = 0.01
+
+
+def check_dt(dt: float, path: Path) -> None:
+    """Refuse a frame period outside :data:`DT_RANGE_S`, naming ``--dt`` (the option, not the table, is wrong)."""
+    lo, hi = DT_RANGE_S
+    if not (math.isfinite(dt) and lo <= dt <= hi):
+        raise UsageError(f"--dt {dt:g} (ingest.dt_s) is outside the allowed range {lo:g} to {hi:g} s (the seconds "
+                         "between consecutive frame numbers, e.g. 0.4 for zara01)", path)
+
+
+def frame_grid(frames: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """The table's frame step (the most common spacing of the frame numbers present; the smallest of
+    equally common ones), its phase (the most common remainder), and which rows lie on that grid.
+
+    A gcd of all spacings would let one frame number off the step (5003 among 5000, 5010) or a
+    fractional one (5000.5) shrink the step, and so rescale every time of the table 10-20x."""
     u = np.unique(frames)
     if len(u) < 2:
-        return 1.0
+        return 1.0, float(u[0]) if len(u) else 0.0, np.ones(len(frames), bool)
     d = np.diff(u)
-    if np.allclose(u, np.round(u)):
-        return float(np.gcd.reduce(np.round(d).astype(np.int64)))
-    return float(d.min())
+    tol = 1e-6 * float(np.median(d))  # spacings equal to this are one (float copies of the same step)
+    with np.errstate(over="ignore", invalid="ignore"):
+        spacings, counts = np.unique(np.round(d / tol) * tol, return_counts=True)
+        step = float(spacings[np.argmax(counts)])
+        residues, rcounts = np.unique(np.round(np.mod(frames, step) / tol) * tol, return_counts=True)
+        phase = float(residues[np.argmax(rcounts)])
+        k = (frames - phase) / step
+        on = np.abs(k - np.round(k)) <= 1e-6
+    return step, phase, on
+
+
+def frame_step(frames: np.ndarray) -> float:
+    """Spacing of the frame numbers present (1 if only one): see :func:`frame_grid`."""
+    return frame_grid(np.asarray(frames, dtype=np.float64))[0]
+
+
+def _data_lines(path: Path, n_rows: int) -> np.ndarray:
+    """Line numbers (1-based) of the table's data rows: lines with content before any ``#`` (what pandas
+    reads); the row numbers themselves when the file does not split that way. Only on the error path."""
+    try:
+        lines = path.read_text(errors="replace").splitlines()
+    except OSError:
+        lines = []
+    numbers = np.array([i for i, ln in enumerate(lines, 1) if ln.split("#", 1)[0].strip()], dtype=np.int64)
+    return numbers if len(numbers) == n_rows else np.arange(1, n_rows + 1)
+
+
+def _shown(values: np.ndarray, limit: int = 5) -> str:
+    shown = ", ".join(str(int(v)) for v in values[:limit])
+    return shown + (f" and {len(values) - limit} more" if len(values) > limit else "")
 
 
 def read_eth_ucy(path: Path, dt: float | None, cfg: IngestConfig | None = None) -> Tracks:
-    """ETH/UCY ``frame ped_id x y``; ``dt`` is the period between consecutive present frames."""
+    """ETH/UCY ``frame ped_id x y``; ``dt`` is the period between consecutive present frames.
+
+    Rows off the frame step are dropped with a warning naming their lines (up to
+    :data:`MAX_OFF_STEP_SHARE` of the rows), else the table is refused: never rescaled silently."""
     if dt is None:
         raise UsageError(
             f"{path}: ETH/UCY tables carry no frame period; pass --dt (seconds between "
             "consecutive frame numbers present, e.g. 0.4 for zara01's frames 0, 10, 20)"
         )
+    check_dt(dt, path)
     df = _read_numeric(path, None, (4,))
     frames = df[0].to_numpy()
     if not np.isfinite(frames).all():
         raise BadInputError("frame numbers must be finite", path)
-    step = frame_step(frames)
-    t = (frames - frames.min()) / step * dt
-    table, src = _make(path, cfg, t, df[1].to_numpy(), df[2].to_numpy(), df[3].to_numpy())
+    step, _, on = frame_grid(frames)
+    if not on.all():
+        off = np.flatnonzero(~on)
+        lines = _data_lines(path, len(frames))[off]
+        what = (f"{len(off)} of {len(frames)} rows have a frame number off the table's frame step of {step:g}, "
+                f"at line(s) {_shown(lines)} (the first: frame {frames[off[0]]:g})")
+        if len(off) > MAX_OFF_STEP_SHARE * len(frames):
+            raise BadInputError(f"{what}: the frame numbers follow no one step (more than "
+                                f"{MAX_OFF_STEP_SHARE:.0%} of the rows), so --dt gives no time base; fix or "
+                                "convert the table (csv: t,id,x,y)", path)
+        notices.warn(f"{what}: dropped", path)
+    t = (frames[on] - frames[on].min()) / step * dt
+    table, src = _make(path, cfg, t, df[1].to_numpy()[on], df[2].to_numpy()[on], df[3].to_numpy()[on])
     return Tracks(table, "world", src)
 
 
 def read_hermes(path: Path, dt: float | None, cfg: IngestConfig | None = None) -> Tracks:
     """HERMES ``ID FRAME X Y Z`` in centimetres at 16 frames/s (``dt`` per frame number)."""
+    if dt is not None:
+        check_dt(dt, path)
     df = _read_numeric(path, None, (5,))
     period = (1.0 / HERMES_FPS) if dt is None else dt
     t = df[1].to_numpy() * period
@@ -103,7 +165,9 @@ def read_thor(path: Path, dt: float | None, cfg: IngestConfig | None = None) -> 
     speed, ang = arr[:, 4], arr[:, 5]
     with np.errstate(invalid="ignore", over="ignore"):
         vx, vy = speed * np.cos(ang), speed * np.sin(ang)
-    table, src = _make(path, cfg, arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], vx, vy, given="table")
+    # a speed is a magnitude: a negative one would reverse the velocity silently (its row is dropped, counted)
+    table, src = _make(path, cfg, arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], vx, vy, given="table",
+                       drop=(~(speed < 0), "a negative speed (a speed is a magnitude)"))
     return Tracks(table, "world", src)
 
 
@@ -128,9 +192,11 @@ def read_generic_csv(path: Path, dt: float | None, cfg: IngestConfig | None = No
 
 
 def _make(path: Path, cfg: IngestConfig | None, t: Any, ids: Any, x: Any, y: Any, vx: Any = None, vy: Any = None,
-          given: VelocitySource = "table") -> tuple[pd.DataFrame, VelocitySource]:
+          given: VelocitySource = "table",
+          drop: tuple[np.ndarray, str] | None = None) -> tuple[pd.DataFrame, VelocitySource]:
     """The table after the checks at the door (``fipp_cli.recordings.door``): rows with a non-finite
-    or impossible time, id or position dropped with one warning, and guards on its size."""
+    or impossible time, id or position (or not in the format's ``drop`` = (rows to keep, why)) dropped
+    with one warning, and guards on its size."""
     cfg = cfg or IngestConfig()
     with np.errstate(invalid="ignore", over="ignore"):
         t = np.asarray(t, dtype=np.float64)
@@ -140,6 +206,9 @@ def _make(path: Path, cfg: IngestConfig | None, t: Any, ids: Any, x: Any, y: Any
     rows = door.Rows(t_ns, np.asarray(ids, dtype=np.float64), np.asarray(x, dtype=np.float64),
                      np.asarray(y, dtype=np.float64), np.asarray(vx, dtype=np.float64) if has_v else None,
                      np.asarray(vy, dtype=np.float64) if has_v else None)
+    if drop is not None:
+        rows.keep(drop[0], drop[1])
+        ok_t = ok_t[drop[0]]
     rows.keep(ok_t, "a non-finite time or one beyond +-9.2e9 s")
     rows = door.admit(rows, "table", path, cfg)
     if not len(rows.t_ns):

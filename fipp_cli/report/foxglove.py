@@ -3,7 +3,10 @@
 Written with the plain ``mcap`` writer, JSON-encoded messages with their jsonschema schemas
 (``foxglove.Grid`` and ``foxglove.SceneUpdate``), so the mcap library alone (and
 ``json``) reads it back. Every message is in the session's fixed frame and stamped on the
-recording's clock (log time = publish time = the stamp), zstd-compressed chunks.
+recording's clock (log time = publish time = the stamp), zstd-compressed chunks. MCAP times are
+unsigned: a session with times before 0 (a table relative to an event, or before 1970) is shifted
+by whole seconds so that its earliest is not negative, and the metadata's ``time_offset_s`` says
+by how much (0 otherwise).
 
 | topic | schema | what | when |
 |---|---|---|---|
@@ -16,7 +19,7 @@ recording's clock (log time = publish time = the stamp), zstd-compressed chunks.
 | ``/fipp/people`` | foxglove.SceneUpdate | tracked (blue) and predicted (red) positions | every track stamp (at most 10 Hz) |
 | ``/fipp/plan`` | foxglove.SceneUpdate | planned path and every baseline, start, goal, labels | once, at the start |
 
-Metadata record ``fipp``: version, session, fixed frame, flow model, plan frame time.
+Metadata record ``fipp``: version, session, fixed frame, flow model, plan frame time, time offset.
 Attachment ``metrics.json``: the report's numbers.
 """
 
@@ -216,6 +219,23 @@ _IDENTITY = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
 # ------------------------------------------------------------------------------- messages
 def _ns(t: float) -> int:
     return int(round(float(t) * 1e9))
+
+
+def clock_offset_ns(earliest_ns: int) -> int:
+    """Whole seconds (in ns) to add to every time so that the earliest is not negative: MCAP log
+    times are unsigned, and a table with times relative to an event (or before 1970) has negative
+    ones. 0 for any recording after 1970; the offset is stated in the file's metadata."""
+    return 0 if earliest_ns >= 0 else -(earliest_ns // 1_000_000_000) * 1_000_000_000
+
+
+def _earliest_ns(data: ReportData) -> int:
+    """The earliest time any message of the file carries (ns, the recording's clock)."""
+    times = [_ns(data.start_s)]
+    if data.field is not None and len(data.field.times):
+        times.append(_ns(data.field.times[0]))
+    if data.tracks is not None and len(data.tracks):
+        times.append(_ns(data.tracks["t"].min()))
+    return min(times)
 
 
 def _stamp(ns: int) -> dict[str, int]:
@@ -418,15 +438,16 @@ def people_message(tracked: np.ndarray, predicted: np.ndarray | None, ns: int, f
 Item = tuple[int, int, str, Callable[[], dict[str, Any]]]
 
 
-def _items(data: ReportData, cfg: FippConfig, paths: Any) -> Iterator[Item]:
-    """(log time ns, tie-break, topic, message builder) of every message."""
+def _items(data: ReportData, cfg: FippConfig, paths: Any, offset_ns: int = 0) -> Iterator[Item]:
+    """(log time ns, tie-break, topic, message builder) of every message; times are the recording's
+    plus ``offset_ns`` (see :func:`clock_offset_ns`)."""
     frame_id = data.info.fixed_frame or "map"
-    t_start = _ns(data.start_s)
+    t_start = _ns(data.start_s) + offset_ns
     f = data.field
     if f is not None and len(f.times):
-        t_start = min(t_start, _ns(f.times[0]))
+        t_start = min(t_start, _ns(f.times[0]) + offset_ns)
         for k, t in enumerate(f.times):
-            ns = _ns(t)
+            ns = _ns(t) + offset_ns
             yield (
                 ns,
                 0,
@@ -457,10 +478,10 @@ def _items(data: ReportData, cfg: FippConfig, paths: Any) -> Iterator[Item]:
     if data.plans:
         yield t_start, 3, "/fipp/plan", partial(plan_message, data.plans, t_start, frame_id)
     if data.tracks is not None and len(data.tracks):
-        yield from _people_items(data, paths, frame_id)
+        yield from _people_items(data, paths, frame_id, offset_ns)
 
 
-def _people_items(data: ReportData, paths: Any, frame_id: str) -> Iterator[Item]:
+def _people_items(data: ReportData, paths: Any, frame_id: str, offset_ns: int = 0) -> Iterator[Item]:
     tb = data.tracks
     assert tb is not None
     times = np.unique(tb["t"].to_numpy())
@@ -482,7 +503,7 @@ def _people_items(data: ReportData, paths: Any, frame_id: str) -> Iterator[Item]
             if k < len(paths.times) and paths.times[k] == t:
                 p = paths.predicted[:, k]
                 pred = p[np.isfinite(p).all(axis=1)]
-        ns = _ns(t)
+        ns = _ns(t) + offset_ns
         yield (
             ns,
             4,
@@ -520,9 +541,10 @@ def write_mcap(
 ) -> Path:
     """Write ``fipp.mcap`` (see the module docstring) atomically; return its path."""
     dest = Path(dest)
-    items = sorted(_items(data, cfg, paths), key=lambda it: (it[0], it[1], it[2]))
+    offset_ns = clock_offset_ns(_earliest_ns(data))
+    items = sorted(_items(data, cfg, paths, offset_ns), key=lambda it: (it[0], it[1], it[2]))
     with atomic_path(dest) as tmp, open(tmp, "wb") as fh:
-        w = Writer(fh, compression=CompressionType.ZSTD)
+        w = Writer(fh, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True)
         w.start(profile=PROFILE, library=f"fipp {__version__}")
         schemas = {
             "foxglove.Grid": w.register_schema("foxglove.Grid", "jsonschema", json.dumps(GRID_SCHEMA).encode()),
@@ -550,6 +572,8 @@ def write_mcap(
                 "fixed_frame": data.info.fixed_frame or "map",
                 "flow_model": data.field.model if data.field else "",
                 "plan_frame_time_s": "" if plan_t is None else f"{float(plan_t):.6f}",
+                # every log time, publish time and stamp is the recording's time plus this (MCAP times are unsigned)
+                "time_offset_s": f"{offset_ns // 1_000_000_000}",
             },
         )
         if metrics_doc is not None:
