@@ -12,6 +12,7 @@ ingest:
   dt_s: null                  # s between consecutive frame numbers of a table that has no timestamps (ETH/UCY); HERMES default 1/16
   track_velocity: ground      # velocities in track messages are over the ground (ground) or relative to the tracks' moving frame (frame)
   tf_tolerance_s: 0.5         # s: how far a transform lookup may extrapolate beyond the tf it has
+  max_link_speed_mps: 50.0    # m/s: a tf/odometry link moving faster than this (over >= 0.1 s) is a teleport: refused; /tf_static links must not move
   min_track_points: 2         # tracks with fewer rows are dropped
   max_track_range_m: 200.0    # m: positions farther than this from the sensor (tracks in a frame other than the fixed one) are dropped
   max_track_extent_m: 5000.0  # m: positions farther than this from the median position are dropped
@@ -165,6 +166,7 @@ plan:
   baseline: true              # also plan flow-unaware A* on the same query and compare in plan.json
   through_time: false         # A* through time (--through-time): a move's flow cost uses the field frame of the time the robot starts it (at robot_speed_mps from the plan time)
   time_horizon_s: 60.0        # s: through time, the field frames up to this long after the plan time (the last one holds after)
+  max_sweep_times: 1000       # guard: most plan times of --time all|every:STEP (each plans the query and its baseline)
   rollout:
     max_speed_mps: 1.0        # m/s: largest sampled forward speed
     max_yaw_rate_rps: 1.5     # rad/s: largest sampled turn rate (both directions)
@@ -294,3 +296,6 @@ experiment:
   report: true                # write report.html, report.md and their figures
   replay_queries: 10          # --recording: start/goal pairs drawn per recording
   replay_min_people: 3        # --recording: a start time needs at least this many tracked people in view
+  max_people: 200             # guard: pedestrians per episode (the social force costs people^2 pair forces per step)
+  max_episodes: 10000         # guard: scenarios x planners x seeds (replay: planners x replay_queries)
+  max_episode_steps: 100000   # guard: (warmup_s + time_limit_s) / step_s of one episode

@@ -5,6 +5,9 @@ Stage functions never print; they call :func:`warn` and go on. The CLI installs 
 list :func:`collect` yields (the tests use it) and, in any case, in the list of the
 innermost :func:`collect` so that a stage can record them (ingest writes them into
 ``session.json``).
+
+A warning given without a path names the input the command is working on
+(:func:`set_input`, set by the CLI per recording), so that no line on stderr is without a file.
 """
 
 from __future__ import annotations
@@ -17,6 +20,17 @@ Sink = Callable[[str], None]
 
 _sinks: list[Sink] = []
 _collected: list[list[str]] = []
+_input: list[str | None] = [None]
+
+
+def set_input(path: str | Path | None) -> None:
+    """The input being processed (a recording, session or table): named by warnings without a path."""
+    _input[0] = None if path is None else str(path)
+
+
+def current_input() -> str | None:
+    """The input being processed, or None (set by :func:`set_input`)."""
+    return _input[0]
 
 
 def format_notice(message: str, path: str | Path | None = None) -> str:
@@ -28,8 +42,9 @@ def warn(message: str, path: str | Path | None = None) -> None:
     line = format_notice(message, path)
     for bucket in _collected:
         bucket.append(line)
+    shown = line if path is not None else format_notice(message, _input[0])
     for sink in _sinks[-1:]:
-        sink(line)
+        sink(shown)
 
 
 @contextlib.contextmanager

@@ -9,6 +9,7 @@ import click
 from ..config.experiment import EXPERIMENT_PLANNERS, EXPERIMENT_SCENARIOS
 from ..errors import UsageError
 from .common import (
+    OutputPath,
     config_option,
     configure,
     default,
@@ -17,6 +18,7 @@ from .common import (
     format_option,
     json_option,
     parse_point,
+    processing,
     progress_bar,
 )
 from .render import experiment_lines
@@ -53,7 +55,7 @@ SETTINGS: dict[str, Any] = {
 
 
 @click.command("experiment")
-@click.option("-o", "--output", "out", required=True, type=click.Path(file_okay=False),
+@click.option("-o", "--output", "out", required=True, type=OutputPath("folder"),
               help="Folder for experiment.json, episodes/*.parquet, report.html/.md and experiment.mcap.")
 @click.option("--scenario", type=click.Choice([*EXPERIMENT_SCENARIOS, "all"]), default=None,
               help="Crowd scenario (default all four).")
@@ -113,6 +115,7 @@ def command(out: str, scenario: str | None, planner: str | None, seeds: int | No
     from ..experiment.run import run_experiment, run_replay
 
     cfg = configure(config_path, SETTINGS, locals())
+    processing(recording if recording is not None else out)
     if recording is not None:
         from pathlib import Path
 

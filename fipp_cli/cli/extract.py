@@ -6,6 +6,7 @@ import click
 
 from .common import (
     OptionTable,
+    OutputPath,
     config_option,
     configure,
     default,
@@ -13,6 +14,7 @@ from .common import (
     echo_json,
     format_option,
     json_option,
+    processing,
     stage_bars,
 )
 from .render import extract_lines
@@ -28,7 +30,7 @@ SETTINGS: OptionTable = {
 
 @click.command("extract")
 @click.argument("target", metavar="SESSION|RECORDING", type=click.Path())
-@click.option("-o", "--output", "out", type=click.Path(file_okay=False), default=None,
+@click.option("-o", "--output", "out", type=OutputPath("folder"), default=None,
               help="Session folder to ingest a RECORDING into (default ./<name>.fipp); not for a session.")
 @click.option("--model", type=click.Choice(["paper", "langevin", "kernel"]), default=None,
               help="langevin: calibrated Active-Langevin field in m/s; paper: the equation as printed; kernel: "
@@ -63,6 +65,7 @@ def command(target: str, out: str | None, model: str | None, resolution: float |
     from ..pipeline import run_stages
 
     cfg = configure(config_path, SETTINGS, locals())
+    processing(target)
     res = run_stages(target, cfg, until="extract", out=out, fmt=fmt, force={"extract"},
                      params={"extract": ExtractRequest(figures)}, bars=stage_bars(not as_json))
     summary = {

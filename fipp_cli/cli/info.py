@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ..ingest.info import recording_info
-from .common import OptionTable, config_option, configure, dt_option, echo_json, format_option, json_option
+from .common import OptionTable, config_option, configure, dt_option, echo_json, format_option, json_option, processing
 
 #: option -> setting
 SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker"}
@@ -30,6 +30,7 @@ def command(recording: str, fmt: str | None, dt: float | None, tracker: str | No
     would be read as people tracks and as point clouds, and why.
     """
     cfg = configure(config_path, SETTINGS, locals())
+    processing(recording)
     info = recording_info(recording, cfg, fmt)
     if as_json:
         echo_json(info)

@@ -6,12 +6,14 @@ import click
 
 from .common import (
     OptionTable,
+    OutputPath,
     config_option,
     configure,
     dt_option,
     echo_json,
     format_option,
     json_option,
+    processing,
     stage_bars,
 )
 from .render import ingest_lines
@@ -31,7 +33,7 @@ SETTINGS: OptionTable = {
 
 @click.command("ingest")
 @click.argument("recording", type=click.Path())
-@click.option("-o", "--output", "out", type=click.Path(file_okay=False), required=True, help="Session folder to write.")
+@click.option("-o", "--output", "out", type=OutputPath("folder"), required=True, help="Session folder to write.")
 @click.option("--tracker", type=click.Choice(["auto", "topic", "clouds", "scan"]), default=None,
               help="Where people come from: auto (default) = the recorded track topic when there is one (a "
                    "simulator's ground truth aside), else people detected and tracked in the PointCloud2 topic, "
@@ -70,6 +72,7 @@ def command(recording: str, out: str, tracker: str | None, tracks_topic: str | N
     from ..pipeline import run_stages
 
     cfg = configure(config_path, SETTINGS, locals())
+    processing(recording)
     res = run_stages(recording, cfg, until="ingest", out=out, fmt=fmt, force={"ingest"},
                      bars=stage_bars(not as_json))
     info = res.session.info

@@ -19,7 +19,9 @@ from typing import Any
 import click
 
 from .. import __version__, notices
+from ..config import SettingError
 from ..errors import FippError
+from . import common
 
 EXIT_OK = 0
 EXIT_CHECK_FAILED = 1
@@ -32,8 +34,13 @@ class FippGroup(click.Group):
 
     def invoke(self, ctx: click.Context) -> Any:
         debug = bool(ctx.params.get("debug"))
-        with _one_line_warnings(), _terminate_as_interrupt():
-            return self._invoke(ctx, debug)
+        common.reset_origins()
+        notices.set_input(None)
+        try:
+            with _one_line_warnings(), _terminate_as_interrupt():
+                return self._invoke(ctx, debug)
+        finally:
+            notices.set_input(None)
 
     def _invoke(self, ctx: click.Context, debug: bool) -> Any:
         try:
@@ -41,7 +48,8 @@ class FippGroup(click.Group):
         except FippError as exc:
             if debug:
                 traceback.print_exc()
-            click.echo(f"fipp: error: {_one_line(str(exc))}", err=True)
+            text = common.origins().explain(exc) if isinstance(exc, SettingError) else str(exc)
+            click.echo(f"fipp: error: {_one_line(text)}", err=True)
             ctx.exit(exc.exit_code)
         except click.UsageError as exc:  # click's usage + hint + error, as one line
             name = exc.ctx.command_path if exc.ctx is not None and exc.ctx is not ctx else \
@@ -59,8 +67,10 @@ class FippGroup(click.Group):
         except MemoryError:
             if debug:
                 traceback.print_exc()
-            click.echo("fipp: error: out of memory: the input is larger than this machine holds; lower its size "
-                       "or the guards in the configuration (docs/robustness.md)", err=True)
+            text = notices.format_notice("out of memory: the input is larger than this machine holds; lower its "
+                                         "size or the guards in the configuration (docs/robustness.md)",
+                                         notices.current_input())
+            click.echo(f"fipp: error: {text}", err=True)
             ctx.exit(EXIT_BAD_INPUT)
         except OSError as exc:
             if debug:
@@ -109,17 +119,32 @@ def _terminate_as_interrupt() -> Iterator[None]:
 
 @contextlib.contextmanager
 def _one_line_warnings() -> Iterator[None]:
-    """fipp's own warnings and any Python warning as one ``fipp: warning:`` line on stderr."""
+    """fipp's own warnings and any Python warning as one ``fipp: warning:`` line on stderr.
+
+    A Python warning names the input being processed (``notices.current_input``) and the
+    module that gave it, so that the user knows which file it is about and where to report it.
+    """
 
     def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
              file: Any = None, line: str | None = None) -> None:
-        click.echo(f"fipp: warning: {category.__name__}: {_one_line(str(message))}", err=True)
+        text = f"{category.__name__}: {_one_line(str(message))} (from {_module_of(filename)}:{lineno})"
+        click.echo(f"fipp: warning: {notices.format_notice(text, notices.current_input())}", err=True)
 
     with warnings.catch_warnings(), notices.sink(lambda text: click.echo(f"fipp: warning: {_one_line(text)}",
                                                                          err=True)):
         warnings.simplefilter("default")
         warnings.showwarning = show
         yield
+
+
+def _module_of(filename: str) -> str:
+    """``fipp_cli/flow/field.py`` or ``numpy/linalg/...``: the file of a warning from its package on."""
+    parts = filename.replace("\\", "/").split("/")
+    for anchor in ("fipp_cli", "site-packages", "dist-packages"):
+        if anchor in parts:
+            i = len(parts) - 1 - parts[::-1].index(anchor)
+            return "/".join(parts[i + (anchor != "fipp_cli"):])
+    return parts[-1]
 
 
 @click.group(cls=FippGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})

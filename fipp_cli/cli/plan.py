@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import click
 
 from ..errors import UsageError
 from .common import (
     OptionTable,
+    OutputPath,
     config_option,
     configure,
     default,
@@ -15,26 +18,43 @@ from .common import (
     format_option,
     json_option,
     parse_point,
+    processing,
     stage_bars,
 )
 from .render import plan_lines
 
+TIME_GRAMMAR = "--time takes T (s, recording clock), 'all' or 'every:STEP' (STEP > 0 s)"
+
 
 def parse_time(text: str | None) -> tuple[float | None, str | float | None]:
-    """``--time``: (frame time or None for the default, sweep: None, ``all`` or a step in s)."""
+    """``--time``: (frame time or None for the default, sweep: None, ``all`` or a step in s).
+
+    A time or step that is not a finite number (``nan``, ``inf``), a step <= 0 and anything
+    else is refused naming ``--time`` and its grammar; how many times a step gives is guarded
+    by the plan stage (``plan.max_sweep_times``), which knows the field's span.
+    """
     if text is None:
         return None, None
     if text == "all":
         return None, "all"
     if text.startswith("every:"):
-        try:
-            return None, float(text.split(":", 1)[1])
-        except ValueError:
-            raise UsageError(f"--time every:STEP needs a step in seconds, got {text!r}") from None
+        step = _number(text.split(":", 1)[1])
+        if step is None or not step > 0:
+            raise UsageError(f"--time {text}: the step must be a finite number of seconds > 0; {TIME_GRAMMAR}")
+        return None, step
+    value = _number(text)
+    if value is None:
+        raise UsageError(f"--time {text}: not a finite time in seconds; {TIME_GRAMMAR}")
+    return value, None
+
+
+def _number(text: str) -> float | None:
+    """A finite float, or None (``nan``, ``inf``, ``1e999`` and words are no time)."""
     try:
-        return float(text), None
+        value = float(text)
     except ValueError:
-        raise UsageError(f"--time must be a time in seconds, 'all' or 'every:STEP', got {text!r}") from None
+        return None
+    return value if math.isfinite(value) else None
 
 
 #: option -> setting
@@ -66,7 +86,7 @@ SETTINGS: OptionTable = {
                    f"c_g + c_r + c_f of the paper. Default {default('plan.cost')}. See docs/planning.md.")
 @click.option("--connectivity", type=click.Choice(["4", "8", "16"]), default=None,
               help=f"Moves per cell (default {default('plan.connectivity')}).")
-@click.option("-o", "--output", "out", type=click.Path(file_okay=False), default=None,
+@click.option("-o", "--output", "out", type=OutputPath("folder"), default=None,
               help="Session folder to ingest a RECORDING into (default ./<name>.fipp); not for a session.")
 @format_option
 @dt_option
@@ -107,6 +127,7 @@ def command(target: str, start: str, goal: str, t: str | None, planner: str | No
     from ..plan.stage import PlanOutcome, PlanRequest
 
     cfg = configure(config_path, SETTINGS, locals())
+    processing(target)
     time, sweep = parse_time(t)
     request = PlanRequest(parse_point(start, "start"), parse_point(goal, "goal"), time, compare=False,
                           figure=not no_figure, sweep=sweep)

@@ -155,8 +155,8 @@ def score_lines(s: Mapping[str, Any]) -> list[str]:
     lines += [
         f"truth    {s['truth']}: {s['truth_people']} people {s['counted']}, "
         f"{s['truth_objects']} positions in {s['frames']} frames; {s['tracks']} tracks",
-        f"MOTA     {s['mota']:.3f}   MOTP {s['motp_m']:.3f} m   IDF1 {s['idf1']:.3f}   (gate {s['gate_m']:g} m)",
+        f"MOTA     {_m(s['mota'], '')}   MOTP {_m(s['motp_m'])}   IDF1 {_m(s['idf1'], '')}   (gate {s['gate_m']:g} m)",
         f"errors   {s['id_switches']} ID switches, {s['false_positives']} false positives, {s['misses']} misses; "
-        f"precision {s['precision']:.3f}, recall {s['recall']:.3f}",
+        f"precision {_m(s['precision'], '')}, recall {_m(s['recall'], '')}",
     ]
     return lines

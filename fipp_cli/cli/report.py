@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ..errors import BadInputError
-from .common import OptionTable, config_option, configure, echo_json, json_option, stage_bars
+from .common import OptionTable, config_option, configure, echo_json, json_option, processing, stage_bars
 from .render import report_lines
 
 #: option -> setting
@@ -49,6 +49,7 @@ def command(session_dir: str, no_mcap: bool, config_path: str | None, as_json: b
         recorded, source = recorded_config(session)
         source = f"as recorded in {source}" if source != "defaults" else "the defaults (no stage recorded one)"
     cfg = configure(config_path, SETTINGS, locals(), base=recorded)
+    processing(session_dir)
     res = run_stages(session, cfg, until="report", upstream=False, force={"report"},
                      params={"report": ReportRequest(source)}, bars=stage_bars(not as_json))
     out = {k: str(v) for k, v in res.outputs["report"].result.items()}

@@ -10,6 +10,7 @@ import click
 
 from .common import (
     OptionTable,
+    OutputPath,
     config_option,
     configure,
     dt_option,
@@ -17,6 +18,7 @@ from .common import (
     format_option,
     json_option,
     parse_point,
+    processing,
     stage_bars,
 )
 from .render import batch_lines
@@ -27,7 +29,7 @@ SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker"}
 
 @click.command("run")
 @click.argument("recordings", metavar="RECORDING...", nargs=-1, required=True)
-@click.option("-o", "--output", "out", type=click.Path(file_okay=False), default=None,
+@click.option("-o", "--output", "out", type=OutputPath("folder"), default=None,
               help="Output folder: the session of a single recording, or one sub-folder per recording plus "
                    "index.html for several (default: ./<name>.fipp for a single recording).")
 @click.option("--start", default=None, metavar="X,Y", help="Robot start in metres in the fixed frame (with --goal).")
@@ -84,7 +86,7 @@ def command(recordings: tuple[str, ...], out: str | None, start: str | None, goa
     batch = run_batch(recordings, out, cfg, p0, p1, t, fmt,
                       bars=lambda i: stage_bars(not as_json, prefix="  "),
                       events=lambda i, rec: _stage_printer(say, as_json),
-                      on_recording=lambda i, n, rec, batch: say(f"[{i + 1}/{n}] {rec}" if batch else str(rec)),
+                      on_recording=_announce(say),
                       on_failure=lambda rec, exc: say(f"  failed: {exc}"),
                       workers=workers, scheduler=scheduler, on_progress=_progress_printer(say))
     if as_json:
@@ -93,6 +95,16 @@ def command(recordings: tuple[str, ...], out: str | None, start: str | None, goa
         for line in batch_lines(batch):
             click.echo(line)
     batch.raise_for_failures(check)
+
+
+def _announce(say: Callable[[str], None]) -> Callable[[int, int, Any, bool], None]:
+    """Say which recording starts (``[i/n] rec`` in a batch); warnings without a file name it."""
+
+    def announce(i: int, n: int, rec: Any, batch: bool) -> None:
+        processing(rec)
+        say(f"[{i + 1}/{n}] {rec}" if batch else str(rec))
+
+    return announce
 
 
 def _progress_printer(say: Callable[[str], None]) -> Callable[..., None]:

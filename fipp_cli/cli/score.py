@@ -6,6 +6,7 @@ import click
 
 from .common import (
     OptionTable,
+    OutputPath,
     config_option,
     configure,
     default,
@@ -13,6 +14,7 @@ from .common import (
     echo_json,
     format_option,
     json_option,
+    processing,
     stage_bars,
 )
 from .render import score_lines
@@ -27,7 +29,7 @@ SETTINGS: OptionTable = {
 
 @click.command("score")
 @click.argument("target", metavar="SESSION|RECORDING", type=click.Path())
-@click.option("-o", "--output", "out", type=click.Path(file_okay=False), default=None,
+@click.option("-o", "--output", "out", type=OutputPath("folder"), default=None,
               help="Session folder to ingest a RECORDING into (default ./<name>.fipp); not for a session.")
 @click.option("--truth", "truth_csv", type=click.Path(dir_okay=False), default=None, metavar="FILE.csv",
               help="Truth table t,id,x,y (s on the recording's clock, m in the session's fixed frame); default: "
@@ -61,6 +63,7 @@ def command(target: str, out: str | None, truth_csv: str | None, truth_topic: st
     from ..pipeline import run_stages
 
     cfg = configure(config_path, SETTINGS, locals())
+    processing(target)
     request = ScoreRequest.make(truth_csv, truth_topic, required=True)
     res = run_stages(target, cfg, until="score", out=out, fmt=fmt, force={"score"}, params={"score": request},
                      bars=stage_bars(not as_json))

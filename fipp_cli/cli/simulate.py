@@ -11,7 +11,17 @@ from ..config.simulate import SCENARIOS
 from ..errors import UsageError
 from ..recordings.tables import TABLE_FORMATS
 from ..recordings.writers import CONTAINER_FORMATS
-from .common import OptionTable, config_option, configure, default, echo_json, json_option, progress_bar
+from .common import (
+    OptionTable,
+    OutputPath,
+    config_option,
+    configure,
+    default,
+    echo_json,
+    json_option,
+    processing,
+    progress_bar,
+)
 
 #: option -> setting
 SETTINGS: OptionTable = {
@@ -36,7 +46,7 @@ SETTINGS: OptionTable = {
 
 
 @click.command("simulate")
-@click.option("-o", "--output", "output", required=True, type=click.Path(),
+@click.option("-o", "--output", "output", required=True, type=OutputPath("new"),
               help="Recording to write: a .bag file, a ROS2 bag folder, or a .mcap file. Must not exist.")
 @click.option("--scenario", type=click.Choice(SCENARIOS), default=None,
               help="Crowd layout (default single-flow). replay needs --trajectories and --table-format.")
@@ -162,6 +172,7 @@ def command(output: str, config_path: str | None, as_json: bool, **options: Any)
             if options.get(name) is not None:
                 raise UsageError(f"--{name.replace('_', '-')} applies to --scenario replay only, not {scenario}")
     cfg = configure(config_path, SETTINGS, options)
+    processing(output)
     cfg = replace_path(cfg, "simulate.format", _pick_format(output, options.get("fmt"), cfg.simulate.format))
     with progress_bar("simulating", enabled=not as_json) as update:
         result = simulate(cfg.simulate, output, progress=update)

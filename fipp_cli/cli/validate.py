@@ -7,6 +7,7 @@ import click
 from ..errors import CheckFailedError
 from .common import (
     OptionTable,
+    OutputPath,
     config_option,
     configure,
     default,
@@ -14,6 +15,7 @@ from .common import (
     echo_json,
     format_option,
     json_option,
+    processing,
     stage_bars,
 )
 from .render import validate_lines
@@ -31,7 +33,7 @@ SETTINGS: OptionTable = {
 
 @click.command("validate")
 @click.argument("target", metavar="SESSION|RECORDING", type=click.Path())
-@click.option("-o", "--output", "out", type=click.Path(file_okay=False), default=None,
+@click.option("-o", "--output", "out", type=OutputPath("folder"), default=None,
               help="Session folder to ingest a RECORDING into (default ./<name>.fipp); not for a session.")
 @click.option("--threshold", type=float, default=None, metavar="M",
               help="Pass when the mean reconstruction error is at most M metres "
@@ -86,6 +88,7 @@ def command(target: str, out: str | None, threshold: float | None, protocol: str
     from ..validate.stage import ValidateRequest
 
     cfg = configure(config_path, SETTINGS, locals())
+    processing(target)
     protocols = ("reconstruction", "loo", "forecast") if protocol == "all" else (protocol,)
     request = ValidateRequest.make(protocols, cliff_path, figures)
     res = run_stages(target, cfg, until="validate", out=out, fmt=fmt, force={"validate"},

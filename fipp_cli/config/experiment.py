@@ -56,6 +56,10 @@ class ExperimentConfig:
     report: bool = True
     replay_queries: int = 10
     replay_min_people: int = 3
+    # guards, checked before any episode runs (docs/robustness.md)
+    max_people: int = 200  # pedestrians per episode: the social force costs people^2 pair forces per step
+    max_episodes: int = 10_000  # scenarios x planners x seeds (replay: planners x replay_queries)
+    max_episode_steps: int = 100_000  # (warmup_s + time_limit_s) / step_s of one episode
 
     def validate(self) -> None:
         """Raise ValueError on a setting out of range (names and choices are checked by the CLI)."""
@@ -92,3 +96,30 @@ class ExperimentConfig:
             raise ValueError("bootstrap_resamples must be >= 100")
         if self.replay_queries < 1 or self.replay_min_people < 1:
             raise ValueError("replay_queries and replay_min_people must be >= 1")
+        self._check_sizes()
+
+    def _check_sizes(self) -> None:
+        """The guards: people, episodes and steps per episode within their limits (before any work)."""
+        if min(self.max_people, self.max_episodes, self.max_episode_steps) < 1:
+            raise ValueError("max_people, max_episodes and max_episode_steps must be >= 1")
+        if self.people is not None and self.people > self.max_people:
+            raise ValueError(f"people must be <= max_people = {self.max_people}, got {self.people} (the social "
+                             "force costs people^2 pair forces per step; raise experiment.max_people for more)")
+        if self.people is None and self.people_max > self.max_people:
+            raise ValueError(f"people_max must be <= max_people = {self.max_people}, got {self.people_max}")
+        if self.bootstrap_resamples > 1_000_000:
+            raise ValueError(f"bootstrap_resamples must be <= 1000000, got {self.bootstrap_resamples}")
+        grid = len(self.scenarios) * len(self.planners)
+        if grid * self.seeds > self.max_episodes:
+            raise ValueError(f"seeds must be <= {max(self.max_episodes // grid, 1)} here, got {self.seeds}: "
+                             f"{len(self.scenarios)} scenario(s) x {len(self.planners)} planner(s) x {self.seeds} "
+                             f"seeds = {grid * self.seeds:.4g} episodes, more than max_episodes = {self.max_episodes}")
+        if len(self.planners) * self.replay_queries > self.max_episodes:
+            raise ValueError(f"replay_queries must be <= {max(self.max_episodes // len(self.planners), 1)}, got "
+                             f"{self.replay_queries}: more than max_episodes = {self.max_episodes} replayed episodes")
+        steps = (self.warmup_s + self.time_limit_s) / self.step_s
+        if steps > self.max_episode_steps:
+            raise ValueError(f"time_limit_s must be <= {self.max_episode_steps * self.step_s - self.warmup_s:.6g} s "
+                             f"at step_s = {self.step_s:g} s, got {self.time_limit_s:g}: (warmup_s + time_limit_s) / "
+                             f"step_s = {steps:.4g} steps per episode, more than max_episode_steps = "
+                             f"{self.max_episode_steps}")

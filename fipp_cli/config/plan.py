@@ -67,6 +67,7 @@ class PlanConfig:
     # field's frame at the time the robot, leaving at the plan time at robot_speed_mps, starts it
     through_time: bool = False
     time_horizon_s: float = 60.0  # s: through time, the frames up to this long after the plan's (then the last)
+    max_sweep_times: int = 1000  # guard: most plan times of ``--time all|every:STEP`` (each plans the query twice)
     rollout: RolloutConfig = RolloutConfig()
 
     def validate(self) -> None:
@@ -89,4 +90,6 @@ class PlanConfig:
             raise ValueError("time_horizon_s must be >= 0")
         if self.lao_max_iterations < 1:
             raise ValueError("lao_max_iterations must be >= 1")
+        if self.max_sweep_times < 1:
+            raise ValueError("max_sweep_times must be >= 1")
         self.rollout.validate()

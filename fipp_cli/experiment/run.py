@@ -131,13 +131,39 @@ def episode_name(spec: EpisodeSpec) -> str:
     return f"{spec.scenario}_{spec.planner}_{spec.seed}.parquet"
 
 
+def check_sizes(cfg: FippConfig, area: tuple[float, float, float, float], crowd: bool = True) -> None:
+    """The size guards that need the area ``(x0, y0, x1, y1)``, before any episode runs: the
+    planners' flow grid (``experiment.flow_resolution_m`` within ``extract.max_cells`` and at least
+    ``MIN_CELLS_ACROSS`` cells across) and, for a simulated ``crowd``, the people the walled area
+    holds without bodies overlapping (``(2 * body_radius_m)^2`` each: 2400 in the default 30 x 20 m)."""
+    from ..config import SettingError
+    from ..flow.grid import check_cell_size
+
+    e, x0, y0, x1, y1 = cfg.experiment, *area
+    check_cell_size((x0, x1, y0, y1), e.flow_resolution_m, "experiment.flow_resolution_m",
+                    max_cells=cfg.extract.max_cells, max_setting="extract.max_cells")
+    if not crowd:
+        return
+    body = 2 * cfg.simulate.crowd.body_radius_m
+    room = int((x1 - x0) * (y1 - y0) / (body * body))
+    most = e.people if e.people is not None else e.people_max
+    if most > room:
+        setting = "experiment.people" if e.people is not None else "experiment.people_max"
+        raise SettingError(setting, f"{most} people do not fit in the {x1 - x0:g} x {y1 - y0:g} m area without "
+                           f"overlapping (at most {room} bodies of {body:g} m; simulate.crowd.area_*_m)", value=most)
+
+
 def run_experiment(cfg: FippConfig, out: str | Path, progress: Progress | None = None) -> ExperimentResult:
     """Run every episode and write ``OUT/experiment.json``, ``OUT/episodes/*.parquet``, the report
-    and the MCAP (see docs/experiment.md)."""
+    and the MCAP (see docs/experiment.md). Every size is guarded before the first episode."""
     cfg.experiment.validate()
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BadInputError("output exists and is not a folder", out)
+    from ..sim.scenarios import area_for
+
+    a = area_for(cfg.simulate.crowd)
+    check_sizes(cfg, (a.x0, a.y0, a.x1, a.y1))
     specs = specs_of(cfg)
     for sc in cfg.experiment.scenarios:  # bad starts and goals fail before any work
         setup_for(cfg, sc, cfg.experiment.first_seed)
@@ -186,6 +212,7 @@ def run_replay(cfg: FippConfig, session_path: str | Path, out: str | Path,
     e = dataclasses.replace(cfg.experiment, scenarios=(name,), seeds=cfg.experiment.replay_queries, reactive=False)
     rcfg = dataclasses.replace(cfg, experiment=e)
     rec = load_recorded(str(session_path), name)
+    check_sizes(rcfg, rec.area, crowd=False)
     queries = draw_queries(rec, rcfg)
     specs = [EpisodeSpec(name, pl, q.seed) for pl in e.planners for q in queries]
     by_seed = {q.seed: q for q in queries}

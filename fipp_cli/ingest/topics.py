@@ -1,16 +1,30 @@
-"""Which topics fipp uses as people tracks and as point clouds, and why."""
+"""Which topics fipp uses as people tracks and as point clouds, and why.
+
+A topic named by a setting (``--tracks-topic``, ``--cloud-topic``, ``--scan-topic`` or their
+``ingest.*_topic`` keys) that the recording lacks, or whose type fipp cannot read, is a
+:class:`~fipp_cli.config.SettingError` naming the recording, the setting and the nearest
+topics (``did you mean /velodyne_points?``), so that the CLI can name the option typed.
+"""
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+from .. import notices
+from ..config import SettingError
 from ..errors import UsageError
 from ..recordings.base import TopicInfo
 from ..recordings.messages import LASERSCAN_TYPES, POINTCLOUD_TYPES, is_track_type
 
 _TRACK_PREFERENCE = ("hdl_people_tracking", "hdl_people_tracking_msgs", "spencer_tracking_msgs", "people_msgs")
+
+
+class TopicError(SettingError, UsageError):
+    """A topic setting names no topic of the recording, or one of a type fipp cannot read (exit 2)."""
 
 
 @dataclass(frozen=True)
@@ -34,10 +48,10 @@ def _pick(cands: list[TopicInfo], kind: str, score: Callable[[TopicInfo], Any]) 
     return TopicChoice(best.name, best.msgtype, f"{best.msgtype}: {why}")
 
 
-def choose_tracks(topics: list[TopicInfo], override: str | None) -> TopicChoice:
+def choose_tracks(topics: list[TopicInfo], override: str | None, path: str | Path | None = None) -> TopicChoice:
     """The people-track topic: the named one, else auto-detected by message type."""
     if override:
-        return _named(topics, override, "tracks", is_track_type)
+        return _named(topics, override, "tracks", is_track_type, "ingest.tracks_topic", path)
     cands = [t for t in topics if is_track_type(t.msgtype)]
 
     def score(t: TopicInfo) -> tuple[bool, int, int, str]:
@@ -49,28 +63,43 @@ def choose_tracks(topics: list[TopicInfo], override: str | None) -> TopicChoice:
     return _pick(cands, "people-track", score)
 
 
-def choose_cloud(topics: list[TopicInfo], override: str | None) -> TopicChoice:
+def choose_cloud(topics: list[TopicInfo], override: str | None, path: str | Path | None = None) -> TopicChoice:
     """The point-cloud topic: the named one, else the PointCloud2 topic with most messages."""
     if override:
-        return _named(topics, override, "point cloud", lambda m: m in POINTCLOUD_TYPES)
+        return _named(topics, override, "point cloud", lambda m: m in POINTCLOUD_TYPES, "ingest.cloud_topic", path)
     cands = [t for t in topics if t.msgtype in POINTCLOUD_TYPES]
     return _pick(cands, "sensor_msgs/msg/PointCloud2", lambda t: (-t.count, t.name))
 
 
-def _named(topics: list[TopicInfo], name: str, kind: str, ok: Callable[[str], bool]) -> TopicChoice:
+def _named(topics: list[TopicInfo], name: str, kind: str, ok: Callable[[str], bool], setting: str,
+           path: str | Path | None) -> TopicChoice:
+    """The topic a setting names, or a refusal naming the recording, the setting and the near matches."""
+    where = path if path is not None else notices.current_input()
     by = {t.name: t for t in topics}
+    fitting = sorted(t.name for t in topics if ok(t.msgtype))
+    listing = f"{kind} topics: {', '.join(fitting)}" if fitting else f"the recording has no {kind} topic"
     if name not in by:
-        raise UsageError(f"no topic {name!r} in the recording; topics: {', '.join(sorted(by)) or 'none'}")
+        near = _near(name, fitting) or _near(name, sorted(by))
+        hint = f"; did you mean {' or '.join(near)}?" if near else ""
+        detail = f"no such topic{hint} ({listing})"
+        raise TopicError(setting, detail, where, name, f"{setting} {name!r}: {detail}")
     t = by[name]
     if not ok(t.msgtype):
-        raise UsageError(f"topic {name!r} is {t.msgtype}, not a {kind} type fipp reads")
+        detail = f"is {t.msgtype}, not a {kind} type fipp reads ({listing})"
+        raise TopicError(setting, detail, where, name, f"{setting} {name!r}: {detail}")
     return TopicChoice(t.name, t.msgtype, f"{t.msgtype}: named on the command line")
 
 
-def choose_scan(topics: list[TopicInfo], override: str | None) -> TopicChoice:
+def _near(name: str, names: list[str]) -> list[str]:
+    """Up to two topics spelled like ``name`` (a missing leading slash first)."""
+    slashed = [n for n in names if n.strip("/") == name.strip("/")]
+    return (slashed or difflib.get_close_matches(name, names, n=2, cutoff=0.6))[:2]
+
+
+def choose_scan(topics: list[TopicInfo], override: str | None, path: str | Path | None = None) -> TopicChoice:
     """The 2D laser topic: the named one, else the LaserScan topic with most messages."""
     if override:
-        return _named(topics, override, "laser scan", lambda m: m in LASERSCAN_TYPES)
+        return _named(topics, override, "laser scan", lambda m: m in LASERSCAN_TYPES, "ingest.scan_topic", path)
     cands = [t for t in topics if t.msgtype in LASERSCAN_TYPES]
     return _pick(cands, "sensor_msgs/msg/LaserScan", lambda t: (-t.count, t.name))
 
@@ -92,25 +121,26 @@ class TrackerChoice:
 
 
 def choose_tracker(topics: list[TopicInfo], tracker: str, tracks_topic: str | None, cloud_topic: str | None,
-                   scan_topic: str | None) -> TrackerChoice:
+                   scan_topic: str | None, path: str | Path | None = None) -> TrackerChoice:
     """Resolve ``--tracker``: auto = the recorded track topic when there is one (a named one, or one
-    that is not a simulator's ground truth), else the PointCloud2 topic, else a LaserScan topic."""
-    tracks = choose_tracks(topics, tracks_topic)
+    that is not a simulator's ground truth), else the PointCloud2 topic, else a LaserScan topic.
+    ``path`` (default: the CLI's current input) is the recording a refusal names."""
+    tracks = choose_tracks(topics, tracks_topic, path)
     if tracker == "topic":
         return TrackerChoice("topic", tracks, None, "tracker output (--tracker topic)")
     if tracker == "clouds":
-        cloud = choose_cloud(topics, cloud_topic)
+        cloud = choose_cloud(topics, cloud_topic, path)
         return TrackerChoice("clouds", tracks, cloud, "people detected in point clouds (--tracker clouds)")
     if tracker == "scan":
-        scan = choose_scan(topics, scan_topic)
+        scan = choose_scan(topics, scan_topic, path)
         return TrackerChoice("scan", tracks, scan, "people detected in 2D laser scans (--tracker scan)")
     if tracks.topic is not None and (tracks_topic or not is_ground_truth(tracks.topic)):
         return TrackerChoice("topic", tracks, None, "tracker output: the recording has a people-track topic")
     gt = " (only a ground-truth track topic, which is not tracker output)" if tracks.topic else ""
-    cloud = choose_cloud(topics, cloud_topic)
+    cloud = choose_cloud(topics, cloud_topic, path)
     if cloud.topic is not None:
         return TrackerChoice("clouds", tracks, cloud, f"people detected in point clouds: no tracker output{gt}")
-    scan = choose_scan(topics, scan_topic)
+    scan = choose_scan(topics, scan_topic, path)
     if scan.topic is not None:
         return TrackerChoice("scan", tracks, scan, f"people detected in 2D laser scans: no tracker output "
                                                    f"and no point clouds{gt}")

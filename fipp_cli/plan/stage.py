@@ -6,6 +6,7 @@ its flow-unaware baseline and the report's comparison planners; write ``plan.*``
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -204,8 +205,12 @@ def busiest_time(field: FlowField) -> float:
     return float(field.times[k])
 
 
-def sweep_times(field: FlowField, sweep: str | float) -> list[float]:
-    """Frame times of a sweep: ``all`` = 12 frames evenly spread over the field, or every ``step`` s."""
+def sweep_times(field: FlowField, sweep: str | float, limit: int | None = None) -> list[float]:
+    """Frame times of a sweep: ``all`` = 12 frames evenly spread over the field, or every ``step`` s.
+
+    ``limit`` (``plan.max_sweep_times``) guards the number of times a step asks for before any
+    is made: ``every:1e-9`` over a minute would be 6e10 of them.
+    """
     t = np.asarray(field.times, dtype=np.float64)
     if isinstance(sweep, str):
         if sweep != "all":
@@ -213,9 +218,18 @@ def sweep_times(field: FlowField, sweep: str | float) -> list[float]:
         idx = np.unique(np.linspace(0, len(t) - 1, min(12, len(t))).round().astype(np.int64))
         return [float(t[i]) for i in idx]
     if not (np.isfinite(sweep) and sweep > 0):
-        raise UsageError(f"the time step must be > 0 s, got {sweep}")
+        raise UsageError(f"--time every:{sweep:g}: the step must be a finite number of seconds > 0")
+    span = float(t[-1] - t[0]) if len(t) else 0.0
+    wanted = math.floor(span / float(sweep) + 1e-9) + 1
+    if limit is not None and wanted > limit:
+        least = span / max(limit - 1, 1)
+        raise UsageError(f"--time every:{sweep:g}: {wanted:.4g} plan times over the field's {span:.3f} s, more "
+                         f"than plan.max_sweep_times = {limit}; use a step of at least {least:.4g} s")
+    if len(t) == 1:
+        return [float(t[0])]
     want = np.arange(t[0], t[-1] + 1e-9, float(sweep))
-    idx = np.unique(np.abs(t[None, :] - want[:, None]).argmin(axis=1))
+    pos = np.clip(np.searchsorted(t, want), 1, len(t) - 1)  # the nearest frame is one of its two neighbours
+    idx = np.unique(np.where(want - t[pos - 1] <= t[pos] - want, pos - 1, pos))  # a tie: the earlier, as argmin
     return [float(t[i]) for i in idx]
 
 
@@ -223,7 +237,7 @@ def time_sweep(field: FlowField, query: Query, cfg: FippConfig, vis: VisibilityM
                sweep: str | float, where: str) -> list[dict[str, Any]]:
     """The query planned (``plan.planner`` and flow-unaware A*) on each frame of the sweep."""
     rows = []
-    for t in sweep_times(field, sweep):
+    for t in sweep_times(field, sweep, cfg.plan.max_sweep_times):
         problem = build_problem(field, query.start, query.goal, cfg.plan, t, vis, where=where)
         main = plan_through_time(field, problem, cfg, peds) if cfg.plan.through_time else plan(
             problem, cfg.plan, None, None, peds)

@@ -58,7 +58,7 @@ def test_ingest_json(tmp_path: Path) -> None:
 @pytest.mark.parametrize("args, needle", [
     (["info", "/no/such.bag"], "no such file"),
     (["ingest", "DATA/zara01_head.txt", "-o", "OUT"], "--dt"),
-    (["ingest", "DATA/zara01_head.txt", "-o", "OUT", "--dt", "-1"], "dt_s must be > 0"),
+    (["ingest", "DATA/zara01_head.txt", "-o", "OUT", "--dt", "-1"], "--dt -1: must be > 0"),
 ])
 def test_bad_input_is_one_line_exit_2(tmp_path: Path, args: list[str], needle: str) -> None:
     args = [a.replace("DATA", str(DATA)).replace("OUT", str(tmp_path / "s")) for a in args]

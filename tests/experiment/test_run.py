@@ -80,7 +80,7 @@ def test_one_or_two_workers_give_the_same_experiment(tmp_path: Path) -> None:
     [
         (["--scenario", "mall"], "mall"),
         (["--planner", "fipp,teleport"], "teleport"),
-        (["--seeds", "0"], "seeds must be >= 1"),
+        (["--seeds", "0"], "--seeds 0: must be >= 1"),
         (["--start", "99,0", "--goal", "0,0"], "start (99, 0) m is not inside"),
     ],
 )

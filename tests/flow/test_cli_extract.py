@@ -48,7 +48,7 @@ def test_extract_table_ingests_first_and_draws(tmp_path: Path) -> None:
 
 def test_bad_option_is_exit_2(zara_session) -> None:
     res = CliRunner().invoke(cli, ["extract", str(zara_session.path), "--radius", "-1"])
-    assert_one_line_error(res, 2, "config.extract", "radius_m must be > 0")
+    assert_one_line_error(res, 2, "--radius -1", "must be > 0", "extract.radius_m")
     assert not (zara_session.path / "flow.npz").exists()  # refused before any work
 
 

@@ -177,7 +177,7 @@ def test_cli_json_summary_and_errors(tmp_path: Path) -> None:
         (["-o", str(tmp_path / "w.bag"), "--format", "ros2"], "does not fit"),
         (["-o", str(tmp_path / "z.bag"), "--scenario", "replay", "--trajectories", str(tmp_path / "nope.txt"),
           "--table-format", "eth-ucy", "--dt", "0.4"], "nope.txt"),
-        (["-o", str(tmp_path / "p.bag"), "--pedestrians", "0"], "pedestrians must be >= 1"),
+        (["-o", str(tmp_path / "p.bag"), "--pedestrians", "0"], "--pedestrians 0: must be >= 1"),
         (["-o", str(tmp_path / "q.bag"), "--scenario", "replay", "--pedestrians", "30"], "does not apply"),
         (["-o", str(tmp_path / "s.bag"), "--dt", "0.4"], "replay only"),
     ]

@@ -60,7 +60,7 @@ def test_bad_input_exits_2(tmp_path: Path) -> None:
     out = tmp_path / "s"
     res = CliRunner().invoke(cli, ["validate", str(DATA / "zara01_head.txt"), "--dt", "0.4", "-o",
                                    str(out), "--threshold", "-1"])
-    assert_one_line_error(res, 2, "config.validate", "threshold_m must be > 0")
+    assert_one_line_error(res, 2, "--threshold -1", "must be > 0", "validate.threshold_m")
     assert not out.exists()  # refused before ingesting anything
 
 
