@@ -9,7 +9,10 @@ anything else must carry ``schema_version`` 2.
 
 Each stage has one :class:`StageRecord` under ``stages``: the hashes of what it read and of
 the settings it depends on, the hashes of the files it wrote, its run time, the error when
-it could not run, and its own ``summary`` (the numbers the report shows).
+it could not run, its own ``summary`` (the numbers the report shows) and ``summary_hash``
+(``summary_digest`` of the summary, for ingest with the session sections it wrote), so that an
+edited number is caught as an edited file is; a NaN or infinite number in a summary is refused
+naming its key (fipp writes an undefined number as null).
 """
 
 from __future__ import annotations
@@ -261,6 +264,9 @@ class StageRecord:
     seconds: float | None = None
     error: str | None = None
     summary: dict[str, Any] = field(default_factory=dict)
+    #: ``summary_digest`` of the summary (for ingest, also of the session sections it wrote); None in a
+    #: record written before summaries were hashed (the runner treats it as stale)
+    summary_hash: str | None = None
 
     @classmethod
     def from_node(cls, n: _Node) -> StageRecord:
@@ -269,8 +275,10 @@ class StageRecord:
             if digest is not None and not isinstance(digest, str):
                 raise SchemaError(f"{n.where}.outputs.{name}: expected a hash string or null, got {_kind(digest)}",
                                   n.path)
+        summary = n.obj_dict("summary")
+        _check_finite(summary, f"{n.where}.summary", n.path)
         return cls(n.req_str("inputs_hash"), n.req_str("config_hash"), outs, n.number("seconds", True),
-                   n.text("error", True), n.obj_dict("summary"))
+                   n.text("error", True), summary, n.text("summary_hash", True))
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"inputs_hash": self.inputs_hash, "config_hash": self.config_hash,
@@ -281,7 +289,51 @@ class StageRecord:
             out["error"] = self.error
         if self.summary:
             out["summary"] = self.summary
+        if self.summary_hash is not None:
+            out["summary_hash"] = self.summary_hash
         return out
+
+
+def _check_finite(obj: Any, where: str, path: str) -> None:
+    """Refuse a NaN or infinite number anywhere in ``obj`` (fipp never writes one: an undefined value
+    is null), naming its key; iterative, so any depth the JSON parser accepted is fine."""
+    stack: list[tuple[Any, str]] = [(obj, where)]
+    while stack:
+        value, at = stack.pop()
+        if isinstance(value, float) and not math.isfinite(value):
+            stage = at.split(".")[1] if at.startswith("stages.") else "its"
+            raise SchemaError(f"{at}: {value} is no value fipp writes (an undefined number is null): session.json "
+                              f"was edited; run the {stage} stage again", path)
+        if isinstance(value, Mapping):
+            stack.extend((v, f"{at}.{k}") for k, v in value.items())
+        elif isinstance(value, list):
+            stack.extend((v, f"{at}[{i}]") for i, v in enumerate(value))
+
+
+def as_json(obj: Any) -> Any:
+    """``obj`` as session.json gives it back (numpy scalars and arrays as numbers and lists, paths and
+    other objects as text, keys as strings, tuples as lists): what a record holds and its hash covers."""
+    import json
+
+    def plain(o: Any) -> Any:  # as session.write_json_atomic writes them
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        return str(o)
+
+    return json.loads(json.dumps(obj, default=plain))
+
+
+def summary_digest(summary: Mapping[str, Any], sections: Mapping[str, Any] | None = None) -> str:
+    """16-hex-digit hash of a stage's summary as session.json holds it (``as_json``) and, for ingest, of
+    the session sections it wrote (``SessionInfo.ingest_sections``): what the report and the commands
+    echo is covered as the files are, so an edited number is caught (``pipeline/runner.py check_outputs``)."""
+    import hashlib
+    import json
+
+    blob = json.dumps([summary, sections], sort_keys=True, allow_nan=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -310,6 +362,19 @@ class SessionInfo:
         """The summary stage ``name`` recorded (empty when it never ran or failed)."""
         rec = self.stages.get(name)
         return dict(rec.summary) if rec is not None and rec.error is None else {}
+
+    def ingest_sections(self) -> dict[str, Any]:
+        """The sections ingest wrote (source, time, tracks, topics, cloud, ...: all but the stage
+        records and the schema version), as session.json holds them; hashed into ingest's record."""
+        return {k: v for k, v in self.to_json().items() if k not in ("stages", "schema_version")}
+
+    def summary_matches(self, name: str) -> bool | None:
+        """Whether stage ``name``'s summary (for ingest, with the session sections) still hashes as its
+        record says: None without a record or without a ``summary_hash`` (an older fipp wrote it)."""
+        rec = self.stages.get(name)
+        if rec is None or rec.summary_hash is None:
+            return None
+        return summary_digest(rec.summary, self.ingest_sections() if name == "ingest" else None) == rec.summary_hash
 
     def with_stage(self, name: str, record: StageRecord) -> SessionInfo:
         """A copy with stage ``name``'s record replaced."""

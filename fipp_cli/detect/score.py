@@ -32,8 +32,9 @@ class TrackScores:
     precision: float
     recall: float
 
-    def to_dict(self) -> dict[str, float | int]:
-        return asdict(self)
+    def to_dict(self) -> dict[str, float | int | None]:
+        """The scores for JSON: an undefined one (NaN, e.g. MOTP when no pair matched) is null."""
+        return {k: None if isinstance(v, float) and not np.isfinite(v) else v for k, v in asdict(self).items()}
 
 
 def _check(df: pd.DataFrame, name: str) -> None:

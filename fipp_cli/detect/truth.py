@@ -63,11 +63,21 @@ def truth_from_recording(path: str | Path, fixed_frame: str, topic: str | None =
         rows.append(pd.DataFrame({"t": b.stamp_ns / 1e9, "id": b.ids, "x": xy[:, 0], "y": xy[:, 1]}))
     if not rows:
         raise BadInputError(f"ground-truth topic {topic} holds no positions", path)
-    return pd.concat(rows, ignore_index=True), topic
+    truth = pd.concat(rows, ignore_index=True)
+    check_unique_per_stamp(truth, f"ground-truth topic {topic}", path)
+    return truth, topic
+
+
+#: m: a truth coordinate beyond this is no place in any fixed frame (UTM northings stay below 1e7 m)
+MAX_ABS_COORD_M = 1e8
+
+#: s: a truth stamp beyond this is no clock fipp reads (nanoseconds since 1970 stay below 1e10 s)
+MAX_ABS_TIME_S = 1e11
 
 
 def truth_from_csv(path: str | Path) -> pd.DataFrame:
-    """A truth table ``t,id,x,y`` from CSV (checked: the columns, finite numbers)."""
+    """A truth table ``t,id,x,y`` from CSV, checked: the columns, rows, finite and plausible numbers,
+    integer ids (strings are mapped to integers), one row per (stamp, id)."""
     path = Path(path)
     try:
         df = pd.read_csv(path)
@@ -76,12 +86,63 @@ def truth_from_csv(path: str | Path) -> pd.DataFrame:
     missing = [c for c in TRUTH_COLUMNS if c not in df.columns]
     if missing:
         raise BadInputError(f"truth table lacks column(s) {', '.join(missing)} (wants t,id,x,y)", path)
-    out = df[list(TRUTH_COLUMNS)].apply(pd.to_numeric, errors="coerce")
-    bad = ~np.isfinite(out.to_numpy(np.float64)).all(axis=1)
+    if not len(df):
+        raise BadInputError("truth table holds no rows (only its header): nothing to score against", path)
+    out = df[["t", "x", "y"]].apply(pd.to_numeric, errors="coerce")
+    out.insert(1, "id", _truth_ids(df["id"], path))
+    bad = ~np.isfinite(out[["t", "x", "y"]].to_numpy(np.float64)).all(axis=1)
     if bad.any():
         raise BadInputError(f"truth table has {int(bad.sum())} row(s) with a missing or non-numeric value "
-                            f"(first: row {int(np.flatnonzero(bad)[0]) + 2})", path)
-    return out.astype({"id": np.int64})
+                            f"(first: line {int(np.flatnonzero(bad)[0]) + 2})", path)
+    for col, limit, unit in (("x", MAX_ABS_COORD_M, "m"), ("y", MAX_ABS_COORD_M, "m"), ("t", MAX_ABS_TIME_S, "s")):
+        far = np.abs(out[col].to_numpy(np.float64)) > limit
+        if far.any():
+            i = int(np.flatnonzero(far)[0])
+            raise BadInputError(f"truth table has {int(far.sum())} row(s) with |{col}| beyond {limit:g} {unit} "
+                                f"(first: line {i + 2}, {col} = {out[col].iloc[i]:g})", path)
+    check_unique_per_stamp(out, "truth table", path)
+    return out
+
+
+def _truth_ids(ids: pd.Series, path: Path) -> np.ndarray:
+    """The ids as int64: integers (exactly, within int64), or any strings mapped to integers in order
+    of first appearance (an id only has to tell people apart)."""
+    numeric = pd.to_numeric(ids, errors="coerce")
+    if numeric.isna().any():
+        if ids.isna().any():
+            first = int(np.flatnonzero(ids.isna().to_numpy())[0])
+            raise BadInputError(f"truth table has {int(ids.isna().sum())} row(s) without an id "
+                                f"(first: line {first + 2})", path)
+        codes, _ = pd.factorize(ids.astype(str))
+        return np.asarray(codes, dtype=np.int64)
+    if pd.api.types.is_integer_dtype(numeric.dtype):
+        ints: np.ndarray = numeric.to_numpy(np.int64)
+        return ints
+    v: np.ndarray = numeric.to_numpy(np.float64)
+    bad = ~np.isfinite(v) | (v != np.round(v)) | (np.abs(v) > 2.0**53)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise BadInputError(f"truth table has {int(bad.sum())} id(s) that are not integers within +-2**53 "
+                            f"(first: line {i + 2}, id = {v[i]:g}); use integer or string ids", path)
+    return v.astype(np.int64)
+
+
+def check_unique_per_stamp(table: pd.DataFrame, what: str, path: str | Path | None) -> None:
+    """Refuse a table where one id appears twice at one stamp (to 1 us, as scores match frames): each
+    person is one position per frame, and a doubled truth would count people twice (IDF1 above 1)."""
+    key = np.round(table["t"].to_numpy(np.float64) * 1e6)
+    ids = table["id"].to_numpy(np.int64)
+    order = np.lexsort((ids, key))
+    same = (np.diff(key[order]) == 0) & (np.diff(ids[order]) == 0)
+    if not same.any():
+        return
+    dup = np.zeros(len(table), dtype=bool)
+    dup[order[1:][same]] = True  # the later row of each equal pair (lexsort is stable: rows in file order)
+    i = int(np.flatnonzero(dup)[0])
+    where = f"line {i + 2}, " if what == "truth table" else f"row {i}, " if what.endswith(".parquet") else ""
+    raise BadInputError(f"{what} has {int(dup.sum())} row(s) repeating an id at a stamp (first: {where}"
+                        f"t = {table['t'].iloc[i]:.6f} s, id {int(ids[i])}); one position per person and stamp",
+                        path)
 
 
 def within_range(truth: pd.DataFrame, poses: pd.DataFrame | None, max_range_m: float) -> pd.DataFrame:

@@ -22,13 +22,14 @@ from .. import layout
 from ..config import FippConfig
 from ..config.extract import ExtractConfig
 from ..errors import BadInputError, UsageError
+from ..notices import warn
 from ..schema import VisibilityMap
 from ..session import Session
 from ..tracks import Tracks, finite_difference_velocities
 from .field import FlowField
-from .grid import Grid
+from .grid import Grid, check_cell_size
 from .models import MODELS, neighbours
-from .store import FlowWriter
+from .store import MAX_FLOW_SPEED_MPS, FlowWriter
 
 Progress = Callable[[int, int], None]
 
@@ -58,7 +59,8 @@ def grid_for(tracks: Tracks, cfg: ExtractConfig, visibility: VisibilityMap | Non
             raise BadInputError("no tracked positions to lay a flow grid over", layout.TRACKS)
         m = cfg.margin_m
         box = (xy[:, 0].min() - m, xy[:, 0].max() + m, xy[:, 1].min() - m, xy[:, 1].max() + m)
-    grid = Grid.covering(*box, cfg.resolution_m)
+    check_cell_size(box, cfg.resolution_m, "extract.resolution_m")  # 1e308: one cell over all, no field
+    grid = Grid.covering(*box, cfg.resolution_m, local=True)  # the same cells for an area moved by kilometres
     if grid.nx * grid.ny > cfg.max_cells:
         raise UsageError(
             f"a {cfg.resolution_m} m grid over {box[1] - box[0]:.0f} x {box[3] - box[2]:.0f} m has "
@@ -193,6 +195,7 @@ def _compute_field(
     k_out = 0
     total = hi - lo
     hold = cfg.empty_cells == "hold"
+    capped: list[tuple[float, int, float]] = []  # (stamp, cells capped, peak speed) of the frames the model diverged
 
     def emit_until(t_limit: float) -> None:
         nonlocal k_out
@@ -213,6 +216,8 @@ def _compute_field(
         a, b = bounds[s], bounds[s + 1]
         nb = neighbours(grid, pos_all[a:b], vel_all[a:b], cfg.radius_m)
         res = model(nb, cfg)
+        if res.capped:
+            capped.append((float(ts), res.capped, res.peak_mps))
         in_view = view.mask(ts)
         if res.everywhere or not hold:  # every visible cell is fresh, 0 unless touched
             last_u[in_view] = 0.0
@@ -226,7 +231,10 @@ def _compute_field(
         if progress is not None:
             progress(j + 1, total)
     emit_until(np.inf)
-    meta = {"model": cfg.model, "extract": _section(cfg), "frames_processed": total}
+    meta: dict[str, Any] = {"model": cfg.model, "extract": _section(cfg), "frames_processed": total}
+    if capped:
+        meta["capped"] = {"frames": len(capped), "cells": sum(c for _, c, _ in capped), "first_t": capped[0][0],
+                          "peak_mps": max(p for _, _, p in capped), "bound_mps": MAX_FLOW_SPEED_MPS}
     return _finish(writer, grid, out_t, (U, V, K), cfg.model, meta)
 
 
@@ -317,7 +325,21 @@ def extract(session: Session, cfg: FippConfig, progress: Progress | None = None,
     field = compute_field(tracks, grid, cfg.extract, vis, progress=progress, writer=writer)
     if writer is None:
         field.meta.update(provenance())
+    capped = field.meta.get("capped")
+    if capped:
+        warn(divergence_notice(cfg.extract.model, capped, int(field.meta.get("frames_processed", 0))),
+             dest if dest is not None else session.file(layout.TRACKS))
     return field
+
+
+def divergence_notice(model: str, capped: dict[str, Any], frames: int) -> str:
+    """One line: the model diverged (in how many frames, from when, how fast), what was done, what to do."""
+    advice = ("the printed equation is a force read as m/s and is no usable field on a real crowd "
+              "(docs/flow-model.md); --model langevin (the default) or kernel gives one" if model == "paper" else
+              "lower extract.max_speed_mps / extract.force_gain_s, or use --model kernel")
+    return (f"the {model} model diverged in {capped['frames']} of {frames} frames (first at t = "
+            f"{capped['first_t']:.2f} s; up to {capped['peak_mps']:.3g} m/s in {capped['cells']} cells): capped at "
+            f"{capped['bound_mps']:g} m/s, keeping the direction; {advice}")
 
 
 def write_flow(session: Session, field: FlowField) -> None:

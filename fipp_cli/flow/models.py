@@ -11,7 +11,10 @@ every per-cell sum is one ``np.bincount`` over the cells that have a neighbour a
 Each model returns a ``CellValues``: the touched cells (flat indices), their velocity
 (m, 2) float64 m/s (for ``paper``, the force as printed, read as a velocity), and whether
 the untouched cells also count as estimated (with 0: the paper applies its equation at
-every cell). Outputs are always finite.
+every cell). Outputs are always finite and never faster than ``MAX_FLOW_SPEED_MPS`` (what a
+stored field may hold): a faster cell is capped to it, keeping its direction, and counted
+(``CellValues.capped``, ``peak_mps``), so that the extractor can say the model diverged
+(the printed equation does on real crowds: docs/flow-model.md).
 """
 
 from __future__ import annotations
@@ -23,10 +26,11 @@ import numpy as np
 
 from ..config.extract import ExtractConfig
 from .grid import Grid
+from .store import MAX_FLOW_SPEED_MPS
 
 #: speeds below this (m/s) count as zero when dividing by an average velocity
 V_EPS = 1e-6
-#: hard bound on any output component (m/s) so float32 storage never overflows
+#: hard bound on any input velocity component (m/s) so products stay finite
 OUT_BOUND = 1e6
 
 
@@ -133,6 +137,8 @@ class CellValues:
     cells: np.ndarray
     vel: np.ndarray
     everywhere: bool = False
+    capped: int = 0  # cells whose speed was beyond MAX_FLOW_SPEED_MPS (capped to it)
+    peak_mps: float = 0.0  # the fastest speed the model gave, before the cap
 
     def dense(self, ncells: int) -> tuple[np.ndarray, np.ndarray]:
         """(vel (ncells, 2), support (ncells,)) on the whole grid."""
@@ -170,15 +176,37 @@ def _friction(nb: Neighbours, others: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def _finish(vel: np.ndarray) -> np.ndarray:
-    vel = np.nan_to_num(vel, nan=0.0, posinf=OUT_BOUND, neginf=-OUT_BOUND)
-    result: np.ndarray = np.clip(vel, -OUT_BOUND, OUT_BOUND)
-    return result
+    """Finite velocities no faster than ``MAX_FLOW_SPEED_MPS`` (see ``_bounded``)."""
+    return _bounded(vel)[0]
+
+
+def _bounded(vel: np.ndarray) -> tuple[np.ndarray, int, float]:
+    """(velocities (m, 2), cells capped, peak speed): non-finite components made finite, speeds beyond
+    ``MAX_FLOW_SPEED_MPS`` scaled down to it (direction kept), so a stored field always loads."""
+    vel = np.clip(np.nan_to_num(vel, nan=0.0, posinf=OUT_BOUND, neginf=-OUT_BOUND), -OUT_BOUND, OUT_BOUND)
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    over = speed > MAX_FLOW_SPEED_MPS
+    if not over.any():
+        return vel, 0, float(speed.max(initial=0.0))
+    vel = vel * _scale_to(speed, over, MAX_FLOW_SPEED_MPS)[:, None]
+    return vel, int(np.count_nonzero(over)), float(speed.max())
+
+
+def _values(cells: np.ndarray, vel: np.ndarray, everywhere: bool = False) -> CellValues:
+    out, capped, peak = _bounded(vel)
+    return CellValues(cells, out, everywhere, capped, peak)
+
+
+def _scale_to(speed: np.ndarray, over: np.ndarray, vmax: float) -> np.ndarray:
+    """``vmax / speed`` where ``over``, else 1; never divides elsewhere (a subnormal speed would overflow)."""
+    scale = np.ones_like(speed)
+    np.divide(vmax, speed, out=scale, where=over)
+    return scale
 
 
 def _cap_speed(vel: np.ndarray, vmax: float) -> np.ndarray:
     s = np.hypot(vel[:, 0], vel[:, 1])
-    scale = np.where(s > vmax, vmax / np.where(s > 0, s, 1.0), 1.0)
-    return vel * scale[:, None]
+    return vel * _scale_to(s, s > vmax, vmax)[:, None]
 
 
 def paper(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
@@ -201,7 +229,7 @@ def paper(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     s_avg = float(np.hypot(*v_avg))
     alpha = np.hypot(v_rel[:, 0], v_rel[:, 1]) / s_avg if s_avg > V_EPS else np.zeros(len(nb.cells))
     force = (cfg.xi - mu + alpha)[:, None] * v_own - alpha[:, None] * v_rel
-    return CellValues(nb.cells, _finish(force), everywhere=True)
+    return _values(nb.cells, force, everywhere=True)
 
 
 def _kernel_weights(nb: Neighbours, cfg: ExtractConfig) -> np.ndarray:
@@ -239,8 +267,7 @@ def kernel(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     wsum = _sum(nb, w)
     support = wsum > 0
     vel = _sum2(nb, w) / np.where(support, wsum, 1.0)[:, None]
-    vel = _finish(_cap_speed(vel, cfg.max_speed_mps))
-    return CellValues(nb.cells[support], vel[support])
+    return _values(nb.cells[support], _cap_speed(vel, cfg.max_speed_mps)[support])
 
 
 def langevin(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
@@ -277,8 +304,8 @@ def langevin(nb: Neighbours, cfg: ExtractConfig) -> CellValues:
     else:
         alpha = np.zeros(len(nb.cells))
     force = (cfg.xi - mu + alpha)[:, None] * v_cell - alpha[:, None] * v_rel
-    vel = _finish(_cap_speed(v_cell + cfg.force_gain_s * force, cfg.max_speed_mps))
-    return CellValues(nb.cells[support], vel[support])
+    vel = _cap_speed(v_cell + cfg.force_gain_s * force, cfg.max_speed_mps)
+    return _values(nb.cells[support], vel[support])
 
 
 MODELS = {"paper": paper, "langevin": langevin, "kernel": kernel}

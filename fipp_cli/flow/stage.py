@@ -31,6 +31,7 @@ def flow_summary(field: FlowField, radius_m: float) -> dict[str, Any]:
         "radius_m": radius_m,
         "known_share": round(field.known_share(), 4) if len(field.times) else 0.0,
         "config": field.meta.get("extract", {}),
+        **({"capped": field.meta["capped"]} if field.meta.get("capped") else {}),  # the model diverged (warned)
     }
 
 

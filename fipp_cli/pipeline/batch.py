@@ -24,34 +24,64 @@ from .runner import RunResult, StageBars, StageEvents
 
 _GLOB_CHARS = set("*?[")
 
+#: file name endings of recordings and tables: a folder's entry so named is an input even when its
+#: content does not sniff (a damaged one fails with its cause instead of vanishing from the batch)
+RECORDING_SUFFIXES = frozenset({".bag", ".mcap", ".db3", ".txt", ".csv", ".tsv"})
 
-def _is_recording(p: Path) -> bool:
+
+def _is_recording(p: Path, fmt: str | None = None) -> bool:
     from ..recordings.registry import detect_format
 
     if p.is_dir() and (p / layout.SESSION).is_file():
         return True
     try:
-        detect_format(p)
+        detect_format(p, fmt)
         return True
     except FippError:
         return False
 
 
-def expand_inputs(args: tuple[str, ...]) -> tuple[list[Path], bool]:
+def _folder_inputs(folder: Path, fmt: str | None) -> list[Path]:
+    """The recordings of a folder: entries that sniff as one (or are a session), and files named like one
+    (``RECORDING_SUFFIXES``) whatever their content; every other entry is skipped with one warning
+    naming them, never silently."""
+    from ..notices import warn
+
+    hits: list[Path] = []
+    skipped: list[str] = []
+    for c in sorted(folder.iterdir()):
+        if c.name.startswith("."):
+            continue
+        if _is_recording(c, fmt) or (c.is_file() and c.suffix.lower() in RECORDING_SUFFIXES):
+            hits.append(c)
+        else:
+            skipped.append(c.name + ("/" if c.is_dir() else ""))
+    if hits and skipped:
+        shown = ", ".join(skipped[:5]) + (f" and {len(skipped) - 5} more" if len(skipped) > 5 else "")
+        warn(f"skipped {len(skipped)} entr{'y' if len(skipped) == 1 else 'ies'} that are not recordings "
+             f"(bag, MCAP, ROS2 bag folder, table or session): {shown}; name a file to run it anyway", folder)
+    return hits
+
+
+def expand_inputs(args: tuple[str, ...], fmt: str | None = None) -> tuple[list[Path], bool]:
     """The recordings named by ``args`` (files, ROS2 bag folders, sessions, folders of them, globs),
-    and whether they form a batch (several, or a folder/glob expanded) rather than one recording."""
+    and whether they form a batch (several, or a folder/glob expanded) rather than one recording.
+
+    Every path a glob matches is an input, recognised or not: one that is no recording fails with its
+    cause and is listed with the others (a damaged table never silently drops out of the batch). A
+    folder's entries are its recordings and the files named like one (``_folder_inputs``)."""
     found: list[Path] = []
     batch = len(args) > 1
     for a in args:
         p = Path(a)
         if not p.exists() and _GLOB_CHARS & set(a):
-            hits = [h for h in (Path(h) for h in sorted(glob.glob(a))) if _is_recording(h)]
+            hits = [Path(h) for h in sorted(glob.glob(a))]
             if not hits:
                 raise UsageError(f"no recording matches {a!r}")
             found += hits
             batch = True
-        elif p.is_dir() and not _is_recording(p):
-            hits = [c for c in sorted(p.iterdir()) if not c.name.startswith(".") and _is_recording(c)]
+        elif p.is_dir() and not _is_recording(p, fmt):
+            hits = _folder_inputs(p, fmt)
             if not hits:
                 raise BadInputError("folder holds no recording (bag, MCAP, ROS2 bag folder, table or session)", p)
             found += hits
@@ -89,7 +119,16 @@ class BatchResult:
     def summary(self) -> dict[str, Any]:
         """What ``fipp run --json`` prints."""
         return {"sessions": [r.summary() for r in self.results], "index": str(self.index) if self.index else None,
+                "recordings": self.outcomes(),
                 "failed": [{"recording": str(p), "error": str(e), "exit_code": e.exit_code} for p, e in self.failures]}
+
+    def outcomes(self) -> list[dict[str, Any]]:
+        """Every input of the batch in order, ``done`` or ``failed`` with its one-line causes."""
+        causes: dict[Path, list[str]] = {}
+        for p, e in self.failures:
+            causes.setdefault(p, []).append(str(e))
+        return [{"recording": str(p), "status": "failed" if p in causes else "done", "errors": causes.get(p, [])}
+                for p in self.recordings]
 
     def raise_for_failures(self, check: bool = False) -> None:
         """The exit status as an error: the failed recordings (exit 2), else, with ``check``, the
@@ -135,7 +174,13 @@ def run_batch(recordings: tuple[str, ...], out: str | Path | None, cfg: FippConf
         raise UsageError(f"--workers must be at least 1, not {workers}")
     if (start is None) != (goal is None):
         raise UsageError("give both --start and --goal, or neither (automatic query)")
-    paths, is_batch = expand_inputs(recordings)
+    paths, is_batch = expand_inputs(recordings, fmt)
+    if is_batch and out is not None:  # what this batch writes, matched by its own glob: not an input
+        own = Path(out).resolve()
+        ours = {own, own / layout.INDEX_HTML}
+        paths = [p for p in paths if p not in ours]
+        if not paths:
+            raise UsageError(f"no recording in {' '.join(recordings)} besides this run's own output {own}")
     if is_batch and out is None:
         raise UsageError("several recordings need -o OUT (one session folder per recording goes inside)")
     outs: list[Path | None] = ([Path(out) / n for n in session_names(paths)] if is_batch and out is not None
@@ -200,6 +245,7 @@ def write_index(out: Path, results: list[RunResult],
             except (OSError, ValueError):
                 doc = {}
         entries.append({"name": doc.get("recording", r.session.path.name), "report": r.session.file(layout.REPORT_HTML),
-                        "metrics": doc.get("metrics", {}), "labels": doc.get("labels", {})})
+                        "metrics": doc.get("metrics", {}), "labels": doc.get("labels", {}),
+                        "stage_errors": [f"{stage}: {e}" for stage, e in r.errors]})
     failed = entries[:len(entries) - len(results)]
     return write_index_html(entries[len(failed):] + failed, out / layout.INDEX_HTML)

@@ -17,7 +17,7 @@ from typing import Any
 from .. import layout, notices
 from ..config import FippConfig
 from ..errors import BadInputError, FippError
-from ..schema import StageRecord
+from ..schema import StageRecord, as_json, summary_digest
 from ..session import Session, file_hash, sweep_stale_temporaries
 from ..stages import Progress, Stage, StageContext, StageOutput, digest, plan_until, settings_hash, stage
 
@@ -132,11 +132,31 @@ def stage_hashes(session: Session, st: Stage, cfg: FippConfig, params: Any = Non
     return digest(files, upstream, params), conf
 
 
-def record_is_current(session: Session, rec: StageRecord | None, inputs_hash: str, config_hash: str) -> bool:
-    """The skip rule: same inputs and settings, no error, and every output on disk as recorded."""
+def record_is_current(session: Session, rec: StageRecord | None, inputs_hash: str, config_hash: str,
+                      name: str | None = None) -> bool:
+    """The skip rule: same inputs and settings, no error, every output on disk as recorded and (given
+    the stage's ``name``) its summary as recorded (a record without a summary hash is stale)."""
     if rec is None or rec.error is not None or rec.inputs_hash != inputs_hash or rec.config_hash != config_hash:
         return False
+    if name is not None and session.info.summary_matches(name) is not True:
+        return False
     return bool(rec.outputs) and all(_file_digest(session, n) == h for n, h in rec.outputs.items())
+
+
+def _summary_problem(session: Session, name: str) -> str | None:
+    """Why stage ``name``'s recorded summary cannot be taken as is: edited since it was recorded, or
+    recorded by an older fipp (no summary hash); None when it hashes as recorded."""
+    info = session.info
+    ok = info.summary_matches(name)
+    if ok:
+        return None
+    what = "summary or the sections ingest wrote (source, time, tracks, ...)" if name == "ingest" else "summary"
+    again = (f"fipp ingest {info.source.path} -o {session.path}" if name == "ingest"
+             else f"fipp {name} {session.path}")
+    if ok is False:
+        return (f"stages.{name}: its {what} changed since {name} recorded it (no longer hashes as its "
+                f"summary_hash); run '{again}' again")
+    return f"stages.{name}: its record predates summary hashes (an older fipp wrote it); run '{again}' again"
 
 
 def is_current(session: Session, name: str, cfg: FippConfig, params: Any = None) -> bool:
@@ -151,7 +171,7 @@ def is_current(session: Session, name: str, cfg: FippConfig, params: Any = None)
             return True  # the recording moved away: the session is all there is
         source_hash = file_hash(source)
     ins, conf = stage_hashes(session, st, cfg, params, source_hash)
-    return record_is_current(session, session.info.stage(name), ins, conf)
+    return record_is_current(session, session.info.stage(name), ins, conf, name)
 
 
 @contextlib.contextmanager
@@ -183,13 +203,14 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
     runs: list[StageRun] = []
     outputs: dict[str, StageOutput] = {}
     errors: list[tuple[str, FippError]] = []
-    todo = plan_until(until) if upstream else (stage(until),)
+    todo = plan_until(until) if upstream else (*_stale_upstream(session, until), stage(until))
+    warned: set[str] = set()  # legacy records warned about once per run
     for st in todo:
         t0 = time.perf_counter()
         emit(StageEvent(st.name, "start"))
         if st.name == "ingest" and source is None:  # a session given as is: its files as ingest wrote them
             if session.info.stage(st.name) is not None:  # (a session made by hand has no ingest record)
-                check_outputs(session, st.name)
+                check_outputs(session, st.name, warned)
             runs.append(StageRun(st.name, "skipped", 0.0, ()))
             emit(StageEvent(st.name, "done", "skipped"))
             continue
@@ -201,7 +222,10 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
         else:
             rec, source_hash = session.info.stage(st.name), None
         ins, conf = stage_hashes(session, st, cfg, p, source_hash)
-        if st.name not in force and record_is_current(session, rec, ins, conf):
+        if rec is not None and rec.error is None and session.info.summary_matches(st.name) is False:
+            notices.warn(f"stages.{st.name}: its summary changed since {st.name} recorded it; running {st.name} "
+                         "again", session.file(layout.SESSION))
+        if st.name not in force and record_is_current(session, rec, ins, conf, st.name):
             outs = tuple(rec.outputs) if rec is not None else ()
             runs.append(StageRun(st.name, "skipped", time.perf_counter() - t0, outs))
             emit(StageEvent(st.name, "done", "skipped", runs[-1].seconds, outs))
@@ -210,7 +234,7 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
             for name in plan_until(st.name)[:-1]:
                 rec_u = session.info.stage(name.name)
                 if rec_u is not None and rec_u.error is None:
-                    check_outputs(session, name.name)
+                    check_outputs(session, name.name, warned)
         ctx = StageContext(session, cfg, p, source=source if st.name == "ingest" else None,
                            fmt=fmt if st.name == "ingest" else None, shared=shared)
         before = _snapshot(session) if st.name != "ingest" else None
@@ -233,8 +257,10 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
         seconds = time.perf_counter() - t0
         if st.name == "ingest":  # the bytes ingest read, hashed while it read them
             ins, conf = stage_hashes(session, st, cfg, p, session.info.source.sha256_16)
+        summary = as_json(result.summary)  # as session.json gives it back: what the hash covers
+        sections = session.info.ingest_sections() if st.name == "ingest" else None
         record = StageRecord(ins, conf, {n: _file_digest(session, n) for n in result.outputs}, seconds, None,
-                             result.summary)
+                             summary, summary_digest(summary, sections))
         session.record_stage(st.name, record)
         outputs[st.name] = result
         runs.append(StageRun(st.name, "ran", seconds, result.outputs))
@@ -259,9 +285,26 @@ def _remove_new(session: Session, before: dict[str, tuple[int, int]]) -> None:
             (session.path / name).unlink(missing_ok=True)
 
 
-def check_outputs(session: Session, name: str) -> None:
+def _stale_upstream(session: Session, until: str) -> tuple[Stage, ...]:
+    """The upstream stages of ``until`` (ingest aside) whose successful record predates summary hashes:
+    run again before ``until`` (stale, not an error) when a command runs ``until`` alone."""
+    if not session.exists():
+        return ()
+    info = session.info
+    out = []
+    for st in plan_until(until)[:-1]:
+        rec = info.stage(st.name)
+        if st.name != "ingest" and rec is not None and rec.error is None and rec.summary_hash is None:
+            out.append(st)
+    return tuple(out)
+
+
+def check_outputs(session: Session, name: str, warned: set[str] | None = None) -> None:
     """Refuse a session whose files of stage ``name`` are missing or not the ones its record hashed
-    (``StageRecord.outputs``): a deleted, cut or replaced file is never taken as that stage's result."""
+    (``StageRecord.outputs``), or whose recorded summary (for ingest, with the session sections it
+    wrote) no longer hashes as recorded (``StageRecord.summary_hash``): a deleted, cut or replaced
+    file, or an edited number in session.json, is never taken as that stage's result. An ingest record
+    older than summary hashes is taken with a warning (its recording may be gone; once per ``warned``)."""
     rec = session.info.stage(name)
     if rec is None or rec.error is not None:
         raise BadInputError(f"session.json holds no successful {name} record; run 'fipp {name}' again",
@@ -277,6 +320,17 @@ def check_outputs(session: Session, name: str) -> None:
         if now != recorded:
             raise BadInputError(f"changed since {name} wrote it (its hash {now} is not the {recorded} session.json "
                                 f"records); run 'fipp {name}' again", session.file(file))
+    problem = _summary_problem(session, name)
+    if problem is None:
+        return
+    if name == "ingest" and rec.summary_hash is None:
+        if warned is None or name not in warned:
+            notices.warn(problem.replace("; run", ": its numbers (time span, track counts) are not verified; run"),
+                         session.file(layout.SESSION))
+        if warned is not None:
+            warned.add(name)
+        return
+    raise BadInputError(problem, session.file(layout.SESSION))
 
 
 def _resolve(target: str | Path | Session, out: str | Path | None) -> tuple[Session, Path | None]:

@@ -196,6 +196,10 @@ def read_metrics(path: str | Path) -> dict[str, Any]:
     bad = [k for k, v in doc.items() if not (v is None or isinstance(v, (bool, int, float)))]
     if bad:
         raise BadInputError(f"metrics must be numbers, booleans or null; {bad[0]!r} is not", path)
+    inf = [k for k, v in doc.items() if isinstance(v, float) and not math.isfinite(v)]
+    if inf:  # a literal beyond the double range (1e400) parses as infinity; metrics.json writes none
+        raise BadInputError(f"metric {inf[0]!r} is beyond the range of a double (parses as {doc[inf[0]]}), "
+                            "not a measurement", path)
     big = [k for k, v in doc.items() if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 2**53]
     if big:
         raise BadInputError(f"metric {big[0]!r} is an integer beyond 2**53, not a measurement", path)

@@ -229,6 +229,13 @@ def _flow(data: ReportData, figures: dict[str, str]) -> Section | None:
             ],
         )
     )
+    capped = data.info.summary("extract").get("capped")
+    if isinstance(capped, dict):  # the model diverged: extract capped it (and warned); docs/flow-model.md
+        s.paragraphs.append(
+            f"The {data.labels.get('flow.model', 'flow')} model diverged in {fmt(capped.get('frames'))} frames "
+            f"(first at {fmt(capped.get('first_t'), ' s', 2)}, up to {fmt(capped.get('peak_mps'), ' m/s', 1)}): "
+            f"those cells were capped at {fmt(capped.get('bound_mps'), ' m/s', 0)}, keeping their direction. "
+            "This field is no crowd velocity; see docs/flow-model.md.")
     for role, cap in (
         (
             "flow_mean",

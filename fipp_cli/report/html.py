@@ -120,7 +120,8 @@ def write_html(data: ReportData, figures: dict[str, str], dest: str | Path) -> P
 def write_index(entries: Sequence[dict[str, Any]], dest: str | Path) -> Path:
     """``index.html`` over several sessions: one row per recording with its key numbers and a link.
 
-    Each entry: ``name``, ``report`` (path of its report.html), ``metrics`` (flat dict), ``labels``.
+    Each entry: ``name``, ``report`` (path of its report.html), ``metrics`` (flat dict), ``labels``,
+    and ``error`` (failed as a whole: no report) or ``stage_errors`` (a stage could not run).
     """
     dest = Path(dest)
     rows = []
@@ -135,8 +136,10 @@ def write_index(entries: Sequence[dict[str, Any]], dest: str | Path) -> Path:
         passed = m.get("validate.passed")
         badge = verdict(passed, '<span class="badge pass">PASS</span>', '<span class="badge fail">FAIL</span>',
                         '<span class="badge none">n/a</span>')
+        failed = "".join(f'<br><span class="badge fail">FAILED</span> {html.escape(str(err))}'
+                         for err in e.get("stage_errors") or ())  # the report was written, a stage could not run
         cells = [
-            f'<td><a href="{html.escape(link)}">{html.escape(e["name"])}</a></td>',
+            f'<td><a href="{html.escape(link)}">{html.escape(e["name"])}</a>{failed}</td>',
             _cell(fmt(m.get("recording.duration_s"), " s", 1)),
             _cell(fmt(m.get("recording.people"))),
             _cell(fmt(m.get("flow.mean_speed_mps"), " m/s", 2)),

@@ -136,3 +136,18 @@ def test_agreement_and_nearest_keep_an_oncoming_walker_out(model: str) -> None:
     assert at["agreement"] > 0.99 and at["nearest"] > 0.99
     for k in ("agreement", "nearest"):
         assert np.array_equal(out[k].cells, out["distance"].cells) and np.isfinite(out[k].vel).all()
+
+
+@pytest.mark.parametrize("speed", [2.2250738585e-313, 5e-324, 0.0, 3.9, 4.0])
+def test_speed_caps_leave_slow_and_subnormal_velocities_alone_without_overflow(speed: float) -> None:
+    """Found by the property test above: ``vmax / s`` was computed for every cell, and overflowed for a
+    subnormal ``s`` although that cell was never capped."""
+    from fipp_cli.flow.models import _bounded, _cap_speed
+
+    v = np.array([[speed, 0.0], [30.0, 40.0], [300.0, -400.0]])
+    with np.errstate(all="raise"):
+        capped = _cap_speed(v, 4.0)
+        bounded, n, peak = _bounded(v)
+    assert capped[0, 0] == speed and np.allclose(capped[1:], [[2.4, 3.2], [2.4, -3.2]], rtol=1e-12)
+    assert bounded[0, 0] == speed and n == 1 and peak == pytest.approx(500.0)
+    assert np.hypot(*bounded[2]) == pytest.approx(100.0, rel=1e-12)
