@@ -100,6 +100,9 @@ def small_sources(root: Path) -> dict[str, Path]:
         assert fipp("ingest", TEST_DATA / "zara01_head.txt", "-o", zara, "--dt", "0.4").exit_code == 0
         assert fipp("extract", zara, "--model", "kernel", "--resolution", "0.5", "--no-figures").exit_code == 0
     src["ref_zara"] = zara
+    from tests.robustness.hostile import sources
+
+    src.update(sources(root))
     return src
 
 
@@ -261,10 +264,18 @@ def hostile_configs(src: dict[str, Path], n: int, rng: random.Random) -> list[Ca
 
 def all_cases(src: dict[str, Path], seed: int, scale: int) -> list[Case]:
     """``scale`` cases per family and container (truncations, overwrites), seeded."""
+    from tests.robustness.hostile import all_hostile
+
     rng = random.Random(seed)
     return (truncations(src, scale, rng) + truncations(src, max(2, scale // 4), rng, salvage=True)
             + overwrites(src, scale, rng) + hostile_tables(scale, rng) + hostile_messages(src, scale, rng)
-            + tampered_sessions(src, scale, rng) + hostile_configs(src, max(scale, len(HOSTILE_YAML)), rng))
+            + tampered_sessions(src, scale, rng) + hostile_configs(src, max(scale, len(HOSTILE_YAML)), rng)
+            + all_hostile(src, seed, scale))
+
+
+#: families whose refusal must name exactly what is wrong (the file, or the option typed)
+STRICT_NAMING = ("hostile-scan", "hostile-cloud", "hostile-tf", "overwrite-ros2", "hostile-frames",
+                 "hostile-option", "hostile-truth", "hostile-config-text")
 
 
 def run_case(case: Case, folder: Path) -> tuple[str, str]:
@@ -275,6 +286,10 @@ def run_case(case: Case, folder: Path) -> tuple[str, str]:
     out = folder / "s" if args[0] == "ingest" else None
     cls = classify(r, damaged, out if (out is not None and out.is_dir()) else None, reference)
     tail = (r.stderr.strip().splitlines() or [""])[-1][:200]
+    if cls == "refused" and case.family in STRICT_NAMING:
+        line = next(ln for ln in r.stderr.splitlines() if ln.startswith("fipp: error: "))
+        if str(damaged) not in line:  # the damaged file (or the option) by the name the user gave
+            cls = "unclear"
     if cls == "internal" and r.exception is not None and not isinstance(r.exception, SystemExit):
         tail = f"{type(r.exception).__name__}: {r.exception}"[:200]
     return cls, tail

@@ -39,6 +39,16 @@ EXPECTED = {
     "hostile-message": {"refused", "salvaged", "unaffected"},
     "tampered-session": {"refused", "unaffected"},
     "hostile-config": {"refused"},
+    # issue #19: raw sensor messages, transforms, ROS2 bags (MCAP storage, CRCs), table time bases,
+    # options, truth tables, config texts (refusals must name the file or the option typed)
+    "hostile-scan": {"refused", "salvaged", "unaffected"},
+    "hostile-cloud": {"refused", "salvaged", "unaffected"},
+    "hostile-tf": {"refused", "salvaged"},
+    "overwrite-ros2": {"refused", "salvaged", "unaffected"},
+    "hostile-frames": {"refused", "salvaged"},
+    "hostile-option": {"refused"},
+    "hostile-truth": {"refused"},
+    "hostile-config-text": {"refused"},
 }
 
 
@@ -75,7 +85,14 @@ def test_a_run_killed_mid_write_leaves_no_partial_output(tmp_path: Path) -> None
     proc = subprocess.Popen([sys.executable, "-m", "fipp_cli.cli.main", "run",
                              str(ROOT / "sample_data" / "single_flow.bag"), "-o", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
-    time.sleep(6.0)
+    # signal once the run is under way (its session folder holds a file), however slow the machine:
+    # a fixed sleep sent it, on a loaded machine, before Python had even installed the handler
+    deadline = time.monotonic() + 300.0
+    while proc.poll() is None and time.monotonic() < deadline:
+        if out.is_dir() and any(out.iterdir()):
+            break
+        time.sleep(0.05)
+    time.sleep(1.0)  # into the stage's writing
     os.kill(proc.pid, signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:
