@@ -206,7 +206,8 @@ def _scale_to(speed: np.ndarray, over: np.ndarray, vmax: float) -> np.ndarray:
 
 def _cap_speed(vel: np.ndarray, vmax: float) -> np.ndarray:
     s = np.hypot(vel[:, 0], vel[:, 1])
-    return vel * _scale_to(s, s > vmax, vmax)[:, None]
+    capped: np.ndarray = vel * _scale_to(s, s > vmax, vmax)[:, None]
+    return capped
 
 
 def paper(nb: Neighbours, cfg: ExtractConfig) -> CellValues:

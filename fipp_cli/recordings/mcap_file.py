@@ -25,16 +25,13 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
 
-from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
-
 from .. import notices
 from ..errors import BadInputError
 from . import mcap_records as mr
 from .base import Message, TopicInfo
-from .messages import normalize_type, typestore_for
+from .messages import definition_types, normalize_type, registered, typestore_for
 from .salvage import SALVAGE_HINT, cause_of
 
-_SEP = "=" * 80 + "\n"
 _ENCODINGS = frozenset({"ros1", "cdr"})
 
 
@@ -335,19 +332,14 @@ class McapFileReader:
         for f in self._files:
             for schema in f.schemas.values():
                 name = normalize_type(schema.name)
+                if schema.encoding not in ("ros1msg", "ros2msg", "ros2idl"):
+                    continue
                 try:
                     text = schema.data.decode("utf-8", errors="strict")
-                    if schema.encoding in ("ros1msg", "ros2msg"):
-                        types.update(get_types_from_msg(text, name))
-                    elif schema.encoding == "ros2idl":
-                        parts = text.split(_SEP)[1:] if text.startswith(f"{_SEP}IDL: ") else [None]
-                        for part in parts:
-                            types.update(get_types_from_idl(part.split("\n", 1)[1] if part is not None else text))
+                    types.update(definition_types(text, name, idl=schema.encoding == "ros2idl"))
                 except Exception as exc:  # the schema text is untrusted input
                     raise BadInputError(f"bad schema for {schema.name[:80]}: {cause_of(exc)}", f.path) from None
-        store = get_typestore(Stores.EMPTY)
-        store.register(types)
-        return store
+        return registered(types)
 
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None

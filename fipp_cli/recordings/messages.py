@@ -16,7 +16,7 @@ from importlib import resources
 from typing import Any, Literal
 
 import numpy as np
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 Dialect = Literal["ros1", "ros2"]
@@ -79,6 +79,30 @@ def typestore_for(dialect: Dialect) -> Typestore:
     for name, text in _STANDARD_FALLBACKS.items():
         if name not in store.fielddefs:
             types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+#: how ROS2 bag writers join several IDL files into one stored definition
+IDL_SEPARATOR = "=" * 80 + "\n"
+
+
+def definition_types(text: str, name: str, idl: bool) -> dict[str, Any]:
+    """The types one stored definition declares: ``.msg`` text with its dependencies, or IDL as ROS2
+    bag writers store it (files joined by :data:`IDL_SEPARATOR` lines). Raises on bad text."""
+    if not idl:
+        return dict(get_types_from_msg(text, name))
+    sep = IDL_SEPARATOR
+    parts = text.split(sep)[1:] if text.startswith(f"{sep}IDL: ") else [None]
+    types: dict[str, Any] = {}
+    for part in parts:
+        types.update(get_types_from_idl(part.split("\n", 1)[1] if part is not None else text))
+    return types
+
+
+def registered(types: dict[str, Any]) -> Typestore:
+    """A typestore holding exactly ``types``."""
+    store = get_typestore(Stores.EMPTY)
     store.register(types)
     return store
 

@@ -22,12 +22,11 @@ from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag2 import Reader as Reader2
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
-from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 from .. import notices
 from ..errors import BadInputError
 from .base import Message, TopicInfo
-from .messages import Dialect, normalize_type, typestore_for
+from .messages import Dialect, definition_types, normalize_type, registered, typestore_for
 from .salvage import SALVAGE_HINT, cause_of
 
 _SEP = "=" * 80 + "\n"
@@ -81,18 +80,11 @@ def typestore_from_connections(conns: list[Any], dialect: Dialect, path: Path) -
     for c in with_defs:
         fmt = c.msgdef.format
         try:
-            if fmt == MessageDefinitionFormat.MSG:
-                types.update(get_types_from_msg(c.msgdef.data, c.msgtype))
-            elif fmt == MessageDefinitionFormat.IDL:
-                data = c.msgdef.data
-                parts = data.split(_SEP)[1:] if data.startswith(f"{_SEP}IDL: ") else [None]
-                for part in parts:
-                    types.update(get_types_from_idl(part.split("\n", 1)[1] if part is not None else data))
+            if fmt in (MessageDefinitionFormat.MSG, MessageDefinitionFormat.IDL):
+                types.update(definition_types(c.msgdef.data, c.msgtype, idl=fmt == MessageDefinitionFormat.IDL))
         except Exception as exc:  # definitions are untrusted text
             raise BadInputError(f"bad message definition for {c.msgtype}: {exc}", path) from None
-    store = get_typestore(Stores.EMPTY)
-    store.register(types)
-    return store
+    return registered(types)
 
 
 def warn_unknown_topic_ids(db3: Path) -> int:

@@ -23,11 +23,11 @@ from types import TracebackType
 from typing import Any, BinaryIO
 
 import yaml
-from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from ..errors import BadInputError
 from .base import Message, RecordingReader, TopicInfo
-from .messages import Dialect, normalize_type, typestore_for
+from .messages import Dialect, definition_types, normalize_type, registered, typestore_for
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 BAG1_MAGIC = b"#ROSBAG V2.0\n"
@@ -223,19 +223,14 @@ class McapSalvageReader:
         types: dict[str, Any] = dict(typestore_for(dialect).fielddefs)
         for schema in self._state.schemas.values():
             name = normalize_type(schema.name)
+            if schema.encoding not in ("ros1msg", "ros2msg", "ros2idl"):
+                continue
             try:
                 text = schema.data.decode("utf-8", errors="strict")
-                if schema.encoding in ("ros1msg", "ros2msg"):
-                    types.update(get_types_from_msg(text, name))
-                elif schema.encoding == "ros2idl":
-                    parts = text.split(_SEP)[1:] if text.startswith(f"{_SEP}IDL: ") else [None]
-                    for part in parts:
-                        types.update(get_types_from_idl(part.split("\n", 1)[1] if part is not None else text))
+                types.update(definition_types(text, name, idl=schema.encoding == "ros2idl"))
             except Exception as exc:  # the schema text is untrusted input
                 raise BadInputError(f"bad schema for {schema.name}: {cause_of(exc)}", self.path) from None
-        store = get_typestore(Stores.EMPTY)
-        store.register(types)
-        return store
+        return registered(types)
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
