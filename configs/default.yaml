@@ -1,5 +1,7 @@
 # fipp default configuration. Every setting, its unit and its default.
 # A file passed with --config needs only the keys it changes; unknown keys are an error.
+# It is read as UTF-8 YAML with YAML 1.2's core scalars: numbers in decimal only (0.25, 1e-3, 42; not
+# 1:30, 0x10, 0o17, 017 or 1_000), booleans true/false only (not yes/on); a key given twice is an error.
 # tests/test_config.py checks that this file equals the defaults in fipp_cli/config/.
 
 ingest:
