@@ -29,7 +29,7 @@ from .. import notices
 from ..errors import BadInputError
 from . import mcap_records as mr
 from .base import Message, TopicInfo
-from .messages import definition_types, normalize_type, registered, typestore_for
+from .messages import Dialect, definition_types, normalize_type, registered, with_dependencies
 from .salvage import SALVAGE_HINT, cause_of
 
 _ENCODINGS = frozenset({"ros1", "cdr"})
@@ -327,11 +327,13 @@ class McapFileReader:
         return self
 
     def _build_typestore(self) -> Any:
-        dialect = "ros1" if self.encoding == "ros1" else "ros2"
-        types: dict[str, Any] = dict(typestore_for(dialect).fielddefs)
+        dialect: Dialect = "ros1" if self.encoding == "ros1" else "ros2"
+        types: dict[str, Any] = {}
+        names: set[str] = set()
         for f in self._files:
             for schema in f.schemas.values():
                 name = normalize_type(schema.name)
+                names.add(name)
                 if schema.encoding not in ("ros1msg", "ros2msg", "ros2idl"):
                     continue
                 try:
@@ -339,7 +341,7 @@ class McapFileReader:
                     types.update(definition_types(text, name, idl=schema.encoding == "ros2idl"))
                 except Exception as exc:  # the schema text is untrusted input
                     raise BadInputError(f"bad schema for {schema.name[:80]}: {cause_of(exc)}", f.path) from None
-        return registered(types)
+        return registered(with_dependencies(types, names, dialect))
 
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None

@@ -9,13 +9,14 @@ recording does not carry its own.
 from __future__ import annotations
 
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from typing import Any, Literal
 
 import numpy as np
+from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -98,6 +99,31 @@ def definition_types(text: str, name: str, idl: bool) -> dict[str, Any]:
     for part in parts:
         types.update(get_types_from_idl(part.split("\n", 1)[1] if part is not None else text))
     return types
+
+
+def with_dependencies(types: dict[str, Any], names: Collection[str], dialect: Dialect) -> dict[str, Any]:
+    """``types`` plus the bundled definitions of ``names`` and of every type they refer to that ``types``
+    lacks (a schema without its dependencies, a channel without a schema). Registering only these,
+    not every bundled type, keeps opening a recording cheap (0.14 s for all of ROS2's)."""
+    bundled = typestore_for(dialect).fielddefs
+    out = dict(types)
+    todo = [n for n in names if n not in out] + [r for d in types.values() for r in _references(d)]
+    while todo:
+        name = todo.pop()
+        if name in out or name not in bundled:
+            continue  # unknown everywhere: deserializing it fails later with a clear error
+        out[name] = bundled[name]
+        todo.extend(_references(out[name]))
+    return out
+
+
+def _references(fielddef: Any) -> Iterator[str]:
+    """The message types one rosbags field definition ``(consts, fields)`` refers to."""
+    for _, (kind, detail) in fielddef[1]:
+        if kind == Nodetype.NAME:
+            yield detail
+        elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE) and detail[0][0] == Nodetype.NAME:
+            yield detail[0][1]
 
 
 def registered(types: dict[str, Any]) -> Typestore:
