@@ -223,21 +223,12 @@ class _SensorTopic:
 
     def _report(self, n: int, off_stamps: int) -> None:
         """One warning with the counts of the messages dropped for damage (or the refusal)."""
-        dropped = sum(self.drops.values())
-        if not dropped:
+        line = door.dropped_by_reason(self.topic, self.drops, n, self.noun)
+        if line is None:
             return
-        if len(self.drops) == 1:
-            parts = next(iter(self.drops))
-        else:
-            parts = ", ".join(f"{k} {reason}" for reason, k in self.drops.items())
-        share = (dropped + off_stamps) / max(n, 1)
-        line = f"{self.topic}: {dropped} of {n} {self.noun} dropped: {parts}"
-        if share > self.icfg.max_dropped_share:
-            hint = ("; if the sensor does not set its header stamps, use --time-source log"
-                    if any("repeating" in r for r in self.drops) and not self.use_log else "")
-            raise BadInputError(f"{line} ({share:.0%} of its messages unused); more than "
-                                f"ingest.max_dropped_share = {self.icfg.max_dropped_share:g}: the input looks "
-                                f"damaged{hint}", self.path)
+        hint = ("; if the sensor does not set its header stamps, use --time-source log"
+                if any("repeating" in r for r in self.drops) and not self.use_log else "")
+        door.refuse_past_share(line, sum(self.drops.values()) + off_stamps, n, self.path, self.icfg, hint)
         notices.warn(line, str(self.path))
 
 

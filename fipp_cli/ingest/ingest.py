@@ -138,8 +138,9 @@ class _CloudStream:
         self._offsets: deque[int] = deque(maxlen=256)
         self._prev: int | None = None  # the last admitted stamp, in arrival order
         self._last = -(2**63)  # the latest stamp reduced
-        self.off = [0, 0.0]  # clouds off their log time, worst offset (s)
-        self.back = [0, 0.0, 0]  # backward steps, largest step back (s), clouds too late to sort in
+        self.off_n, self.off_worst_s = 0, 0.0  # clouds off their log time, the worst offset
+        self.back_n, self.back_worst_s = 0, 0.0  # steps back, the largest
+        self.late = 0  # clouds stamped before clouds already reduced (dropped)
 
     def push(self, ns: int, frame: str, arr: np.ndarray, log_ns: int | None = None) -> None:
         if self.frame_id is None:
@@ -157,20 +158,20 @@ class _CloudStream:
         dev = np.abs(off - ref) * 1e-9
         ok = dev <= icfg.max_stamp_jitter_s
         if not ok.all():
-            self.off[0] += int((~ok).sum())
-            self.off[1] = max(self.off[1], float(dev.max()))
+            self.off_n += int((~ok).sum())
+            self.off_worst_s = max(self.off_worst_s, float(dev.max()))
             fresh = [p for p, k in zip(fresh, ok, strict=True) if k]
         self._offsets.extend(p[3] for p in fresh)
         stamps = np.array([p[0] for p in fresh], dtype=np.int64)
         steps = np.diff(stamps, prepend=stamps[0] if self._prev is None else self._prev) if len(stamps) else stamps
         if (steps < 0).any():
-            self.back[0] += int((steps < 0).sum())
-            self.back[1] = max(self.back[1], float(-steps.min()) * 1e-9)
+            self.back_n += int((steps < 0).sum())
+            self.back_worst_s = max(self.back_worst_s, float(-steps.min()) * 1e-9)
             if icfg.backward_stamps == "refuse":
-                raise BadInputError(f"{self.topic}: header stamps run backwards (largest step back "
-                                    f"{self.back[1]:.3g} s); refused (ingest.backward_stamps: refuse)", self.path)
+                raise BadInputError(f"{door.running_backwards(self.topic, self.back_n, self.back_worst_s)}; refused "
+                                    "(ingest.backward_stamps: refuse)", self.path)
             late = [p for p in fresh if p[0] < self._last]
-            self.back[2] += len(late)
+            self.late += len(late)
             fresh = [p for p in fresh if p[0] >= self._last]
         if len(stamps):
             self._prev = int(stamps[-1])
@@ -223,25 +224,18 @@ class _CloudStream:
         """The warnings of the clouds' checks, with their counts; refused past
         ``ingest.max_dropped_share`` of the clouds read."""
         icfg = self.cfg.ingest
-        damaged = sum(self.drops.values())
-        share = (damaged + self.off[0] + self.back[2]) / max(self.seen, 1)
         lines = []
-        if self.off[0]:
-            lines.append(f"{self.topic}: {self.off[0]} of {self.seen} messages have a header stamp off their log "
-                         f"time by more than {icfg.max_stamp_jitter_s:g} s beyond the usual offset (worst "
-                         f"{self.off[1]:.3g} s; ingest.max_stamp_jitter_s): dropped")
-        if self.back[0]:
-            late = f"; {self.back[2]} that came after later clouds were placed dropped" if self.back[2] else ""
-            lines.append(f"{self.topic}: header stamps run backwards {self.back[0]} time(s) (largest step back "
-                         f"{self.back[1]:.3g} s): sorted by stamp (ingest.backward_stamps: sort){late}")
-        if damaged:
-            parts = next(iter(self.drops)) if len(self.drops) == 1 else ", ".join(
-                f"{k} {reason}" for reason, k in self.drops.items())
-            lines.append(f"{self.topic}: {damaged} of {self.seen} clouds dropped: {parts}")
-        if share > icfg.max_dropped_share:
-            raise BadInputError(f"{'; '.join(lines)} ({share:.0%} of its messages unused); more than "
-                                f"ingest.max_dropped_share = {icfg.max_dropped_share:g}: the input looks damaged",
-                                self.path)
+        if self.off_n:
+            lines.append(f"{door.off_log_time(self.topic, self.off_n, self.seen, self.off_worst_s, icfg)}: dropped")
+        if self.back_n:
+            late = f"; {self.late} that came after later clouds were placed dropped" if self.late else ""
+            lines.append(f"{door.running_backwards(self.topic, self.back_n, self.back_worst_s)}: sorted by stamp "
+                         f"(ingest.backward_stamps: sort){late}")
+        damaged = door.dropped_by_reason(self.topic, self.drops, self.seen, "clouds")
+        if damaged is not None:
+            lines.append(damaged)
+        unused = sum(self.drops.values()) + self.off_n + self.late
+        door.refuse_past_share("; ".join(lines), unused, self.seen, self.path, icfg)
         if not self.quiet:
             for line in lines:
                 notices.warn(line, self.path)

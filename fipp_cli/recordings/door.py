@@ -8,6 +8,7 @@ apart are never merged by float rounding without a word. See ``docs/ingest.md``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -182,9 +183,7 @@ def check_stamps(stamps_ns: NDArray[np.int64], log_ns: NDArray[np.int64] | None,
         if n:
             worst = float(np.max(np.abs(off - med)))
             share = n / len(stamps_ns)
-            msg = (f"{where}: {n} of {len(stamps_ns)} messages have a header stamp off their log time by more than "
-                   f"{cfg.max_stamp_jitter_s:g} s beyond the usual offset (worst {worst:.3g} s; "
-                   "ingest.max_stamp_jitter_s)")
+            msg = off_log_time(where, n, len(stamps_ns), worst, cfg)
             if share > cfg.max_dropped_share:
                 raise BadInputError(f"{msg}; more than ingest.max_dropped_share = {cfg.max_dropped_share:g}",
                                     str(path))
@@ -193,11 +192,39 @@ def check_stamps(stamps_ns: NDArray[np.int64], log_ns: NDArray[np.int64] | None,
     back = np.diff(kept) < 0
     if back.any():
         worst_back = float(-np.min(np.diff(kept))) * 1e-9
-        msg = f"{where}: header stamps run backwards {int(back.sum())} time(s) (largest step back {worst_back:.3g} s)"
+        msg = running_backwards(where, int(back.sum()), worst_back)
         if cfg.backward_stamps == "refuse":
             raise BadInputError(f"{msg}; refused (ingest.backward_stamps: refuse)", str(path))
         notices.warn(f"{msg}: sorted by stamp (ingest.backward_stamps: sort)", str(path))
     return keep
+
+
+def off_log_time(where: str, n: int, total: int, worst_s: float, cfg: IngestConfig) -> str:
+    """The words of the stamp check for messages off their log time (tracks, scans, clouds alike)."""
+    return (f"{where}: {n} of {total} messages have a header stamp off their log time by more than "
+            f"{cfg.max_stamp_jitter_s:g} s beyond the usual offset (worst {worst_s:.3g} s; ingest.max_stamp_jitter_s)")
+
+
+def running_backwards(where: str, n: int, worst_back_s: float) -> str:
+    """The words of the stamp check for stamps running backwards."""
+    return f"{where}: header stamps run backwards {n} time(s) (largest step back {worst_back_s:.3g} s)"
+
+
+def dropped_by_reason(where: str, drops: Mapping[str, int], total: int, noun: str) -> str | None:
+    """``/scan: 3 of 45 scans dropped: <reason>`` (the counts of each reason), or None when none was."""
+    dropped = sum(drops.values())
+    if not dropped:
+        return None
+    parts = next(iter(drops)) if len(drops) == 1 else ", ".join(f"{k} {reason}" for reason, k in drops.items())
+    return f"{where}: {dropped} of {total} {noun} dropped: {parts}"
+
+
+def refuse_past_share(text: str, unused: int, total: int, path: object, cfg: IngestConfig, hint: str = "") -> None:
+    """Refuse a sensor topic of which more than ``ingest.max_dropped_share`` of the messages went unused."""
+    share = unused / max(total, 1)
+    if share > cfg.max_dropped_share:
+        raise BadInputError(f"{text} ({share:.0%} of its messages unused); more than ingest.max_dropped_share = "
+                            f"{cfg.max_dropped_share:g}: the input looks damaged{hint}", str(path))
 
 
 def guard_tracks(t_ns: NDArray[np.int64], ids: NDArray[np.int64], where: str, path: object,
