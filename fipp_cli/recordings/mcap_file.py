@@ -78,7 +78,7 @@ class _File:
         op, content = mr.record_at(fh, 8, self.size, "the header record")
         if op != mr.OP_HEADER:
             raise mr.Damage(f"expected the header record, found opcode {op:#x}", 8)
-        self.profile = mr._Cursor(content, 8, "the header record").text()
+        self.profile = mr.header_profile(content, 8)
         data_start = 8 + 9 + len(content)
         foot = self.size - 8 - mr.FOOTER_BYTES
         fh.seek(max(foot, 0))
@@ -117,12 +117,8 @@ class _File:
                 if pos + 9 + length > len(blob):
                     raise mr.Damage(f"a summary record claims {length} bytes, past the footer", start + pos)
                 body, where = blob[pos + 9:pos + 9 + length], start + pos
-                if op == mr.OP_SCHEMA:
-                    s = mr.parse_schema(body, where)
-                    self.schemas[s.id] = s
-                elif op == mr.OP_CHANNEL:
-                    c = mr.parse_channel(body, where)
-                    self.channels[c.id] = c
+                if op in mr.DEFINITION_OPS:
+                    mr.take_definition(op, body, where, self.schemas, self.channels)
                 elif op == mr.OP_CHUNK_INDEX:
                     indexes.append(mr.parse_chunk_index(body, where))
                 elif op == mr.OP_STATISTICS:
@@ -188,16 +184,10 @@ class _File:
                 break
             if op in mr.SUMMARY_OPS or op == mr.OP_FOOTER:
                 break
-            if op == mr.OP_SCHEMA:
-                s = mr.parse_schema(content, pos)
-                self.schemas[s.id] = s
-            elif op == mr.OP_CHANNEL:
-                c = mr.parse_channel(content, pos)
-                self.channels[c.id] = c
+            if op in mr.DEFINITION_OPS:
+                mr.take_definition(op, content, pos, self.schemas, self.channels)
             elif op == mr.OP_MESSAGE:
-                m = mr.parse_message(content, pos)
-                if m.channel_id not in self.channels:
-                    raise mr.Damage(f"a message of unknown channel {m.channel_id}", pos)
+                m = mr.known_message(content, pos, self.channels)
                 self.loose.append((m.log_time, pos))
                 self.counts[m.channel_id] = self.counts.get(m.channel_id, 0) + 1
                 first, last = m.log_time if first is None else min(first, m.log_time), max(last, m.log_time)
@@ -270,15 +260,7 @@ def _peek_chunk_head(fh: BinaryIO, offset: int, limit: int) -> mr.ChunkHead:
     (comp_len,) = struct.unpack_from("<I", head, 9 + 28)
     if comp_len > 64:
         raise mr.Damage(f"a chunk names a compression of {comp_len} bytes", offset)
-    rest = fh.read(comp_len + 8)
-    content = head[9:] + rest
-    c = mr._Cursor(content, offset, "a chunk record")
-    start, end, usize, crc = c.u("Q"), c.u("Q"), c.u("Q"), c.u("I")
-    comp = c.text()
-    csize = c.u("Q")
-    if c.pos + csize > length:
-        raise mr.Damage(f"a chunk claims {csize} compressed bytes beyond its {length}-byte record", offset)
-    return mr.ChunkHead(offset, length, start, end, usize, crc, comp, offset + 9 + c.pos, csize)
+    return mr.chunk_head(head[9:] + fh.read(comp_len + 8), offset, length)
 
 
 class McapFileReader:

@@ -22,6 +22,7 @@ from typing import Any, BinaryIO
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 0x07, 0x08, 0x0B, 0x0F
+DEFINITION_OPS = frozenset({OP_SCHEMA, OP_CHANNEL})
 SUMMARY_OPS = frozenset({0x08, 0x0A, 0x0B, 0x0D, 0x0E})  # records only a summary section holds
 FOOTER_BYTES = 9 + 20
 READ_PIECE = 1 << 22  # decompression output is read in pieces of at most this many bytes
@@ -196,17 +197,43 @@ def record_at(fh: BinaryIO, offset: int, limit: int, what: str = "a record") -> 
     return op, content
 
 
-def chunk_head(content: bytes, offset: int) -> ChunkHead:
-    """The fixed fields of a chunk record whose content (without opcode and length) is ``content``."""
+def chunk_head(content: bytes, offset: int, length: int | None = None) -> ChunkHead:
+    """The fixed fields of a chunk record whose content (without opcode and length) is ``content``,
+    or begins with ``content`` when ``length`` (the record's content length) is given."""
+    length = len(content) if length is None else length
     c = _Cursor(content, offset, "a chunk record")
     start, end, usize, crc = c.u("Q"), c.u("Q"), c.u("Q"), c.u("I")
     comp = c.text()
     csize = c.u("Q")
-    if c.pos + csize > len(content):
-        raise Damage(f"a chunk claims {csize} compressed bytes beyond its {len(content)}-byte record", offset)
+    if c.pos + csize > length:
+        raise Damage(f"a chunk claims {csize} compressed bytes beyond its {length}-byte record", offset)
     if comp == "" and usize != csize:
         raise Damage(f"an uncompressed chunk declares {usize} bytes but holds {csize}", offset)
-    return ChunkHead(offset, len(content), start, end, usize, crc, comp, offset + 9 + c.pos, csize)
+    return ChunkHead(offset, length, start, end, usize, crc, comp, offset + 9 + c.pos, csize)
+
+
+def header_profile(content: bytes, offset: int) -> str:
+    """The profile a header record names (``ros1``, ``ros2``, ...)."""
+    return _Cursor(content, offset, "the header record").text()
+
+
+def take_definition(op: int, content: bytes, where: int, schemas: dict[int, Schema],
+                    channels: dict[int, Channel]) -> None:
+    """Store a schema or channel record (``op`` in :data:`DEFINITION_OPS`) in its table."""
+    if op == OP_SCHEMA:
+        s = parse_schema(content, where)
+        schemas[s.id] = s
+    else:
+        ch = parse_channel(content, where)
+        channels[ch.id] = ch
+
+
+def known_message(content: bytes, where: int, channels: Mapping[int, Any]) -> Message:
+    """A message record outside chunks, whose channel must have been defined before it."""
+    m = parse_message(content, where)
+    if m.channel_id not in channels:
+        raise Damage(f"a message of unknown channel {m.channel_id}", where)
+    return m
 
 
 def _bounded(read: Any, cap: int, offset: int) -> bytes:

@@ -144,17 +144,10 @@ def _walk_mcap(path: Path, report: SalvageReport, state: _McapState) -> Iterator
                 if opcode != mr.OP_MESSAGE_INDEX:
                     yield from flush()
                 try:
-                    if opcode == mr.OP_SCHEMA:
-                        rec = mr.parse_schema(content, where)
-                        state.schemas[rec.id] = rec
-                    elif opcode == mr.OP_CHANNEL:
-                        ch = mr.parse_channel(content, where)
-                        state.channels[ch.id] = ch
+                    if opcode in mr.DEFINITION_OPS:
+                        mr.take_definition(opcode, content, where, state.schemas, state.channels)
                     elif opcode == mr.OP_MESSAGE:
-                        m = mr.parse_message(content, where)
-                        if m.channel_id not in state.channels:
-                            raise mr.Damage(f"a message of unknown channel {m.channel_id}", where)
-                        yield m
+                        yield mr.known_message(content, where, state.channels)
                     elif opcode == mr.OP_CHUNK:
                         chunk = mr.chunk_head(content, where)
                         begin = chunk.data_offset - where - 9
