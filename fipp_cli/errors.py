@@ -45,3 +45,9 @@ class CheckFailedError(FippError):
     """A quality check (validation threshold, regression gate) did not pass (exit 1)."""
 
     exit_code = 1
+
+
+def cause_of(exc: BaseException) -> str:
+    """``Kind: text`` of an exception a library raised on bad input (its kind alone when it says nothing)."""
+    text = " ".join(str(a) for a in exc.args if str(a)) or str(exc)
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__

@@ -26,11 +26,11 @@ from types import TracebackType
 from typing import Any, BinaryIO
 
 from .. import notices
-from ..errors import BadInputError
+from ..errors import BadInputError, cause_of
 from . import mcap_records as mr
 from .base import Message, TopicInfo
-from .messages import Dialect, definition_types, normalize_type, registered, with_dependencies
-from .salvage import SALVAGE_HINT, cause_of
+from .messages import Dialect, normalize_type, typestore_from_schemas
+from .salvage import SALVAGE_HINT
 
 _ENCODINGS = frozenset({"ros1", "cdr"})
 
@@ -310,20 +310,7 @@ class McapFileReader:
 
     def _build_typestore(self) -> Any:
         dialect: Dialect = "ros1" if self.encoding == "ros1" else "ros2"
-        types: dict[str, Any] = {}
-        names: set[str] = set()
-        for f in self._files:
-            for schema in f.schemas.values():
-                name = normalize_type(schema.name)
-                names.add(name)
-                if schema.encoding not in ("ros1msg", "ros2msg", "ros2idl"):
-                    continue
-                try:
-                    text = schema.data.decode("utf-8", errors="strict")
-                    types.update(definition_types(text, name, idl=schema.encoding == "ros2idl"))
-                except Exception as exc:  # the schema text is untrusted input
-                    raise BadInputError(f"bad schema for {schema.name[:80]}: {cause_of(exc)}", f.path) from None
-        return registered(with_dependencies(types, names, dialect))
+        return typestore_from_schemas(((sc, f.path) for f in self._files for sc in f.schemas.values()), dialect)
 
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None

@@ -9,7 +9,7 @@ recording does not carry its own.
 from __future__ import annotations
 
 import zlib
-from collections.abc import Callable, Collection, Iterator
+from collections.abc import Callable, Collection, Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
@@ -19,6 +19,8 @@ import numpy as np
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
+
+from ..errors import BadInputError, cause_of
 
 Dialect = Literal["ros1", "ros2"]
 
@@ -124,6 +126,29 @@ def _references(fielddef: Any) -> Iterator[str]:
             yield detail
         elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE) and detail[0][0] == Nodetype.NAME:
             yield detail[0][1]
+
+
+#: the schema encodings of MCAP that hold ROS message definitions
+ROS_SCHEMA_ENCODINGS = frozenset({"ros1msg", "ros2msg", "ros2idl"})
+
+
+def typestore_from_schemas(schemas: Iterable[tuple[Any, object]], dialect: Dialect) -> Typestore:
+    """A typestore of the types a recording's MCAP schemas define, completed with the bundled
+    definitions they lack (:func:`with_dependencies`). ``schemas``: (schema, the file it is in);
+    a schema whose text does not parse is refused naming that file."""
+    types: dict[str, Any] = {}
+    names: set[str] = set()
+    for schema, path in schemas:
+        name = normalize_type(schema.name)
+        names.add(name)
+        if schema.encoding not in ROS_SCHEMA_ENCODINGS:
+            continue
+        try:
+            text = schema.data.decode("utf-8", errors="strict")
+            types.update(definition_types(text, name, idl=schema.encoding == "ros2idl"))
+        except Exception as exc:  # the schema text is untrusted input
+            raise BadInputError(f"bad schema for {schema.name[:80]}: {cause_of(exc)}", str(path)) from None
+    return registered(with_dependencies(types, names, dialect))
 
 
 def registered(types: dict[str, Any]) -> Typestore:

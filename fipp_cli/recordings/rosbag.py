@@ -24,12 +24,10 @@ from rosbags.rosbag2 import Reader as Reader2
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from .. import notices
-from ..errors import BadInputError
+from ..errors import BadInputError, cause_of
 from .base import Message, TopicInfo
-from .messages import Dialect, definition_types, normalize_type, registered, typestore_for
-from .salvage import SALVAGE_HINT, cause_of
-
-_SEP = "=" * 80 + "\n"
+from .messages import Dialect, definition_types, normalize_type, registered, typestore_for, with_dependencies
+from .salvage import SALVAGE_HINT
 
 
 def ros2_storage_files(folder: Path) -> tuple[list[Path], bool]:
@@ -69,14 +67,12 @@ def _bad(path: Path, exc: BaseException, r: Any = None) -> BadInputError:
 
 
 def typestore_from_connections(conns: list[Any], dialect: Dialect, path: Path) -> Any:
-    """The types the recording defines; the standard + bundled store fills in when any
-    connection carries no definition (registering only what is needed keeps start-up fast)."""
+    """The types the recording defines, and the bundled definitions of what a connection without
+    a definition names or a definition lacks (registering only what is needed keeps start-up fast)."""
     with_defs = [c for c in conns if c.msgdef.format != MessageDefinitionFormat.NONE]
     if not with_defs:
         return typestore_for(dialect)
     types: dict[str, Any] = {}
-    if len(with_defs) < len(conns):
-        types.update(typestore_for(dialect).fielddefs)
     for c in with_defs:
         fmt = c.msgdef.format
         try:
@@ -84,7 +80,7 @@ def typestore_from_connections(conns: list[Any], dialect: Dialect, path: Path) -
                 types.update(definition_types(c.msgdef.data, c.msgtype, idl=fmt == MessageDefinitionFormat.IDL))
         except Exception as exc:  # definitions are untrusted text
             raise BadInputError(f"bad message definition for {c.msgtype}: {exc}", path) from None
-    return registered(types)
+    return registered(with_dependencies(types, {c.msgtype for c in conns}, dialect))
 
 
 def warn_unknown_topic_ids(db3: Path) -> int:

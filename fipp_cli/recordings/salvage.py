@@ -25,13 +25,12 @@ from typing import Any, BinaryIO
 import yaml
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from ..errors import BadInputError
+from ..errors import BadInputError, cause_of
 from .base import Message, RecordingReader, TopicInfo
-from .messages import Dialect, definition_types, normalize_type, registered, typestore_for
+from .messages import Dialect, normalize_type, typestore_for, typestore_from_schemas
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 BAG1_MAGIC = b"#ROSBAG V2.0\n"
-_SEP = "=" * 80 + "\n"
 
 SALVAGE_HINT = "fipp ingest --salvage reads every complete message before the damage"
 
@@ -70,11 +69,6 @@ class SalvageReport:
         skipped = (f"; {self.skipped_chunks} damaged chunk(s) skipped ({'; '.join(self.chunk_causes[:2])})"
                    if self.skipped_chunks else "")
         return (f"salvaged {self.messages} complete messages covering {self.seconds:.3f} s; {where}{skipped}")
-
-
-def cause_of(exc: BaseException) -> str:
-    text = " ".join(str(a) for a in exc.args if str(a)) or str(exc)
-    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 class _Cut(Exception):
@@ -213,17 +207,7 @@ class McapSalvageReader:
 
     def _typestore(self) -> Any:
         dialect: Dialect = "ros1" if self.encoding == "ros1" else "ros2"
-        types: dict[str, Any] = dict(typestore_for(dialect).fielddefs)
-        for schema in self._state.schemas.values():
-            name = normalize_type(schema.name)
-            if schema.encoding not in ("ros1msg", "ros2msg", "ros2idl"):
-                continue
-            try:
-                text = schema.data.decode("utf-8", errors="strict")
-                types.update(definition_types(text, name, idl=schema.encoding == "ros2idl"))
-            except Exception as exc:  # the schema text is untrusted input
-                raise BadInputError(f"bad schema for {schema.name}: {cause_of(exc)}", self.path) from None
-        return registered(types)
+        return typestore_from_schemas(((sc, self.path) for sc in self._state.schemas.values()), dialect)
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
