@@ -301,6 +301,14 @@ def _turn(q: np.ndarray, q0: np.ndarray) -> np.ndarray:
     return result
 
 
+def _apart(trans: np.ndarray, quat: np.ndarray, trans0: np.ndarray,
+           quat0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(metres, radians, beyond the static tolerances) between transform rows and reference rows."""
+    moved: np.ndarray = np.linalg.norm(trans - trans0, axis=1)
+    turned = _turn(quat, quat0)
+    return moved, turned, (moved > STATIC_TOLERANCE_M) | (turned > STATIC_TOLERANCE_RAD)
+
+
 def check_repeated(parent: str, child: str, times: np.ndarray, values: np.ndarray, first: np.ndarray) -> None:
     """Refuse a link given two different values at one stamp (sorted ``times``; ``first`` marks the
     first row of each stamp, the one kept): which one holds cannot be known, and keeping the first
@@ -309,9 +317,7 @@ def check_repeated(parent: str, child: str, times: np.ndarray, values: np.ndarra
         return
     kept = np.maximum.accumulate(np.where(first, np.arange(len(times)), 0))
     rep = np.flatnonzero(~first)
-    moved = np.linalg.norm(values[rep, :3] - values[kept[rep], :3], axis=1)
-    turned = _turn(values[rep, 3:], values[kept[rep], 3:])
-    bad = (moved > STATIC_TOLERANCE_M) | (turned > STATIC_TOLERANCE_RAD)
+    moved, turned, bad = _apart(values[rep, :3], values[rep, 3:], values[kept[rep], :3], values[kept[rep], 3:])
     if bad.any():
         k = int(np.argmax(bad))
         raise TransformError(
@@ -330,9 +336,7 @@ def check_motion(parent: str, child: str, edge: _Edge, max_speed_mps: float) -> 
         return
     link = f"'{parent}' -> '{child}'"
     if edge.static:
-        moved = np.linalg.norm(edge.trans - edge.trans[0], axis=1)
-        turned = _turn(edge.quat, edge.quat[:1])
-        bad = (moved > STATIC_TOLERANCE_M) | (turned > STATIC_TOLERANCE_RAD)
+        moved, turned, bad = _apart(edge.trans, edge.quat, edge.trans[:1], edge.quat[:1])
         if bad.any():
             k = int(np.argmax(bad))
             raise TransformError(

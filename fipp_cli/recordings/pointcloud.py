@@ -101,13 +101,9 @@ def cloud_to_array(msg: Any) -> np.ndarray:
     return arr
 
 
-def xyz_fault(dt: np.dtype) -> str | None:
-    """Why a cloud of point dtype ``dt`` gives no coordinates (None when x, y, z are usable)."""
-    return _xyz_fault(dt)
-
-
 @functools.lru_cache(maxsize=64)
-def _xyz_fault(dt: np.dtype) -> str | None:
+def xyz_fault(dt: np.dtype) -> str | None:
+    """Why a cloud of point dtype ``dt`` gives no coordinates (None when x, y, z are usable; once per layout)."""
     fields: dict[str, Any] = dict(dt.fields or {})
     if not set(XYZ) <= set(fields):
         return f"PointCloud2 lacks x/y/z fields (has {', '.join(fields) or 'none'})"

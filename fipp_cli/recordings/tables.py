@@ -71,24 +71,38 @@ def check_dt(dt: float, path: Path) -> None:
                          "between consecutive frame numbers, e.g. 0.4 for zara01)", path)
 
 
-def frame_grid(frames: np.ndarray) -> tuple[float, float, np.ndarray]:
-    """The table's frame step (the most common spacing of the frame numbers present; the smallest of
-    equally common ones), its phase (the most common remainder), and which rows lie on that grid.
+def _mode(values: np.ndarray) -> float:
+    """The most common value, float copies within 1e-6 of their size counted as one (the smallest of
+    equally common ones); the group's median is returned, not a value rounded to the tolerance."""
+    tol = 1e-6 * max(float(np.median(np.abs(values))), 1e-12)
+    with np.errstate(over="ignore", invalid="ignore"):
+        keys = np.round(values / tol)
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    return float(np.median(values[inverse == int(np.argmax(counts))]))
 
-    A gcd of all spacings would let one frame number off the step (5003 among 5000, 5010) or a
-    fractional one (5000.5) shrink the step, and so rescale every time of the table 10-20x."""
+
+def frame_grid(frames: np.ndarray, ids: np.ndarray | None = None) -> tuple[float, float, np.ndarray]:
+    """The table's frame step, its phase, and which rows lie on that grid.
+
+    The step is the most common spacing between one pedestrian's consecutive frame numbers (``ids``
+    given), else between the frame numbers present: a gcd of all spacings would let one frame
+    number off the step (5003 among 5000, 5010) or a fractional one (5000.5) shrink the step and
+    rescale every time of the table 10-20x, and a pedestrian's own spacing stays the step (9 and 11
+    around a shifted row, never 1) however many rows are off it. The phase is the most common
+    remainder of the frame numbers by the step."""
     u = np.unique(frames)
     if len(u) < 2:
         return 1.0, float(u[0]) if len(u) else 0.0, np.ones(len(frames), bool)
     d = np.diff(u)
-    tol = 1e-6 * float(np.median(d))  # spacings equal to this are one (float copies of the same step)
-    with np.errstate(over="ignore", invalid="ignore"):
-        spacings, counts = np.unique(np.round(d / tol) * tol, return_counts=True)
-        step = float(spacings[np.argmax(counts)])
-        residues, rcounts = np.unique(np.round(np.mod(frames, step) / tol) * tol, return_counts=True)
-        phase = float(residues[np.argmax(rcounts)])
-        k = (frames - phase) / step
-        on = np.abs(k - np.round(k)) <= 1e-6
+    if ids is not None:
+        order = np.lexsort((frames, ids))
+        f, i = frames[order], ids[order]
+        own = np.diff(f)[(i[1:] == i[:-1]) & (np.diff(f) > 0)]
+        d = own if len(own) else d
+    step = _mode(d)
+    phase = _mode(np.mod(frames, step))
+    k = (frames - phase) / step
+    on = np.abs(k - np.round(k)) <= 1e-6
     return step, phase, on
 
 
@@ -128,7 +142,7 @@ def read_eth_ucy(path: Path, dt: float | None, cfg: IngestConfig | None = None) 
     frames = df[0].to_numpy()
     if not np.isfinite(frames).all():
         raise BadInputError("frame numbers must be finite", path)
-    step, _, on = frame_grid(frames)
+    step, _, on = frame_grid(frames, df[1].to_numpy())
     if not on.all():
         off = np.flatnonzero(~on)
         lines = _data_lines(path, len(frames))[off]

@@ -68,6 +68,22 @@ def test_many_eth_ucy_frames_off_the_step_are_refused_with_count_step_and_lines(
     assert not (tmp_path / "s").exists()
 
 
+def test_one_row_in_nine_a_frame_late_keeps_the_step_of_ten_and_is_refused_not_rescaled(tmp_path: Path) -> None:
+    """Frame numbers present then come 1 and 9 apart as often as 10: the step is read from each
+    pedestrian's own spacing (9 and 11 around a late row, never 1), so the table is refused with the
+    step it has, not taken at step 1 (every time 10x) nor at a step rounded to 0.999999."""
+    from fipp_cli.recordings.tables import frame_grid
+
+    rows = [ln.split() for ln in ZARA.read_text().splitlines() if ln.strip()]
+    late = {i: f"{float(rows[i][0]) + 1:g}" for i in range(3, 879, 9)}
+    p = _zara(tmp_path, late)
+    table = np.array([[float(v) for v in ln.split()] for ln in p.read_text().splitlines() if ln.strip()])
+    step, phase, on = frame_grid(table[:, 0], table[:, 1])
+    assert step == 10.0 and phase == 0.0 and int((~on).sum()) == len(late)
+    r = fipp("ingest", p, "-o", tmp_path / "s", "--dt", "0.4")
+    assert_refused(r, p, f"{len(late)} of 879 rows", "frame step of 10,", "follow no one step")
+
+
 def test_the_sample_eth_ucy_tables_have_no_frame_off_their_step(tmp_path: Path) -> None:
     for table in (ZARA, Path(__file__).resolve().parents[2] / "sample_data" / "trajectories"
                   / "zara01_frames5000-5500.txt"):
