@@ -21,6 +21,8 @@ from fipp_cli.recordings.writers import ContainerFormat, RecordingWriter
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = ROOT / "sample_data"
 TEST_DATA = ROOT / "tests" / "data"
+ZARA = TEST_DATA / "zara01_head.txt"  # 879 rows, frames 0, 10, ..., 1200 (0.4 s per 10 frames)
+EXTRACT = ("--model", "kernel", "--resolution", "0.5", "--no-figures")  # a coarse kernel field, fast
 # moving robot: tracks in velodyne, /tf map->base_link, /tf_static base_link->velodyne
 MOVING = SAMPLES / "chaotic.mcap"
 STATIC_BAG = SAMPLES / "single_flow.bag"

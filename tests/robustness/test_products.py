@@ -5,7 +5,6 @@ input is built here from the repository's own files; each test asserts the class
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -19,28 +18,10 @@ from fipp_cli.flow.store import MAX_FLOW_SPEED_MPS
 from fipp_cli.pipeline import run_stages
 from fipp_cli.session import Session
 from tests.robustness.classes import assert_refused, assert_warned, fipp
-from tests.robustness.derive import TEST_DATA
 
-ZARA = TEST_DATA / "zara01_head.txt"
 ZARA_CROWD = Path(__file__).parents[2] / "sample_data" / "trajectories" / "zara01_frames5000-5500.txt"
-EXTRACT = ("--model", "kernel", "--resolution", "0.5", "--no-figures")
 FAST = {"ingest": {"dt_s": 0.4}, "extract": {"model": "kernel", "resolution_m": 0.5},
         "report": {"compare_planners": [], "mcap": False}}
-
-
-@pytest.fixture(scope="module")
-def base(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A session of zara01_head (ingest and a coarse kernel field)."""
-    s = tmp_path_factory.mktemp("base") / "s"
-    assert fipp("ingest", ZARA, "-o", s, "--dt", "0.4").exit_code == 0
-    r = fipp("extract", s, *EXTRACT)
-    assert r.exit_code == 0, r.stderr
-    return s
-
-
-@pytest.fixture
-def session(base: Path, tmp_path: Path) -> Path:
-    return Path(shutil.copytree(base, tmp_path / "s"))
 
 
 def _truth(session: Path) -> pd.DataFrame:

@@ -13,26 +13,7 @@ import pytest
 from fipp_cli.errors import BadInputError
 from fipp_cli.flow.field import FlowField
 from tests.robustness.classes import assert_refused, fipp
-from tests.robustness.derive import TEST_DATA
-
-ZARA = TEST_DATA / "zara01_head.txt"
-EXTRACT = ("--model", "kernel", "--resolution", "0.5", "--no-figures")
-
-
-@pytest.fixture(scope="module")
-def base(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    s = tmp_path_factory.mktemp("base") / "s"
-    assert fipp("ingest", ZARA, "-o", s, "--dt", "0.4").exit_code == 0
-    r = fipp("extract", s, *EXTRACT)
-    assert r.exit_code == 0, r.stderr
-    return s
-
-
-@pytest.fixture
-def session(base: Path, tmp_path: Path) -> Path:
-    import shutil
-
-    return Path(shutil.copytree(base, tmp_path / "s"))
+from tests.robustness.derive import EXTRACT
 
 
 def test_report_refuses_a_session_whose_tracks_were_deleted(session: Path) -> None:
