@@ -19,7 +19,21 @@ Last line: one JSON object with the worst case over the settings:
 whole ingest stage (``--ingest``, on by default: fipp-simulated raw recordings read, decoded,
 placed through tf, visibility, detection and tracking, written), ``x_real_time_detect`` detection
 and tracking alone on the cylinder world.
-Usage: python benchmarks/bench_detect.py [--seconds 30] [--no-clustering] [--no-ingest]
+Also (``--clutter``, on by default): a fipp-simulated world with static clutter (poles, bins,
+tables, bushes, parked bicycles) that is not one of the classifier's training worlds, static and
+moving robot: MOTA and false tracks per minute (tracks of 1 s or more that stay farther than
+0.5 m from every true person in most of their rows) with ``classifier: rules`` and ``model``,
+and the per-scan cost of the features + model against the clustering.
+
+``--real``: instead of the simulated worlds, the 2D detector on real scans (leg_tracker's labelled
+Hokuyo recordings in ``../shared/data/laser``, or ``--data DIR``), across sessions: trained on one
+session, run on the other's raw bags (``scripts/train_laser_detector.cross_session``); per bag MOTA,
+recall, precision at a 0.5 m gate at the labelled scans, invented people per minute in the recording
+with nobody in it; last line the worst bag: ``{"mota", "recall", "precision", "invented_per_minute",
+"x_real_time"}``.
+
+Usage: python benchmarks/bench_detect.py [--seconds 30] [--no-clustering] [--no-ingest] [--no-clutter]
+       python benchmarks/bench_detect.py --real [--data ../shared/data/laser]
 """
 
 from __future__ import annotations
@@ -102,12 +116,104 @@ def ingest_run(motion: str, people: int, seconds: float, seed: int, tmp: Path) -
             "points_per_scan": res.mean_points_per_cloud, "mb": rec.stat().st_size / 1e6}
 
 
+def false_tracks_per_min(tracks, truth, seconds: float, gate_m: float = 0.5, min_s: float = 1.0) -> float:
+    """Tracks lasting ``min_s`` or more whose rows are mostly farther than ``gate_m`` from every true person
+    at their stamp, per minute of recording."""
+    import pandas as pd
+
+    if len(tracks) == 0:
+        return 0.0
+    tt = np.round(truth["t"].to_numpy(), 6)
+    rows = pd.DataFrame({"t": np.round(tracks["t"].to_numpy(), 6), "id": tracks["id"].to_numpy(),
+                         "x": tracks["x"].to_numpy(), "y": tracks["y"].to_numpy()})
+    far = np.ones(len(rows), bool)
+    for t, idx in rows.groupby("t").indices.items():  # one step per stamp, vectorised over its rows
+        p = truth[tt == t][["x", "y"]].to_numpy()
+        if len(p):
+            x, y = rows["x"].to_numpy()[idx, None], rows["y"].to_numpy()[idx, None]
+            d = np.hypot(x - p[None, :, 0], y - p[None, :, 1])
+            far[idx] = d.min(1) > gate_m
+    rows["far"] = far
+    g = rows.groupby("id").agg(t0=("t", "min"), t1=("t", "max"), far=("far", "mean"))
+    false = ((g["t1"] - g["t0"]) >= min_s) & (g["far"] > 0.5)
+    return float(false.sum()) / (seconds / 60.0)
+
+
+def clutter_run(motion: str, seconds: float, seed: int) -> dict[str, float]:
+    """Rules vs model on a held-out fipp-simulated world with clutter (not a training world of
+    scripts/train_cloud_detector.py), and the per-scan cost of features + model vs clustering."""
+    import pandas as pd
+
+    from fipp_cli.config import config_from_dict
+    from fipp_cli.config.detect import CloudDetectConfig
+    from fipp_cli.detect import CloudScan
+    from fipp_cli.detect.cloud_features import cluster_features
+    from fipp_cli.detect.clouds import cloud_model
+    from fipp_cli.sim.simulate import sensed_frames
+
+    sim = config_from_dict({"simulate": {"scenario": "double-flow", "duration_s": seconds, "seed": seed,
+                                         "crowd": {"pedestrians": 30, "area_length_m": 36.0, "area_width_m": 26.0},
+                                         "robot": {"motion": motion, "mount_xyz_m": [0.05, 0.0, 1.1]},
+                                         "clutter": {"count": 30}}}).simulate
+    frames, _ = sensed_frames(sim)
+    scans = [CloudScan(f.t, f.points, f.sensor_pose) for f in frames]
+    truth = pd.DataFrame({"t": np.concatenate([np.full(len(f.ids), f.t) for f in frames]),
+                          "id": np.concatenate([f.ids for f in frames]),
+                          "x": np.concatenate([f.xy[:, 0] for f in frames]),
+                          "y": np.concatenate([f.xy[:, 1] for f in frames])})
+    out: dict[str, float] = {}
+    for name in ("rules", "model"):
+        cfg = DetectConfig(cloud=CloudDetectConfig(classifier=name))
+        det = detect_clouds(lambda: iter(scans), cfg)
+        tracks = track(det, cfg)
+        out[f"{name}_mota"] = score_tracks(tracks, truth).mota
+        out[f"{name}_false_per_min"] = false_tracks_per_min(tracks, truth, seconds)
+        # without the background (a robot meeting objects for the first time): the person test alone
+        cfg_nb = DetectConfig(cloud=CloudDetectConfig(classifier=name, background_min_observed=10**6))
+        tracks_nb = track(detect_clouds(lambda: iter(scans), cfg_nb), cfg_nb)
+        out[f"{name}_false_per_min_no_background"] = false_tracks_per_min(tracks_nb, truth, seconds)
+    # per-scan cost: clustering alone vs features + model (the obstacle points of every scan, no background)
+    c = CloudDetectConfig()
+    model = cloud_model(c)
+    assert model is not None
+    grid = clouds_mod._background(c)
+    stats = clouds_mod.DetectStats()
+    obs = [o for o in (clouds_mod.obstacles_of(s, c, grid, stats) for s in scans) if o is not None]
+    t0 = time.perf_counter()
+    labelled = [clouds_mod.cluster(o.xy, c.cluster_cell_m) for o in obs]
+    t1 = time.perf_counter()
+    feats = [cluster_features(o.xy, o.h, lab, k, o.sensor_xy) for o, (lab, k) in zip(obs, labelled, strict=True)]
+    t2 = time.perf_counter()
+    for X in feats:
+        model.predict(X)
+    t3 = time.perf_counter()
+    out["cluster_ms_per_scan"] = 1e3 * (t1 - t0) / len(obs)
+    out["features_ms_per_scan"] = 1e3 * (t2 - t1) / len(obs)
+    out["model_ms_per_scan"] = 1e3 * (t3 - t2) / len(obs)
+    out["clusters_per_scan"] = float(np.mean([k for _, k in labelled]))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=30.0, help="recording length per setting (s)")
     ap.add_argument("--no-clustering", action="store_true", help="skip the ndimage.label vs DBSCAN measurement")
     ap.add_argument("--no-ingest", action="store_true", help="skip the whole ingest stage on fipp-simulated recordings")
+    ap.add_argument("--no-clutter", action="store_true",
+                    help="skip rules vs model on a fipp-simulated world with clutter")
+    ap.add_argument("--real", action="store_true",
+                    help="the 2D detector on real labelled scans across sessions (scripts/train_laser_detector.py)")
+    ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data" / "laser",
+                    help="leg_tracker's labelled bags (with --real)")
     args = ap.parse_args()
+    if args.real:
+        sys.path.insert(0, str(ROOT / "scripts"))
+        from train_laser_detector import cross_session
+
+        scores = cross_session(args.data, log=lambda line: print(line, flush=True))
+        print("worst bag across sessions (trained on the other session):")
+        print(json.dumps(scores["worst"]))
+        return
     cfg = DetectConfig()
     results = {}
     for st in SETTINGS:
@@ -133,6 +239,16 @@ def main() -> None:
             print(f"clustering on {st['name']}: ndimage.label detect {r['detect_ms_per_scan']:.1f} ms/scan "
                   f"(MOTA {r['mota']:.3f}, IDF1 {r['idf1']:.3f}); open3d DBSCAN detect {d['detect_ms_per_scan']:.1f} "
                   f"ms/scan (MOTA {d['mota']:.3f}, IDF1 {d['idf1']:.3f})", flush=True)
+    if not args.no_clutter:
+        for motion, seed in (("static", 301), ("moving", 302)):
+            r = clutter_run(motion, min(args.seconds, 20.0), seed)
+            print(f"clutter {motion:>6}: rules MOTA {r['rules_mota']:.3f}, "
+                  f"{r['rules_false_per_min']:.1f} false tracks/min "
+                  f"({r['rules_false_per_min_no_background']:.1f} without the background); model MOTA "
+                  f"{r['model_mota']:.3f}, {r['model_false_per_min']:.1f} false tracks/min "
+                  f"({r['model_false_per_min_no_background']:.1f} without the background); per scan: clustering "
+                  f"{r['cluster_ms_per_scan']:.2f} ms, features {r['features_ms_per_scan']:.2f} ms, model "
+                  f"{r['model_ms_per_scan']:.2f} ms ({r['clusters_per_scan']:.0f} clusters)", flush=True)
     ingest: dict[str, dict[str, float]] = {}
     if not args.no_ingest:
         import tempfile

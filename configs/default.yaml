@@ -54,6 +54,7 @@ detect:                       # people from raw LiDAR when there is no tracker o
     background_dilate_cells: 1    # grow the static cells by this many cells before removing points
     cluster_cell_m: 0.1           # raster cell; 8-connected cells form one cluster
     cluster_min_points: 3         # smaller clusters are not reported at all
+    classifier: model             # model: the learned person classifier (score >= its threshold); rules: the person_* thresholds
     person_min_points: 5
     person_min_height_m: 0.9      # top of the cluster above ground (near people's heads are above the top ring)
     person_max_height_m: 2.2
@@ -64,6 +65,14 @@ detect:                       # people from raw LiDAR when there is no tracker o
     split_size_m: 1.1
     centre_offset_m: 0.15
   laser:
+    classifier: model             # model: the learned leg classifier (detect.model_path or the packaged one); rules
+    segment_dist_m: 0.13          # model: consecutive returns farther apart start a new segment
+    leg_threshold: 0.0            # model: a segment scoring at least this is a leg (0: the model's own threshold)
+    occupancy: true               # model: no leg where the occupancy map of the returns that are not legs is occupied
+    occupancy_max_score: 0.1      # model: the map counts the returns of segments scoring below this
+    occupancy_dilate_cells: 0     # model: grow the map's occupied cells by this many cells
+    track_min_score: 0.5          # model: tracks whose detections' mean score is below this are dropped
+    fill_gaps_s: 1.0              # a track's unseen scans between two detections at most this far apart get rows
     jump_m: 0.08                  # a segment ends where consecutive ranges differ by more than this ...
     jump_ratio: 0.01              # ... plus this share of the range (beams spread with range)
     max_range_m: 15.0             # beyond, legs get < 3 beams at 0.25 deg
@@ -72,13 +81,16 @@ detect:                       # people from raw LiDAR when there is no tracker o
     leg_max_width_m: 0.3
     leg_max_depth_m: 0.15         # a leg is short in range too: range spread within the segment
     pair_max_m: 0.6               # two legs closer than this (centre to centre) are one person
+    people_from: scan_pairs       # scan_pairs: legs paired in each scan; leg_tracks: legs tracked, tracks moving together paired
     single_leg_is_person: true    # an unpaired leg (the other occluded) is a person detection, scored lower
+    single_leg_weight: 0.5        # ... its score is its leg's times this (a pair's: its legs' mean)
     leg_centre_offset_m: 0.04     # move a leg's centroid away from the sensor (visible arc in front of its axis)
     background_cell_m: 0.15
     background_ratio: 0.5
     background_min_observed: 5
     background_dilate_cells: 1
   score_gate_m: 0.5               # m: a track and a truth position farther apart never match when scoring
+  model_path: ""                  # a detector model file (fipp train-detector); "" = the packaged ones
   tracking:
     accel_sigma_mps2: 3.0         # process noise: white acceleration (m/s^2); people turn and dodge
     meas_sigma_m: 0.15            # measurement noise of a detection's x and y (m)
@@ -90,6 +102,7 @@ detect:                       # people from raw LiDAR when there is no tracker o
     max_coast_s: 1.0              # a confirmed track unseen for longer ends
     min_score: 0.0                # detections below this score are not used
     min_travel_m: 0.3             # tracks whose positions never spread further than this are dropped (static clutter)
+    min_track_score: 0.0          # tracks whose detections' mean score is below this are dropped (2D: laser's own)
     smooth: true                  # Rauch-Tung-Striebel backward pass
     relink_max_gap_s: 5.0         # join a track ending and one starting within this ...
     relink_gate_m: 1.0            # ... when the first's constant-velocity prediction lies within this (+ growth) ...
@@ -248,6 +261,10 @@ simulate:
     dt_s: null                # s between consecutive frame numbers of the table (ETH/UCY needs it; HERMES default 1/16)
     start_s: 0.0              # s after the table's first time where the replay starts
     margin_m: 3.0             # m between the trajectories' bounding box and the walls (the robot drives in it)
+  clutter:
+    count: 0                  # static objects of person size (poles, bins, tables, bushes, parked bicycles); 0 = none
+    kinds: [pole, bin, table, bush, bicycle] # drawn round robin, in this order
+    min_gap_m: 1.2            # m: free space between objects, and from the robot's stand and route
 
 report:
   compare_planners: [rollout]   # fipp run: planners also run on the query, besides plan.planner and its flow-unaware baseline (plan.baseline)

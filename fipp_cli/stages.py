@@ -94,7 +94,8 @@ class Stage:
 
 #: Every stage, in the order they run.
 STAGES: tuple[Stage, ...] = (
-    Stage("ingest", "fipp_cli.ingest.stage", settings=("ingest",)),
+    Stage("ingest", "fipp_cli.ingest.stage",
+          settings=("ingest", "detect.cloud", "detect.laser", "detect.tracking", "detect.model_path")),
     Stage("extract", "fipp_cli.flow.stage", upstream=("ingest",), reads=(layout.TRACKS, layout.VISIBILITY),
           settings=("extract",)),
     Stage("validate", "fipp_cli.validate.stage", upstream=("ingest", "extract"),

@@ -12,8 +12,8 @@ map is undecayed; with ``dynamics_tau_s`` 600 s the sector map's weights over a 
 0.6-1.
 
 Prints, per set and part, the dynamics predictor's ADE at each horizon under both maps (and
-CVM on the same cases), and the mean time to build one map. Needs scikit-learn (the
-``measure`` extra: ``pip install -e .[measure]``); nothing in fipp imports it.
+CVM on the same cases), and the mean time to build one map. Needs scikit-learn
+(a dependency of fipp since fipp train-detector fits its detectors with it).
 
 Usage:
   .venv/bin/python scripts/measure_dynamics_fit.py OUT.jsonl [--sets hotel,...] [--part first]

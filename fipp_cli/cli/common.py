@@ -39,6 +39,18 @@ dt_option = click.option(
          "(ETH/UCY, e.g. 0.4); HERMES defaults to 1/16.",
 )
 
+detector_model_option = click.option(
+    "--detector-model", "detector_model", type=click.Path(exists=True, dir_okay=False), default=None, metavar="FILE",
+    help="A detector model made by 'fipp train-detector' (detect.model_path), used instead of the packaged one of "
+         "its kind (2D leg segments or 3D clusters); a damaged one or one of another kind or feature version is "
+         "refused (exit 2), never replaced by the packaged model. session.json names the model used.",
+)
+
+
+def model_path(text: str) -> str:
+    """--detector-model as an absolute path, so that session.json names the file wherever it is read."""
+    return str(Path(text).absolute())
+
 
 def load(config_path: str | None) -> FippConfig:
     """Defaults plus the --config file."""

@@ -9,10 +9,12 @@ from .common import (
     OutputPath,
     config_option,
     configure,
+    detector_model_option,
     dt_option,
     echo_json,
     format_option,
     json_option,
+    model_path,
     processing,
     stage_bars,
 )
@@ -28,6 +30,7 @@ SETTINGS: OptionTable = {
     "dt": "ingest.dt_s",
     "time_source": "ingest.time_source",
     "salvage": ("ingest.salvage", lambda v: True if v else None),
+    "detector_model": ("detect.model_path", model_path),
 }
 
 
@@ -42,6 +45,7 @@ SETTINGS: OptionTable = {
 @click.option("--scan-topic", default=None, help="LaserScan topic for --tracker scan (default: auto-detected).")
 @click.option("--cloud-topic", default=None, help="PointCloud2 topic (default: auto-detected).")
 @click.option("--fixed-frame", default=None, help="Frame to place tracks in (default: root of the tf tree).")
+@detector_model_option
 @format_option
 @dt_option
 @click.option("--time-source", type=click.Choice(["header", "log"]), default=None,
@@ -52,7 +56,7 @@ SETTINGS: OptionTable = {
 @config_option
 @json_option
 def command(recording: str, out: str, tracker: str | None, tracks_topic: str | None, scan_topic: str | None,
-            cloud_topic: str | None, fixed_frame: str | None,
+            cloud_topic: str | None, fixed_frame: str | None, detector_model: str | None,
             fmt: str | None, dt: float | None, time_source: str | None, salvage: bool, config_path: str | None,
             as_json: bool) -> None:
     """Read RECORDING into the session folder OUT.

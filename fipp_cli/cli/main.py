@@ -168,9 +168,23 @@ def cli(ctx: click.Context, debug: bool) -> None:
 
 def _register() -> None:
     """The explicit list of commands (one module each)."""
-    from . import compare, experiment, extract, info, ingest, plan, report, run, score, simulate, validate
+    from . import (
+        compare,
+        experiment,
+        extract,
+        info,
+        ingest,
+        plan,
+        report,
+        run,
+        score,
+        simulate,
+        train_detector,
+        validate,
+    )
 
-    for mod in (compare, experiment, extract, info, ingest, plan, report, run, score, simulate, validate):
+    for mod in (compare, experiment, extract, info, ingest, plan, report, run, score, simulate, train_detector,
+                validate):
         cli.add_command(mod.command)
 
 

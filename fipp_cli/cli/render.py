@@ -98,6 +98,9 @@ def ingest_lines(s: Mapping[str, Any]) -> list[str]:
     if det:
         lines.append(f"detected {det['person_detections']} person detections in {det['scans']} scans of "
                      f"{det['topic']} -> {det['tracks']} tracks (detections.parquet)")
+        model = det.get("model")
+        if model:
+            lines.append(f"model    {model['name']} ({model['file']}, threshold {model['threshold']:.3f})")
     if s["cloud_topic"]:
         lines.append(f"clouds   {s['cloud_frames']} frames from {s['cloud_topic']} -> visibility.npz")
     else:
@@ -159,4 +162,10 @@ def score_lines(s: Mapping[str, Any]) -> list[str]:
         f"errors   {s['id_switches']} ID switches, {s['false_positives']} false positives, {s['misses']} misses; "
         f"precision {_m(s['precision'], '')}, recall {_m(s['recall'], '')}",
     ]
+    if s.get("truth_kind") == "labels":
+        pairing = s.get("pairing") or {}
+        lines.insert(2, f"labels   {s.get('labelled_legs')} legs in {s.get('labelled_scans')} labelled scans "
+                        f"({s.get('labelled_scans_empty')} with nobody) of {s.get('scans')}, paired within "
+                        f"{pairing.get('pair_max_m', float('nan')):g} m; {s.get('track_rows_left_out')} track "
+                        "positions at unlabelled scans left out")
     return lines

@@ -13,10 +13,12 @@ from .common import (
     OutputPath,
     config_option,
     configure,
+    detector_model_option,
     dt_option,
     echo_json,
     format_option,
     json_option,
+    model_path,
     parse_point,
     processing,
     stage_bars,
@@ -24,7 +26,8 @@ from .common import (
 from .render import batch_lines
 
 #: option -> setting
-SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker"}
+SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker",
+                         "detector_model": ("detect.model_path", model_path)}
 
 
 @click.command("run")
@@ -41,6 +44,7 @@ SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker"}
 @click.option("--tracker", type=click.Choice(["auto", "topic", "clouds", "scan"]), default=None,
               help="Where people come from (default auto: tracker output, else detected in clouds or scans; "
                    "see fipp ingest --help).")
+@detector_model_option
 @click.option("--check", is_flag=True, help="Exit 1 when a recording fails the validation check (after the report).")
 @click.option("--workers", type=int, default=1, show_default=True, metavar="N",
               help="Run the recordings N at a time on a local Dask cluster (N worker processes; 1: one after the "
@@ -51,7 +55,8 @@ SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker"}
 @config_option
 @json_option
 def command(recordings: tuple[str, ...], out: str | None, start: str | None, goal: str | None, t: float | None,
-            fmt: str | None, dt: float | None, tracker: str | None, check: bool, workers: int, scheduler: str | None,
+            fmt: str | None, dt: float | None, tracker: str | None, detector_model: str | None, check: bool,
+            workers: int, scheduler: str | None,
             config_path: str | None, as_json: bool) -> None:
     """Ingest, extract, validate, plan and report every RECORDING.
 
@@ -90,11 +95,23 @@ def command(recordings: tuple[str, ...], out: str | None, start: str | None, goa
                       on_failure=lambda rec, exc: say(f"  failed: {exc}"),
                       workers=workers, scheduler=scheduler, on_progress=_progress_printer(say))
     if as_json:
-        echo_json(batch.summary())
+        doc = batch.summary()
+        for entry, res in zip(doc["sessions"], batch.results, strict=True):
+            entry["track_doubts"] = _track_doubts(res)
+        echo_json(doc)
     else:
         for line in batch_lines(batch):
             click.echo(line)
+        for res in batch.results:  # again here: an unchanged ingest is skipped and warns no more
+            for doubt in _track_doubts(res):
+                click.echo(f"doubt    {res.session.path.name}: {doubt}")
     batch.raise_for_failures(check)
+
+
+def _track_doubts(res: Any) -> list[str]:
+    """The doubts about tracks fipp detected itself (``detection.doubts`` of session.json; detect/sanity.py)."""
+    doubts = (res.session.info.detection or {}).get("doubts") or {}
+    return [str(w) for w in doubts.get("warnings") or []]
 
 
 def _announce(say: Callable[[str], None]) -> Callable[[int, int, Any, bool], None]:

@@ -32,6 +32,7 @@ SETTINGS: OptionTable = {
     "seed": "simulate.seed",
     "fmt": "simulate.format",
     "pedestrians": "simulate.crowd.pedestrians",
+    "clutter": "simulate.clutter.count",
     "robot": "simulate.robot.motion",
     "lidar": "simulate.lidar.model",
     "cloud_rate": "simulate.lidar.cloud_rate_hz",
@@ -87,6 +88,13 @@ SETTINGS: OptionTable = {
     type=int,
     default=None,
     help=f"Generated scenarios: people in the area at any time (default {default('simulate.crowd.pedestrians')}).",
+)
+@click.option(
+    "--clutter",
+    type=int,
+    default=None,
+    help="Generated scenarios: static objects of person size (poles, bins, tables, bushes, parked bicycles) "
+    f"raycast like the walls, never in the ground truth (default {default('simulate.clutter.count')}).",
 )
 @click.option(
     "--seed",

@@ -36,7 +36,10 @@ class CloudDetectConfig:
     # ---- clustering: connected components on a 2D occupancy raster
     cluster_cell_m: float = 0.1  # raster cell; 8-connected cells form one cluster
     cluster_min_points: int = 3  # smaller clusters are not reported at all
-    # ---- the person test (every threshold must pass for is_person)
+    # ---- the person test: "model" = the learned classifier over the clusters' shape features
+    # (detect/cloud_features.py; is_person = score >= the model's threshold), "rules" = the thresholds below
+    classifier: str = "model"
+    # ---- the rules (classifier: rules; every threshold must pass for is_person)
     person_min_points: int = 5
     person_min_height_m: float = 0.9  # top of the cluster above ground (near people's heads are above the top ring)
     person_max_height_m: float = 2.2
@@ -82,12 +85,24 @@ class CloudDetectConfig:
             raise ValueError("split_size_m must be > 0")
         if not 0 <= self.centre_offset_m < 1:
             raise ValueError("centre_offset_m must be in [0, 1)")
+        if self.classifier not in ("model", "rules"):
+            raise ValueError("classifier must be model or rules")
 
 
 @dataclass(frozen=True)
 class LaserDetectConfig:
     """2D laser scans -> leg segments -> person detections."""
 
+    #: "model": segments scored by the learned leg classifier (``detect/model.py``; the packaged one
+    #: unless ``detect.model_path`` names another); "rules": today's width/depth thresholds
+    classifier: str = "model"
+    segment_dist_m: float = 0.13  # model: consecutive returns farther apart than this start a new segment
+    leg_threshold: float = 0.0  # model: a segment scoring at least this is a leg (0: the model's own threshold)
+    occupancy: bool = True  # model: no leg where the occupancy map of the returns that are not legs is occupied
+    occupancy_max_score: float = 0.1  # model: the map counts the returns of segments scoring below this
+    occupancy_dilate_cells: int = 0  # model: grow the map's occupied cells by this many cells
+    track_min_score: float = 0.5  # model: tracks whose detections' mean score is below this are dropped
+    fill_gaps_s: float = 1.0  # a track's unseen scans between two detections at most this far apart get rows
     jump_m: float = 0.08  # a segment ends where consecutive ranges differ by more than this ...
     jump_ratio: float = 0.01  # ... plus this share of the range (beams spread with range)
     max_range_m: float = 15.0  # beyond, legs get < 3 beams at 0.25 deg
@@ -96,7 +111,11 @@ class LaserDetectConfig:
     leg_max_width_m: float = 0.3
     leg_max_depth_m: float = 0.15  # a leg is short in range too: range spread within the segment
     pair_max_m: float = 0.6  # two legs closer than this (centre to centre) are one person
+    #: "scan_pairs": legs paired in each scan (above); "leg_tracks": legs tracked, leg tracks that move together
+    #: paired into people (``detect/legs.py``, docs/detection.md "Both legs: leg tracks")
+    people_from: str = "scan_pairs"
     single_leg_is_person: bool = True  # an unpaired leg (the other occluded) is a person detection, scored lower
+    single_leg_weight: float = 0.5  # ... its score is its leg's times this (a pair's: its legs' mean)
     leg_centre_offset_m: float = 0.04  # move a leg's centroid away from the sensor (visible arc in front of its axis)
     background_cell_m: float = 0.15
     background_ratio: float = 0.5
@@ -104,6 +123,19 @@ class LaserDetectConfig:
     background_dilate_cells: int = 1
 
     def validate(self) -> None:
+        if self.classifier not in ("model", "rules"):
+            raise ValueError("classifier must be 'model' or 'rules'")
+        if self.people_from not in ("scan_pairs", "leg_tracks"):
+            raise ValueError("people_from must be 'scan_pairs' or 'leg_tracks'")
+        if not (math.isfinite(self.segment_dist_m) and self.segment_dist_m > 0):
+            raise ValueError("segment_dist_m must be > 0")
+        if not (math.isfinite(self.leg_threshold) and 0 <= self.leg_threshold <= 1):
+            raise ValueError("leg_threshold must be in [0, 1] (0: the model's own)")
+        for name in ("occupancy_max_score", "track_min_score", "single_leg_weight"):
+            if not (math.isfinite(getattr(self, name)) and 0 <= getattr(self, name) <= 1):
+                raise ValueError(f"{name} must be in [0, 1]")
+        if self.occupancy_dilate_cells < 0 or not (math.isfinite(self.fill_gaps_s) and self.fill_gaps_s >= 0):
+            raise ValueError("occupancy_dilate_cells and fill_gaps_s must be >= 0")
         if self.jump_m <= 0 or self.jump_ratio < 0:
             raise ValueError("jump_m must be > 0 and jump_ratio >= 0")
         if self.max_range_m <= 0:
@@ -136,6 +168,7 @@ class TrackingConfig:
     max_coast_s: float = 1.0  # a confirmed track unseen for longer ends
     min_score: float = 0.0  # detections below this score are not used
     min_travel_m: float = 0.3  # tracks whose positions never spread further than this are dropped (static clutter)
+    min_track_score: float = 0.0  # tracks whose detections' mean score is below this are dropped (2D: laser's own)
     smooth: bool = True  # Rauch-Tung-Striebel backward pass
     relink_max_gap_s: float = 5.0  # join a track ending and one starting within this ...
     relink_gate_m: float = 1.0  # ... when the first's constant-velocity prediction lies within this (+ growth) ...
@@ -151,6 +184,8 @@ class TrackingConfig:
             raise ValueError("confirm_hits must be >= 1")
         if self.tentative_max_gap_s <= 0 or self.max_coast_s <= 0:
             raise ValueError("tentative_max_gap_s and max_coast_s must be > 0")
+        if not (math.isfinite(self.min_track_score) and 0 <= self.min_track_score <= 1):
+            raise ValueError("min_track_score must be in [0, 1]")
         if self.min_travel_m < 0 or self.relink_max_gap_s < 0:
             raise ValueError("min_travel_m and relink_max_gap_s must be >= 0")
         if self.relink_gate_m <= 0 or self.relink_gate_growth_mps < 0 or self.relink_max_speed_mps <= 0:
@@ -166,6 +201,9 @@ class DetectConfig:
     tracking: TrackingConfig = TrackingConfig()
     #: m: a track and a truth position farther apart than this never match when scoring (CLEAR-MOT's gate)
     score_gate_m: float = 0.5
+    #: a detector model file (``fipp train-detector``) used instead of the packaged one of its feature set
+    #: (2D leg segments or 3D clusters); "" = the packaged models
+    model_path: str = ""
 
     def validate(self) -> None:
         if not (math.isfinite(self.score_gate_m) and self.score_gate_m > 0):

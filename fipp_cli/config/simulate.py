@@ -14,6 +14,8 @@ from typing import Literal
 Scenario = Literal["chaotic", "single-flow", "double-flow", "intersection", "replay"]
 SCENARIOS: tuple[str, ...] = ("chaotic", "single-flow", "double-flow", "intersection", "replay")
 RecordingFormat = Literal["bag", "ros2", "ros2-sqlite3", "mcap", "mcap-ros1"]
+#: static objects of person-like size that a naive people detector mistakes for people (``sim/clutter.py``)
+CLUTTER_KINDS: tuple[str, ...] = ("pole", "bin", "table", "bush", "bicycle")
 
 
 @dataclass(frozen=True)
@@ -169,6 +171,24 @@ class ReplayConfig:
 
 
 @dataclass(frozen=True)
+class ClutterConfig:
+    """Static clutter of person size (poles, bins, tables, bushes, parked bicycles), raycast like the
+    walls and never in the ground truth; the generated crowds walk around it."""
+
+    count: int = 0  # objects placed (0 = none, as before)
+    kinds: tuple[str, ...] = CLUTTER_KINDS  # drawn round robin, in this order
+    min_gap_m: float = 1.2  # m: free space between objects, and from the robot's stand and route
+
+    def validate(self) -> None:
+        if not 0 <= self.count <= 200:
+            raise ValueError("clutter.count must be in 0..200")
+        if not self.kinds or any(k not in CLUTTER_KINDS for k in self.kinds):
+            raise ValueError(f"clutter.kinds must be a non-empty list of {', '.join(CLUTTER_KINDS)}")
+        if not 0.5 <= self.min_gap_m <= 5:
+            raise ValueError("clutter.min_gap_m must be in [0.5, 5]")
+
+
+@dataclass(frozen=True)
 class SimulateConfig:
     """Settings for making a simulated crowd recording."""
 
@@ -183,6 +203,7 @@ class SimulateConfig:
     lidar: LidarConfig = LidarConfig()
     tracker: TrackerConfig = TrackerConfig()
     replay: ReplayConfig = ReplayConfig()
+    clutter: ClutterConfig = ClutterConfig()
 
     def validate(self) -> None:
         """Raise ValueError on a setting out of range or settings that contradict."""
@@ -198,5 +219,7 @@ class SimulateConfig:
             raise ValueError("tracker.latency_s must be shorter than one frame (1 / rate_hz)")
         if self.lidar.cloud_rate_hz is not None and self.lidar.cloud_rate_hz > self.rate_hz:
             raise ValueError("lidar.cloud_rate_hz must be <= rate_hz (clouds are a subset of the frames)")
-        for part in (self.crowd, self.robot, self.lidar, self.tracker, self.replay):
+        if self.clutter.count and self.scenario == "replay":
+            raise ValueError("clutter is for the generated scenarios: replayed pedestrians cannot walk around it")
+        for part in (self.crowd, self.robot, self.lidar, self.tracker, self.replay, self.clutter):
             part.validate()

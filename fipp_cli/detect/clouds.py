@@ -16,16 +16,24 @@ Per scan (all numpy, no loop over points):
 5. ``cluster``: the remaining points are rasterised at ``cluster_cell_m`` and 8-connected
    cells are labelled with ``scipy.ndimage.label`` (measured faster than open3d's DBSCAN
    at equal quality, ``docs/detection.md``).
-6. ``classify``: per cluster the point count, the top height above ground, the vertical
-   extent, the footprint's principal-axis lengths; every person test must pass. Person-
-   height clusters longer than ``split_size_m`` (people side by side) are split along
-   their long axis into ~0.6 m parts. The centroid moves ``centre_offset_m`` away from
-   the sensor (a body's visible side lies in front of its axis).
+6. ``classify``: person-height clusters longer than ``split_size_m`` (people side by
+   side) are split along their long axis into ~0.6 m parts; clusters of fewer than
+   ``cluster_min_points`` are dropped. With ``classifier: model`` (the default) the
+   shape features of ``cloud_features.py`` go through the learned model
+   (``DetectorModel``, the packaged ``models/cloud_people.npz`` or ``model_path``):
+   ``score`` is its output and ``is_person`` is ``score >= threshold``. With
+   ``classifier: rules`` the point count, the top height above ground, the vertical
+   extent and the footprint's principal-axis lengths must pass every threshold. The
+   centroid moves ``centre_offset_m`` away from the sensor (a body's visible side lies
+   in front of its axis).
+
+``cloud_samples`` turns labelled scans into training rows for the model (``fipp
+train-detector --kind clouds``, ``scripts/train_cloud_detector.py``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +43,8 @@ from scipy import ndimage
 from ..config.detect import DEFAULT_CONFIG, CloudDetectConfig, DetectConfig
 from ..errors import BadInputError
 from .background import BackgroundGrid, StaticMask
+from .cloud_features import FEATURE_SET, FEATURES, cluster_features
+from .model import DetectorModel, resolve_model
 from .types import CloudScan, DetectionTable, DetectStats, concat_detections, detections_frame
 
 _EIGHT = np.ones((3, 3), dtype=bool)
@@ -194,18 +204,51 @@ def _split_long(xy: np.ndarray, h: np.ndarray, lab: np.ndarray, f: dict[str, np.
     return lab, k
 
 
-def classify(xy: np.ndarray, h: np.ndarray, sensor_xy: tuple[float, float], t: float,
-             cfg: CloudDetectConfig) -> pd.DataFrame:
-    """Cluster the non-background obstacle points of one scan and test each cluster."""
+def cloud_model(cfg: DetectConfig) -> DetectorModel | None:
+    """The learned classifier ``cfg`` asks for (None for ``cloud.classifier: rules``): the file
+    ``detect.model_path`` or the packaged default; a file of another feature set or features is
+    refused (ModelError)."""
+    if cfg.cloud.classifier == "rules":
+        return None
+    return resolve_model(cfg.model_path, FEATURE_SET, FEATURES)
+
+
+@dataclass(frozen=True)
+class Clusters:
+    """The clusters of one scan that are reported (at least ``cluster_min_points``): the
+    statistics of ``_features``, their shape features (rows of ``cloud_features.FEATURES``)
+    and their reported position (moved ``centre_offset_m`` away from the sensor)."""
+
+    f: dict[str, np.ndarray]
+    X: np.ndarray  # (k, len(FEATURES))
+    x: np.ndarray
+    y: np.ndarray
+
+
+def clusters_of(xy: np.ndarray, h: np.ndarray, sensor_xy: tuple[float, float], cfg: CloudDetectConfig,
+                with_features: bool = True) -> Clusters:
+    """Steps 5-6 before the person test: cluster, split, drop the small ones, describe."""
     lab, k = cluster(xy, cfg.cluster_cell_m)
     if k == 0:
-        return detections_frame(t, *(np.zeros(0),) * 7)
+        z = np.zeros(0)
+        return Clusters(dict.fromkeys(("n", "x", "y", "size", "width", "top", "bottom", "theta"), z),
+                        np.zeros((0, len(FEATURES))), z, z)
     f = _features(xy, h, lab, k)
     lab, k2 = _split_long(xy, h, lab, f, k, cfg)
     if k2 != k:
         f = _features(xy, h, lab, k2)
     keep = f["n"] >= cfg.cluster_min_points
+    X = cluster_features(xy, h, lab, k2, sensor_xy)[keep] if with_features else np.zeros((int(keep.sum()), 0))
     f = {key: v[keep] for key, v in f.items()}
+    dx = f["x"] - sensor_xy[0]
+    dy = f["y"] - sensor_xy[1]
+    r = np.maximum(np.hypot(dx, dy), 1e-6)
+    return Clusters(f, X, f["x"] + cfg.centre_offset_m * dx / r, f["y"] + cfg.centre_offset_m * dy / r)
+
+
+def rules_test(f: dict[str, np.ndarray], cfg: CloudDetectConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``classifier: rules``: is_person (every threshold passes) and a score (share passed,
+    times a point-count ramp)."""
     vertical = f["top"] - f["bottom"]
     tests = np.stack([
         f["n"] >= cfg.person_min_points,
@@ -216,18 +259,27 @@ def classify(xy: np.ndarray, h: np.ndarray, sensor_xy: tuple[float, float], t: f
     ])
     is_person = np.asarray(tests.all(axis=0))
     score = tests.mean(axis=0) * np.minimum(1.0, f["n"] / (2.0 * cfg.person_min_points))
-    dx = f["x"] - sensor_xy[0]
-    dy = f["y"] - sensor_xy[1]
-    r = np.maximum(np.hypot(dx, dy), 1e-6)
-    x = f["x"] + cfg.centre_offset_m * dx / r
-    y = f["y"] + cfg.centre_offset_m * dy / r
-    return detections_frame(t, x, y, f["n"], f["size"], f["top"], score, is_person)
+    return is_person, np.asarray(score, np.float64)
 
 
-def detect_obstacles(obs: Obstacles, static: StaticMask, cfg: CloudDetectConfig) -> pd.DataFrame:
-    """Step 4-6 for one reduced scan."""
+def classify(xy: np.ndarray, h: np.ndarray, sensor_xy: tuple[float, float], t: float,
+             cfg: CloudDetectConfig, model: DetectorModel | None = None) -> pd.DataFrame:
+    """Cluster the non-background obstacle points of one scan and test each cluster: with
+    ``model`` (see ``cloud_model``) its score, else the rules."""
+    c = clusters_of(xy, h, sensor_xy, cfg, with_features=model is not None)
+    if model is None:
+        is_person, score = rules_test(c.f, cfg)
+    else:
+        score = model.predict(c.X)
+        is_person = score >= model.threshold
+    return detections_frame(t, c.x, c.y, c.f["n"], c.f["size"], c.f["top"], score, is_person)
+
+
+def detect_obstacles(obs: Obstacles, static: StaticMask, cfg: CloudDetectConfig,
+                     model: DetectorModel | None = None) -> pd.DataFrame:
+    """Step 4-6 for one reduced scan (``model``: the learned classifier, None = the rules)."""
     keep = ~static(obs.xy[:, 0], obs.xy[:, 1])
-    return classify(obs.xy[keep], obs.h[keep], obs.sensor_xy, obs.t, cfg)
+    return classify(obs.xy[keep], obs.h[keep], obs.sensor_xy, obs.t, cfg, model)
 
 
 ScanSource = Iterable[CloudScan] | Callable[[], Iterable[CloudScan]]
@@ -253,6 +305,7 @@ def detect_clouds(scans: ScanSource, cfg: DetectConfig = DEFAULT_CONFIG,
     without them.
     """
     c = cfg.cloud
+    model = cloud_model(cfg)
     stats = DetectStats()
     grid = _background(c)
     times: list[float] = []
@@ -275,7 +328,7 @@ def detect_clouds(scans: ScanSource, cfg: DetectConfig = DEFAULT_CONFIG,
             if o is None:
                 continue
             times.append(o.t)
-            parts.append(detect_obstacles(o, static, c))
+            parts.append(detect_obstacles(o, static, c, model))
             if progress is not None:
                 progress(i + 1)
         stats.scans = len(times)
@@ -298,24 +351,26 @@ def detect_clouds(scans: ScanSource, cfg: DetectConfig = DEFAULT_CONFIG,
                 progress(i + 1)
         static = grid.static_mask(c.background_ratio, c.background_min_observed, c.background_dilate_cells)
         parts = [detect_obstacles(Obstacles(o.t, o.sensor_xy, o.xy.astype(np.float64), o.h.astype(np.float64),
-                                            o.first), static, c) for o in kept]
+                                            o.first), static, c, model) for o in kept]
         stats.scans = len(times)
     table = concat_detections(parts)
     stats.clusters = len(table)
     stats.people = int(table["is_person"].sum())
-    return DetectionTable(table, np.asarray(times, np.float64), stats)
+    described = None if model is None else {**model.describe(), "file": cfg.model_path or "packaged"}
+    return DetectionTable(table, np.asarray(times, np.float64), stats, described)
 
 
 def iter_detect_clouds(scans: Iterable[CloudScan], static: StaticMask, cfg: DetectConfig) -> Iterator[pd.DataFrame]:
     """The detection pass alone, one frame of detections per scan, for a pipeline that
     built the background itself (``build_background``)."""
     c = cfg.cloud
+    model = cloud_model(cfg)
     grid = _background(c)
     stats = DetectStats()
     for scan in scans:
         o = obstacles_of(scan, c, grid, stats)
         if o is not None:
-            yield detect_obstacles(o, static, c)
+            yield detect_obstacles(o, static, c, model)
 
 
 def build_background(scans: Iterable[CloudScan], cfg: DetectConfig) -> StaticMask:
@@ -328,3 +383,119 @@ def build_background(scans: Iterable[CloudScan], cfg: DetectConfig) -> StaticMas
         if o is not None:
             grid.update(o.sensor_xy, o.xy, o.first)
     return grid.static_mask(c.background_ratio, c.background_min_observed, c.background_dilate_cells)
+
+
+#: a cluster within this of a true person at its scan's stamp is a person sample (m) ...
+PERSON_MATCH_M = 0.4
+#: ... and one farther than this from every true person a clutter sample; those between are left out
+CLUTTER_MIN_M = 1.0
+
+
+def truth_stamp_index(times: np.ndarray, stamps: np.ndarray) -> np.ndarray:
+    """For each scan time, the index of the truth stamp that labels it (the nearest, within half the
+    median scan spacing; 0.05 s with one scan), or -1 when none does. ``stamps`` sorted, unique."""
+    times = np.asarray(times, np.float64)
+    out = np.full(len(times), -1, np.int64)
+    if len(stamps) == 0 or len(times) == 0:
+        return out
+    tol = 0.5 * float(np.median(np.diff(np.sort(times)))) if len(times) > 1 else 0.05
+    j = np.clip(np.searchsorted(stamps, times), 1, len(stamps) - 1) if len(stamps) > 1 else np.zeros(len(times),
+                                                                                                     np.int64)
+    if len(stamps) > 1:
+        j = np.where(np.abs(stamps[j - 1] - times) < np.abs(stamps[j] - times), j - 1, j)
+    near = np.abs(stamps[j] - times) <= tol
+    out[near] = j[near]
+    return out
+
+
+def cloud_samples(scans: Sequence[CloudScan] | Callable[[], Iterable[CloudScan]], truth: pd.DataFrame | None,
+                  cfg: DetectConfig = DEFAULT_CONFIG, background: bool = True, nobody: bool = False,
+                  settle: Callable[[], bool] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Training rows from labelled scans: the shape features ``X`` (n, len(FEATURES)) of every
+    reported cluster (the same clustering as detection, after the static background unless
+    ``background`` is False), its label ``y`` (1 person, 0 clutter) and its scan's stamp ``t``.
+
+    ``truth`` has columns ``t, id, x, y`` in the fixed frame (the people present, e.g. a
+    simulator's ground truth); a scan is labelled by the truth rows of the nearest stamp
+    within half the median scan spacing (``truth_stamp_index``; scans with none are skipped).
+    A cluster within ``PERSON_MATCH_M`` of a true person is a person, one farther than
+    ``CLUTTER_MIN_M`` from all of them clutter, the others are left out (a cluster beside a
+    person is ambiguous). ``nobody``: a recording with nobody in it; ``truth`` is ignored,
+    every scan counts and every cluster is clutter.
+
+    ``scans`` is a sequence (kept reduced to obstacle points between the passes) or, as for
+    ``detect_clouds``, a callable returning a fresh iterator: two passes, memory flat in the
+    recording's length; ``settle`` is called after the first pass as there.
+    """
+    if not nobody:
+        if truth is None:
+            raise ValueError("cloud_samples needs a truth table unless nobody=True")
+        missing = {"t", "x", "y"} - set(truth.columns)
+        if missing:
+            raise BadInputError(f"truth table lacks column(s) {', '.join(sorted(missing))} (want t, id, x, y)")
+    c = cfg.cloud
+    stats = DetectStats()
+    grid = _background(c)
+    reduced: Iterable[Obstacles]
+    if callable(scans):
+        source = scans
+        while True:
+            times_l = []
+            for scan in source():
+                o = obstacles_of(scan, c, grid, stats)
+                if o is not None:
+                    grid.update(o.sensor_xy, o.xy, o.first)
+                    times_l.append(o.t)
+            if settle is None or not settle():
+                break
+            stats, grid = DetectStats(), _background(c)
+
+        def second() -> Iterator[Obstacles]:
+            again = DetectStats()
+            for scan in source():
+                o = obstacles_of(scan, c, grid, again)
+                if o is not None:
+                    yield o
+
+        reduced, times = second(), np.asarray(times_l, np.float64)
+    else:
+        kept: list[Obstacles] = []
+        for scan in scans:
+            o = obstacles_of(scan, c, grid, stats)
+            if o is not None:
+                grid.update(o.sensor_xy, o.xy, o.first)
+                kept.append(o)
+        reduced, times = kept, np.array([o.t for o in kept], np.float64)
+    if background:
+        static = grid.static_mask(c.background_ratio, c.background_min_observed, c.background_dilate_cells)
+    else:
+        static = StaticMask(c.background_cell_m, (0, 0), np.zeros((0, 0), bool))
+    if nobody or truth is None:
+        tt, txy, stamps = np.zeros(0), np.zeros((0, 2)), np.zeros(0)
+    else:
+        tt = truth["t"].to_numpy(np.float64)
+        txy = truth[["x", "y"]].to_numpy(np.float64)
+        stamps = np.unique(tt)
+    stamp_of = dict(zip(times.tolist(), truth_stamp_index(times, stamps).tolist(), strict=True))
+    Xs, ys, ts = [], [], []
+    for o in reduced:  # one iteration per scan (clusters and points are vectorised inside)
+        j = stamp_of.get(o.t, -1)
+        if not nobody and j < 0:
+            continue
+        keep = ~static(o.xy[:, 0], o.xy[:, 1])
+        cl = clusters_of(o.xy[keep], o.h[keep], o.sensor_xy, c)
+        if len(cl.x) == 0:
+            continue
+        people = np.zeros((0, 2)) if nobody else txy[tt == stamps[j]]
+        if len(people):
+            d = np.hypot(cl.x[:, None] - people[None, :, 0], cl.y[:, None] - people[None, :, 1]).min(axis=1)
+        else:
+            d = np.full(len(cl.x), np.inf)
+        label = np.where(d <= PERSON_MATCH_M, 1, np.where(d > CLUTTER_MIN_M, 0, -1))
+        use = label >= 0
+        Xs.append(cl.X[use])
+        ys.append(label[use])
+        ts.append(np.full(int(use.sum()), o.t))
+    if not Xs:
+        return np.zeros((0, len(FEATURES))), np.zeros(0, np.int64), np.zeros(0)
+    return np.concatenate(Xs), np.concatenate(ys).astype(np.int64), np.concatenate(ts)

@@ -29,7 +29,8 @@ from ..recordings.messages import stamp_ns
 from ..recordings.pointcloud import CloudLayoutError, cloud_points
 from .clouds import detect_clouds
 from .laser import detect_scans, scan_fault
-from .track import track
+from .sanity import Scene, TrackDoubts, scene_of_scans, track_doubts
+from .track import track, track_scans
 from .types import CloudScan, DetectionTable, LaserScan2D
 
 
@@ -45,6 +46,7 @@ class DetectedPeople:
     damaged_messages: int  # messages that could not be decoded or repeat a stamp (skipped, counted)
     snapshot: dict[str, np.ndarray] | None = None  # one scan's points for the report (detection_frame.npz)
     drops: dict[str, int] = field(default_factory=dict)  # those messages by reason
+    doubts: TrackDoubts | None = None  # do the tracks look like clutter (``sanity.track_doubts``)
 
     def summary(self) -> dict[str, Any]:
         """What session.json records of the detector's work."""
@@ -60,6 +62,8 @@ class DetectedPeople:
             "damaged_messages": self.damaged_messages,
             "dropped_messages": dict(self.drops),
             "stats": self.detections.stats.to_dict(),
+            "model": self.detections.model,
+            **({"doubts": self.doubts.to_dict()} if self.doubts is not None else {}),
         }
 
 
@@ -246,8 +250,10 @@ def _people(kind: str, reader: RecordingReader, topic: str, buf: TfBuffer, fixed
     if not source.sorted:  # door.check_stamps warned: "sorted by stamp"
         order = np.argsort(table.scan_times, kind="stable")
         table = DetectionTable(table.table.sort_values("t", kind="stable").reset_index(drop=True),
-                               table.scan_times[order], table.stats)
-    people = _finish(kind, topic, source.frame, table, cfg, sum(source.drops.values()), path)
+                               table.scan_times[order], table.stats, table.model, table.legs)
+    # the scene's stillness and a map of every return (2D scans: one more cheap pass; clouds: not measured)
+    scene = scene_of_scans(source(), source.frame == fixed) if kind == "scan" else None
+    people = _finish(kind, topic, source.frame, table, cfg, sum(source.drops.values()), path, scene)
     people = replace(people, drops=dict(source.drops))
     return replace(people, snapshot=_snapshot(source, people.tracks))
 
@@ -300,17 +306,20 @@ def _snapshot(scans: Callable[[], Iterator[CloudScan]] | Callable[[], Iterator[L
 
 
 def _finish(kind: str, topic: str, frame: str, table: DetectionTable, cfg: DetectConfig, damaged: int,
-            path: Path) -> DetectedPeople:
+            path: Path, scene: Scene | None = None) -> DetectedPeople:
     if not len(table.scan_times):
         raise BadInputError(f"{topic}: no usable {'point cloud' if kind == 'clouds' else 'laser scan'} "
                             f"({damaged} damaged messages)", path)
-    tracks = track(table, cfg)
+    tracks = track_scans(table, cfg) if kind == "scan" else track(table, cfg)
     if not len(tracks):
         raise BadInputError(
             f"{topic}: no person was tracked in {len(table.scan_times)} scans "
             f"({int(table.table['is_person'].sum()) if len(table.table) else 0} person detections); "
             "see docs/detection.md for the detector's settings", path)
-    return DetectedPeople(kind, topic, frame, table, tracks, damaged)
+    doubts = track_doubts(tracks, table.scan_times, None, scene=scene)
+    for line in doubts.warnings:  # one line each, with the numbers (docs/detection.md: When tracks look wrong)
+        notices.warn(f"{topic}: {line}", str(path))
+    return DetectedPeople(kind, topic, frame, table, tracks, damaged, doubts=doubts)
 
 
 def detect_people(reader: RecordingReader, source: str, topic: str, buf: TfBuffer, fixed: str, cfg: FippConfig,

@@ -43,9 +43,11 @@ def _check(df: pd.DataFrame, name: str) -> None:
         raise BadInputError(f"{name} lacks column(s) {', '.join(missing)}")
 
 
-def score_tracks(tracks: pd.DataFrame, truth: pd.DataFrame, gate_m: float = 0.5) -> TrackScores:
+def score_tracks(tracks: pd.DataFrame, truth: pd.DataFrame, gate_m: float = 0.5,
+                 frames: np.ndarray | None = None) -> TrackScores:
     """MOTA, MOTP (m), IDF1, ID switches, false positives and misses of ``tracks``
-    (``t, id, x, y``, e.g. the track table) against ``truth`` (``t, id, x, y``)."""
+    (``t, id, x, y``, e.g. the track table) against ``truth`` (``t, id, x, y``). ``frames``
+    (stamps, s): frames counted even when neither side has a row there (labelled empty scans)."""
     _check(tracks, "tracks")
     _check(truth, "truth")
     if gate_m <= 0:
@@ -53,7 +55,9 @@ def score_tracks(tracks: pd.DataFrame, truth: pd.DataFrame, gate_m: float = 0.5)
     acc = mm.MOTAccumulator(auto_id=True)
     key_h = np.round(tracks["t"].to_numpy(np.float64) * 1e6).astype(np.int64)
     key_o = np.round(truth["t"].to_numpy(np.float64) * 1e6).astype(np.int64)
-    frames = np.union1d(key_h, key_o)
+    extra = (np.zeros(0, np.int64) if frames is None
+             else np.round(np.asarray(frames, dtype=np.float64) * 1e6).astype(np.int64))
+    frames = np.union1d(np.union1d(key_h, key_o), extra)
     oh = np.argsort(key_h, kind="stable")
     oo = np.argsort(key_o, kind="stable")
     hk, ok_ = key_h[oh], key_o[oo]

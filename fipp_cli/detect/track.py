@@ -28,7 +28,8 @@ second's backward prediction to the first's end) lie within ``relink_gate_m +
 relink_gate_growth_mps * gap`` and the implied speed across the gap is at most
 ``relink_max_speed_mps``; pairs are chosen by one global assignment on that error.
 Finally linked tracks whose positions never spread beyond ``min_travel_m`` (bounding box
-diagonal) are dropped as static clutter.
+diagonal) are dropped as static clutter, and so are those whose detections' mean score is below
+``min_track_score`` (a learned classifier's clutter that it half believes in).
 
 Output: the track table of ``fipp_cli.tracks`` (``t, frame, id, x, y, vx, vy``), one row
 per track and frame in which the track was detected; ids count from 1.
@@ -70,7 +71,9 @@ def _person_rows(detections: DetectionTable | pd.DataFrame, cfg: TrackingConfig)
         keep &= df["is_person"].to_numpy(bool)
     if "score" in df.columns:
         keep &= df["score"].to_numpy(np.float64) >= cfg.min_score
-    return df.loc[keep, ["t", "x", "y"]].sort_values("t", kind="stable").reset_index(drop=True)
+    out = df.loc[keep, ["t", "x", "y"]].copy()
+    out["score"] = df.loc[keep, "score"].to_numpy(np.float64) if "score" in df.columns else 1.0
+    return out.sort_values("t", kind="stable").reset_index(drop=True)
 
 
 class _History:
@@ -247,10 +250,14 @@ def _relink(starts: pd.DataFrame, ends: pd.DataFrame, cfg: TrackingConfig) -> di
     return {int(s_uid[j]): int(e_uid[i]) for i, j in zip(a[good], b[good], strict=True)}
 
 
-def track(detections: DetectionTable | pd.DataFrame, cfg: DetectConfig = DEFAULT_CONFIG) -> pd.DataFrame:
+def track(detections: DetectionTable | pd.DataFrame, cfg: DetectConfig = DEFAULT_CONFIG,
+          min_track_score: float | None = None) -> pd.DataFrame:
     """People tracks from person detections (rows with ``is_person``, ``score >=
-    min_score``), as the track table ``t, frame, id, x, y, vx, vy`` (see module docstring)."""
+    min_score``), as the track table ``t, frame, id, x, y, vx, vy`` (see module docstring).
+    Linked tracks whose detections' mean score is below ``min_track_score`` (default
+    ``tracking.min_track_score``) are dropped: clutter a classifier half believes in."""
     c = cfg.tracking
+    floor = c.min_track_score if min_track_score is None else min_track_score
     det = _person_rows(detections, c)
     empty = pd.DataFrame({k: pd.Series([], dtype="int64" if k in ("frame", "id") else "float64")
                           for k in TRACK_COLUMNS})
@@ -261,7 +268,8 @@ def track(detections: DetectionTable | pd.DataFrame, cfg: DetectConfig = DEFAULT
     hist = _smooth({k: v[keep] for k, v in hist.items()}, c.smooth)
     detected = hist["det"] >= 0
     rows = pd.DataFrame({"uid": hist["uid"][detected], "t": hist["t"][detected], "x": hist["xs"][detected, 0],
-                         "y": hist["xs"][detected, 1], "vx": hist["xs"][detected, 2], "vy": hist["xs"][detected, 3]})
+                         "y": hist["xs"][detected, 1], "vx": hist["xs"][detected, 2], "vy": hist["xs"][detected, 3],
+                         "score": det["score"].to_numpy()[hist["det"][detected].astype(np.int64)]})
     if len(rows) == 0:
         return empty
     rows = rows.sort_values(["uid", "t"], kind="stable")
@@ -278,7 +286,8 @@ def track(detections: DetectionTable | pd.DataFrame, cfg: DetectConfig = DEFAULT
     rows["chain"] = np.vectorize(root.__getitem__, otypes=[np.int64])(uids)
     g = rows.groupby("chain")
     spread = np.hypot(g["x"].max() - g["x"].min(), g["y"].max() - g["y"].min())
-    moving = spread.index[spread.to_numpy() >= c.min_travel_m]
+    believed = g["score"].mean().to_numpy() >= floor
+    moving = spread.index[(spread.to_numpy() >= c.min_travel_m) & believed]
     rows = rows[rows["chain"].isin(moving)]
     if len(rows) == 0:
         return empty
@@ -288,3 +297,50 @@ def track(detections: DetectionTable | pd.DataFrame, cfg: DetectConfig = DEFAULT
     table, _ = make_table(rows["t"].to_numpy(), ids, rows["x"].to_numpy(), rows["y"].to_numpy(),
                           rows["vx"].to_numpy(), rows["vy"].to_numpy(), given="table")
     return table
+
+
+def fill_gaps(tracks: pd.DataFrame, scan_times: np.ndarray, max_gap_s: float) -> pd.DataFrame:
+    """Rows for the scans in which a track went unseen between two of its detections at most
+    ``max_gap_s`` apart: positions and velocities interpolated linearly (the tool is offline; a leg
+    hidden for a scan or two is no person gone). Scans outside a track's life get no row."""
+    if not len(tracks) or not len(scan_times) or max_gap_s <= 0:
+        return tracks
+    scans = np.unique(np.asarray(scan_times, dtype=np.float64))
+    parts = [tracks[list(TRACK_COLUMNS)]]
+    for tid, g in tracks.groupby("id", sort=False):  # a loop over tracks, each vectorised over its scans
+        t = g["t"].to_numpy(np.float64)
+        lo, hi = np.searchsorted(scans, [t[0] - 1e-9, t[-1] + 1e-9])
+        inside = scans[lo:hi]
+        k = np.searchsorted(t, inside)
+        k = np.clip(k, 1, len(t) - 1) if len(t) > 1 else np.zeros(len(inside), np.int64)
+        missing = np.abs(t[k] - inside) > 1e-6
+        if len(t) > 1:
+            missing &= np.abs(t[k - 1] - inside) > 1e-6
+            missing &= (t[k] - t[k - 1]) <= max_gap_s
+        else:
+            missing[:] = False
+        new_t = inside[missing]
+        if not len(new_t):
+            continue
+        cols = {c: np.interp(new_t, t, g[c].to_numpy(np.float64)) for c in ("x", "y", "vx", "vy")}
+        parts.append(pd.DataFrame({"t": new_t, "frame": 0, "id": tid, **cols}))
+    if len(parts) == 1:
+        return tracks
+    rows = pd.concat(parts, ignore_index=True)
+    table, _ = make_table(rows["t"].to_numpy(), rows["id"].to_numpy(), rows["x"].to_numpy(), rows["y"].to_numpy(),
+                          rows["vx"].to_numpy(), rows["vy"].to_numpy(), given="table")
+    return table
+
+
+def track_scans(detections: DetectionTable, cfg: DetectConfig = DEFAULT_CONFIG) -> pd.DataFrame:
+    """Tracks of 2D laser detections: with a learned leg classifier, tracks its detections half
+    believe in are dropped (mean score below ``laser.track_min_score``: a track of single legs,
+    scored at half their leg's, needs paired scans to stay); then each track's unseen scans between
+    two detections are filled (``laser.fill_gaps_s``). With ``laser.people_from: leg_tracks`` the people
+    come from leg tracks paired by their motion instead (``legs.track_leg_people``)."""
+    if cfg.laser.people_from == "leg_tracks":
+        from .legs import track_leg_people  # legs.py stands on this module's filter
+
+        return track_leg_people(detections, cfg)
+    floor = cfg.laser.track_min_score if detections.model else None
+    return fill_gaps(track(detections, cfg, floor), detections.scan_times, cfg.laser.fill_gaps_s)

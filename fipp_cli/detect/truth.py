@@ -1,20 +1,25 @@
 """Ground truth to score tracks against: a recording's ground-truth track topic (as ``fipp
 simulate`` writes ``/fipp/ground_truth``) placed in the session's fixed frame, or a CSV
-``t,id,x,y`` (seconds on the recording's clock, metres in the fixed frame)."""
+``t,id,x,y`` (seconds on the recording's clock, metres in the fixed frame); or leg labels
+(a recording's ``PoseArray`` label topic, a CSV ``t,x,y``: ``labels.py``), which :func:`read_truth`
+tells apart."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pandas as pd
 
-from ..errors import BadInputError, TransformError
+from ..errors import BadInputError, FippError, TransformError
 from ..ingest.frames import TfBuffer
 from ..ingest.topics import is_ground_truth
 from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, decode_tracks, is_track_type
-from ..recordings.registry import open_recording
+from ..recordings.registry import detect_format, open_recording
 from ..schema import VisibilityMap
+from .labels import LegLabels, is_pose_array, label_topic_of, labels_from_csv, read_label_topic
 
 TRUTH_COLUMNS = ("t", "id", "x", "y")
 
@@ -176,3 +181,109 @@ def observed_truth(truth: pd.DataFrame, visibility: VisibilityMap) -> pd.DataFra
         rows = np.flatnonzero(inside & (k == frame))
         seen[rows] = visibility.observed_at(int(frame))[iy[rows], ix[rows]]
     return truth[seen].reset_index(drop=True)
+
+
+@dataclass(frozen=True)
+class Truth:
+    """What a truth source holds: people tracks (``people`` ``t, id, x, y`` in the fixed frame) or
+    leg labels (``labels``, in their own frame until :func:`place_labels`)."""
+
+    kind: Literal["tracks", "labels"]
+    source: str  # the file read
+    topic: str | None  # the topic read (None for a CSV)
+    people: pd.DataFrame | None = None
+    labels: LegLabels | None = None
+
+
+def is_recording(path: str | Path) -> bool:
+    """True when ``path`` is a recording with topics (ROS1 bag, ROS2 bag folder, MCAP), not a table."""
+    p = Path(path)
+    try:
+        return detect_format(p).kind == "recording"
+    except FippError:
+        return p.is_dir()
+
+
+def read_truth(path: str | Path | None, session_recording: str | Path, fixed_frame: str,
+               topic: str | None = None, tf_tolerance_s: float = 0.5) -> Truth:
+    """The truth of ``path`` (a CSV or a recording; None: the session's recording).
+
+    A CSV with an ``id`` column is people (``t,id,x,y``), one without is legs (``t,x,y``). In a
+    recording, ``topic`` names a track topic (people, placed in ``fixed_frame``) or a PoseArray
+    label topic; unnamed, the ground-truth track topic, else (only in a recording given as truth,
+    where nothing else is expected) its only PoseArray topic."""
+    if path is not None and not is_recording(path):
+        header = _csv_header(path)
+        if "id" in header:
+            return Truth("tracks", str(path), None, people=truth_from_csv(path))
+        missing = [c for c in ("t", "x", "y") if c not in header]
+        if missing:
+            raise BadInputError(f"truth table lacks column(s) {', '.join(missing)} (wants t,id,x,y of people or "
+                                "t,x,y of legs)", path)
+        return Truth("labels", str(path), None, labels=labels_from_csv(path))
+    rec = Path(session_recording if path is None else path)
+    with open_recording(rec) as reader:
+        types = {t.name: t.msgtype for t in reader.topics()}
+    if topic is not None and topic in types and not is_track_type(types[topic]):
+        label_topic_of(types, topic, rec)  # not a PoseArray: says the topic and its type
+        return Truth("labels", str(rec), topic, labels=read_label_topic(rec, topic))
+    if topic is None and path is not None and truth_topic(list(types.items())) is None:
+        if not any(is_pose_array(m) for m in types.values()):
+            raise BadInputError("neither a ground-truth track topic (*ground_truth*) nor a "
+                                "geometry_msgs/msg/PoseArray label topic to score against", rec)
+        labels = read_label_topic(rec)
+        return Truth("labels", str(rec), labels.topic, labels=labels)
+    people, read = truth_from_recording(rec, fixed_frame, topic, tf_tolerance_s)
+    return Truth("tracks", str(rec), read, people=people)
+
+
+def _csv_header(path: str | Path) -> list[str]:
+    try:
+        return [str(c).strip() for c in pd.read_csv(path, nrows=0).columns]
+    except (OSError, ValueError, pd.errors.ParserError) as exc:
+        raise BadInputError(f"cannot read the truth table: {exc}"[:300], path) from None
+
+
+def recording_tf(path: str | Path, tf_tolerance_s: float = 0.5) -> TfBuffer | None:
+    """The tf (or odometry) of a recording as a buffer; None when it has neither."""
+    with open_recording(path) as reader:
+        topics = reader.topics()
+        tf_topics = [t.name for t in topics if t.msgtype in TF_TYPES]
+        odom = [t.name for t in topics if t.msgtype in ODOMETRY_TYPES and not tf_topics]
+        if not tf_topics and not odom:
+            return None
+        buf = TfBuffer(tf_tolerance_s)
+        for message in reader.messages([*tf_topics, *odom]):
+            if message.msgtype in TF_TYPES:
+                buf.add_tf_message(message.msg, static="static" in message.topic)
+            else:
+                buf.add_odometry(message.msg)
+    buf.finalize()
+    return buf
+
+
+def place_labels(labels: LegLabels, fixed_frame: str, recordings: list[str | Path],
+                 tf_tolerance_s: float = 0.5) -> LegLabels:
+    """The labels in ``fixed_frame``: as they are when in it (or in no named frame, as a CSV), else
+    through the tf of the first of ``recordings`` that has tf (the labels' own, then the session's),
+    at each label's stamp; TransformError when none places them."""
+    frame = labels.frame_id.lstrip("/")
+    if not frame or frame == fixed_frame.lstrip("/"):
+        return labels
+    what = f"labels of {labels.topic or labels.source} are in frame '{frame}', the session's fixed frame is " \
+           f"'{fixed_frame}'"
+    for rec in dict.fromkeys(str(r) for r in recordings):
+        buf = recording_tf(rec, tf_tolerance_s)
+        if buf is None:
+            continue
+        legs = labels.legs
+        ns = np.round(legs["t"].to_numpy(np.float64) * 1e9).astype(np.int64)
+        try:
+            R, t = buf.lookup(fixed_frame, frame, ns)
+        except TransformError as exc:
+            raise TransformError(f"{what}: {exc.message}", rec) from None
+        xyz = np.stack([legs["x"].to_numpy(np.float64), legs["y"].to_numpy(np.float64), np.zeros(len(legs))], axis=1)
+        out = np.einsum("nij,nj->ni", R, xyz) + t
+        return replace(labels, frame_id=fixed_frame, legs=legs.assign(x=out[:, 0], y=out[:, 1]))
+    raise TransformError(f"{what}, and no recording read has tf to place them (score in the labels' frame: "
+                         f"ingest with --fixed-frame {frame}, or give tf)", labels.source)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -73,11 +74,13 @@ class DetectStats:
 @dataclass(frozen=True)
 class DetectionTable:
     """Detections of every scan (``table``, columns ``DETECTION_COLUMNS``), the stamps
-    of every scan used (``scan_times``, also those with no detection) and ``stats``."""
+    of every scan used (``scan_times``, also those with no detection), ``stats`` and the model."""
 
     table: pd.DataFrame
     scan_times: np.ndarray
     stats: DetectStats = field(default_factory=DetectStats)
+    model: dict[str, Any] | None = None  # the learned classifier used (``DetectorModel.describe()``), None: rules
+    legs: pd.DataFrame | None = None  # 2D with ``laser.people_from: leg_tracks``: every leg (``detect/legs.py``)
 
     def people(self) -> pd.DataFrame:
         """The rows classified as people."""

@@ -120,7 +120,10 @@ def stage_hashes(session: Session, st: Stage, cfg: FippConfig, params: Any = Non
     """(inputs hash, settings hash) of ``st`` on ``session`` as it is now (ingest: of the
     recording whose ``file_hash`` is ``source_hash``)."""
     conf = settings_hash(cfg.to_dict(), st.settings)
-    if st.name == "ingest":
+    if st.name == "ingest":  # a detector model retrained in place under the same name is another input
+        model = cfg.detect.model_path
+        if model and Path(model).is_file():
+            return digest(source_hash, params, file_hash(model)), conf
         return digest(source_hash, params), conf
     files = {name: _file_digest(session, name) for name in st.reads}
     upstream: dict[str, Any] = {}

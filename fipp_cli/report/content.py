@@ -77,9 +77,33 @@ def _utc(t: Any) -> str:
 
 def build_sections(data: ReportData, figures: dict[str, str]) -> list[Section]:
     """Sections in report order. ``figures`` maps a role to a PNG name that exists in the session."""
-    out = [_summary(data), _recording(data, figures), _people(data, figures), _flow(data, figures), _validation(data),
-           _planning(data, figures), _configuration(data)]
+    out = [_summary(data), _doubts(data), _recording(data, figures), _people(data, figures), _flow(data, figures),
+           _validation(data), _planning(data, figures), _configuration(data)]
     return [s for s in out if s is not None]
+
+
+def _doubts(data: ReportData) -> Section | None:
+    """Right after the summary, when the tracks fipp detected look like clutter (``detect/sanity.py``): each
+    doubt with its numbers, so that nobody takes noise for a crowd."""
+    doubts = (data.info.detection or {}).get("doubts")
+    lines = list(doubts.get("warnings") or []) if isinstance(doubts, dict) else []
+    if not lines:
+        return None
+    m = data.metrics
+    s = Section("Tracks look like clutter", "doubts", badge=(f"{len(lines)} doubt{'s' if len(lines) > 1 else ''}",
+                                                             "fail"))
+    s.paragraphs.append("The people below were detected by fipp, and their tracks do not look like people walking. "
+                        "Everything computed from them (flow, validation, plans) may describe clutter, not a crowd. "
+                        "See docs/detection.md, When tracks look wrong.")
+    s.paragraphs += lines
+    cols = [("tracks", "tracks", "", 0), ("median duration", "median_duration_s", " s", 1),
+            ("short (< 1 s)", "short_share", "", 2), ("standing", "still_share", "", 2),
+            ("in occupied cells", "occupied_share", "", 2), ("count jumps", "jump_share", "", 2),
+            ("tracks >= 1 s per minute", "long_tracks_per_min", "", 1),
+            ("scene overlap after 1 s", "scene_overlap", "", 2)]
+    s.tables.append(Table([c[0] for c in cols], [[fmt(m.get(f"detect.doubts.{k}"), u, d) for _, k, u, d in cols]],
+                          "The numbers of the checks (shares of tracks, of track positions, of seconds)"))
+    return s
 
 
 def _people(data: ReportData, figures: dict[str, str]) -> Section | None:
@@ -94,6 +118,14 @@ def _people(data: ReportData, figures: dict[str, str]) -> Section | None:
             f"({'3D point clouds' if det.get('kind') == 'clouds' else '2D laser scans'}) and tracked them offline: "
             f"{fmt(m.get('detect.person_detections'))} person detections in {fmt(m.get('detect.scans'))} scans, "
             f"{fmt(m.get('detect.tracks'))} tracks (velocities from the smoothed filter). See docs/detection.md.")
+        model = det.get("model")
+        if model:
+            s.paragraphs.append(
+                f"Classifier: {model.get('name')} ({str(model.get('kind', '')).replace('_', ' ')}, "
+                f"{model.get('trees')} trees, feature set {model.get('feature_set')}, threshold "
+                f"{fmt(model.get('threshold'), '', 3)}; {model.get('file')}).")
+        else:
+            s.paragraphs.append("Classifier: the rules (detect.*.classifier: rules).")
         if m.get("detect.damaged_messages"):
             s.paragraphs.append(f"{fmt(m['detect.damaged_messages'])} damaged sensor messages were skipped.")
     if score.get("scored"):
@@ -128,6 +160,9 @@ def _summary(data: ReportData) -> Section:
     if m.get("detect.tracks") is not None:
         sensor = "point clouds" if data.labels.get("detect.kind") == "clouds" else "2D scans"
         bits.append(f"people detected in the {sensor} (no tracker output)")
+        if m.get("detect.doubts"):
+            n = m["detect.doubts"]
+            bits.append(f"the detected tracks look like clutter ({n} doubt{'s' if n > 1 else ''}, see below)")
     if m.get("tracking.mota") is not None:
         bits.append(f"tracks against the ground truth: MOTA {fmt(m['tracking.mota'])}, "
                     f"IDF1 {fmt(m.get('tracking.idf1'))}")

@@ -401,6 +401,12 @@ def _people_part(info: SessionInfo) -> _Part:
         labels["detect.kind"] = str(det.get("kind", ""))
         for key in ("scans", "detections", "person_detections", "tracks", "damaged_messages"):
             m[f"detect.{key}"] = _num(det.get(key))
+        doubts = det.get("doubts")
+        if isinstance(doubts, dict):  # sanity.track_doubts: do the tracks look like clutter
+            m["detect.doubts"] = len(doubts.get("warnings") or [])
+            for key, v in doubts.items():
+                if key != "warnings" and not isinstance(v, bool):
+                    m[f"detect.doubts.{key}"] = _num(v)
     score = info.summary("score")
     if score.get("scored"):
         for key in ("mota", "motp_m", "idf1", "id_switches", "false_positives", "misses", "precision", "recall",

@@ -25,6 +25,7 @@ from ..tracks import Tracks
 from .scenarios import Area, Group, group_of_each
 
 GOAL_REACHED_M = 1.0
+OBSTACLE_RANGE_M = 0.5  # decay length of a static object's repulsion (longer than a wall's: walk around early)
 
 
 @dataclass
@@ -54,12 +55,14 @@ class SocialForceCrowd:
     """A generated crowd in a walled area; ``step(t, dt, robot_xy)`` advances it."""
 
     def __init__(self, cfg: CrowdConfig, area: Area, groups: list[Group], rng: np.random.Generator,
-                 robot_xy: np.ndarray) -> None:
+                 robot_xy: np.ndarray, obstacles: np.ndarray | None = None) -> None:
         self.cfg = cfg
         self.area = area
         self.groups = groups
         self.rng = rng
         self.walls = area.walls()
+        #: (k, 3) x, y, radius of static objects people walk around (``clutter.py``); none by default
+        self.obstacles = np.zeros((0, 3)) if obstacles is None else np.asarray(obstacles, np.float64).reshape(-1, 3)
         n = cfg.pedestrians
         self.group = group_of_each(n, groups)
         self.v0 = np.clip(
@@ -94,7 +97,8 @@ class SocialForceCrowd:
             best, best_d = None, -1.0
             for _ in range(60):
                 c = lo + self.rng.random(2) * (hi - lo)
-                d = min([np.hypot(*(c - q)) for q in placed] + [np.hypot(*(c - robot_xy)) - 0.7, 99.0])
+                d = min([np.hypot(*(c - q)) for q in placed] + [np.hypot(*(c - robot_xy)) - 0.7, 99.0]
+                        + self._clearance(c).tolist())
                 if d > best_d:
                     best, best_d = c, d
                 if d >= 0.8:
@@ -106,11 +110,22 @@ class SocialForceCrowd:
             e = self.goal[i] - best
             self.vel[i] = self.v0[i] * e / max(np.hypot(*e), 1e-9)
 
+    def _clearance(self, c: np.ndarray) -> np.ndarray:
+        """The gap between a body at ``c`` and each obstacle's footprint circle, plus 0.5 m: on the
+        scale of the 0.8 m spacing placement wants between people (>= 0.8 is a 0.3 m gap)."""
+        o = self.obstacles
+        gap: np.ndarray = np.hypot(c[0] - o[:, 0], c[1] - o[:, 1]) - o[:, 2] - self.cfg.body_radius_m + 0.5
+        return gap
+
     def _new_goal(self, i: int, p: np.ndarray) -> np.ndarray:
         g = self.groups[self.group[i]]
         lo, hi = np.asarray(g.lane_min), np.asarray(g.lane_max)
         if g.direction is None:
             result: np.ndarray = lo + self.rng.random(2) * (hi - lo)
+            for _ in range(20 if len(self.obstacles) else 0):  # a goal inside an object is never reached
+                if (self._clearance(result) >= 0.8).all():
+                    break
+                result = lo + self.rng.random(2) * (hi - lo)
             return result
         d = np.asarray(g.direction)
         # the far end of the lane, keeping the walker's own lateral offset
@@ -128,6 +143,8 @@ class SocialForceCrowd:
             c = lo + self.rng.random(2) * (hi - lo)
             c = np.where(d > 0, lo, np.where(d < 0, hi, c))
             dist = np.sqrt(((others - c) ** 2).sum(-1)).min() if len(others) else 99.0
+            if len(self.obstacles):
+                dist = min(dist, float(self._clearance(c).min()))
             if dist > best_d:
                 best, best_d = c, dist
         assert best is not None
@@ -170,7 +187,27 @@ class SocialForceCrowd:
         magr = c.robot_strength_mps2 * np.exp((rr - dr) / c.person_range_m)
         magr += c.contact_stiffness_ps2 * np.maximum(rr - dr, 0.0)
         acc += magr[:, None] * nr
+        if len(self.obstacles):
+            acc += self._obstacle_force(p, e)
         return acc
+
+    def _obstacle_force(self, p: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Static objects push like walls (over a longer range, so walkers turn early) and, when
+        one lies ahead, steer sideways around it on the side the walker is already on (a head-on
+        push alone would hold a flow walker in front of it)."""
+        c = self.cfg
+        o = self.obstacles
+        diff = p[:, None, :] - o[None, :, :2]
+        dc = np.sqrt((diff**2).sum(-1))
+        n = diff / np.maximum(dc, 1e-9)[..., None]
+        d = dc - o[None, :, 2]
+        mag = c.wall_strength_mps2 * np.exp((c.body_radius_m - d) / OBSTACLE_RANGE_M)
+        mag += c.contact_stiffness_ps2 * np.maximum(c.body_radius_m - d, 0.0)
+        ahead = np.maximum(-(n * e[:, None, :]).sum(-1), 0.0)  # 1: the object lies straight ahead
+        tang = np.stack([-n[..., 1], n[..., 0]], -1)
+        side = np.where((tang * e[:, None, :]).sum(-1) >= 0, 1.0, -1.0)
+        out: np.ndarray = (mag[..., None] * (n + (ahead * side)[..., None] * tang)).sum(1)
+        return out
 
     def step(self, t: float, dt: float, robot_xy: np.ndarray) -> None:
         """Advance by ``dt`` seconds (semi-implicit Euler), then recycle and re-goal."""
@@ -188,6 +225,15 @@ class SocialForceCrowd:
         m = c.body_radius_m
         self.pos[:, 0] = np.clip(self.pos[:, 0], a.x0 + m, a.x1 - m)
         self.pos[:, 1] = np.clip(self.pos[:, 1], a.y0 + m, a.y1 - m)
+        if len(self.obstacles):  # ... and outside the objects' footprints
+            o = self.obstacles
+            diff = self.pos[:, None, :] - o[None, :, :2]
+            dc = np.sqrt((diff**2).sum(-1))
+            inside = dc < o[None, :, 2] + m
+            if inside.any():
+                i, k = np.nonzero(inside)
+                nrm = diff[i, k] / np.maximum(dc[i, k], 1e-9)[:, None]
+                self.pos[i] = o[k, :2] + nrm * (o[k, 2] + m)[:, None]
         reached = np.sqrt(((self.goal - self.pos) ** 2).sum(-1)) < GOAL_REACHED_M
         # flow walkers also leave once within GOAL_REACHED_M of the lane's far end line
         along = (self.pos * self.dir).sum(-1)

@@ -1,7 +1,8 @@
 """A spinning multi-ring LiDAR raycast with open3d against ground, walls and people.
 
-Geometry: the ground is a quad, the walls are vertical quads, and every person is a
-capsule mesh (1.7 m tall, 0.25 m radius by default) placed at their position each frame.
+Geometry: the ground is a quad, the walls are vertical quads, static clutter (``clutter.py``,
+optional) is one merged mesh of its own label, and every person is a capsule mesh (1.7 m
+tall, 0.25 m radius by default) placed at their position each frame.
 Occlusion comes out of the raycasting only.
 
 Speed (``cast``): a static sensor casts against the static world once (one
@@ -31,8 +32,8 @@ import open3d as o3d
 from ..config.simulate import LidarConfig
 from .scenarios import Area
 
-LABEL_GROUND, LABEL_WALL, LABEL_PERSON = 0, 1, 2
-REFLECTIVITY = {LABEL_GROUND: 12.0, LABEL_WALL: 40.0}
+LABEL_GROUND, LABEL_WALL, LABEL_PERSON, LABEL_CLUTTER = 0, 1, 2, 3
+REFLECTIVITY = {LABEL_GROUND: 12.0, LABEL_WALL: 40.0, LABEL_CLUTTER: 25.0}
 
 
 @dataclass(frozen=True)
@@ -146,10 +147,13 @@ def _unpack(ans: dict[str, Any], dirs: np.ndarray) -> tuple[np.ndarray, np.ndarr
 class World:
     """Static geometry in one raycasting scene, with hits cached per sensor pose."""
 
-    def __init__(self, area: Area, wall_height: float) -> None:
+    def __init__(self, area: Area, wall_height: float,
+                 clutter: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.area = area
         self.wall_height = wall_height
         self.meshes = world_meshes(area, wall_height)
+        if clutter is not None and len(clutter[1]):  # static objects (``clutter.py``), raycast like the walls
+            self.meshes[LABEL_CLUTTER] = clutter
         self.scene = o3d.t.geometry.RaycastingScene()
         self.label_of_geometry: dict[int, int] = {}
         for label, (v, t) in self.meshes.items():
@@ -342,6 +346,7 @@ class Lidar:
         label = hits.label[keep]
         person = hits.person[keep]
         refl = np.where(label == LABEL_GROUND, REFLECTIVITY[LABEL_GROUND], REFLECTIVITY[LABEL_WALL]).astype(np.float32)
+        refl[label == LABEL_CLUTTER] = REFLECTIVITY[LABEL_CLUTTER]
         isp = person >= 0
         if isp.any():
             refl[isp] = person_reflectivity[person[isp]]

@@ -40,6 +40,7 @@ from ..errors import BadInputError, UsageError
 from ..recordings.pointcloud import array_to_cloud
 from ..recordings.tables import read_table
 from ..recordings.writers import RecordingWriter
+from .clutter import ClutterObject, clutter_mesh, obstacle_circles, place_clutter
 from .crowd import CrowdState, ReplayCrowd, SocialForceCrowd
 from .lidar import BodyTemplate, Lidar, Scan, World, capsule, cast, person_reflectivity
 from .scenarios import Area, RobotPath, area_for, groups_for, robot_path_for
@@ -161,8 +162,9 @@ def _size(path: Path) -> int:
     return path.stat().st_size
 
 
-def _setup(cfg: SimulateConfig, times: np.ndarray, rng: np.random.Generator) -> tuple[Area, Any, Any]:
-    """Area, robot path and crowd for the scenario."""
+def _setup(cfg: SimulateConfig, times: np.ndarray, rng: np.random.Generator,
+           clutter_rng: np.random.Generator | None = None) -> tuple[Area, Any, Any, list[ClutterObject]]:
+    """Area, robot path, crowd and static clutter for the scenario (clutter from its own stream)."""
     if cfg.scenario == "replay":
         rp = cfg.replay
         if rp.trajectories is None or rp.table_format is None:
@@ -175,13 +177,17 @@ def _setup(cfg: SimulateConfig, times: np.ndarray, rng: np.random.Generator) -> 
         m = rp.margin_m
         area = Area(x0 - m, y0 - m, x1 + m, y1 + m)
         robot = robot_path_for("replay", area, cfg.robot.motion, cfg.robot.speed_mps, crowd.box)
-        return area, robot, crowd
+        return area, robot, crowd, []
     if cfg.replay.trajectories is not None:
         raise UsageError(f"--trajectories is only used by --scenario replay, not {cfg.scenario}")
     area = area_for(cfg.crowd)
     robot = robot_path_for(cfg.scenario, area, cfg.robot.motion, cfg.robot.speed_mps)
-    crowd = SocialForceCrowd(cfg.crowd, area, groups_for(cfg.scenario, area, cfg.crowd), rng, robot.pose(0.0)[:2])
-    return area, robot, crowd
+    objects: list[ClutterObject] = []
+    if cfg.clutter.count:
+        objects = place_clutter(cfg.clutter, area, robot, clutter_rng or np.random.default_rng(cfg.seed))
+    crowd = SocialForceCrowd(cfg.crowd, area, groups_for(cfg.scenario, area, cfg.crowd), rng, robot.pose(0.0)[:2],
+                             obstacle_circles(objects) if objects else None)
+    return area, robot, crowd, objects
 
 
 @dataclass(frozen=True)
@@ -224,13 +230,15 @@ class _Rig:
 
     @classmethod
     def of(
-        cls, cfg: SimulateConfig, area: Area, lidar_rng: np.random.Generator, track_rng: np.random.Generator
+        cls, cfg: SimulateConfig, area: Area, lidar_rng: np.random.Generator, track_rng: np.random.Generator,
+        clutter: list[ClutterObject] | None = None,
     ) -> _Rig:
         use_lidar = cfg.lidar.model != "none"
         crowd = cfg.crowd
         body = capsule(crowd.body_radius_m, crowd.body_height_m)
         lidar = Lidar(cfg.lidar) if use_lidar else None
-        world = World(area, crowd.wall_height_m) if use_lidar else None
+        mesh = clutter_mesh(clutter) if clutter else None
+        world = World(area, crowd.wall_height_m, mesh) if use_lidar else None
         cloud_rate = cfg.lidar.cloud_rate_hz or cfg.rate_hz
         cloud_every = max(1, int(round(cfg.rate_hz / cloud_rate)))
         return cls(
@@ -294,9 +302,9 @@ def simulate(cfg: SimulateConfig, out: str | Path, progress: Progress | None = N
     if out.exists():
         raise BadInputError("output exists already; remove it or choose another path", out)
     clock = _Clock.of(cfg)
-    crowd_rng, lidar_rng, track_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(cfg.seed).spawn(3))
-    area, robot, crowd = _setup(cfg, clock.times, crowd_rng)
-    rig = _Rig.of(cfg, area, lidar_rng, track_rng)
+    crowd_rng, lidar_rng, track_rng, clutter_rng = _streams(cfg.seed)
+    area, robot, crowd, objects = _setup(cfg, clock.times, crowd_rng, clutter_rng)
+    rig = _Rig.of(cfg, area, lidar_rng, track_rng, objects)
     tally = _Tally()
     with RecordingWriter(out, cfg.format) as w:
         _write_preamble(w, cfg, clock.start_ns, rig.mount, tally)
@@ -309,11 +317,57 @@ def simulate(cfg: SimulateConfig, out: str | Path, progress: Progress | None = N
     return _result(cfg, out, clock, rig, tally)
 
 
+def _streams(seed: int) -> tuple[np.random.Generator, ...]:
+    """Crowd, LiDAR, tracker and clutter streams split from ``seed`` (the first three as before
+    clutter existed: ``SeedSequence.spawn`` children depend on their index only)."""
+    return tuple(np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
+
+
+@dataclass(frozen=True)
+class SensedFrame:
+    """One frame of ``sensed_frames``: the cloud in map (float32, the points a recording's cloud
+    holds, put through the sensor's pose), the sensor's pose in map and the true pedestrians."""
+
+    t: float
+    points: NDArray[np.float32]  # (n, 3) map
+    sensor_pose: tuple[float, float, float, float]  # x, y, z, yaw in map
+    ids: NDArray[np.int64]
+    xy: NDArray[np.float64]  # (p, 2) map
+
+
+def sensed_frames(cfg: SimulateConfig) -> tuple[list[SensedFrame], list[ClutterObject]]:
+    """The clouds and the ground truth ``simulate`` would write for ``cfg`` (same streams, same
+    frames), without writing a recording or running the tracker: for training and tests."""
+    cfg.validate()
+    if cfg.lidar.model == "none":
+        raise UsageError("sensed_frames needs a LiDAR (lidar.model vlp16)")
+    clock = _Clock.of(cfg)
+    crowd_rng, lidar_rng, track_rng, clutter_rng = _streams(cfg.seed)
+    area, robot, crowd, objects = _setup(cfg, clock.times, crowd_rng, clutter_rng)
+    rig = _Rig.of(cfg, area, lidar_rng, track_rng, objects)
+    assert rig.lidar is not None and rig.world is not None
+    frames = []
+    for frame, t in enumerate(clock.times):
+        state = _crowd_state(crowd, frame)
+        pose = _Pose.at(robot, float(t), rig.mount)
+        scan = _scan(rig.lidar, rig.world, rig.body, pose, state, cfg.lidar.rings, rig.lidar_rng)
+        if frame % rig.cloud_every == 0:
+            pts = (scan.points.astype(np.float64) @ pose.rotation.T + pose.sensor_origin).astype(np.float32)
+            o = pose.sensor_origin
+            frames.append(SensedFrame(float(t), pts, (float(o[0]), float(o[1]), float(o[2]), pose.yaw),
+                                      state.ids.copy(), state.pos.copy()))
+        _advance_crowd(crowd, robot, float(t), clock.dt, cfg.crowd.substeps)
+    return frames, objects
+
+
 def _write_preamble(
     w: RecordingWriter, cfg: SimulateConfig, start_ns: int, mount: NDArray[np.float64], tally: _Tally
 ) -> None:
     """What is written once at the start: the effective configuration and base_link->velodyne."""
-    cfg_json = json.dumps({"fipp_version": __version__, "simulate": dataclasses.asdict(cfg)}, sort_keys=True)
+    settings = dataclasses.asdict(cfg)
+    if not cfg.clutter.count:  # recorded only when used: recordings without clutter stay as they were
+        settings.pop("clutter")
+    cfg_json = json.dumps({"fipp_version": __version__, "simulate": settings}, sort_keys=True)
     tally.write(w, TOPIC_CONFIG, STRING_TYPE, start_ns, w.types[STRING_TYPE](data=cfg_json))
     tally.write(w, TOPIC_TF_STATIC, TF_TYPE, start_ns, _tf(w, start_ns, BASE, SENSOR, tuple(mount), 0.0))
 

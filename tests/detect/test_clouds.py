@@ -150,3 +150,92 @@ def test_config_rejects_bad_values():
         TrackingConfig(gate_max_m=0).validate()
     DetectConfig().validate()
     assert dataclasses.is_dataclass(DetectConfig) and DetectConfig.__dataclass_params__.frozen  # type: ignore[attr-defined]
+
+
+# -- the learned classifier (classifier: model, the default) and the rules -----------------------
+
+RULES = DetectConfig(cloud=CloudDetectConfig(classifier="rules"))
+
+
+def test_rules_give_todays_detections():
+    """``classifier: rules`` is the person test as it was before the model: the same rows, flags and
+    scores on this world as the code before the change gave (counted exactly: 315 clusters,
+    303 people; score sum within 1e-6 of 298.14, the scores being shares of 5 tests times a ramp)."""
+    spec = WorldSpec(people=12, seconds=3.0, motion="moving", sensor_height=0.8, seed=24)
+    scans, _ = clouds(make_world(spec))
+    det = detect_clouds(lambda: iter(scans), RULES)
+    assert len(det.table) == 315 and int(det.table["is_person"].sum()) == 303
+    assert abs(det.table["score"].sum() - 298.14) < 1e-6
+
+
+def test_packaged_model_loads_with_its_feature_set():
+    from fipp_cli.detect.cloud_features import FEATURE_SET, FEATURES
+    from fipp_cli.detect.clouds import cloud_model
+    from fipp_cli.detect.model import load_model, packaged_model_path
+
+    m = cloud_model(DetectConfig())
+    assert m is not None and m.feature_set == FEATURE_SET and m.features == FEATURES
+    assert 0 < m.threshold < 1 and m.provenance["scores"]["cross_validation"] == "leave one world out"
+    assert cloud_model(RULES) is None
+    same = cloud_model(DetectConfig(model_path=str(packaged_model_path(FEATURE_SET))))
+    assert same is not None and same.digest == m.digest
+    assert load_model(packaged_model_path(FEATURE_SET)).name == m.name
+
+
+def test_a_model_of_another_feature_set_is_refused(tmp_path):
+    import dataclasses as dc
+
+    from fipp_cli.detect.clouds import cloud_model
+    from fipp_cli.detect.model import ModelError
+
+    m = cloud_model(DetectConfig())
+    assert m is not None
+    other = tmp_path / "laser.npz"
+    dc.replace(m, feature_set="laser-segment/2").save(other)
+    with pytest.raises(ModelError, match="feature set"):
+        detect_clouds([], DetectConfig(model_path=str(other)))
+
+
+@pytest.fixture(scope="module")
+def cluttered_detections():
+    """A fipp-simulated world with clutter (not a training world: seed 41), detected with the
+    background switched off so that only the person test stands between clutter and people."""
+    from fipp_cli.config import config_from_dict
+    from fipp_cli.sim.simulate import sensed_frames
+
+    sim = config_from_dict({"simulate": {"scenario": "chaotic", "duration_s": 2.0, "seed": 41,
+                                         "crowd": {"pedestrians": 12}, "clutter": {"count": 20}}}).simulate
+    frames, objects = sensed_frames(sim)
+    scans = [CloudScan(f.t, f.points, f.sensor_pose) for f in frames]
+    off = {"background_min_observed": 10_000}
+    out = {}
+    for name in ("model", "rules"):
+        cfg = DetectConfig(cloud=CloudDetectConfig(classifier=name, **off))
+        out[name] = detect_clouds(lambda: iter(scans), cfg).table
+    return frames, objects, out
+
+
+def _near(table, xy, radius):
+    d = np.hypot(table["x"].to_numpy()[:, None] - xy[None, :, 0], table["y"].to_numpy()[:, None] - xy[None, :, 1])
+    return (d <= radius).any(axis=1) if len(xy) else np.zeros(len(table), bool)
+
+
+def test_model_separates_people_from_tables_and_poles(cluttered_detections):
+    frames, objects, out = cluttered_detections
+    stamps = {round(f.t, 6): f.xy for f in frames}
+    for name in ("model", "rules"):
+        tab = out[name]
+        person = np.zeros(len(tab), bool)
+        for t, xy in stamps.items():
+            rows = np.isclose(tab["t"].to_numpy(), t)
+            person[rows] = _near(tab[rows], xy, 0.4)
+        furniture = np.array([[o.x, o.y] for o in objects if o.kind in ("table", "pole", "bin", "bicycle")])
+        on_clutter = _near(tab, furniture, 1.0) & ~person
+        flags = tab["is_person"].to_numpy()
+        if name == "model":
+            assert flags[person].mean() >= 0.85  # people found
+            assert flags[on_clutter].mean() <= 0.1  # clutter rejected
+            model_fp = int(flags[on_clutter].sum())
+        else:
+            rules_fp = int(flags[on_clutter].sum())
+    assert model_fp < 0.5 * rules_fp  # the rules take much of it for people

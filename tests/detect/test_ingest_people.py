@@ -133,10 +133,15 @@ def _laser_recording(path: Path, spec: LegSpec, with_tf: bool) -> pd.DataFrame:
 
 
 @pytest.mark.parametrize("with_tf", [False, True])
-def test_a_2d_laser_recording_gives_walking_tracks(tmp_path: Path, with_tf: bool) -> None:
+def test_a_2d_laser_recording_gives_walking_tracks_by_the_rules(tmp_path: Path, with_tf: bool) -> None:
+    """The leg-pair world's targets are the rules' (the learned default is tested on real scans,
+    tests/detect/test_laser_real.py)."""
     spec = LegSpec(people=8, seconds=6.0, motion="moving" if with_tf else "static", seed=41)
     truth = _laser_recording(tmp_path / "laser.bag", spec, with_tf)
-    res = CliRunner().invoke(cli, ["ingest", str(tmp_path / "laser.bag"), "-o", str(tmp_path / "s")])
+    rules = tmp_path / "rules.yaml"
+    rules.write_text("detect:\n  laser:\n    classifier: rules\n")
+    res = CliRunner().invoke(cli, ["ingest", str(tmp_path / "laser.bag"), "-o", str(tmp_path / "s"),
+                                   "--config", str(rules)])
     assert res.exit_code == 0, res.output
     if with_tf:
         assert "no tf" not in res.stderr

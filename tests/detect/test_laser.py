@@ -1,25 +1,30 @@
-"""2D laser: legs, pairs, bad ranges, on the leg-pair world (seeds 31, 32: not tuning seeds)."""
+"""2D laser: legs, pairs, bad ranges, on the leg-pair world (seeds 31, 32: not tuning seeds).
+
+The leg-pair world's targets are the rules' (``classifier: rules``): the learned default was chosen
+on real scans and is weaker on these perfect cylinders (docs/detection.md, "2D: the learned
+classifier"); tests/detect/test_laser_real.py holds the default's tests on real scans."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from fipp_cli.config.detect import DetectConfig
+from fipp_cli.config.detect import DetectConfig, LaserDetectConfig
 from fipp_cli.detect import LaserScan2D, detect_scans, score_tracks, track
 from fipp_cli.errors import BadInputError
 
 from .world import LegSpec, leg_world
 
 CFG = DetectConfig()
+RULES = DetectConfig(laser=LaserDetectConfig(classifier="rules"))
 
 
 @pytest.mark.parametrize("motion,people,seed", [("static", 15, 31), ("moving", 20, 32)])
-def test_leg_world_meets_targets_and_pillars_are_never_tracked(motion, people, seed):
+def test_the_rules_meet_the_leg_world_targets_and_pillars_are_never_tracked(motion, people, seed):
     spec = LegSpec(people=people, seconds=8.0, motion=motion, seed=seed)
     scans, truth = leg_world(spec)
-    det = detect_scans(lambda: iter(scans), CFG)
-    tracks = track(det, CFG)
+    det = detect_scans(lambda: iter(scans), RULES)
+    tracks = track(det, RULES)
     s = score_tracks(tracks, truth)
     assert s.mota >= 0.80 and s.idf1 >= 0.75 and s.motp_m <= 0.15, s
     assert det.stats.beams_dropped_nonfinite > 0  # dropouts (NaN) and no-return beams (inf)
@@ -33,7 +38,8 @@ def _scan(ranges, t=0.0, pose=(0.0, 0.0, 0.0)):
                        range_min=0.05, range_max=30.0, sensor_pose=pose)
 
 
-def test_two_legs_make_one_person_and_bad_ranges_are_ignored():
+def _two_legs() -> np.ndarray:
+    """A full-circle scan of two 6 cm legs 0.3 m apart at 3 m, every seventh beam NaN."""
     n = 1440
     ang = -np.pi + 2 * np.pi * np.arange(n) / n
     r = np.full(n, np.inf)
@@ -42,11 +48,19 @@ def test_two_legs_make_one_person_and_bad_ranges_are_ignored():
         d = 3.0 - 0.06 * np.sqrt(np.maximum(0, 1 - ((np.tan(ang) * 3.0 - cy) / 0.06) ** 2))
         hit = (np.abs(np.tan(ang) * 3.0 - cy) < 0.06) & (np.abs(ang) < 0.5)
         r[hit] = np.minimum(np.where(np.isfinite(r[hit]), r[hit], 99), d[hit] / np.cos(ang[hit]))
-    scan = _scan(r)
-    det = detect_scans([scan], CFG)
+    return r
+
+
+@pytest.mark.parametrize("cfg", [RULES, CFG], ids=["rules", "model"])
+def test_two_legs_make_one_person_and_bad_ranges_are_ignored(cfg):
+    r = _two_legs()
+    det = detect_scans([_scan(r)], cfg)
     people = det.people()
     assert len(people) == 1
-    assert people["score"].iloc[0] == 1.0
+    if cfg is RULES:
+        assert people["score"].iloc[0] == 1.0 and det.model is None
+    else:  # a pair scores its legs' mean, each at least the model's threshold
+        assert det.model is not None and det.model["threshold"] <= people["score"].iloc[0] <= 1.0
     assert abs(people["x"].iloc[0] - 3.0) < 0.08 and abs(people["y"].iloc[0]) < 0.05
     assert det.stats.beams_dropped_nonfinite == int((~np.isfinite(r)).sum())
 

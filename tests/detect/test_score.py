@@ -37,3 +37,10 @@ def test_gate_and_columns():
     assert score_tracks(far, _truth(), gate_m=0.5).misses == 20
     with pytest.raises(BadInputError):
         score_tracks(_truth().drop(columns="id"), _truth())
+
+
+def test_frames_without_rows_are_counted_and_change_no_score():
+    base = score_tracks(_truth(), _truth())
+    s = score_tracks(_truth(), _truth(), frames=np.array([5.0, 0.0]))  # 5.0 s: a frame nobody is in
+    assert s.frames == base.frames + 1 == 11
+    assert (s.mota, s.false_positives, s.misses) == (base.mota, base.false_positives, base.misses)
