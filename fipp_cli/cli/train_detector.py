@@ -125,19 +125,7 @@ def command(positives: tuple[str, ...], labels: tuple[str, ...], scan_topic: str
             bar(i + 1, len(jobs))
     processing(None)
     settings = {**train.laser_settings(cfg.detect), "scan_topic": scan_topic, "folds": folds, "seed": seed}
-    with progress_bar("cross-validating", enabled=not as_json) as bar:
-        model, cv = train.fit(samples, classifier, threshold=threshold, folds=folds, seed=seed, settings=settings,
-                              progress=lambda done: bar(done, folds))
-    Path(out).absolute().parent.mkdir(parents=True, exist_ok=True)
-    model.save(out)
-    summary = {"output": str(out), "kind": "scan", "model": model.describe(), "feature_set": model.feature_set,
-               "classifier": classifier, "cross_validation": cv.to_dict(), "block_s": train.BLOCK_S,
-               "recordings": samples.sources}
-    if as_json:
-        echo_json(summary)
-        return
-    for line in _lines(summary):
-        click.echo(line)
+    _fit_and_write(train.fit, "scan", samples, classifier, threshold, folds, seed, settings, out, as_json)
 
 
 def _check_kind_options(kind: str, labels: tuple[str, ...], scan_topic: str | None, negatives: tuple[str, ...],
@@ -185,12 +173,21 @@ def _train_clouds(positives: tuple[str, ...], negatives: tuple[str, ...], truths
     processing(None)
     settings = {**cloud_settings(cfg), "cloud_topic": cloud_topic, "truth_topic": truth_topic, "folds": folds,
                 "seed": seed}
+    _fit_and_write(fit_clouds, "clouds", samples, classifier, threshold, folds, seed, settings, out, as_json)
+
+
+def _fit_and_write(fit: Any, kind: str, samples: Any, classifier: str, threshold: float | None, folds: int,
+                   seed: int, settings: dict[str, Any], out: str, as_json: bool) -> None:
+    """Cross-validate and fit (``fit``: ``train.fit`` or ``train_clouds.fit_clouds``), write the model
+    atomically, print what was measured."""
+    from ..detect import train
+
     with progress_bar("cross-validating", enabled=not as_json) as bar:
-        model, cv = fit_clouds(samples, classifier, threshold=threshold, folds=folds, seed=seed, settings=settings,
-                               progress=lambda done: bar(done, folds))
+        model, cv = fit(samples, classifier, threshold=threshold, folds=folds, seed=seed, settings=settings,
+                        progress=lambda done: bar(done, folds))
     Path(out).absolute().parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
-    summary = {"output": str(out), "kind": "clouds", "model": model.describe(), "feature_set": model.feature_set,
+    summary = {"output": str(out), "kind": kind, "model": model.describe(), "feature_set": model.feature_set,
                "classifier": classifier, "cross_validation": cv.to_dict(), "block_s": train.BLOCK_S,
                "recordings": samples.sources}
     if as_json:

@@ -29,6 +29,13 @@ person; this is ``detections.parquet``), ``scan_times`` (every scan used) and ``
 Static person-sized objects (bins, pillars): removed by the background test (cells
 occupied in most scans that observed them); the tracker's ``min_travel_m`` drops what a
 short recording's background could not learn.
+
+Learned classifiers (the default of both paths; ``classifier: rules`` keeps the thresholds):
+``laser_features`` / ``cloud_features`` compute the features, ``model.DetectorModel`` (trees as
+plain arrays, no pickle; the packaged ones in ``models/``) scores them, ``train`` /
+``train_clouds`` fit new ones from labelled recordings (``fipp train-detector``), ``labels``
+reads leg labels, ``sanity`` says when tracks look like clutter, ``track.track_scans`` tracks 2D
+detections (``legs`` pairs leg tracks instead, an option).
 """
 
 from .background import BackgroundGrid, StaticMask

@@ -31,6 +31,8 @@ slice_fill         share of the 0.2 m slices between bottom and top holding a po
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 #: the feature set's name: a model trained on these columns refuses any other set
@@ -43,14 +45,24 @@ SLICE_M = 0.2  # height of one slice
 SLICES = 14  # slices from 0 to 2.8 m above ground (obstacle points end at 2.3 m by default)
 
 
-def cluster_features(xy: np.ndarray, h: np.ndarray, lab: np.ndarray, k: int,
-                     sensor_xy: tuple[float, float]) -> np.ndarray:
-    """(k, len(FEATURES)) features of clusters ``0..k-1``; ``lab`` (m,) labels the points
-    ``xy`` (m, 2) with heights ``h`` (m,). Every cluster must hold at least one point."""
-    if k == 0:
-        return np.zeros((0, len(FEATURES)))
-    xy = np.asarray(xy, np.float64)
-    h = np.asarray(h, np.float64)
+class Moments(NamedTuple):
+    """Per-cluster footprint moments: counts, centroids, each point's offset from its centroid, the
+    2x2 covariance and its eigenvalues (``l1`` the long axis')."""
+
+    n: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    dx: np.ndarray
+    dy: np.ndarray
+    cxx: np.ndarray
+    cyy: np.ndarray
+    cxy: np.ndarray
+    l1: np.ndarray
+    l2: np.ndarray
+
+
+def footprint_moments(xy: np.ndarray, lab: np.ndarray, k: int) -> Moments:
+    """The moments of the ``k`` clusters' footprints (bincounts over points, closed-form 2x2 eigenvalues)."""
     n = np.bincount(lab, minlength=k).astype(np.float64)
     mx = np.bincount(lab, xy[:, 0], k) / n
     my = np.bincount(lab, xy[:, 1], k) / n
@@ -61,8 +73,20 @@ def cluster_features(xy: np.ndarray, h: np.ndarray, lab: np.ndarray, k: int,
     cxy = np.bincount(lab, dx * dy, k) / n
     tr = cxx + cyy
     disc = np.sqrt(np.maximum((cxx - cyy) ** 2 / 4 + cxy * cxy, 0.0))
-    l1 = tr / 2 + disc
-    l2 = np.maximum(tr / 2 - disc, 0.0)
+    return Moments(n, mx, my, dx, dy, cxx, cyy, cxy, tr / 2 + disc, np.maximum(tr / 2 - disc, 0.0))
+
+
+def cluster_features(xy: np.ndarray, h: np.ndarray, lab: np.ndarray, k: int,
+                     sensor_xy: tuple[float, float]) -> np.ndarray:
+    """(k, len(FEATURES)) features of clusters ``0..k-1``; ``lab`` (m,) labels the points
+    ``xy`` (m, 2) with heights ``h`` (m,). Every cluster must hold at least one point."""
+    if k == 0:
+        return np.zeros((0, len(FEATURES)))
+    xy = np.asarray(xy, np.float64)
+    h = np.asarray(h, np.float64)
+    m = footprint_moments(xy, lab, k)
+    n, mx, my, dx, dy, l1, l2 = m.n, m.x, m.y, m.dx, m.dy, m.l1, m.l2
+    tr = m.cxx + m.cyy
     length = np.sqrt(12 * l1)
     width = np.sqrt(12 * l2)
     top = np.full(k, -np.inf)
@@ -80,7 +104,7 @@ def cluster_features(xy: np.ndarray, h: np.ndarray, lab: np.ndarray, k: int,
     spread_all = np.sqrt(tr)
     spread_up = np.sqrt(np.bincount(lab, np.where(upper, r2, 0.0), k) / np.maximum(n_up, 1.0))
     # slices: extent along the long axis of each (cluster, slice)
-    theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
+    theta = 0.5 * np.arctan2(2 * m.cxy, m.cxx - m.cyy)
     u = dx * np.cos(theta)[lab] + dy * np.sin(theta)[lab]
     sl = np.clip(np.floor(h / SLICE_M).astype(np.int64), 0, SLICES - 1)
     key = lab * SLICES + sl

@@ -43,7 +43,7 @@ from scipy import ndimage
 from ..config.detect import DEFAULT_CONFIG, CloudDetectConfig, DetectConfig
 from ..errors import BadInputError
 from .background import BackgroundGrid, StaticMask
-from .cloud_features import FEATURE_SET, FEATURES, cluster_features
+from .cloud_features import FEATURE_SET, FEATURES, cluster_features, footprint_moments
 from .model import DetectorModel, resolve_model
 from .types import CloudScan, DetectionTable, DetectStats, concat_detections, detections_frame
 
@@ -158,18 +158,8 @@ def cluster(xy: np.ndarray, cell_m: float) -> tuple[np.ndarray, int]:
 
 def _features(xy: np.ndarray, h: np.ndarray, lab: np.ndarray, k: int) -> dict[str, np.ndarray]:
     """Per-cluster statistics from bincounts (vectorised over points)."""
-    n = np.bincount(lab, minlength=k).astype(np.float64)
-    sx = np.bincount(lab, xy[:, 0], k) / n
-    sy = np.bincount(lab, xy[:, 1], k) / n
-    ddx = xy[:, 0] - sx[lab]
-    ddy = xy[:, 1] - sy[lab]
-    cxx = np.bincount(lab, ddx * ddx, k) / n
-    cyy = np.bincount(lab, ddy * ddy, k) / n
-    cxy = np.bincount(lab, ddx * ddy, k) / n
-    tr = cxx + cyy
-    disc = np.sqrt(np.maximum((cxx - cyy) ** 2 / 4 + cxy * cxy, 0.0))
-    l1 = tr / 2 + disc
-    l2 = np.maximum(tr / 2 - disc, 0.0)
+    m = footprint_moments(xy, lab, k)
+    n, sx, sy, cxx, cyy, cxy, l1, l2 = m.n, m.x, m.y, m.cxx, m.cyy, m.cxy, m.l1, m.l2
     top = np.full(k, -np.inf)
     np.maximum.at(top, lab, h)
     bottom = np.full(k, np.inf)

@@ -100,7 +100,7 @@ def _beams(scan: LaserScan2D, cfg: LaserDetectConfig, stats: DetectStats) -> _Be
     free_az = ang[np.isposinf(r) | (finite & (r > hi))]
     rv = r[idx]
     a = ang[idx]
-    xy = np.c_[pose[0] + rv * np.cos(a), pose[1] + rv * np.sin(a)]
+    xy = np.stack([pose[0] + rv * np.cos(a), pose[1] + rv * np.sin(a)], axis=1)
     if len(idx) == 0:
         stats.empty_scans += 1
     return _Beams(float(scan.t), (pose[0], pose[1]), idx, rv, xy, a, free_az)
@@ -142,7 +142,7 @@ def segment_scan(b: _Beams, cfg: LaserDetectConfig) -> tuple[np.ndarray, np.ndar
     missing. Returns each return's segment, the segments' features (``laser_features``) and their
     centroids (fixed frame)."""
     rel = b.xy - np.asarray(b.sxy)
-    brk = np.r_[True, (np.diff(b.idx) > 2) | (np.hypot(*np.diff(rel, axis=0).T) > cfg.segment_dist_m)]
+    brk = np.concatenate(([True], (np.diff(b.idx) > 2) | (np.hypot(*np.diff(rel, axis=0).T) > cfg.segment_dist_m)))
     seg = np.cumsum(brk) - 1
     k = int(seg[-1]) + 1
     feats = segment_features(rel, b.r, seg, k, b.idx)
@@ -164,7 +164,9 @@ class _Segments:
         self.seg, feats, self.cx, self.cy = segment_scan(b, cfg)
         self.n = np.bincount(self.seg, minlength=len(feats))
         self.width = feats[:, FEATURES.index("width")]
-        self.score = model.predict(feats)
+        self.score = np.zeros(len(feats))
+        scored = self.n >= cfg.min_points  # fewer beams are never a leg: not worth the trees' walk
+        self.score[scored] = model.predict(feats[scored])
 
     def legs(self, cfg: LaserDetectConfig, threshold: float) -> np.ndarray:
         """Which segments are legs by score (and point count)."""

@@ -62,13 +62,13 @@ def segment_features(xy: np.ndarray, r: np.ndarray, seg: np.ndarray, k: int, bea
     r = np.asarray(r, dtype=np.float64)
     seg = np.asarray(seg, dtype=np.int64)
     cnt = np.bincount(seg, minlength=k).astype(np.float64)
-    starts = np.r_[0, np.cumsum(cnt)[:-1]].astype(np.int64)
+    starts = np.concatenate(([0], np.cumsum(cnt)[:-1])).astype(np.int64)
     ends = starts + cnt.astype(np.int64) - 1
 
     def ssum(v: np.ndarray) -> np.ndarray:
         return np.bincount(seg, v, k)
 
-    c = np.c_[ssum(xy[:, 0]), ssum(xy[:, 1])] / cnt[:, None]
+    c = np.stack([ssum(xy[:, 0]), ssum(xy[:, 1])], axis=1) / cnt[:, None]
     d = xy - c[seg]  # centred coordinates per segment
     sxx, syy, sxy = ssum(d[:, 0] ** 2) / cnt, ssum(d[:, 1] ** 2) / cnt, ssum(d[:, 0] * d[:, 1]) / cnt
     # principal axes of the 2x2 covariance in closed form
@@ -78,11 +78,12 @@ def segment_features(xy: np.ndarray, r: np.ndarray, seg: np.ndarray, k: int, bea
     width = np.hypot(*(xy[ends] - xy[starts]).T)
     depth = np.maximum.reduceat(r, starts) - np.minimum.reduceat(r, starts)
     std_dev = np.sqrt(sxx + syy)
-    median = np.c_[_segment_median(xy[:, 0], seg, starts, cnt), _segment_median(xy[:, 1], seg, starts, cnt)]
+    median = np.stack([_segment_median(xy[:, 0], seg, starts, cnt), _segment_median(xy[:, 1], seg, starts, cnt)],
+                      axis=1)
     median_dev = ssum(np.hypot(*(xy - median[seg]).T)) / cnt
     radius, circ = _circle_fit(d, seg, k, cnt, ssum)
     step = np.hypot(*np.diff(xy, axis=0).T)  # distance from each return to the next
-    inner_step = np.r_[seg[1:] == seg[:-1]]  # the step stays inside one segment
+    inner_step = seg[1:] == seg[:-1]  # the step stays inside one segment
     sidx = seg[:-1][inner_step]
     steps_n = np.bincount(sidx, minlength=k).astype(np.float64)
     boundary = np.bincount(sidx, step[inner_step], k)
@@ -92,8 +93,8 @@ def segment_features(xy: np.ndarray, r: np.ndarray, seg: np.ndarray, k: int, bea
                            out=np.zeros(k), where=mean_step > 0)
     iav_mean, iav_std = _inscribed_angles(xy, seg, starts, ends, k, cnt)
     jump_prev, jump_next = _jumps(r, starts, ends, n, beam, max_gap_beams)
-    out[:] = np.c_[width, depth, std_dev, median_dev, np.sqrt(lam_small), np.sqrt(lam_big), circ, radius,
-                   boundary, regularity, iav_mean, iav_std, jump_prev, jump_next]
+    out[:] = np.stack([width, depth, std_dev, median_dev, np.sqrt(lam_small), np.sqrt(lam_big), circ, radius,
+                    boundary, regularity, iav_mean, iav_std, jump_prev, jump_next], axis=1)
     return out
 
 
@@ -122,7 +123,7 @@ def _circle_fit(d: np.ndarray, seg: np.ndarray, k: int, cnt: np.ndarray,
     A[:, 0, 0], A[:, 0, 1], A[:, 0, 2] = s(x * x), s(x * y), s(x)
     A[:, 1, 1], A[:, 1, 2], A[:, 2, 2] = s(y * y), s(y), cnt
     A[:, 1, 0], A[:, 2, 0], A[:, 2, 1] = A[:, 0, 1], A[:, 0, 2], A[:, 1, 2]
-    rhs = -np.c_[s(x * z), s(y * z), s(z)]
+    rhs = -np.stack([s(x * z), s(y * z), s(z)], axis=1)
     scale = np.maximum(A[:, 0, 0] + A[:, 1, 1], 1e-12)
     A = A + (1e-9 * scale)[:, None, None] * np.eye(3)[None]  # a straight or two-point segment stays solvable
     sol = np.linalg.solve(A, rhs[..., None])[..., 0]

@@ -306,12 +306,12 @@ def test_the_scan_convention_check_accepts_real_and_off_by_one_drivers_and_refus
     assert scan_fault(amin, amax, inc, 0, 0.03, 11.0) is None  # an empty scan is empty, not damaged
 
 
-@pytest.mark.skipif(not REAL_LASER.is_dir(), reason="the shared real laser recordings are not on this machine")
-def test_every_real_scan_of_the_shared_laser_recordings_passes_the_check() -> None:
+def _real_scans_checked(folder: Path) -> int:
+    """Every LaserScan of the bags in ``folder`` passes ``scan_fault``; how many were checked."""
     from fipp_cli.recordings.registry import open_recording
 
     checked = 0
-    for bag in sorted(REAL_LASER.glob("*.bag")):
+    for bag in sorted(folder.glob("*.bag")):
         with open_recording(bag) as reader:
             topics = [t.name for t in reader.topics() if t.msgtype == "sensor_msgs/msg/LaserScan"]
             for m in reader.messages(topics):
@@ -319,7 +319,17 @@ def test_every_real_scan_of_the_shared_laser_recordings_passes_the_check() -> No
                 assert scan_fault(float(s.angle_min), float(s.angle_max), float(s.angle_increment), len(s.ranges),
                                   float(s.range_min), float(s.range_max)) is None, (bag, m.log_ns)
                 checked += 1
-    assert checked > 3000
+    return checked
+
+
+@pytest.mark.skipif(not REAL_LASER.is_dir(), reason="the shared real laser recordings are not on this machine")
+def test_every_real_scan_of_the_shared_laser_recordings_passes_the_check() -> None:
+    assert _real_scans_checked(REAL_LASER) > 3000
+
+
+def test_every_real_scan_of_the_bundled_laser_recordings_passes_the_check() -> None:
+    """The same on the cut of them in sample_data/laser (243 + 83 + 226 scans), on every machine."""
+    assert _real_scans_checked(Path(__file__).resolve().parents[2] / "sample_data" / "laser") == 552
 
 
 # ---- 3. PointCloud2 layouts -----------------------------------------------------------------------
