@@ -347,7 +347,7 @@ def detect_clouds(scans: ScanSource, cfg: DetectConfig = DEFAULT_CONFIG,
     stats.clusters = len(table)
     stats.people = int(table["is_person"].sum())
     described = None if model is None else {**model.describe(), "file": cfg.model_path or "packaged"}
-    return DetectionTable(table, np.asarray(times, np.float64), stats, described)
+    return DetectionTable(table, np.asarray(times, np.float64), stats, described, static=static)
 
 
 def iter_detect_clouds(scans: Iterable[CloudScan], static: StaticMask, cfg: DetectConfig) -> Iterator[pd.DataFrame]:

@@ -342,4 +342,4 @@ def detect_scans(scans: LaserSource, cfg: DetectConfig = DEFAULT_CONFIG,
     stats.clusters = len(table)
     stats.people = int(table["is_person"].sum())
     legs = concat_detections(leg_parts) if leg_parts is not None else None
-    return DetectionTable(table, np.asarray(times, np.float64), stats, det.describe(), legs)
+    return DetectionTable(table, np.asarray(times, np.float64), stats, det.describe(), legs, static)

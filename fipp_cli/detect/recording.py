@@ -250,7 +250,7 @@ def _people(kind: str, reader: RecordingReader, topic: str, buf: TfBuffer, fixed
     if not source.sorted:  # door.check_stamps warned: "sorted by stamp"
         order = np.argsort(table.scan_times, kind="stable")
         table = DetectionTable(table.table.sort_values("t", kind="stable").reset_index(drop=True),
-                               table.scan_times[order], table.stats, table.model, table.legs)
+                               table.scan_times[order], table.stats, table.model, table.legs, table.static)
     # the scene's stillness and a map of every return (2D scans: one more cheap pass; clouds: not measured)
     scene = scene_of_scans(source(), source.frame == fixed) if kind == "scan" else None
     people = _finish(kind, topic, source.frame, table, cfg, sum(source.drops.values()), path, scene)
@@ -316,7 +316,7 @@ def _finish(kind: str, topic: str, frame: str, table: DetectionTable, cfg: Detec
             f"{topic}: no person was tracked in {len(table.scan_times)} scans "
             f"({int(table.table['is_person'].sum()) if len(table.table) else 0} person detections); "
             "see docs/detection.md for the detector's settings", path)
-    doubts = track_doubts(tracks, table.scan_times, None, scene=scene)
+    doubts = track_doubts(tracks, table.scan_times, table.static, scene=scene)  # the detector's own map
     for line in doubts.warnings:  # one line each, with the numbers (docs/detection.md: When tracks look wrong)
         notices.warn(f"{topic}: {line}", str(path))
     return DetectedPeople(kind, topic, frame, table, tracks, damaged, doubts=doubts)

@@ -7,8 +7,9 @@ detector) and give one line per doubt, with the numbers:
 
 - **most tracks short**: more than ``SHORT_SHARE`` of the tracks last under ``SHORT_TRACK_S``;
 - **standing still**: more than ``STILL_SHARE`` of the tracks stay within ``STILL_RADIUS_M`` of
-  their mean position, or (with a static map) more than ``OCCUPIED_SHARE`` of the track rows lie
-  in cells the map holds as occupied;
+  their mean position, or (with a static map: the detector's own, else the scene pass's map of
+  every return) more than ``OCCUPIED_SHARE`` of the track rows lie in cells the map holds as
+  occupied;
 - **a jumping count**: the people tracked at once (each track counted from its first to its last
   row), averaged per second, changes between neighbouring seconds by more than
   ``max(JUMP_PEOPLE, JUMP_RELATIVE x the mean count)`` in more than ``JUMP_SHARE`` of them;

@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .background import StaticMask
+
 #: columns of the detection table (``detections.parquet``), in this order
 DETECTION_COLUMNS: tuple[str, ...] = ("t", "x", "y", "n_points", "size", "height", "score", "is_person")
 _DTYPES = {
@@ -81,6 +83,7 @@ class DetectionTable:
     stats: DetectStats = field(default_factory=DetectStats)
     model: dict[str, Any] | None = None  # the learned classifier used (``DetectorModel.describe()``), None: rules
     legs: pd.DataFrame | None = None  # 2D with ``laser.people_from: leg_tracks``: every leg (``detect/legs.py``)
+    static: StaticMask | None = None  # the detector's map of static (rules) or occupied (model) cells
 
     def people(self) -> pd.DataFrame:
         """The rows classified as people."""
