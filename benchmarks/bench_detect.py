@@ -174,7 +174,7 @@ def clutter_run(motion: str, seconds: float, seed: int) -> dict[str, float]:
         out[f"{name}_false_per_min_no_background"] = false_tracks_per_min(tracks_nb, truth, seconds)
     # per-scan cost: clustering alone vs features + model (the obstacle points of every scan, no background)
     c = CloudDetectConfig()
-    model = cloud_model(c)
+    model = cloud_model(DetectConfig(cloud=c))
     assert model is not None
     grid = clouds_mod._background(c)
     stats = clouds_mod.DetectStats()

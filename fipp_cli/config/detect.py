@@ -101,7 +101,7 @@ class LaserDetectConfig:
     occupancy: bool = True  # model: no leg where the occupancy map of the returns that are not legs is occupied
     occupancy_max_score: float = 0.1  # model: the map counts the returns of segments scoring below this
     occupancy_dilate_cells: int = 0  # model: grow the map's occupied cells by this many cells
-    track_min_score: float = 0.5  # model: tracks whose detections' mean score is below this are dropped
+    track_min_score: float = 0.5  # model: tracks scoring below this (or the leg threshold if lower) are dropped
     fill_gaps_s: float = 1.0  # a track's unseen scans between two detections at most this far apart get rows
     jump_m: float = 0.08  # a segment ends where consecutive ranges differ by more than this ...
     jump_ratio: float = 0.01  # ... plus this share of the range (beams spread with range)
