@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import BadInputError
 from .grid import Grid
-from .store import MAX_FLOW_SPEED_MPS, FlowStore, FlowWriter, LazyFrames, is_chunked
+from .store import MAX_FLOW_SPEED_MPS, FlowStore, FlowWriter, LazyFrames, check_grid, is_chunked
 
 #: what ``FlowField.u`` / ``.v`` / ``.known`` are: an array in memory or a store's lazy frames
 Frames: TypeAlias = np.ndarray | LazyFrames
@@ -262,22 +262,6 @@ def bilinear_rows(take: Callable[[np.ndarray], np.ndarray], geom: tuple[float, f
     inside = (x >= x0) & (x <= x0 + nx * res) & (y >= y0) & (y <= y0 + ny * res)
     result: np.ndarray = np.where(inside[:, None], a, 0.0)
     return result
-
-
-def check_grid(d: dict[str, np.ndarray], path: Path) -> None:
-    """Grid and times of a flow store as fipp writes them, else BadInputError naming the array."""
-    origin = np.asarray(d["grid_origin"]).reshape(-1)
-    res = np.asarray(d["grid_resolution"]).reshape(-1)
-    shape = np.asarray(d["grid_shape"]).reshape(-1)
-    if origin.dtype.kind not in "fiu" or origin.size != 2 or not np.isfinite(origin.astype(float)).all():
-        raise BadInputError("grid_origin: expected two finite numbers", path)
-    if res.dtype.kind not in "fiu" or res.size != 1 or not (np.isfinite(res[0]) and res[0] > 0):
-        raise BadInputError("grid_resolution: expected one positive number", path)
-    if shape.dtype.kind not in "iu" or shape.size != 2 or (shape <= 0).any():
-        raise BadInputError("grid_shape: expected two positive integers", path)
-    times = np.asarray(d["times"])
-    if times.dtype.kind not in "fiu" or times.ndim != 1 or not np.isfinite(times.astype(float)).all():
-        raise BadInputError("times: expected finite numbers", path)
 
 
 def _check_geometry(d: dict[str, np.ndarray], path: Path) -> None:

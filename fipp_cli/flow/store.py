@@ -207,8 +207,6 @@ class FlowStore:
         if missing:
             raise BadInputError(f"flow field lacks {', '.join(missing)}", self.path)
         d = {n[:-4]: self._read_index(n[:-4]) for n in infos if n.endswith(".npy") and not _CHUNK.match(n)}
-        from .field import check_grid  # the same checks as an old flow.npz
-
         check_grid(d, self.path)
         self.grid = Grid.from_arrays(d)
         self.times = np.asarray(d["times"], np.float64)
@@ -372,3 +370,19 @@ class LazyFrames:
 
     def __repr__(self) -> str:
         return f"LazyFrames({self.name}, shape={self.shape}, dtype={self.dtype}, store={self.store.path})"
+
+
+def check_grid(d: dict[str, np.ndarray], path: Path) -> None:
+    """Grid and times of a flow store as fipp writes them, else BadInputError naming the array."""
+    origin = np.asarray(d["grid_origin"]).reshape(-1)
+    res = np.asarray(d["grid_resolution"]).reshape(-1)
+    shape = np.asarray(d["grid_shape"]).reshape(-1)
+    if origin.dtype.kind not in "fiu" or origin.size != 2 or not np.isfinite(origin.astype(float)).all():
+        raise BadInputError("grid_origin: expected two finite numbers", path)
+    if res.dtype.kind not in "fiu" or res.size != 1 or not (np.isfinite(res[0]) and res[0] > 0):
+        raise BadInputError("grid_resolution: expected one positive number", path)
+    if shape.dtype.kind not in "iu" or shape.size != 2 or (shape <= 0).any():
+        raise BadInputError("grid_shape: expected two positive integers", path)
+    times = np.asarray(d["times"])
+    if times.dtype.kind not in "fiu" or times.ndim != 1 or not np.isfinite(times.astype(float)).all():
+        raise BadInputError("times: expected finite numbers", path)

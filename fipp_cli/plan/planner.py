@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -458,11 +459,11 @@ def write_outputs(
     base: Plan | None,
     config: dict[str, Any],
     inputs: dict[str, Any] | None = None,
-    figure: bool = True,
-    title: str = "",
+    draw: Callable[[Path], None] | None = None,
 ) -> dict[str, str]:
     """Write ``plan.csv`` (x, y), ``plan.json`` (summary, comparison, query, effective config),
-    ``plan.png`` and, for LAO*, ``plan_policy.npz``; atomically. Returns the paths written."""
+    for LAO* ``plan_policy.npz`` and, given ``draw`` (the caller's figure: a planner does not
+    draw), ``plan.png``; atomically. Returns the paths written."""
     out_dir = Path(out_dir)
     written: dict[str, str] = {}
     df = pd.DataFrame({"x": main.xy[:, 0], "y": main.xy[:, 1]})
@@ -480,13 +481,8 @@ def write_outputs(
         written["policy"] = str(out_dir / layout.PLAN_POLICY)
     elif (out_dir / layout.PLAN_POLICY).is_file():  # a stale policy of an earlier LAO* plan
         (out_dir / layout.PLAN_POLICY).unlink()
-    if figure:
-        from ..report.figures.plan import plan_figure
-
-        plans = [main] + ([base] if base is not None else [])
-        plan_figure(
-            problem, plans, out_dir / layout.PLAN_PNG, title=title, model=str((inputs or {}).get("flow_model", "flow"))
-        )
+    if draw is not None:
+        draw(out_dir / layout.PLAN_PNG)
         written["figure"] = str(out_dir / layout.PLAN_PNG)
     doc = {
         "summary": main.summary(),

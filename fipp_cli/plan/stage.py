@@ -145,9 +145,15 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
         frames = "the flow frames from" if cfg.plan.through_time else "the flow frame at"
         title = f"{main.planner} ({main.cost_model}) and flow-unaware A* on {frames} t = {rel:.1f} s"
         title = title if base is not None else title.replace(" and flow-unaware A*", "")
-    written = write_outputs(session.path, problem, main, base, cfg.to_dict(), inputs, figure=request.figure,
-                            title=title)
     plans = [main] + ([base] if base is not None else [])
+
+    def draw(path: Path) -> None:
+        from ..report.figures.plan import plan_figure
+
+        plan_figure(problem, plans, path, title=title, model=str(field.model))
+
+    written = write_outputs(session.path, problem, main, base, cfg.to_dict(), inputs,
+                            draw=draw if request.figure else None)
     sweep = tuple(time_sweep(field, query, cfg, vis, peds, request.sweep, where)) if request.sweep is not None else ()
     if request.compare:
         failed: dict[str, str] = {}
