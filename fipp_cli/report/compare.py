@@ -303,3 +303,131 @@ def format_comparison(res: Comparison) -> list[str]:
     )
     lines.append(f"{len(res.changes)} metrics: {summary}")
     return lines
+
+
+# --- a batch of sessions against a folder of baselines --------------------------------------
+
+
+@dataclass
+class SessionComparison:
+    """One session of a batch against its baseline; ``problem`` when either side is missing."""
+
+    name: str
+    comparison: Comparison | None = None
+    problem: str | None = None
+    kind: str = ""  # no-baseline | no-session | no-metrics, when problem is set
+
+    @property
+    def passed(self) -> bool:
+        return self.problem is None and self.comparison is not None and self.comparison.passed
+
+    def to_dict(self) -> dict[str, Any]:
+        doc: dict[str, Any] = {"name": self.name, "passed": self.passed, "problem": self.problem}
+        if self.comparison is not None:
+            doc.update(self.comparison.to_dict())
+            doc["passed"] = self.passed
+        return doc
+
+
+@dataclass
+class BatchComparison:
+    """Every session of a ``fipp run -o OUT`` folder against the baselines of a folder."""
+
+    sessions: list[SessionComparison] = field(default_factory=list)
+    current_dir: str = ""
+    baseline_dir: str = ""
+
+    @property
+    def failed(self) -> list[SessionComparison]:
+        return [s for s in self.sessions if not s.passed]
+
+    @property
+    def passed(self) -> bool:
+        return not self.failed
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"passed": self.passed, "current": self.current_dir, "baseline": self.baseline_dir,
+                "sessions": [s.to_dict() for s in self.sessions]}
+
+
+def recording_name(metrics_path: str | Path) -> str | None:
+    """The recording a metrics.json was made from (its ``recording``, else ``labels.recording.name``)."""
+    try:
+        doc = json.loads(Path(metrics_path).read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    if not isinstance(doc, dict):
+        return None
+    labels = doc.get("labels")
+    name = doc.get("recording") or (labels.get("recording.name") if isinstance(labels, dict) else None)
+    return Path(name).name if isinstance(name, str) and name and Path(name).name else None
+
+
+def _session_dirs(current_dir: Path) -> list[Path]:
+    """The sessions of a ``fipp run -o OUT`` folder: OUT itself for one recording, else OUT/<name>/."""
+    if (current_dir / "metrics.json").is_file():
+        return [current_dir]
+    try:
+        subs = sorted(p for p in current_dir.iterdir() if p.is_dir() and not p.name.startswith("."))
+    except OSError as exc:
+        raise BadInputError(f"cannot list the sessions: {exc.strerror or exc}", current_dir) from None
+    return [p for p in subs if (p / "metrics.json").is_file() or (p / "session.json").is_file()]
+
+
+def _baseline_for(session: Path, recording: str | None, baselines: dict[str, Path]) -> Path | None:
+    """The gate's mapping: ``<recording name>.json`` (tests/regression/gate.py), else ``<session>.json``,
+    else the one baseline whose recording's stem is the session's folder name (``fipp run`` names
+    OUT/<name>/ after the recording without its extension)."""
+    for cand in ([f"{recording}.json"] if recording else []) + [f"{session.name}.json"]:
+        if cand in baselines:
+            return baselines[cand]
+    stems = [p for n, p in baselines.items() if Path(n[: -len(".json")]).stem == session.name]
+    return stems[0] if len(stems) == 1 else None
+
+
+def compare_folders(current_dir: str | Path, baseline_dir: str | Path,
+                    overrides: Iterable[Rule] = ()) -> BatchComparison:
+    """Compare every session of ``current_dir`` (OUT/<name>/metrics.json) with its baseline in
+    ``baseline_dir`` (``<recording>.json``, the layout of tests/regression/baselines/). A session
+    without a baseline, a baseline without a session and a session without metrics.json fail."""
+    cur, base = Path(current_dir), Path(baseline_dir)
+    overrides = list(overrides)
+    try:
+        baselines = {p.name: p for p in sorted(base.iterdir())
+                     if p.suffix == ".json" and p.is_file() and not p.name.startswith(".")}
+    except OSError as exc:
+        raise BadInputError(f"cannot list the baselines: {exc.strerror or exc}", base) from None
+    if not baselines:
+        raise BadInputError("no baselines (<recording>.json files) in this folder", base)
+    loaded = {p: read_metrics(p) for p in baselines.values()}  # a broken baseline is bad input, used or not
+    sessions = _session_dirs(cur)
+    if not sessions:
+        raise BadInputError("no sessions (<name>/metrics.json) in this folder; is it a `fipp run -o OUT` folder?",
+                            cur)
+    out = BatchComparison(current_dir=str(cur), baseline_dir=str(base))
+    used: set[Path] = set()
+    for s in sessions:
+        metrics = s / "metrics.json"
+        rec = recording_name(metrics) if metrics.is_file() else None
+        bpath = _baseline_for(s, rec, baselines)
+        if bpath is not None:
+            used.add(bpath)
+        name = s.name
+        if not metrics.is_file():
+            out.sessions.append(SessionComparison(
+                name, problem=f"session {name} has no metrics.json ({s}): did its run fail?", kind="no-metrics"))
+        elif bpath is None:
+            out.sessions.append(SessionComparison(
+                name, problem=f"session {name} has no baseline in {base} (expected {rec or name}.json)",
+                kind="no-baseline"))
+        else:
+            res = compare_metrics(read_metrics(metrics), loaded[bpath], overrides)
+            res.current_path, res.baseline_path = str(metrics), str(bpath)
+            out.sessions.append(SessionComparison(name, res))
+    for n, p in baselines.items():
+        if p not in used:
+            stem = n[: -len(".json")]
+            out.sessions.append(SessionComparison(
+                stem, problem=f"baseline {n} has no session in {cur} (expected {cur}/{Path(stem).stem}/metrics.json)",
+                kind="no-session"))
+    return out
