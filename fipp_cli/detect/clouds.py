@@ -346,7 +346,7 @@ def detect_clouds(scans: ScanSource, cfg: DetectConfig = DEFAULT_CONFIG,
     table = concat_detections(parts)
     stats.clusters = len(table)
     stats.people = int(table["is_person"].sum())
-    described = None if model is None else {**model.describe(), "file": cfg.model_path or "packaged"}
+    described = None if model is None else model.describe(cfg.model_path)
     return DetectionTable(table, np.asarray(times, np.float64), stats, described, static=static)
 
 

@@ -31,9 +31,10 @@ LINK_GATE_M = 1.0
 #: s: a longer gap between labelled scans starts new ids
 LINK_MAX_GAP_S = 1.0
 
-#: m / s: a leg coordinate or a stamp beyond these is no place or clock fipp reads (as truth.py)
-_MAX_ABS_COORD_M = 1e8
-_MAX_ABS_TIME_S = 1e11
+#: m: a coordinate beyond this is no place in any fixed frame (UTM northings stay below 1e7 m)
+MAX_ABS_COORD_M = 1e8
+#: s: a stamp beyond this is no clock fipp reads (nanoseconds since 1970 stay below 1e10 s)
+MAX_ABS_TIME_S = 1e11
 
 
 @dataclass(frozen=True)
@@ -131,21 +132,41 @@ def labels_from_csv(path: str | Path) -> LegLabels:
     session's fixed frame); the labelled scans are the distinct ``t`` (a CSV cannot say a scan
     was labelled with nobody)."""
     path = Path(path)
+    _, out = read_table(path, LEG_COLUMNS, LEG_COLUMNS, "label table")
+    return _labels(str(path), "", "", out[:, 0], out[:, 0], out[:, 1:], path)
+
+
+def read_table(path: Path, columns: tuple[str, ...], numeric: tuple[str, ...],
+               what: str) -> tuple[pd.DataFrame, np.ndarray]:
+    """A CSV with ``columns`` and its ``numeric`` columns as float64 (n, len(numeric)), refused naming
+    the file and the first bad line: unreadable, a column missing, no rows, a missing or non-numeric
+    value, ``x``/``y`` beyond ``MAX_ABS_COORD_M`` or ``t`` beyond ``MAX_ABS_TIME_S``. One reader for
+    the truth table and the label table."""
     try:
         df = pd.read_csv(path)
     except (OSError, ValueError, pd.errors.ParserError) as exc:
-        raise BadInputError(f"cannot read the label table: {exc}"[:300], path) from None
-    missing = [c for c in LEG_COLUMNS if c not in df.columns]
+        raise BadInputError(f"cannot read the {what}: {exc}"[:300], path) from None
+    missing = [c for c in columns if c not in df.columns]
     if missing:
-        raise BadInputError(f"label table lacks column(s) {', '.join(missing)} (wants t,x,y)", path)
+        raise BadInputError(f"{what} lacks column(s) {', '.join(missing)} (wants {','.join(columns)})", path)
     if not len(df):
-        raise BadInputError("label table holds no rows (only its header)", path)
-    out = df[list(LEG_COLUMNS)].apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
+        raise BadInputError(f"{what} holds no rows (only its header)", path)
+    out = df[list(numeric)].apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
     bad = ~np.isfinite(out).all(axis=1)
     if bad.any():
-        raise BadInputError(f"label table has {int(bad.sum())} row(s) with a missing or non-numeric value "
+        raise BadInputError(f"{what} has {int(bad.sum())} row(s) with a missing or non-numeric value "
                             f"(first: line {int(np.flatnonzero(bad)[0]) + 2})", path)
-    return _labels(str(path), "", "", out[:, 0], out[:, 0], out[:, 1:], path)
+    limits = {"x": (MAX_ABS_COORD_M, "m"), "y": (MAX_ABS_COORD_M, "m"), "t": (MAX_ABS_TIME_S, "s")}
+    for j, col in enumerate(numeric):
+        if col not in limits:
+            continue
+        limit, unit = limits[col]
+        far = np.abs(out[:, j]) > limit
+        if far.any():
+            i = int(np.flatnonzero(far)[0])
+            raise BadInputError(f"{what} has {int(far.sum())} row(s) with |{col}| beyond {limit:g} {unit} "
+                                f"(first: line {i + 2}, {col} = {out[i, j]:g})", path)
+    return df, out
 
 
 def _one_frame(frames: set[str], what: str, path: Path) -> str:
@@ -162,10 +183,10 @@ def _labels(source: str, topic: str, frame: str, stamps: np.ndarray, t: np.ndarr
         bad = ~np.isfinite(xy).all(axis=1)
         raise BadInputError(f"{int(bad.sum())} labelled leg(s) with a non-finite position (first at "
                             f"t = {t[int(np.flatnonzero(bad)[0])]:.6f} s)", path)
-    if len(xy) and np.abs(xy).max() > _MAX_ABS_COORD_M:
-        raise BadInputError(f"labelled leg(s) beyond {_MAX_ABS_COORD_M:g} m", path)
-    if np.abs(stamps).max() > _MAX_ABS_TIME_S:
-        raise BadInputError(f"label stamp(s) beyond {_MAX_ABS_TIME_S:g} s", path)
+    if len(xy) and np.abs(xy).max() > MAX_ABS_COORD_M:
+        raise BadInputError(f"labelled leg(s) beyond {MAX_ABS_COORD_M:g} m", path)
+    if np.abs(stamps).max() > MAX_ABS_TIME_S:
+        raise BadInputError(f"label stamp(s) beyond {MAX_ABS_TIME_S:g} s", path)
     order = np.argsort(t, kind="stable")
     legs = pd.DataFrame({"t": t[order], "x": xy[order, 0], "y": xy[order, 1]})
     return LegLabels(source, topic, frame, np.unique(stamps), legs)

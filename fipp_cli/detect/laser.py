@@ -267,7 +267,7 @@ class _Detector:
     def describe(self) -> dict[str, Any] | None:
         if self.model is None:
             return None
-        return {**self.model.describe(), "threshold": self.threshold, "file": self.path or "packaged"}
+        return self.model.describe(self.path, self.threshold)
 
 
 def _scan_people(b: _Beams, legs: _Legs, cfg: LaserDetectConfig, leg_parts: list[pd.DataFrame] | None) -> pd.DataFrame:

@@ -149,10 +149,16 @@ class DetectorModel:
         finally:
             tmp.unlink(missing_ok=True)
 
-    def describe(self) -> dict[str, Any]:
-        """What a session or report records of the model used."""
-        return {"name": self.name, "kind": self.kind, "feature_set": self.feature_set, "trees": int(len(self.roots)),
-                "threshold": self.threshold, "sha256": self.digest}
+    def describe(self, file: str | None = None, threshold: float | None = None) -> dict[str, Any]:
+        """What a session or report records of the model used; ``file``: where it was read from ("" is
+        the packaged one; None leaves it out), ``threshold``: the one applied, when not the model's."""
+        doc: dict[str, Any] = {"name": self.name, "kind": self.kind, "feature_set": self.feature_set,
+                               "trees": int(len(self.roots)),
+                               "threshold": self.threshold if threshold is None else threshold,
+                               "sha256": self.digest}
+        if file is not None:
+            doc["file"] = file or "packaged"
+        return doc
 
 
 @numba.njit(cache=True, nogil=True)

@@ -19,7 +19,7 @@ from ..ingest.topics import is_ground_truth
 from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, decode_tracks, is_track_type
 from ..recordings.registry import detect_format, open_recording
 from ..schema import VisibilityMap
-from .labels import LegLabels, is_pose_array, label_topic_of, labels_from_csv, read_label_topic
+from .labels import LegLabels, is_pose_array, label_topic_of, labels_from_csv, read_label_topic, read_table
 
 TRUTH_COLUMNS = ("t", "id", "x", "y")
 
@@ -73,38 +73,12 @@ def truth_from_recording(path: str | Path, fixed_frame: str, topic: str | None =
     return truth, topic
 
 
-#: m: a truth coordinate beyond this is no place in any fixed frame (UTM northings stay below 1e7 m)
-MAX_ABS_COORD_M = 1e8
-
-#: s: a truth stamp beyond this is no clock fipp reads (nanoseconds since 1970 stay below 1e10 s)
-MAX_ABS_TIME_S = 1e11
-
-
 def truth_from_csv(path: str | Path) -> pd.DataFrame:
     """A truth table ``t,id,x,y`` from CSV, checked: the columns, rows, finite and plausible numbers,
     integer ids (strings are mapped to integers), one row per (stamp, id)."""
     path = Path(path)
-    try:
-        df = pd.read_csv(path)
-    except (OSError, ValueError, pd.errors.ParserError) as exc:
-        raise BadInputError(f"cannot read the truth table: {exc}"[:300], path) from None
-    missing = [c for c in TRUTH_COLUMNS if c not in df.columns]
-    if missing:
-        raise BadInputError(f"truth table lacks column(s) {', '.join(missing)} (wants t,id,x,y)", path)
-    if not len(df):
-        raise BadInputError("truth table holds no rows (only its header): nothing to score against", path)
-    out = df[["t", "x", "y"]].apply(pd.to_numeric, errors="coerce")
-    out.insert(1, "id", _truth_ids(df["id"], path))
-    bad = ~np.isfinite(out[["t", "x", "y"]].to_numpy(np.float64)).all(axis=1)
-    if bad.any():
-        raise BadInputError(f"truth table has {int(bad.sum())} row(s) with a missing or non-numeric value "
-                            f"(first: line {int(np.flatnonzero(bad)[0]) + 2})", path)
-    for col, limit, unit in (("x", MAX_ABS_COORD_M, "m"), ("y", MAX_ABS_COORD_M, "m"), ("t", MAX_ABS_TIME_S, "s")):
-        far = np.abs(out[col].to_numpy(np.float64)) > limit
-        if far.any():
-            i = int(np.flatnonzero(far)[0])
-            raise BadInputError(f"truth table has {int(far.sum())} row(s) with |{col}| beyond {limit:g} {unit} "
-                                f"(first: line {i + 2}, {col} = {out[col].iloc[i]:g})", path)
+    df, txy = read_table(path, TRUTH_COLUMNS, ("t", "x", "y"), "truth table")
+    out = pd.DataFrame({"t": txy[:, 0], "id": _truth_ids(df["id"], path), "x": txy[:, 1], "y": txy[:, 2]})
     check_unique_per_stamp(out, "truth table", path)
     return out
 

@@ -29,7 +29,7 @@ from .. import notices
 from ..errors import BadInputError, cause_of
 from . import mcap_records as mr
 from .base import Message, TopicInfo
-from .messages import Dialect, normalize_type, typestore_from_schemas
+from .messages import Dialect, deserialize, normalize_type, typestore_from_schemas
 from .salvage import SALVAGE_HINT
 
 _ENCODINGS = frozenset({"ros1", "cdr"})
@@ -380,10 +380,7 @@ class McapFileReader:
             raise BadInputError(f"channel {ch.topic} has no schema, so its messages cannot be decoded", f.path)
         name = normalize_type(schema.name)
         try:
-            if ch.message_encoding == "ros1":
-                obj = self._store.deserialize_ros1(m.data, name)
-            else:
-                obj = self._store.deserialize_cdr(m.data, name)
+            obj = deserialize(self._store, ch.message_encoding, m.data, name)
         except Exception as exc:  # corrupt payloads surface as assorted deserializer errors
             raise BadInputError(f"cannot decode MCAP message on {ch.topic} at {m.log_time / 1e9:.3f} s: "
                                 f"{cause_of(exc)}; {SALVAGE_HINT}", f.path) from None

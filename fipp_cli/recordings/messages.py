@@ -132,6 +132,13 @@ def _references(fielddef: Any) -> Iterator[str]:
 ROS_SCHEMA_ENCODINGS = frozenset({"ros1msg", "ros2msg", "ros2idl"})
 
 
+def deserialize(store: Typestore, encoding: str, raw: bytes, msgtype: str) -> Any:
+    """One message's bytes as a message object, by its serialisation (``ros1``, else CDR)."""
+    if encoding == "ros1":
+        return store.deserialize_ros1(raw, msgtype)
+    return store.deserialize_cdr(raw, msgtype)
+
+
 def typestore_from_schemas(schemas: Iterable[tuple[Any, object]], dialect: Dialect) -> Typestore:
     """A typestore of the types a recording's MCAP schemas define, completed with the bundled
     definitions they lack (:func:`with_dependencies`). ``schemas``: (schema, the file it is in);

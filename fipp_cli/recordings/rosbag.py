@@ -26,7 +26,15 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 from .. import notices
 from ..errors import BadInputError, cause_of
 from .base import Message, TopicInfo
-from .messages import Dialect, definition_types, normalize_type, registered, typestore_for, with_dependencies
+from .messages import (
+    Dialect,
+    definition_types,
+    deserialize,
+    normalize_type,
+    registered,
+    typestore_for,
+    with_dependencies,
+)
 from .salvage import SALVAGE_HINT
 
 
@@ -169,9 +177,7 @@ class _RosbagsReader:
     def _deserialize(self, raw: bytes, msgtype: str) -> Any:
         if msgtype not in self._store.fielddefs:
             raise BadInputError(f"message type {msgtype} has no definition in the recording or in fipp", self.path)
-        if self.dialect == "ros1":
-            return self._store.deserialize_ros1(raw, msgtype)
-        return self._store.deserialize_cdr(raw, msgtype)
+        return deserialize(self._store, self.dialect, raw, msgtype)
 
     def messages(self, topics: Collection[str]) -> Iterator[Message]:
         wanted = set(topics)

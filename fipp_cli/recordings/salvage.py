@@ -27,7 +27,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from ..errors import BadInputError, cause_of
 from .base import Message, RecordingReader, TopicInfo
-from .messages import Dialect, normalize_type, typestore_for, typestore_from_schemas
+from .messages import Dialect, deserialize, normalize_type, typestore_for, typestore_from_schemas
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 BAG1_MAGIC = b"#ROSBAG V2.0\n"
@@ -242,10 +242,7 @@ class McapSalvageReader:
                     continue
                 name = normalize_type(schema.name)
                 try:
-                    if ch.message_encoding == "ros1":
-                        obj = self._store.deserialize_ros1(m.data, name)
-                    else:
-                        obj = self._store.deserialize_cdr(m.data, name)
+                    obj = deserialize(self._store, ch.message_encoding, m.data, name)
                 except Exception as exc:
                     raise BadInputError(f"cannot decode a message on {ch.topic} at {m.log_time / 1e9:.3f} s: "
                                         f"{cause_of(exc)}", f) from None

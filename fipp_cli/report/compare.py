@@ -272,9 +272,10 @@ def compare_files(current: str | Path, baseline: str | Path, overrides: Iterable
     return res
 
 
-def _show(v: Any) -> str:
+def show(v: Any, none: str = "-") -> str:
+    """A metric's value as text (floats to 6 significant digits, ``none`` for a missing one)."""
     if v is None:
-        return "-"
+        return none
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):
@@ -292,8 +293,8 @@ def format_comparison(res: Comparison) -> list[str]:
         lines.append(f"{'metric':<{w}}  {'baseline':>12}  {'current':>12}  {'delta':>11}  {'allowed':>9}  status")
         for c in rows:
             lines.append(
-                f"{c.key:<{w}}  {_show(c.baseline):>12}  {_show(c.current):>12}  {_show(c.delta):>11}  "
-                f"{_show(c.allowed):>9}  "
+                f"{c.key:<{w}}  {show(c.baseline):>12}  {show(c.current):>12}  {show(c.delta):>11}  "
+                f"{show(c.allowed):>9}  "
                 f"{c.status.upper() if c.status in ('worse', 'missing', 'undefined') else c.status}"
                 f" ({c.direction})"
             )

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .compare import Change, Comparison
+from .compare import Change, Comparison, show
 
 #: what the gate fails and what it does not judge (compare.Comparison.worse)
 _FAILED = ("worse", "missing", "undefined")
@@ -33,13 +33,7 @@ def _text(s: str) -> str:
 
 
 def _show(v: Any) -> str:
-    if v is None:
-        return "null"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    return str(v)
+    return show(v, "null")
 
 
 def group_of(key: str) -> str:
