@@ -21,6 +21,7 @@ from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_
 from rosbags.typesys.store import Typestore
 
 from ..errors import BadInputError, cause_of
+from .cloudmsgs import FAST_DECODERS
 
 Dialect = Literal["ros1", "ros2"]
 
@@ -29,6 +30,9 @@ _PACKAGES: dict[str, tuple[str, ...]] = {
     "hdl_people_tracking": ("hdl_people_tracking", "hdl_people_tracking_msgs"),
     "spencer_tracking_msgs": ("spencer_tracking_msgs",),
     "people_msgs": ("people_msgs",),
+    # LiDAR drivers whose clouds are not PointCloud2 (decoded in pointcloud.py)
+    "livox_ros_driver": ("livox_ros_driver",),
+    "livox_ros_driver2": ("livox_ros_driver2",),
 }
 
 TRACK_TYPE_NAMES: tuple[str, ...] = (
@@ -36,7 +40,12 @@ TRACK_TYPE_NAMES: tuple[str, ...] = (
     "TrackedPersons",
     "People",
 )
-POINTCLOUD_TYPES: tuple[str, ...] = ("sensor_msgs/msg/PointCloud2",)
+POINTCLOUD_TYPES: tuple[str, ...] = (
+    "sensor_msgs/msg/PointCloud2",
+    "sensor_msgs/msg/PointCloud",
+    "livox_ros_driver/msg/CustomMsg",
+    "livox_ros_driver2/msg/CustomMsg",
+)
 LASERSCAN_TYPES: tuple[str, ...] = ("sensor_msgs/msg/LaserScan",)
 TF_TYPES: tuple[str, ...] = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 ODOMETRY_TYPES: tuple[str, ...] = ("nav_msgs/msg/Odometry",)
@@ -56,6 +65,8 @@ def bundled_definitions() -> dict[str, str]:
     root = resources.files(__package__) / "msg"
     for folder, aliases in _PACKAGES.items():
         msgdir = root / folder / "msg"
+        if not msgdir.is_dir():
+            continue
         for entry in sorted(msgdir.iterdir(), key=lambda e: e.name):
             if not entry.name.endswith(".msg"):
                 continue
@@ -133,7 +144,12 @@ ROS_SCHEMA_ENCODINGS = frozenset({"ros1msg", "ros2msg", "ros2idl"})
 
 
 def deserialize(store: Typestore, encoding: str, raw: bytes, msgtype: str) -> Any:
-    """One message's bytes as a message object, by its serialisation (``ros1``, else CDR)."""
+    """One message's bytes as a message object, by its serialisation (``ros1``, else CDR). Cloud
+    types whose points are arrays of messages (Livox, ``sensor_msgs/PointCloud``) are read straight
+    into numpy by :mod:`.cloudmsgs`: rosbags would build one Python object per point."""
+    fast = FAST_DECODERS.get(normalize_type(msgtype))
+    if fast is not None:
+        return fast(raw, encoding == "ros1")
     if encoding == "ros1":
         return store.deserialize_ros1(raw, msgtype)
     return store.deserialize_cdr(raw, msgtype)
@@ -180,6 +196,11 @@ class TrackBatch:
     pos: np.ndarray  # float64 (n, 3)
     vel: np.ndarray | None  # float64 (n, 3) or None when the message has none
     log_ns: int = 0  # the recording's log time of the message (set by ingest)
+    #: False for detections: ``ids`` are placeholders (0..n-1) and ingest links them into tracks itself
+    identified: bool = True
+    #: per entry, the class label the message gives it (object array of str), or None when every entry
+    #: is a person by the message's definition; ingest keeps the entries whose label is a person class
+    labels: np.ndarray | None = None
 
 
 def stamp_ns(header: Any) -> int:
