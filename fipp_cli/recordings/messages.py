@@ -1,27 +1,45 @@
-"""Bundled message definitions of the people trackers fipp reads, and their decoders.
+"""Bundled message definitions of the people trackers fipp reads, the typestores built from them,
+and (re-exported from :mod:`.people`) the people decoders.
 
-Track families: ``hdl_people_tracking/TrackArray`` (the paper's tracker; the ROS2 port
-publishes ``hdl_people_tracking_msgs/msg/TrackArray``), ``spencer_tracking_msgs/TrackedPersons``
-and ``people_msgs/People``. Definitions are registered into a typestore whenever a
-recording does not carry its own.
+People families: see :mod:`.people` (tracks: hdl_people_tracking, spencer, people_msgs, leg_tracker,
+pedsim, derived_object_msgs, Autoware; detections: vision_msgs Detection3DArray, leg_detector's
+PositionMeasurementArray, spencer DetectedPersons). Definitions are registered into a typestore
+whenever a recording does not carry its own; a package whose definitions differ between ROS 1 and
+ROS 2 (vision_msgs) is bundled once per version and registered only into that version's store.
 """
 
 from __future__ import annotations
 
-import zlib
-from collections.abc import Callable, Collection, Iterable, Iterator
-from dataclasses import dataclass
+from collections.abc import Collection, Iterable, Iterator
 from functools import lru_cache
 from importlib import resources
 from typing import Any, Literal
 
-import numpy as np
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from ..errors import BadInputError, cause_of
 from .cloudmsgs import FAST_DECODERS
+from .people import (
+    FAMILIES,
+    PEOPLE_TYPES,
+    PeopleKind,
+    TrackBatch,
+    decode_tracks,
+    definition_problems,
+    is_track_type,
+    normalize_type,
+    people_kind,
+    person_id,
+    refusal,
+    stamp_ns,
+)
+
+__all__ = [
+    "FAMILIES", "PEOPLE_TYPES", "PeopleKind", "TrackBatch", "decode_tracks", "definition_problems",
+    "is_track_type", "normalize_type", "people_kind", "person_id", "refusal", "stamp_ns",
+]
 
 Dialect = Literal["ros1", "ros2"]
 
@@ -30,16 +48,28 @@ _PACKAGES: dict[str, tuple[str, ...]] = {
     "hdl_people_tracking": ("hdl_people_tracking", "hdl_people_tracking_msgs"),
     "spencer_tracking_msgs": ("spencer_tracking_msgs",),
     "people_msgs": ("people_msgs",),
+    "leg_tracker": ("leg_tracker",),
+    "pedsim_msgs": ("pedsim_msgs",),
+    "derived_object_msgs": ("derived_object_msgs",),
+    "vision_msgs": ("vision_msgs",),  # ROS 2 (4.x): results[].hypothesis.class_id, string id
+    "vision_msgs_ros1": ("vision_msgs",),  # ROS 1 noetic (0.0.2): results[].id int64, no tracking id
+    "autoware_perception_msgs": ("autoware_perception_msgs",),
+    "autoware_auto_perception_msgs": ("autoware_auto_perception_msgs",),
     # LiDAR drivers whose clouds are not PointCloud2 (decoded in pointcloud.py)
     "livox_ros_driver": ("livox_ros_driver",),
     "livox_ros_driver2": ("livox_ros_driver2",),
 }
 
-TRACK_TYPE_NAMES: tuple[str, ...] = (
-    "TrackArray",
-    "TrackedPersons",
-    "People",
-)
+#: package folders registered into one ROS version's typestore only (the rest go into both)
+_DIALECTS: dict[str, Dialect] = {
+    "vision_msgs": "ros2",
+    "vision_msgs_ros1": "ros1",
+    "autoware_perception_msgs": "ros2",  # ROS 2 only packages (unique_identifier_msgs is ROS 2)
+    "autoware_auto_perception_msgs": "ros2",
+}
+
+#: names of the people message types fipp decodes (tracks and detections)
+TRACK_TYPE_NAMES: tuple[str, ...] = tuple(f.name for f in FAMILIES if f.decode is not None)
 POINTCLOUD_TYPES: tuple[str, ...] = (
     "sensor_msgs/msg/PointCloud2",
     "sensor_msgs/msg/PointCloud",
@@ -51,19 +81,13 @@ TF_TYPES: tuple[str, ...] = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 ODOMETRY_TYPES: tuple[str, ...] = ("nav_msgs/msg/Odometry",)
 
 
-def normalize_type(name: str) -> str:
-    """'pkg/Name' or 'pkg/msg/Name' -> 'pkg/msg/Name'."""
-    parts = name.strip().split("/")
-    if len(parts) == 2:
-        return f"{parts[0]}/msg/{parts[1]}"
-    return name.strip()
-
-
-def bundled_definitions() -> dict[str, str]:
-    """Message type name ('pkg/msg/Name') -> .msg text, for every bundled type and alias."""
+def bundled_definitions(dialect: Dialect = "ros2") -> dict[str, str]:
+    """Message type name ('pkg/msg/Name') -> .msg text, for every type and alias bundled for ``dialect``."""
     out: dict[str, str] = {}
     root = resources.files(__package__) / "msg"
     for folder, aliases in _PACKAGES.items():
+        if _DIALECTS.get(folder, dialect) != dialect:
+            continue
         msgdir = root / folder / "msg"
         if not msgdir.is_dir():
             continue
@@ -88,7 +112,7 @@ def typestore_for(dialect: Dialect) -> Typestore:
     """A typestore with the standard types of the dialect plus fipp's bundled tracker types."""
     store = get_typestore(Stores.ROS1_NOETIC if dialect == "ros1" else Stores.ROS2_HUMBLE)
     types: dict[str, Any] = {}
-    for name, text in bundled_definitions().items():
+    for name, text in bundled_definitions(dialect).items():
         types.update(get_types_from_msg(text, name))
     for name, text in _STANDARD_FALLBACKS.items():
         if name not in store.fielddefs:
@@ -103,7 +127,11 @@ IDL_SEPARATOR = "=" * 80 + "\n"
 
 def definition_types(text: str, name: str, idl: bool) -> dict[str, Any]:
     """The types one stored definition declares: ``.msg`` text with its dependencies, or IDL as ROS2
-    bag writers store it (files joined by :data:`IDL_SEPARATOR` lines). Raises on bad text."""
+    bag writers store it (files joined by :data:`IDL_SEPARATOR` lines). Raises on bad text. An empty
+    text declares nothing (writers that store no definitions leave it empty): the bundled definitions
+    fill in for it, instead of a type without fields that no message fits."""
+    if not text.strip():
+        return {}
     if not idl:
         return dict(get_types_from_msg(text, name))
     sep = IDL_SEPARATOR
@@ -179,108 +207,3 @@ def registered(types: dict[str, Any]) -> Typestore:
     store = get_typestore(Stores.EMPTY)
     store.register(types)
     return store
-
-
-def is_track_type(msgtype: str) -> bool:
-    """True for a message type fipp decodes as people tracks."""
-    return _decoder_for(normalize_type(msgtype)) is not None
-
-
-@dataclass(frozen=True)
-class TrackBatch:
-    """People in one track message: positions and velocities in ``frame_id``."""
-
-    stamp_ns: int
-    frame_id: str
-    ids: np.ndarray  # int64 (n,)
-    pos: np.ndarray  # float64 (n, 3)
-    vel: np.ndarray | None  # float64 (n, 3) or None when the message has none
-    log_ns: int = 0  # the recording's log time of the message (set by ingest)
-    #: False for detections: ``ids`` are placeholders (0..n-1) and ingest links them into tracks itself
-    identified: bool = True
-    #: per entry, the class label the message gives it (object array of str), or None when every entry
-    #: is a person by the message's definition; ingest keeps the entries whose label is a person class
-    labels: np.ndarray | None = None
-
-
-def stamp_ns(header: Any) -> int:
-    """ROS header stamp (ROS1 ``secs/nsecs`` is normalised to ``sec/nanosec`` by rosbags)."""
-    st = header.stamp
-    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
-
-
-def _xyz(points: list[Any]) -> np.ndarray:
-    if not points:
-        return np.zeros((0, 3))
-    return np.array([(p.x, p.y, p.z) for p in points], dtype=np.float64)
-
-
-def _decode_hdl(msg: Any) -> TrackBatch:
-    tr = msg.tracks
-    return TrackBatch(
-        stamp_ns(msg.header),
-        msg.header.frame_id,
-        np.array([t.id for t in tr], dtype=np.int64),
-        _xyz([t.pos for t in tr]),
-        _xyz([t.vel for t in tr]),
-    )
-
-
-def _decode_spencer(msg: Any) -> TrackBatch:
-    tr = msg.tracks
-    return TrackBatch(
-        stamp_ns(msg.header),
-        msg.header.frame_id,
-        np.array([t.track_id for t in tr], dtype=np.uint64).astype(np.int64),
-        _xyz([t.pose.pose.position for t in tr]),
-        _xyz([t.twist.twist.linear for t in tr]),
-    )
-
-
-def person_id(name: str) -> int:
-    """people_msgs names are strings: a decimal name is its number, else a stable 31-bit hash."""
-    s = name.strip()
-    if s.lstrip("-").isdigit():
-        return int(s)
-    return int(zlib.crc32(s.encode()) & 0x7FFFFFFF) + (1 << 40)
-
-
-def _decode_people(msg: Any) -> TrackBatch:
-    pp = msg.people
-    return TrackBatch(
-        stamp_ns(msg.header),
-        msg.header.frame_id,
-        np.array([person_id(p.name) for p in pp], dtype=np.int64),
-        _xyz([p.position for p in pp]),
-        _xyz([p.velocity for p in pp]),
-    )
-
-
-_DECODERS: dict[str, Callable[[Any], TrackBatch]] = {
-    "TrackArray": _decode_hdl,
-    "TrackedPersons": _decode_spencer,
-    "People": _decode_people,
-}
-_PKG_OF: dict[str, tuple[str, ...]] = {
-    "TrackArray": ("hdl_people_tracking", "hdl_people_tracking_msgs"),
-    "TrackedPersons": ("spencer_tracking_msgs",),
-    "People": ("people_msgs",),
-}
-
-
-def _decoder_for(msgtype: str) -> Callable[[Any], TrackBatch] | None:
-    parts = msgtype.split("/")
-    if len(parts) != 3:
-        return None
-    pkg, _, name = parts
-    if name in _DECODERS and pkg in _PKG_OF[name]:
-        return _DECODERS[name]
-    return None
-
-
-def decode_tracks(msgtype: str, msg: Any) -> TrackBatch:
-    """Decode one deserialized track message of any supported family."""
-    dec = _decoder_for(normalize_type(msgtype))
-    if dec is None:
-        raise ValueError(f"not a track message type: {msgtype}")
-    return dec(msg)

@@ -1,0 +1,3 @@
+std_msgs/Header header
+
+derived_object_msgs/Object[] objects

@@ -1,0 +1,3 @@
+# Pose of a person
+geometry_msgs/Pose pose
+uint32 id

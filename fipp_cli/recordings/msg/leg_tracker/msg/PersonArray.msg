@@ -1,0 +1,3 @@
+# Array of person positions
+std_msgs/Header header
+Person[] people

@@ -1,0 +1,2 @@
+std_msgs/Header header
+pedsim_msgs/AgentState[] agent_states
