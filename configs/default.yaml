@@ -16,6 +16,7 @@ ingest:
   tf_tolerance_s: 0.5         # s: how far a transform lookup may extrapolate beyond the tf it has
   max_link_speed_mps: 50.0    # m/s: a tf/odometry link moving faster than this (over >= 0.1 s) is a teleport: refused; /tf_static links must not move
   min_track_points: 2         # tracks with fewer rows are dropped
+  person_classes: [person, pedestrian, human, walker]  # class labels that are people (case-insensitive; no numeric ids: they differ by detector)
   max_track_range_m: 200.0    # m: positions farther than this from the sensor (tracks in a frame other than the fixed one) are dropped
   max_track_extent_m: 5000.0  # m: positions farther than this from the median position are dropped
   max_person_speed_mps: 12.0  # m/s: a position reached from both neighbours faster than this is dropped; faster velocities are recomputed

@@ -9,6 +9,7 @@ from .common import (
     OutputPath,
     config_option,
     configure,
+    default,
     detector_model_option,
     dt_option,
     echo_json,
@@ -19,6 +20,14 @@ from .common import (
     stage_bars,
 )
 from .render import ingest_lines
+
+#: ``--person-class`` (repeated): shared with ``fipp run``
+person_class_option = click.option(
+    "--person-class", "person_class", multiple=True, metavar="LABEL",
+    help=f"A class label that is a person (repeat for several; case-insensitive; replaces the default "
+         f"{default('ingest.person_classes')}). Entries of a labelled people topic (Detection3DArray, Autoware "
+         "objects, ...) with another label are dropped. Numeric ids differ by detector: name yours (e.g. "
+         "--person-class 0).")
 
 #: option -> setting
 SETTINGS: OptionTable = {
@@ -31,6 +40,7 @@ SETTINGS: OptionTable = {
     "time_source": "ingest.time_source",
     "salvage": ("ingest.salvage", lambda v: True if v else None),
     "detector_model": ("detect.model_path", model_path),
+    "person_class": ("ingest.person_classes", tuple),
 }
 
 
@@ -41,10 +51,13 @@ SETTINGS: OptionTable = {
               help="Where people come from: auto (default) = the recorded track topic when there is one (a "
                    "simulator's ground truth aside), else people detected and tracked in the PointCloud2 topic, "
                    "else in a LaserScan topic; topic, clouds or scan force one. docs/detection.md.")
-@click.option("--tracks-topic", default=None, help="People-track topic (default: auto-detected by type).")
+@click.option("--tracks-topic", default=None,
+              help="People topic: tracks, or 3D detections that fipp then tracks (default: auto-detected by type, "
+                   "tracks before detections, ground truth last; docs/ingest.md).")
 @click.option("--scan-topic", default=None, help="LaserScan topic for --tracker scan (default: auto-detected).")
 @click.option("--cloud-topic", default=None, help="PointCloud2 topic (default: auto-detected).")
 @click.option("--fixed-frame", default=None, help="Frame to place tracks in (default: root of the tf tree).")
+@person_class_option
 @detector_model_option
 @format_option
 @dt_option
@@ -56,7 +69,7 @@ SETTINGS: OptionTable = {
 @config_option
 @json_option
 def command(recording: str, out: str, tracker: str | None, tracks_topic: str | None, scan_topic: str | None,
-            cloud_topic: str | None, fixed_frame: str | None, detector_model: str | None,
+            cloud_topic: str | None, fixed_frame: str | None, person_class: tuple[str, ...], detector_model: str | None,
             fmt: str | None, dt: float | None, time_source: str | None, salvage: bool, config_path: str | None,
             as_json: bool) -> None:
     """Read RECORDING into the session folder OUT.
@@ -92,6 +105,7 @@ def command(recording: str, out: str, tracker: str | None, tracks_topic: str | N
         "cloud_topic": info.cloud.topic if info.cloud else None,
         "cloud_frames": info.cloud.frames if info.cloud else 0,
         "tracker": "topic" if info.detection is None else info.detection.get("kind"),
+        "tracked_by": "fipp" if info.detection is not None else "recording",
         "tracks_why": info.tracks.why,
         "detection": info.detection,
     }

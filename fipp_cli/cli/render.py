@@ -89,13 +89,48 @@ def plan_lines(outcome: PlanOutcome) -> list[str]:
     return lines
 
 
+def info_lines(info: Mapping[str, Any]) -> list[str]:
+    """``fipp info``: the container, the time span, every topic, every people topic and what fipp would use."""
+    lines = [f"{info['path']}",
+             f"  format    {info['format']} (storage {info['storage']}, encoding {info['encoding']})"]
+    span = f"{info['duration_s']:.3f} s"
+    if "start_utc" in info:
+        span += f"  ({info['start_utc']} .. {info['end_utc']})"
+    lines.append(f"  duration  {span}")
+    if info["topics"]:
+        w = max(len(t["name"]) for t in info["topics"])
+        wt = max(len(t["type"]) for t in info["topics"])
+        lines.append(f"  {'topic'.ljust(w)}  {'type'.ljust(wt)}  {'count':>7}  {'rate':>8}  frame_id")
+        for t in info["topics"]:
+            rate = f"{t['rate_hz']:.2f} Hz" if t["rate_hz"] else "-"
+            lines.append(f"  {t['name'].ljust(w)}  {t['type'].ljust(wt)}  {t['count']:>7}  {rate:>8}  "
+                         f"{t['frame_id'] or '-'}")
+    else:
+        lines.append(f"  rows      {info['rows']} positions of {info['people']} people in {info['frames']} frames "
+                     f"(velocities: {info['velocity_source']})")
+    listed = info.get("people_topics") or []
+    if listed:
+        w = max(len(p["name"]) for p in listed)
+        lines.append(f"  people topics ({len(listed)}, in the order fipp prefers them):")
+        for p in listed:
+            mark = "*" if p["used"] else " "
+            lines.append(f"  {mark} {p['name'].ljust(w)}  {p['kind']:<10}  {p['count']:>7}  {p['note']}")
+    lines.append(f"  people    {info['tracker']}: {info['people_topic'] or '-'}  ({info['tracker_why']})")
+    lines.append(f"  tracks    {info['tracks_topic'] or '-'}  ({info['tracks_why']})")
+    lines.append(f"  clouds    {info['cloud_topic'] or '-'}  ({info['cloud_why']})")
+    return lines
+
+
 def ingest_lines(s: Mapping[str, Any]) -> list[str]:
     """``fipp ingest``: the session, where the tracks came from, the clouds."""
     lines = [f"session  {s['session']}",
              f"tracks   {s['people']} people, {s['rows']} positions in '{s['fixed_frame']}' "
              f"from {s['tracks_topic'] or 'table'} (velocities: {s['velocity_source']})"]
     det = s.get("detection")
-    if det:
+    if det and det.get("kind") == "detections":
+        lines.append(f"tracked  {det['person_detections']} person detections in {det['scans']} messages of "
+                     f"{det['topic']} -> {det['tracks']} tracks: {det['source']}")
+    elif det:
         lines.append(f"detected {det['person_detections']} person detections in {det['scans']} scans of "
                      f"{det['topic']} -> {det['tracks']} tracks (detections.parquet)")
         model = det.get("model")

@@ -23,11 +23,13 @@ from .common import (
     processing,
     stage_bars,
 )
+from .ingest import person_class_option
 from .render import batch_lines
 
 #: option -> setting
 SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker",
-                         "detector_model": ("detect.model_path", model_path)}
+                         "detector_model": ("detect.model_path", model_path),
+                         "person_class": ("ingest.person_classes", tuple)}
 
 
 @click.command("run")
@@ -44,6 +46,7 @@ SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker",
 @click.option("--tracker", type=click.Choice(["auto", "topic", "clouds", "scan"]), default=None,
               help="Where people come from (default auto: tracker output, else detected in clouds or scans; "
                    "see fipp ingest --help).")
+@person_class_option
 @detector_model_option
 @click.option("--check", is_flag=True, help="Exit 1 when a recording fails the validation check (after the report).")
 @click.option("--workers", type=int, default=1, show_default=True, metavar="N",
@@ -55,7 +58,8 @@ SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker",
 @config_option
 @json_option
 def command(recordings: tuple[str, ...], out: str | None, start: str | None, goal: str | None, t: float | None,
-            fmt: str | None, dt: float | None, tracker: str | None, detector_model: str | None, check: bool,
+            fmt: str | None, dt: float | None, tracker: str | None, person_class: tuple[str, ...],
+            detector_model: str | None, check: bool,
             workers: int, scheduler: str | None,
             config_path: str | None, as_json: bool) -> None:
     """Ingest, extract, validate, plan and report every RECORDING.

@@ -10,6 +10,13 @@ from typing import Literal
 DT_RANGE_S = (1e-4, 3600.0)
 
 
+#: class labels that are people (``ingest.person_classes``; compared case-insensitively). Names only: numeric
+#: class ids mean different classes in different detectors (person is 0 in YOLO's and Detectron2's COCO index,
+#: 1 in COCO's own ids and torchvision's, Car is 1 and Pedestrian 2 in OpenPCDet's KITTI models), so a numeric
+#: default would take cars for people somewhere; name yours (``--person-class 0``) when the error lists them
+PERSON_CLASSES: tuple[str, ...] = ("person", "pedestrian", "human", "walker")
+
+
 @dataclass(frozen=True)
 class VisibilityConfig:
     """How point clouds become per-frame maps of observed cells and static obstacles."""
@@ -70,6 +77,9 @@ class IngestConfig:
     #: m/s: a tf or odometry link that moves faster than this (over 0.1 s at least) is a teleport: refused
     max_link_speed_mps: float = 50.0
     min_track_points: int = 2
+    #: class labels that are people (case-insensitive): entries of a labelled people message (Detection3DArray,
+    #: Autoware objects, ...) with another label are dropped before placing (docs/ingest.md, "Person classes")
+    person_classes: tuple[str, ...] = PERSON_CLASSES
     # values checked at the door (docs/ingest.md, "Values at the door")
     #: m: positions farther than this from the sensor (tracks in a frame other than the fixed one) are dropped
     max_track_range_m: float = 200.0
@@ -103,6 +113,8 @@ class IngestConfig:
             raise ValueError("tf_tolerance_s must be >= 0")
         if self.min_track_points < 1:
             raise ValueError("min_track_points must be >= 1")
+        if not self.person_classes or not all(isinstance(c, str) and c.strip() for c in self.person_classes):
+            raise ValueError("person_classes must be a list of one or more non-empty class labels")
         for name in ("max_link_speed_mps", "max_track_range_m", "max_track_extent_m", "max_person_speed_mps",
                      "max_stamp_jitter_s", "max_duration_s"):
             if getattr(self, name) <= 0:

@@ -9,7 +9,7 @@ from typing import Any
 from ..config import FippConfig
 from ..recordings.registry import detect_format
 from ..recordings.tables import read_table
-from .topics import choose_cloud, choose_tracker
+from .topics import choose_cloud, choose_tracker, people_topics, refused_why
 
 
 def _iso(s: float) -> str:
@@ -43,6 +43,7 @@ def recording_info(path: str | Path, cfg: FippConfig, fmt: str | None = None) ->
             "tracker": "table",
             "tracker_why": "a trajectory table holds tracked positions",
             "people_topic": None,
+            "people_topics": [],
         }
     assert form.opener is not None
     with form.opener(path) as r:
@@ -62,6 +63,8 @@ def recording_info(path: str | Path, cfg: FippConfig, fmt: str | None = None) ->
         tc = choice.tracks
         cc = choose_cloud(topics, ic.cloud_topic)
         people = tc if choice.source == "topic" else choice.sensor
+        listed = [_people_row(p.to_json(), p.name == tc.topic and choice.source == "topic")
+                  for p in people_topics(topics)]
         return {
             "path": str(path),
             "format": r.format,
@@ -80,7 +83,18 @@ def recording_info(path: str | Path, cfg: FippConfig, fmt: str | None = None) ->
             "tracker": choice.source,
             "tracker_why": choice.why,
             "people_topic": people.topic if people is not None else None,
+            "people_topics": listed,
         }
+
+
+def _people_row(row: dict[str, Any], used: bool) -> dict[str, Any]:
+    """One people topic of ``fipp info``: name, type, kind, count, whether it would be used, and what
+    fipp does with its kind."""
+    does = {"tracks": "read as tracks (ids kept)", "detections": "tracked by fipp (detect.tracking)",
+            "refused": f"not read: {refused_why(row['type'])}"}[row["kind"]]
+    if row["ground_truth"] and row["kind"] != "refused":
+        does += "; a simulator's ground truth: used when named (--tracks-topic) or when nothing else holds people"
+    return {**row, "used": used, "note": does}
 
 
 def _frame_of(msg: Any) -> str | None:

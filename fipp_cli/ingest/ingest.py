@@ -29,7 +29,7 @@ from ..layout import TRACKS as TRACKS_FILE
 from ..layout import VISIBILITY as VISIBILITY_FILE
 from ..recordings import door
 from ..recordings.base import Message, RecordingReader, TopicInfo
-from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, TrackBatch, decode_tracks, stamp_ns
+from ..recordings.messages import ODOMETRY_TYPES, TF_TYPES, TrackBatch, decode_tracks, people_kind, stamp_ns
 from ..recordings.pointcloud import CloudLayoutError, cloud_points
 from ..recordings.registry import detect_format
 from ..recordings.salvage import salvage_reader, salvage_reports
@@ -46,7 +46,7 @@ from ..session import (
 )
 from ..tracks import Tracks, make_table
 from .frames import TfBuffer
-from .topics import TopicChoice, choose_cloud, choose_tracker
+from .topics import TopicChoice, choose_cloud, choose_tracker, people_topics, refused_why
 from .visibility import VisibilitySpool
 
 Progress = Callable[[int, int], None]
@@ -294,14 +294,22 @@ def _ingest_recording(
     try:
         batches = _stream_messages(reader, plan, buf, clouds, icfg.time_source == "log", path, progress)
         detected = None
+        people: _PeopleSource | None = None
         if plan.source == "topic":
             batches = _admit_batches(batches, plan.tracks_topic, path, icfg, icfg.time_source == "log")
+            entries = sum(len(b.ids) for b in batches)
+            batches, labels_seen = person_entries(batches, icfg.person_classes, plan.tracks_topic, path)
             track_frames = sorted({b.frame_id.lstrip("/") for b in batches})
             fixed = icfg.fixed_frame or _final_fixed_frame(buf, track_frames, batches, plan.tracks_topic, path)
             if clouds is not None:
                 _place_remaining_clouds(clouds, fixed, path)
+            identified = all(b.identified for b in batches if len(b.ids))  # an empty message identifies no one
             tracks = _place_tracks(batches, buf, fixed, path, icfg.track_velocity == "frame", cfg=icfg,
-                                   where=plan.tracks_topic)
+                                   where=plan.tracks_topic, identified=identified)
+            people = _PeopleSource(plan.tracks_topic, plan.tracks.msgtype, identified, labels_seen, entries,
+                                   int(len(tracks.table)), icfg.person_classes)
+            if not identified:
+                tracks = track_detections(tracks, cfg, plan.tracks_topic, path)
             messages = len(batches)
         else:
             from ..detect.recording import detect_people
@@ -315,11 +323,16 @@ def _ingest_recording(
             tracks = Tracks(detected.tracks, fixed, "detector")
             track_frames, messages = [sensor_frame], len(detected.detections.scan_times)
         tracks = _drop_short(tracks, icfg.min_track_points, path)
+        # engineer D's hook (noisy tracker output): ``tracks = smooth(tracks, cfg)`` goes here, for recorded
+        # tracks only (``people is not None and people.identified``): fipp's own tracker already smoothed the rest
         info = _recording_info(
-            reader, path, cfg, hasher.result(), fixed, tracks, plan, messages, track_frames, buf.source, topics
+            reader, path, cfg, hasher.result(), fixed, tracks, plan, messages, track_frames, buf.source, topics,
+            people,
         )
         if detected is not None:
             info["detection"] = detected.summary()
+        elif people is not None and not people.identified:
+            info["detection"] = people.summary(messages, tracks)
         visibility = _finish_visibility(clouds, tracks, cfg, path)
         info["cloud"] = _cloud_info(clouds, visibility, plan.cloud, cfg)
         progress(plan.total, plan.total)
@@ -344,9 +357,11 @@ def _plan_topics(topics: list[TopicInfo], icfg: IngestConfig, path: Path) -> _To
     cloud = choose_cloud(topics, icfg.cloud_topic)
     listing = ", ".join(f"{t.name} [{t.msgtype}]" for t in topics) or "none"
     if choice.source == "topic" and choice.tracks.topic is None:
+        refused = [p for p in people_topics(topics) if p.kind == "refused"]
+        unused = f" ({', '.join(p.name for p in refused)}: {refused_why(refused[0].msgtype)})" if refused else ""
         raise BadInputError(
-            "no people-track topic (hdl_people_tracking/TrackArray, spencer_tracking_msgs/TrackedPersons "
-            f"or people_msgs/People), point cloud or laser scan to detect people in; topics: {listing}", path)
+            "no people-track topic (tracks or 3D detections of a type fipp reads: docs/ingest.md), point cloud or "
+            f"laser scan to detect people in{unused}; topics: {listing}", path)
     if choice.source != "topic" and (choice.sensor is None or choice.sensor.topic is None):
         kind = "sensor_msgs/PointCloud2" if choice.source == "clouds" else "sensor_msgs/LaserScan"
         raise BadInputError(f"--tracker {choice.source} needs a {kind} topic; topics: {listing}", path)
@@ -410,7 +425,8 @@ def _stream_messages(
     done = 0
     for message in reader.messages(plan.wanted(clouds is not None)):
         if plan.source == "topic" and message.topic == plan.tracks_topic:
-            batch = replace(decode_tracks(message.msgtype, message.msg), log_ns=message.log_ns)
+            batch = replace(decode_tracks(message.msgtype, message.msg, topic=message.topic, source=path),
+                            log_ns=message.log_ns)
             batches.append(replace(batch, stamp_ns=message.log_ns) if use_log else batch)
             done += 1
         elif clouds is not None and message.topic == plan.cloud.topic:
@@ -482,15 +498,19 @@ def _recording_info(
     track_frames: list[str],
     tf_source: str,
     topics: list[TopicInfo],
+    people: _PeopleSource | None = None,
 ) -> dict[str, Any]:
     """session.json of a recording (without ``cloud``): source, configuration, frame, time,
     tracks, tf, topics and the ingest stage's hashes."""
     info = _base_info(path, reader.format, reader.storage, reader.encoding, digest)
     info["config"] = cfg.to_dict()
+    choice = _people_choice(plan)
+    if people is not None:
+        choice = replace(choice, why=f"{choice.why}{people.why()}")
     info.update(
         fixed_frame=fixed,
         time=_time_info(reader.start_ns / 1e9, reader.end_ns / 1e9, cfg.ingest.time_source),
-        tracks=_tracks_info(tracks, _people_choice(plan), messages, ",".join(track_frames),
+        tracks=_tracks_info(tracks, choice, messages, ",".join(track_frames),
                             transformed=track_frames != [fixed]),
         tf_source=tf_source,
         topics=[_topic_dict(t) for t in topics],
@@ -675,17 +695,19 @@ def _final_fixed_frame(buf: TfBuffer, track_frames: list[str], batches: list[Tra
 
 
 def _place_tracks(batches: list[TrackBatch], buf: TfBuffer, fixed: str, path: Path, relative: bool,
-                  cfg: IngestConfig | None = None, where: str = "tracks") -> Tracks:
+                  cfg: IngestConfig | None = None, where: str = "tracks", identified: bool = True) -> Tracks:
     """Concatenate track batches and transform them into ``fixed`` (positions and velocities).
 
     Velocities are rotated into the fixed frame; when ``relative`` (``track_velocity:
     frame``) they were measured relative to a moving frame, whose own velocity at the
-    point is added.
+    point is added. Detections (not ``identified``) get one id per entry, so that the door's
+    speed check never joins two people under one placeholder id; :func:`track_detections` links them.
     """
     sizes = np.array([len(b.ids) for b in batches])
     stamps = np.repeat(np.array([b.stamp_ns for b in batches], dtype=np.int64), sizes)
     frames = np.repeat(np.array([b.frame_id.lstrip("/") for b in batches], dtype=object), sizes)
-    ids = np.concatenate([b.ids for b in batches]) if len(stamps) else np.zeros(0, np.int64)
+    ids: np.ndarray = np.arange(len(stamps), dtype=np.int64) if not identified else (
+        np.concatenate([b.ids for b in batches]) if len(stamps) else np.zeros(0, np.int64))
     pos = np.concatenate([b.pos for b in batches]) if len(stamps) else np.zeros((0, 3))
     has_vel = all(b.vel is not None for b in batches)
     vel = np.concatenate([b.vel for b in batches]) if has_vel and len(stamps) else None
@@ -733,6 +755,101 @@ def _place_tracks(batches: list[TrackBatch], buf: TfBuffer, fixed: str, path: Pa
     else:
         table, src = make_table(t, ids, pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], given="message")
     return Tracks(table, fixed, src)
+
+
+def person_entries(batches: list[TrackBatch], classes: tuple[str, ...], topic: str,
+                   path: Path) -> tuple[list[TrackBatch], dict[str, int]]:
+    """The batches with only the entries whose class label is a person class (case-insensitive); batches
+    without labels (every entry a person by definition) unchanged. Returns them and the count of every
+    label seen (empty without labels). No person among the labelled entries of the whole topic: a
+    BadInputError naming the topic, the labels seen (with counts) and the setting."""
+    labelled = [b.labels for b in batches if b.labels is not None]
+    if not labelled:
+        return batches, {}
+    every = np.concatenate(labelled).astype(str)
+    seen, counts = np.unique(every, return_counts=True)
+    wanted = {c.strip().lower() for c in classes}
+    person_label = np.array([s.strip().lower() in wanted for s in seen], dtype=bool)  # once per distinct label
+    seen_counts = {str(k): int(n) for k, n in zip(seen, counts, strict=True)}
+    if len(every) and not person_label.any():
+        listing = ", ".join(f"{k or repr(k)} ({n})" for k, n in sorted(seen_counts.items(), key=lambda kv: -kv[1]))
+        raise BadInputError(f"{topic}: no entry is a person: labels seen {listing}; person classes are "
+                            f"{', '.join(classes)} (ingest.person_classes, --person-class)", path)
+    out = []
+    for b in batches:  # one vectorised lookup per message
+        if b.labels is None:
+            out.append(b)
+            continue
+        keep = person_label[np.searchsorted(seen, b.labels.astype(str))] if len(b.labels) else np.zeros(0, bool)
+        if keep.all():
+            out.append(b)
+            continue
+        out.append(replace(b, ids=b.ids[keep], pos=b.pos[keep], vel=None if b.vel is None else b.vel[keep],
+                           labels=b.labels[keep]))
+    return out, seen_counts
+
+
+def track_detections(detections: Tracks, cfg: FippConfig, topic: str, path: Path) -> Tracks:
+    """Placed detections (one row per entry, ids meaningless) linked into tracks by fipp's own tracker
+    (``detect.track.track``: Kalman filter, global assignment, RTS smoothing, re-linking; the
+    ``detect.tracking`` settings). Velocities come from the smoothed filter."""
+    from ..detect.track import track
+
+    table = track(detections.table[["t", "x", "y"]], cfg.detect)
+    if table.empty:
+        tc = cfg.detect.tracking
+        raise BadInputError(
+            f"{topic}: fipp's tracker made no track of {len(detections.table)} detections in "
+            f"{len(detections.times)} messages (a track needs detect.tracking.confirm_hits = {tc.confirm_hits} "
+            f"detections at most tentative_max_gap_s = {tc.tentative_max_gap_s:g} s apart and to travel "
+            f"min_travel_m = {tc.min_travel_m:g} m)", path)
+    return Tracks(table, detections.frame_id, "detector")
+
+
+@dataclass(frozen=True)
+class _PeopleSource:
+    """What the people topic held: tracks or detections (tracked by fipp), the class labels seen."""
+
+    topic: str
+    msgtype: str | None
+    identified: bool
+    labels: dict[str, int]  # label -> entries (empty when the type has no labels)
+    entries: int  # entries of the messages read (before the class filter)
+    placed: int  # positions placed in the fixed frame (after the class filter and the door)
+    classes: tuple[str, ...]
+
+    def why(self) -> str:
+        """What the tracks' ``why`` adds: the class filter and who tracked them."""
+        out = ""
+        if self.labels:
+            wanted = {c.strip().lower() for c in self.classes}
+            kept = {k: n for k, n in self.labels.items() if k.strip().lower() in wanted}
+            others = {k: n for k, n in self.labels.items() if k not in kept}
+            out += (f"; {sum(kept.values())} of {sum(self.labels.values())} entries of a person class "
+                    f"({', '.join(sorted(kept))}; ingest.person_classes)")
+            if others:
+                out += " dropped: " + ", ".join(f"{k or repr(k)} ({n})" for k, n in sorted(
+                    others.items(), key=lambda kv: -kv[1]))
+        if not self.identified:
+            out += "; detections tracked by fipp (detect.tracking: Kalman filter, RTS smoother, re-linking)"
+        elif self.msgtype is not None and people_kind(self.msgtype) == "detections":
+            out += "; every detection carries a tracking id: read as tracks (ids kept)"
+        return out
+
+    def summary(self, messages: int, tracks: Tracks) -> dict[str, Any]:
+        """session.json's ``detection`` for recorded detections that fipp tracked."""
+        return {
+            "kind": "detections",
+            "source": "detections tracked by fipp",
+            "topic": self.topic,
+            "type": self.msgtype,
+            "scans": messages,
+            "detections": self.entries,
+            "person_detections": self.placed,
+            "tracks": int(tracks.table["id"].nunique()),
+            "labels": dict(self.labels),
+            "tracker": "detect.tracking (Kalman filter, RTS smoother, re-linking)",
+        }
 
 
 def _drop_short(tracks: Tracks, min_points: int, path: Path) -> Tracks:

@@ -18,9 +18,29 @@ from .. import notices
 from ..config import SettingError
 from ..errors import UsageError
 from ..recordings.base import TopicInfo
-from ..recordings.messages import LASERSCAN_TYPES, POINTCLOUD_TYPES, is_track_type
+from ..recordings.messages import (
+    LASERSCAN_TYPES,
+    POINTCLOUD_TYPES,
+    PeopleKind,
+    normalize_type,
+    people_kind,
+    refusal,
+)
 
-_TRACK_PREFERENCE = ("hdl_people_tracking", "hdl_people_tracking_msgs", "spencer_tracking_msgs", "people_msgs")
+#: people-message packages in the order auto mode prefers them (after tracks before detections, ground truth
+#: last): the paper's tracker, the people trackers, the driving stacks, the detectors, then the simulators'
+#: agent lists (pedsim, CARLA's derived_object_msgs), which usually hold a simulator's truth, not a tracker's output
+_TRACK_PREFERENCE = (
+    "hdl_people_tracking", "hdl_people_tracking_msgs", "spencer_tracking_msgs", "people_msgs", "leg_tracker",
+    "autoware_perception_msgs", "autoware_auto_perception_msgs", "vision_msgs", "pedsim_msgs",
+    "derived_object_msgs",
+)
+
+
+
+def refused_why(msgtype: str) -> str:
+    """Why fipp does not read people from a refused type (one sentence, naming the type)."""
+    return refusal(msgtype) or f"{msgtype} is a people type fipp does not read"
 
 
 class TopicError(SettingError, UsageError):
@@ -48,19 +68,70 @@ def _pick(cands: list[TopicInfo], kind: str, score: Callable[[TopicInfo], Any]) 
     return TopicChoice(best.name, best.msgtype, f"{best.msgtype}: {why}")
 
 
+def is_people_type(msgtype: str) -> bool:
+    """A type fipp reads people from: tracks or detections (not a refused one)."""
+    return people_kind(msgtype) in ("tracks", "detections")
+
+
+@dataclass(frozen=True)
+class PeopleTopic:
+    """One topic of a people message type: what it holds and how many messages."""
+
+    name: str
+    msgtype: str
+    kind: PeopleKind
+    count: int
+    ground_truth: bool
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "type": self.msgtype, "kind": self.kind, "count": self.count,
+                "ground_truth": self.ground_truth}
+
+
+def people_topics(topics: list[TopicInfo]) -> list[PeopleTopic]:
+    """Every topic of a people type (refused ones too), in the order auto mode prefers them
+    (:func:`choose_tracks`; refused ones last)."""
+    found = []
+    for t in topics:
+        kind = people_kind(t.msgtype)
+        if kind is not None:
+            found.append(PeopleTopic(t.name, t.msgtype, kind, t.count, is_ground_truth(t.name)))
+    return sorted(found, key=lambda p: (p.kind == "refused", *_rank(p)))
+
+
+def _rank(p: PeopleTopic) -> tuple[bool, bool, int, int, str]:
+    """Ground truth last, tracks before detections, then by message family and message count."""
+    pkg = normalize_type(p.msgtype).split("/")[0]
+    fam = _TRACK_PREFERENCE.index(pkg) if pkg in _TRACK_PREFERENCE else len(_TRACK_PREFERENCE)
+    return (p.ground_truth, p.kind != "tracks", fam, -p.count, p.name)
+
+
 def choose_tracks(topics: list[TopicInfo], override: str | None, path: str | Path | None = None) -> TopicChoice:
-    """The people-track topic: the named one, else auto-detected by message type."""
+    """The people topic (tracks or detections): the named one, else auto-detected by message type
+    (tracks before detections, then by family, ground truth last). A refused type named by the setting
+    is a :class:`TopicError` saying why; in auto mode it is passed over, and the why says so."""
     if override:
-        return _named(topics, override, "tracks", is_track_type, "ingest.tracks_topic", path)
-    cands = [t for t in topics if is_track_type(t.msgtype)]
-
-    def score(t: TopicInfo) -> tuple[bool, int, int, str]:
-        gt = "ground_truth" in t.name or "groundtruth" in t.name
-        pkg = t.msgtype.split("/")[0]
-        fam = _TRACK_PREFERENCE.index(pkg) if pkg in _TRACK_PREFERENCE else len(_TRACK_PREFERENCE)
-        return (gt, fam, -t.count, t.name)
-
-    return _pick(cands, "people-track", score)
+        by = {t.name: t for t in topics}
+        if override in by and people_kind(by[override].msgtype) == "refused":
+            where = path if path is not None else notices.current_input()
+            detail = refused_why(by[override].msgtype)
+            raise TopicError("ingest.tracks_topic", detail, where, override, f"ingest.tracks_topic {override!r}: "
+                             f"{detail}")
+        return _named(topics, override, "tracks", is_people_type, "ingest.tracks_topic", path)
+    found = people_topics(topics)
+    usable = [p for p in found if p.kind != "refused"]
+    refused = [p for p in found if p.kind == "refused"]
+    unused = (f"; not used: {', '.join(p.name for p in refused)} ({refused_why(refused[0].msgtype)})"
+              if refused else "")
+    if not usable:
+        return TopicChoice(None, None, f"no topic of a people-track type{unused}")
+    best = usable[0]
+    if len(usable) == 1:
+        why = f"the only people-track topic ({best.kind})"
+    else:
+        why = (f"chosen among {len(usable)} people-track topics ({', '.join(p.name for p in usable)}): "
+               "ground-truth topics last, tracks before detections, then by message family and message count")
+    return TopicChoice(best.name, best.msgtype, f"{best.msgtype}: {why}{unused}")
 
 
 def choose_cloud(topics: list[TopicInfo], override: str | None, path: str | Path | None = None) -> TopicChoice:
@@ -122,8 +193,9 @@ class TrackerChoice:
 
 def choose_tracker(topics: list[TopicInfo], tracker: str, tracks_topic: str | None, cloud_topic: str | None,
                    scan_topic: str | None, path: str | Path | None = None) -> TrackerChoice:
-    """Resolve ``--tracker``: auto = the recorded track topic when there is one (a named one, or one
-    that is not a simulator's ground truth), else the PointCloud2 topic, else a LaserScan topic.
+    """Resolve ``--tracker``: auto = the recorded people topic (tracks or detections) when there is one
+    (a named one, or one that is not a simulator's ground truth), else the PointCloud2 topic, else a
+    LaserScan topic; a refused type (Detection2DArray) is never used, and the why says so.
     ``path`` (default: the CLI's current input) is the recording a refusal names."""
     tracks = choose_tracks(topics, tracks_topic, path)
     if tracker == "topic":
@@ -135,8 +207,15 @@ def choose_tracker(topics: list[TopicInfo], tracker: str, tracks_topic: str | No
         scan = choose_scan(topics, scan_topic, path)
         return TrackerChoice("scan", tracks, scan, "people detected in 2D laser scans (--tracker scan)")
     if tracks.topic is not None and (tracks_topic or not is_ground_truth(tracks.topic)):
+        if tracks.msgtype is not None and people_kind(tracks.msgtype) == "detections":
+            return TrackerChoice("topic", tracks, None, "recorded detections, tracked by fipp (unless every "
+                                 "detection carries a tracking id): the recording has a people-detection topic and "
+                                 "no tracker output")
         return TrackerChoice("topic", tracks, None, "tracker output: the recording has a people-track topic")
     gt = " (only a ground-truth track topic, which is not tracker output)" if tracks.topic else ""
+    refused = [p for p in people_topics(topics) if p.kind == "refused"]
+    if refused:
+        gt += f" ({', '.join(p.name for p in refused)} not used: {refused_why(refused[0].msgtype)})"
     cloud = choose_cloud(topics, cloud_topic, path)
     if cloud.topic is not None:
         return TrackerChoice("clouds", tracks, cloud, f"people detected in point clouds: no tracker output{gt}")
