@@ -21,6 +21,11 @@ by how much (0 otherwise).
 
 Metadata record ``fipp``: version, session, fixed frame, flow model, plan frame time, time offset.
 Attachment ``metrics.json``: the report's numbers.
+
+The schemas below are hand-written subsets of Foxglove's; tests/report/test_foxglove_schemas.py
+checks them and every message against Foxglove's published ones. Not the Foxglove SDK: its typed
+messages are protobuf (not readable with mcap + json) for a 2x faster, 25 % smaller write; see
+docs/report.md (benchmarks/bench_foxglove.py).
 """
 
 from __future__ import annotations
