@@ -21,17 +21,15 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, get_args
+from typing import Any, get_args
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import layout
 from .errors import BadInputError
+from .grid import Grid
 from .tracks import VelocitySource
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .flow.grid import Grid
 
 SCHEMA_VERSION = 2
 
@@ -476,8 +474,6 @@ class VisibilityMap:
     @property
     def grid(self) -> Grid:
         """The map's grid geometry."""
-        from .flow.grid import Grid
-
         return Grid(self.origin[0], self.origin[1], self.resolution, self.nx, self.ny)
 
     @property
@@ -490,7 +486,7 @@ class VisibilityMap:
         return bits.reshape(self.shape).astype(bool)
 
     def to_arrays(self) -> dict[str, NDArray[Any]]:
-        """The arrays of ``visibility.npz`` (grid geometry as ``fipp_cli.flow.grid.Grid.to_arrays``)."""
+        """The arrays of ``visibility.npz`` (grid geometry as ``fipp_cli.grid.Grid.to_arrays``)."""
         return {
             "grid_origin": np.array(self.origin, dtype=np.float64),
             "grid_resolution": np.array(self.resolution, dtype=np.float64),

@@ -24,7 +24,6 @@ from .errors import UsageError
 
 if TYPE_CHECKING:  # pragma: no cover
     from .config import FippConfig
-    from .flow.field import FlowField
     from .session import Session
 
 Progress = Callable[[int, int], None]
@@ -43,7 +42,8 @@ class StageOutput:
 @dataclass
 class StageContext:
     """What a stage's compute gets: the session, the configuration, its request parameters,
-    a progress callback and objects shared between the stages of one run (the flow field)."""
+    a progress callback and objects shared between the stages of one run (the flow field:
+    ``flow.stage.shared_field``)."""
 
     session: Session
     cfg: FippConfig
@@ -52,15 +52,6 @@ class StageContext:
     source: Path | None = None  # the recording (ingest only)
     fmt: str | None = None  # its --format override (ingest only)
     shared: dict[str, Any] = field(default_factory=dict)
-
-    def field(self) -> FlowField:
-        """The session's flow field: the one extract computed in this run, else loaded once."""
-        if "field" not in self.shared:
-            from .flow.field import FlowField
-
-            self.shared["field"] = FlowField.load(self.session.file(layout.FLOW))
-        field_: FlowField = self.shared["field"]
-        return field_
 
 
 class Compute(Protocol):

@@ -424,38 +424,7 @@ def cloud_samples(scans: Sequence[CloudScan] | Callable[[], Iterable[CloudScan]]
         if missing:
             raise BadInputError(f"truth table lacks column(s) {', '.join(sorted(missing))} (want t, id, x, y)")
     c = cfg.cloud
-    stats = DetectStats()
-    grid = _background(c)
-    reduced: Iterable[Obstacles]
-    if callable(scans):
-        source = scans
-        while True:
-            times_l = []
-            for scan in source():
-                o = obstacles_of(scan, c, grid, stats)
-                if o is not None:
-                    grid.update(o.sensor_xy, o.xy, o.first)
-                    times_l.append(o.t)
-            if settle is None or not settle():
-                break
-            stats, grid = DetectStats(), _background(c)
-
-        def second() -> Iterator[Obstacles]:
-            again = DetectStats()
-            for scan in source():
-                o = obstacles_of(scan, c, grid, again)
-                if o is not None:
-                    yield o
-
-        reduced, times = second(), np.asarray(times_l, np.float64)
-    else:
-        kept: list[Obstacles] = []
-        for scan in scans:
-            o = obstacles_of(scan, c, grid, stats)
-            if o is not None:
-                grid.update(o.sensor_xy, o.xy, o.first)
-                kept.append(o)
-        reduced, times = kept, np.array([o.t for o in kept], np.float64)
+    reduced, times, grid = _sample_passes(scans, c, settle)
     if background:
         static = grid.static_mask(c.background_ratio, c.background_min_observed, c.background_dilate_cells)
     else:
@@ -476,12 +445,7 @@ def cloud_samples(scans: Sequence[CloudScan] | Callable[[], Iterable[CloudScan]]
         cl = clusters_of(o.xy[keep], o.h[keep], o.sensor_xy, c)
         if len(cl.x) == 0:
             continue
-        people = np.zeros((0, 2)) if nobody else txy[tt == stamps[j]]
-        if len(people):
-            d = np.hypot(cl.x[:, None] - people[None, :, 0], cl.y[:, None] - people[None, :, 1]).min(axis=1)
-        else:
-            d = np.full(len(cl.x), np.inf)
-        label = np.where(d <= PERSON_MATCH_M, 1, np.where(d > CLUTTER_MIN_M, 0, -1))
+        label = _cluster_labels(cl.x, cl.y, np.zeros((0, 2)) if nobody else txy[tt == stamps[j]])
         use = label >= 0
         Xs.append(cl.X[use])
         ys.append(label[use])
@@ -489,3 +453,50 @@ def cloud_samples(scans: Sequence[CloudScan] | Callable[[], Iterable[CloudScan]]
     if not Xs:
         return np.zeros((0, len(FEATURES))), np.zeros(0, np.int64), np.zeros(0)
     return np.concatenate(Xs), np.concatenate(ys).astype(np.int64), np.concatenate(ts)
+
+
+def _sample_passes(scans: Sequence[CloudScan] | Callable[[], Iterable[CloudScan]], c: CloudDetectConfig,
+                   settle: Callable[[], bool] | None) -> tuple[Iterable[Obstacles], np.ndarray, BackgroundGrid]:
+    """The first pass of :func:`cloud_samples` (the background grid, and the stamps of the scans with
+    obstacle points) and what its second pass iterates: the scans reduced to their obstacle points."""
+    stats = DetectStats()
+    grid = _background(c)
+    if callable(scans):
+        source = scans
+        while True:
+            times_l = []
+            for scan in source():
+                o = obstacles_of(scan, c, grid, stats)
+                if o is not None:
+                    grid.update(o.sensor_xy, o.xy, o.first)
+                    times_l.append(o.t)
+            if settle is None or not settle():
+                break
+            stats, grid = DetectStats(), _background(c)
+        final = grid
+
+        def second() -> Iterator[Obstacles]:
+            again = DetectStats()
+            for scan in source():
+                o = obstacles_of(scan, c, final, again)
+                if o is not None:
+                    yield o
+
+        return second(), np.asarray(times_l, np.float64), grid
+    kept: list[Obstacles] = []
+    for scan in scans:
+        o = obstacles_of(scan, c, grid, stats)
+        if o is not None:
+            grid.update(o.sensor_xy, o.xy, o.first)
+            kept.append(o)
+    return kept, np.array([o.t for o in kept], np.float64), grid
+
+
+def _cluster_labels(x: np.ndarray, y: np.ndarray, people: np.ndarray) -> np.ndarray:
+    """1 (person) for a cluster within ``PERSON_MATCH_M`` of a true person, 0 (clutter) for one farther than
+    ``CLUTTER_MIN_M`` from all of them, -1 (left out) between."""
+    if len(people):
+        d = np.hypot(x[:, None] - people[None, :, 0], y[:, None] - people[None, :, 1]).min(axis=1)
+    else:
+        d = np.full(len(x), np.inf)
+    return np.where(d <= PERSON_MATCH_M, 1, np.where(d > CLUTTER_MIN_M, 0, -1))

@@ -37,6 +37,8 @@ per track and frame in which the track was detected; ids count from 1.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 import pandas as pd
 from scipy.optimize import linear_sum_assignment
@@ -92,6 +94,73 @@ class _History:
         return {k: (np.concatenate(v) if v else np.zeros(shapes[k])) for k, v in self.parts.items()}
 
 
+@dataclass
+class _Live:
+    """The live tracks of the forward pass, one row each: state, covariance and bookkeeping."""
+
+    X: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    P: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    uid: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    hits: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    last: np.ndarray = field(default_factory=lambda: np.zeros(0))  # time of the last detection
+    confirmed: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    step: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    def keep(self, alive: np.ndarray) -> None:
+        """Drop the tracks not ``alive``."""
+        self.X, self.P, self.uid, self.hits, self.last = (
+            self.X[alive], self.P[alive], self.uid[alive], self.hits[alive], self.last[alive])
+        self.confirmed, self.step = self.confirmed[alive], self.step[alive]
+
+    def predict(self, dt: float, accel_sigma: float) -> None:
+        """Constant-velocity prediction over ``dt`` seconds."""
+        F = _transition(dt)
+        self.X = self.X @ F.T
+        self.P = F @ self.P @ F.T + _process_noise(dt, accel_sigma)
+
+    def born(self, Xb: np.ndarray, Pb: np.ndarray, ub: np.ndarray, t: float) -> None:
+        """Append tentative tracks born at time ``t``."""
+        nb = len(Xb)
+        self.X = np.r_[self.X, Xb]
+        self.P = np.r_[self.P, Pb]
+        self.uid = np.r_[self.uid, ub]
+        self.hits = np.r_[self.hits, np.ones(nb, np.int64)]
+        self.last = np.r_[self.last, np.full(nb, t)]
+        self.confirmed = np.r_[self.confirmed, np.zeros(nb, bool)]
+        self.step = np.r_[self.step, np.zeros(nb, np.int64)]
+
+
+def _associate(live: _Live, z: np.ndarray, rows: np.ndarray, t: float, R: np.ndarray,
+               cfg: TrackingConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Global nearest neighbour of one frame's detections ``z`` to the predicted tracks, and the
+    Kalman update of the assigned ones (in place). Returns each track's detection row (-1 none)
+    and which detections were used."""
+    X, P = live.X, live.P
+    det_of = np.full(len(X), -1, np.int64)
+    used = np.zeros(len(z), bool)
+    if not (len(X) and len(z)):
+        return det_of, used
+    S = P[:, :2, :2] + R
+    Sinv = np.linalg.inv(S)
+    d = z[None, :, :] - X[:, None, :2]  # (m, n, 2)
+    m2 = np.einsum("mni,mij,mnj->mn", d, Sinv, d)
+    eu = np.hypot(d[..., 0], d[..., 1])
+    ok = (m2 <= cfg.gate_chi2) & (eu <= cfg.gate_max_m)
+    cost = np.where(ok, m2 + np.log(np.linalg.det(S))[:, None], _BIG)
+    ti, dj = linear_sum_assignment(cost)
+    good = ok[ti, dj]
+    ti, dj = ti[good], dj[good]
+    if len(ti):
+        K = P[ti, :, :2] @ Sinv[ti]  # (a, 4, 2)
+        X[ti] = X[ti] + np.einsum("aij,aj->ai", K, d[ti, dj])
+        P[ti] = P[ti] - K @ P[ti, :2, :]
+        det_of[ti] = rows[dj]
+        used[dj] = True
+        live.hits[ti] += 1
+        live.last[ti] = t
+    return det_of, used
+
+
 def _forward(det: pd.DataFrame, cfg: TrackingConfig) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Kalman filter + GNN over all frames. Returns the step history and the uids of
     confirmed tracks."""
@@ -101,14 +170,8 @@ def _forward(det: pd.DataFrame, cfg: TrackingConfig) -> tuple[dict[str, np.ndarr
     ends = np.r_[starts[1:], len(t_all)]
     R = np.eye(2) * cfg.meas_sigma_m**2
     P0 = np.diag([cfg.meas_sigma_m**2] * 2 + [cfg.init_speed_sigma_mps**2] * 2)
-    X = np.zeros((0, 4))
-    P = np.zeros((0, 4, 4))
-    uid = np.zeros(0, np.int64)
-    hits = np.zeros(0, np.int64)
-    last = np.zeros(0)
-    confirmed_now = np.zeros(0, bool)
+    live = _Live()
     confirmed: list[np.ndarray] = []
-    step = np.zeros(0, np.int64)
     next_uid = 0
     hist = _History()
     t_prev = None
@@ -116,63 +179,32 @@ def _forward(det: pd.DataFrame, cfg: TrackingConfig) -> tuple[dict[str, np.ndarr
         z = z_all[starts[f]:ends[f]]
         rows = np.arange(starts[f], ends[f])
         # death before association: unseen for too long at this frame's time
-        gap = t - last
-        alive = np.where(confirmed_now, gap <= cfg.max_coast_s, gap <= cfg.tentative_max_gap_s)
+        gap = t - live.last
+        alive = np.where(live.confirmed, gap <= cfg.max_coast_s, gap <= cfg.tentative_max_gap_s)
         if not alive.all():
-            X, P, uid, hits, last = X[alive], P[alive], uid[alive], hits[alive], last[alive]
-            confirmed_now, step = confirmed_now[alive], step[alive]
-        if len(X):
-            dt = float(t - t_prev)
-            F = _transition(dt)
-            X = X @ F.T
-            P = F @ P @ F.T + _process_noise(dt, cfg.accel_sigma_mps2)
-        Xp, Pp = X.copy(), P.copy()
-        det_of = np.full(len(X), -1, np.int64)
-        used = np.zeros(len(z), bool)
-        if len(X) and len(z):
-            S = P[:, :2, :2] + R
-            Sinv = np.linalg.inv(S)
-            d = z[None, :, :] - X[:, None, :2]  # (m, n, 2)
-            m2 = np.einsum("mni,mij,mnj->mn", d, Sinv, d)
-            eu = np.hypot(d[..., 0], d[..., 1])
-            ok = (m2 <= cfg.gate_chi2) & (eu <= cfg.gate_max_m)
-            cost = np.where(ok, m2 + np.log(np.linalg.det(S))[:, None], _BIG)
-            ti, dj = linear_sum_assignment(cost)
-            good = ok[ti, dj]
-            ti, dj = ti[good], dj[good]
-            if len(ti):
-                K = P[ti, :, :2] @ Sinv[ti]  # (a, 4, 2)
-                X[ti] = X[ti] + np.einsum("aij,aj->ai", K, d[ti, dj])
-                P[ti] = P[ti] - K @ P[ti, :2, :]
-                det_of[ti] = rows[dj]
-                used[dj] = True
-                hits[ti] += 1
-                last[ti] = t
-        if len(X):
-            hist.add(uid=uid.copy(), step=step.copy(), t=np.full(len(X), t), xp=Xp, Pp=Pp, xf=X.copy(), Pf=P.copy(),
-                     det=det_of)
+            live.keep(alive)
+        if len(live.X):
+            live.predict(float(t - t_prev), cfg.accel_sigma_mps2)
+        Xp, Pp = live.X.copy(), live.P.copy()
+        det_of, used = _associate(live, z, rows, t, R, cfg)
+        if len(live.X):
+            hist.add(uid=live.uid.copy(), step=live.step.copy(), t=np.full(len(live.X), t), xp=Xp, Pp=Pp,
+                     xf=live.X.copy(), Pf=live.P.copy(), det=det_of)
         # births (recorded as their first step)
         nb = int((~used).sum())
         if nb:
-            zb = z[~used]
-            Xb = np.c_[zb, np.zeros((nb, 2))]
+            Xb = np.c_[z[~used], np.zeros((nb, 2))]
             Pb = np.repeat(P0[None], nb, axis=0)
             ub = np.arange(next_uid, next_uid + nb)
             next_uid += nb
             hist.add(uid=ub, step=np.zeros(nb, np.int64), t=np.full(nb, t), xp=Xb, Pp=Pb, xf=Xb, Pf=Pb,
                      det=rows[~used])
-            X = np.r_[X, Xb]
-            P = np.r_[P, Pb]
-            uid = np.r_[uid, ub]
-            hits = np.r_[hits, np.ones(nb, np.int64)]
-            last = np.r_[last, np.full(nb, t)]
-            confirmed_now = np.r_[confirmed_now, np.zeros(nb, bool)]
-            step = np.r_[step, np.zeros(nb, np.int64)]
-        step = step + 1
-        newly = ~confirmed_now & (hits >= cfg.confirm_hits)
+            live.born(Xb, Pb, ub, t)
+        live.step = live.step + 1
+        newly = ~live.confirmed & (live.hits >= cfg.confirm_hits)
         if newly.any():
-            confirmed.append(uid[newly])
-            confirmed_now |= newly
+            confirmed.append(live.uid[newly])
+            live.confirmed |= newly
         t_prev = t
     conf = np.concatenate(confirmed) if confirmed else np.zeros(0, np.int64)
     return hist.arrays(), conf

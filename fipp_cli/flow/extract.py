@@ -170,12 +170,8 @@ def _compute_field(
     bounds = np.r_[first, len(t_all)]
     out_t = output_times(stamps, cfg, times)
     T, n = len(out_t), grid.nx * grid.ny
-    mb = T * n * 9 / 1e6  # u, v float32 + known bool
-    if writer is None and mb > cfg.max_output_mb:
-        raise UsageError(
-            f"a field of {T} frames x {n} cells needs {mb:.0f} MB, more than extract.max_output_mb="
-            f"{cfg.max_output_mb:g}; lower extract.output_rate_hz or use a coarser --resolution"
-        )
+    if writer is None:
+        _check_held_size(T, n, cfg)
     held = 0 if writer is not None else T  # frames held in memory (none when streaming to a store)
     U = np.zeros((held, grid.ny, grid.nx), dtype=np.float32)
     V = np.zeros((held, grid.ny, grid.nx), dtype=np.float32)
@@ -233,9 +229,24 @@ def _compute_field(
     emit_until(np.inf)
     meta: dict[str, Any] = {"model": cfg.model, "extract": _section(cfg), "frames_processed": total}
     if capped:
-        meta["capped"] = {"frames": len(capped), "cells": sum(c for _, c, _ in capped), "first_t": capped[0][0],
-                          "peak_mps": max(p for _, _, p in capped), "bound_mps": MAX_FLOW_SPEED_MPS}
+        meta["capped"] = _capped_summary(capped)
     return _finish(writer, grid, out_t, (U, V, K), cfg.model, meta)
+
+
+def _check_held_size(T: int, n: int, cfg: ExtractConfig) -> None:
+    """Refuse a field of ``T`` frames x ``n`` cells held in memory beyond ``extract.max_output_mb``."""
+    mb = T * n * 9 / 1e6  # u, v float32 + known bool
+    if mb > cfg.max_output_mb:
+        raise UsageError(
+            f"a field of {T} frames x {n} cells needs {mb:.0f} MB, more than extract.max_output_mb="
+            f"{cfg.max_output_mb:g}; lower extract.output_rate_hz or use a coarser --resolution"
+        )
+
+
+def _capped_summary(capped: list[tuple[float, int, float]]) -> dict[str, Any]:
+    """The frames where the model diverged, (stamp, cells capped, peak speed) each, in a few numbers."""
+    return {"frames": len(capped), "cells": sum(c for _, c, _ in capped), "first_t": capped[0][0],
+            "peak_mps": max(p for _, _, p in capped), "bound_mps": MAX_FLOW_SPEED_MPS}
 
 
 def _finish(writer: FlowWriter | None, grid: Grid, times: np.ndarray,

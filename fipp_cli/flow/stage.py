@@ -10,6 +10,9 @@ from ..stages import StageContext, StageOutput
 from .extract import extract
 from .field import FlowField
 
+#: the key of the flow field in ``StageContext.shared``
+_SHARED = "field"
+
 
 @dataclass(frozen=True)
 class ExtractRequest:
@@ -35,11 +38,20 @@ def flow_summary(field: FlowField, radius_m: float) -> dict[str, Any]:
     }
 
 
+def shared_field(ctx: StageContext) -> FlowField:
+    """The session's flow field for a stage after extract: the one extract computed in this run, else loaded
+    once (from ``flow.npz``) and shared with the stages that follow."""
+    if _SHARED not in ctx.shared:
+        ctx.shared[_SHARED] = FlowField.load(ctx.session.file(layout.FLOW))
+    field: FlowField = ctx.shared[_SHARED]
+    return field
+
+
 def compute(ctx: StageContext) -> StageOutput:
     """Extract the field, write flow.npz (and flow_frame.png, flow_mean.png); result: the field."""
     request = ctx.params if isinstance(ctx.params, ExtractRequest) else ExtractRequest()
     field = extract(ctx.session, ctx.cfg, ctx.progress, dest=ctx.session.file(layout.FLOW))  # streamed to disk
-    ctx.shared["field"] = field
+    ctx.shared[_SHARED] = field
     outputs = [layout.FLOW]
     if request.figures:
         from ..report.figures.field import field_figures

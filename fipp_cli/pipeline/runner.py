@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Collection, Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -195,80 +195,112 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
     ``may_fail`` stage is recorded in session.json, reported as a ``failed`` event, returned
     in ``RunResult.errors``, and the run goes on; otherwise it propagates.
     """
-    params = dict(params or {})
-    bars = bars or _no_bar
-    emit = events or (lambda event: None)
     session, source = _resolve(target, out)
     for folder in {session.path, session.path.parent}:  # temporaries of runs killed before they could clean up
         for stale in sweep_stale_temporaries(folder):
             notices.warn(f"removed {stale.name}, left by a killed run", folder)
-    shared: dict[str, Any] = {}
-    runs: list[StageRun] = []
-    outputs: dict[str, StageOutput] = {}
-    errors: list[tuple[str, FippError]] = []
+    run = _Run(session, source, cfg, fmt, dict(params or {}), force, upstream, keep_going, bars or _no_bar,
+               events or (lambda event: None))
     todo = plan_until(until) if upstream else (*_stale_upstream(session, until), stage(until))
-    warned: set[str] = set()  # legacy records warned about once per run
     for st in todo:
-        t0 = time.perf_counter()
-        emit(StageEvent(st.name, "start"))
-        if st.name == "ingest" and source is None:  # a session given as is: its files as ingest wrote them
+        run.one(st)
+    return RunResult(session, tuple(run.runs), run.outputs, tuple(run.errors))
+
+
+@dataclass
+class _Run:
+    """One call of :func:`run_stages`: its arguments, and what it did so far."""
+
+    session: Session
+    source: Path | None
+    cfg: FippConfig
+    fmt: str | None
+    params: dict[str, Any]
+    force: Collection[str]
+    upstream: bool
+    keep_going: bool
+    bars: StageBars
+    emit: StageEvents
+    shared: dict[str, Any] = field(default_factory=dict)  # objects shared between the stages (the flow field)
+    runs: list[StageRun] = field(default_factory=list)
+    outputs: dict[str, StageOutput] = field(default_factory=dict)
+    errors: list[tuple[str, FippError]] = field(default_factory=list)
+    warned: set[str] = field(default_factory=set)  # legacy records warned about once per run
+
+    def one(self, st: Stage) -> None:
+        """Skip ``st`` when current, else run it and record it (or its error, under ``keep_going``)."""
+        session, t0 = self.session, time.perf_counter()
+        self.emit(StageEvent(st.name, "start"))
+        if st.name == "ingest" and self.source is None:  # a session given as is: its files as ingest wrote them
             if session.info.stage(st.name) is not None:  # (a session made by hand has no ingest record)
-                check_outputs(session, st.name, warned)
-            runs.append(StageRun(st.name, "skipped", 0.0, ()))
-            emit(StageEvent(st.name, "done", "skipped"))
-            continue
-        p = params.get(st.name)
+                check_outputs(session, st.name, self.warned)
+            self._done(StageRun(st.name, "skipped", 0.0, ()))
+            return
+        p = self.params.get(st.name)
         if st.name == "ingest":
-            p = {"format": fmt} if fmt else None
+            p = {"format": self.fmt} if self.fmt else None
             rec = _readable_record(session, st.name)
-            source_hash = file_hash(source) if rec is not None and source is not None else None  # only to compare
+            # only to compare
+            source_hash = file_hash(self.source) if rec is not None and self.source is not None else None
         else:
             rec, source_hash = session.info.stage(st.name), None
-        ins, conf = stage_hashes(session, st, cfg, p, source_hash)
+        ins, conf = stage_hashes(session, st, self.cfg, p, source_hash)
         if rec is not None and rec.error is None and session.info.summary_matches(st.name) is False:
             notices.warn(f"stages.{st.name}: its summary changed since {st.name} recorded it; running {st.name} "
                          "again", session.file(layout.SESSION))
-        if st.name not in force and record_is_current(session, rec, ins, conf, st.name):
+        if st.name not in self.force and record_is_current(session, rec, ins, conf, st.name):
             outs = tuple(rec.outputs) if rec is not None else ()
-            runs.append(StageRun(st.name, "skipped", time.perf_counter() - t0, outs))
-            emit(StageEvent(st.name, "done", "skipped", runs[-1].seconds, outs))
-            continue
-        if not upstream:  # the stage reads what its upstream stages wrote: as they recorded it
+            self._done(StageRun(st.name, "skipped", time.perf_counter() - t0, outs))
+            return
+        if not self.upstream:  # the stage reads what its upstream stages wrote: as they recorded it
             for name in plan_until(st.name)[:-1]:
                 rec_u = session.info.stage(name.name)
                 if rec_u is not None and rec_u.error is None:
-                    check_outputs(session, name.name, warned)
-        ctx = StageContext(session, cfg, p, source=source if st.name == "ingest" else None,
-                           fmt=fmt if st.name == "ingest" else None, shared=shared)
-        before = _snapshot(session) if st.name != "ingest" else None
+                    check_outputs(session, name.name, self.warned)
+        result = self._compute(st, p, ins, conf, t0)
+        if result is not None:
+            self._record(st, p, ins, conf, t0, result)
+
+    def _done(self, run: StageRun) -> None:
+        self.runs.append(run)
+        self.emit(StageEvent(run.name, "done", run.status, run.seconds, run.outputs))
+
+    def _compute(self, st: Stage, p: Any, ins: str, conf: str, t0: float) -> StageOutput | None:
+        """The stage's result; None when it failed and the run goes on (its error recorded)."""
+        session, ingest = self.session, st.name == "ingest"
+        ctx = StageContext(session, self.cfg, p, source=self.source if ingest else None,
+                           fmt=self.fmt if ingest else None, shared=self.shared)
+        before = _snapshot(session) if not ingest else None
         try:
-            with bars(st.name) as bar:
+            with self.bars(st.name) as bar:
                 ctx.progress = bar
-                result = st.compute()(ctx)
+                return st.compute()(ctx)
         except BaseException as exc:
             if before is not None:  # nothing half-written: files this failed stage wrote go
                 _remove_new(session, before)
-            if not (isinstance(exc, FippError) and keep_going and st.may_fail):
+            if not (isinstance(exc, FippError) and self.keep_going and st.may_fail):
                 raise
             assert isinstance(exc, FippError)
             seconds = time.perf_counter() - t0
             session.record_stage(st.name, StageRecord(ins, conf, {}, seconds, str(exc)))
-            errors.append((st.name, exc))
-            runs.append(StageRun(st.name, "failed", seconds))
-            emit(StageEvent(st.name, "failed", "failed", seconds, error=str(exc)))
-            continue
+            self.errors.append((st.name, exc))
+            self.runs.append(StageRun(st.name, "failed", seconds))
+            self.emit(StageEvent(st.name, "failed", "failed", seconds, error=str(exc)))
+            return None
+
+    def _record(self, st: Stage, p: Any, ins: str, conf: str, t0: float, result: StageOutput) -> None:
+        """Record a stage that ran: its hashes, outputs, seconds and summary."""
+        session = self.session
         seconds = time.perf_counter() - t0
         if st.name == "ingest":  # the bytes ingest read, hashed while it read them
-            ins, conf = stage_hashes(session, st, cfg, p, session.info.source.sha256_16)
+            ins, conf = stage_hashes(session, st, self.cfg, p, session.info.source.sha256_16)
         summary = as_json(result.summary)  # as session.json gives it back: what the hash covers
         sections = session.info.ingest_sections() if st.name == "ingest" else None
         record = StageRecord(ins, conf, {n: _file_digest(session, n) for n in result.outputs}, seconds, None,
                              summary, summary_digest(summary, sections))
         session.record_stage(st.name, record)
-        outputs[st.name] = result
-        runs.append(StageRun(st.name, "ran", seconds, result.outputs))
-        emit(StageEvent(st.name, "done", "ran", seconds, result.outputs))
-    return RunResult(session, tuple(runs), outputs, tuple(errors))
+        self.outputs[st.name] = result
+        self._done(StageRun(st.name, "ran", seconds, result.outputs))
 
 
 def _snapshot(session: Session) -> dict[str, tuple[int, int]]:

@@ -183,6 +183,45 @@ def _cost_setup(
     return m, mode, prm, C.heuristic_for(cfg.connectivity, cost_model)
 
 
+@dataclass(frozen=True)
+class _Search:
+    """The grid search space of one query: free cells, moves, the cost mode and its heuristic."""
+
+    problem: PlanProblem
+    free: np.ndarray  # (ny, nx) bool
+    moves: C.Moves
+    mode: int
+    prm: np.ndarray
+    hmode: int
+    hscale: float
+
+    def astar(self, mode: int, prm: np.ndarray, hmode: int, hscale: float) -> SearchResult:
+        """A* from start to goal with this cost mode and heuristic."""
+        p, g, m = self.problem, self.problem.grid, self.moves
+        return astar(self.free, p.u, p.v, m.table, m.length, m.ux, m.uy, mode, prm, g.x0, g.y0,
+                     g.resolution, hmode, hscale, p.start_cell, p.goal_cell)
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """What one planner found: the path, its own objective, the work done and its own extras."""
+
+    xy: np.ndarray
+    cost: float
+    expanded: int
+    extra: dict[str, Any] = field(default_factory=dict)
+    policy: np.ndarray | None = None
+    times: np.ndarray | None = None
+
+
+def _search_space(problem: PlanProblem, cfg: PlanConfig, cost_model: str, flow_weight: float) -> _Search:
+    m, mode, prm, hmode = _cost_setup(problem, cfg, cost_model, flow_weight)
+    # the paper heuristic's scale is the start-goal distance D (see costs.heuristic)
+    hscale = float(np.hypot(*np.diff(problem.cell_xy(np.array([problem.start_cell, problem.goal_cell])), axis=0)[0]))
+    hscale = hscale if hmode == C.H_PAPER else 1.0
+    return _Search(problem, ~problem.blocked, m, mode, prm, hmode, hscale)
+
+
 def plan(
     problem: PlanProblem,
     cfg: PlanConfig,
@@ -199,88 +238,90 @@ def plan(
     if planner not in PLANNERS:
         raise BadInputError(f"unknown planner {planner!r}; known: {', '.join(PLANNERS)}")
     warm_up()
-    g = problem.grid
-    free = ~problem.blocked
-    extra: dict[str, Any] = {}
-    policy = None
-    times = None
     if planner == "shortest":
         cost_model = "fipp"
-    weight = 0.0 if planner == "shortest" else cfg.flow_weight
-    m, mode, prm, hmode = _cost_setup(problem, cfg, cost_model, weight)
-    # the paper heuristic's scale is the start-goal distance D (see costs.heuristic)
-    hscale = float(np.hypot(*np.diff(problem.cell_xy(np.array([problem.start_cell, problem.goal_cell])), axis=0)[0]))
-    hscale = hscale if hmode == C.H_PAPER else 1.0
-
-    def search(mode_: int, prm_: np.ndarray, hmode_: int, hscale_: float) -> SearchResult:
-        return astar(free, problem.u, problem.v, m.table, m.length, m.ux, m.uy, mode_, prm_, g.x0, g.y0,
-                     g.resolution, hmode_, hscale_, problem.start_cell, problem.goal_cell)
-
+    space = _search_space(problem, cfg, cost_model, 0.0 if planner == "shortest" else cfg.flow_weight)
     t0 = time.perf_counter()
     if planner in ("astar", "shortest"):
-        r = search(mode, prm, hmode, hscale)
-        if not r.found:
-            raise NoPathError(_no_path(problem), problem.where)
-        xy, cost, expanded = problem.cell_xy(r.cells), r.cost, r.expanded
+        out = _run_astar(space)
     elif planner == "lao":
-        costs = C.edge_cost_array(
-            free.astype(np.uint8),
-            problem.u,
-            problem.v,
-            np.ones((1, 1)),
-            m.table,
-            m.length,
-            m.ux,
-            m.uy,
-            mode,
-            prm,
-            g.x0,
-            g.y0,
-            g.resolution,
-            *problem.start_cell,
-            *problem.goal_cell,
-        )
-        # a proper policy exists exactly when the goal is reachable (moves are symmetric)
-        reach = search(C.MODE_FIPP, prm * [0, 1, 1], C.heuristic_for(cfg.connectivity, "fipp"), 1.0)
-        if not reach.found:
-            raise NoPathError(_no_path(problem), problem.where)
-        mdp = build_mdp(costs, problem.u, problem.v, m.table, m.ux, m.uy, cfg.drift_max_prob, cfg.drift_speed_mps)
-        lao_result = lao_star(
-            mdp,
-            problem.start_cell,
-            problem.goal_cell,
-            hmode,
-            g.resolution,
-            hscale,
-            float(m.length.max() * g.resolution),
-            cfg.lao_epsilon,
-            cfg.lao_max_iterations,
-        )
-        xy, cost, expanded = problem.cell_xy(lao_result.cells), lao_result.cost, lao_result.expanded
-        policy = lao_result.policy.reshape(g.shape)
-        extra = {
-            "lao_iterations": lao_result.iterations,
-            "lao_backups": lao_result.backups,
-            "lao_converged": lao_result.converged,
-            "most_likely_path_complete": lao_result.path_complete,
-            "policy_states": int((policy >= 0).sum()),
-        }
+        out = _run_lao(space, cfg)
     else:
-        tr = RolloutPlanner(cfg.rollout, g, problem.blocked, cfg.robot_radius_m, problem.flow)
-        rr = tr.run(problem.start_xy, problem.goal_xy, problem.time, pedestrians)
-        if not rr.reached:
-            raise NoPathError(
-                f"trajectory rollout did not reach the goal within {cfg.rollout.max_time_s:g} s "
-                f"(stopped {np.hypot(*(rr.xy[-1] - problem.goal_xy)):.2f} m from it)",
-                problem.where,
-            )
-        xy, expanded, times = rr.xy, rr.arcs_evaluated, rr.times
-        cost = float(rr.times[-1])
-        extra = {"rollout_time_s": round(float(rr.times[-1]), 3), "rollout_cycles": rr.cycles}
+        out = _run_rollout(problem, cfg, pedestrians)
     ms = (time.perf_counter() - t0) * 1e3
-    metrics = plan_metrics(problem, xy, cfg, pedestrians, times)
+    metrics = plan_metrics(problem, out.xy, cfg, pedestrians, out.times)
     label = {"shortest": "length", "rollout": "time_s"}.get(planner, cost_model)
-    return Plan(planner, label, xy, float(cost), int(expanded), ms, metrics, extra, policy)
+    return Plan(planner, label, out.xy, float(out.cost), int(out.expanded), ms, metrics, out.extra, out.policy)
+
+
+def _run_astar(space: _Search) -> _Outcome:
+    """A* (flow-aware, or the shortest path when the space's flow weight is 0)."""
+    problem = space.problem
+    r = space.astar(space.mode, space.prm, space.hmode, space.hscale)
+    if not r.found:
+        raise NoPathError(_no_path(problem), problem.where)
+    return _Outcome(problem.cell_xy(r.cells), r.cost, r.expanded)
+
+
+def _run_lao(space: _Search, cfg: PlanConfig) -> _Outcome:
+    """LAO* on the drift MDP: the most likely path of its policy, and the policy."""
+    problem, g, m = space.problem, space.problem.grid, space.moves
+    costs = C.edge_cost_array(
+        space.free.astype(np.uint8),
+        problem.u,
+        problem.v,
+        np.ones((1, 1)),
+        m.table,
+        m.length,
+        m.ux,
+        m.uy,
+        space.mode,
+        space.prm,
+        g.x0,
+        g.y0,
+        g.resolution,
+        *problem.start_cell,
+        *problem.goal_cell,
+    )
+    # a proper policy exists exactly when the goal is reachable (moves are symmetric)
+    reach = space.astar(C.MODE_FIPP, space.prm * [0, 1, 1], C.heuristic_for(cfg.connectivity, "fipp"), 1.0)
+    if not reach.found:
+        raise NoPathError(_no_path(problem), problem.where)
+    mdp = build_mdp(costs, problem.u, problem.v, m.table, m.ux, m.uy, cfg.drift_max_prob, cfg.drift_speed_mps)
+    lao_result = lao_star(
+        mdp,
+        problem.start_cell,
+        problem.goal_cell,
+        space.hmode,
+        g.resolution,
+        space.hscale,
+        float(m.length.max() * g.resolution),
+        cfg.lao_epsilon,
+        cfg.lao_max_iterations,
+    )
+    policy = lao_result.policy.reshape(g.shape)
+    extra = {
+        "lao_iterations": lao_result.iterations,
+        "lao_backups": lao_result.backups,
+        "lao_converged": lao_result.converged,
+        "most_likely_path_complete": lao_result.path_complete,
+        "policy_states": int((policy >= 0).sum()),
+    }
+    return _Outcome(problem.cell_xy(lao_result.cells), lao_result.cost, lao_result.expanded, extra, policy)
+
+
+def _run_rollout(problem: PlanProblem, cfg: PlanConfig, pedestrians: Pedestrians | None) -> _Outcome:
+    """Trajectory rollout through the frozen flow (and the pedestrians, when given): its objective is time."""
+    tr = RolloutPlanner(cfg.rollout, problem.grid, problem.blocked, cfg.robot_radius_m, problem.flow)
+    rr = tr.run(problem.start_xy, problem.goal_xy, problem.time, pedestrians)
+    if not rr.reached:
+        raise NoPathError(
+            f"trajectory rollout did not reach the goal within {cfg.rollout.max_time_s:g} s "
+            f"(stopped {np.hypot(*(rr.xy[-1] - problem.goal_xy)):.2f} m from it)",
+            problem.where,
+        )
+    extra = {"rollout_time_s": round(float(rr.times[-1]), 3), "rollout_cycles": rr.cycles}
+    return _Outcome(rr.xy, float(rr.times[-1]), rr.arcs_evaluated, extra, times=rr.times)
 
 
 _WARM = False

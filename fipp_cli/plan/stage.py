@@ -20,6 +20,7 @@ from ..config import FippConfig
 from ..errors import BadInputError, UsageError
 from ..flow.field import FlowField
 from ..flow.grid import Grid
+from ..flow.stage import shared_field
 from ..schema import VisibilityMap
 from ..session import Session, file_hash, write_json_atomic
 from ..stages import StageContext, StageOutput
@@ -94,7 +95,7 @@ class PlanOutcome:
 def compute(ctx: StageContext) -> StageOutput:
     """Plan the request's query; write plan.csv/json/png (and plan_compare.json/png)."""
     request = ctx.params if isinstance(ctx.params, PlanRequest) else PlanRequest()
-    outcome = plan_query(ctx.session, ctx.field(), ctx.cfg, request, ctx.progress)
+    outcome = plan_query(ctx.session, shared_field(ctx), ctx.cfg, request, ctx.progress)
     names = [Path(p).name for p in outcome.written.values()]
     summary: dict[str, Any] = {
         "query": {**outcome.query.to_dict(), "frame": outcome.problem.frame, "time_s": outcome.problem.time},

@@ -112,7 +112,13 @@ def _people(data: ReportData, figures: dict[str, str]) -> Section | None:
     if not det and not score:
         return None
     s = Section("People", "people")
-    if det:
+    if det and det.get("kind") == "detections":
+        s.paragraphs.append(
+            f"The people come from the detections recorded on {det.get('topic')} ({det.get('type')}), which carry "
+            "no identities: fipp linked them into tracks with its own tracker (Kalman filter, RTS smoother, "
+            f"re-linking; detect.tracking): {fmt(m.get('detect.person_detections'))} person detections in "
+            f"{fmt(m.get('detect.scans'))} messages, {fmt(m.get('detect.tracks'))} tracks. See docs/ingest.md.")
+    elif det:
         s.paragraphs.append(
             f"The recording holds no tracker output, so fipp detected people in {det.get('topic')} "
             f"({'3D point clouds' if det.get('kind') == 'clouds' else '2D laser scans'}) and tracked them offline: "
@@ -304,6 +310,30 @@ def _validation(data: ReportData) -> Section:
         "Leave-one-out uses a field built without that pedestrian; forecast predicts each pedestrian from origins "
         "t0 with a field built only from data up to t0, against the constant-velocity model (CVM) and a blend."
     )
+    s.tables.append(_protocol_table(m))
+    forecast = _forecast_table(m)
+    if forecast is not None:
+        s.tables.append(forecast)
+    worst = _worst_table(val)
+    if worst is not None:
+        s.tables.append(worst)
+    for name in val.get("figures") or []:
+        if data.session.recorded(name):
+            s.figures.append(Figure(name, _VALIDATION_CAPTIONS.get(name, name)))
+    return s
+
+
+_VALIDATION_CAPTIONS = {
+    layout.VALIDATION_PATHS_PNG: "Tracked (blue) and reconstructed (red) paths over the time-averaged field.",
+    layout.VALIDATION_ERRORS_PNG: "Per-track mean errors: reconstruction and leave-one-out, with the threshold.",
+    layout.VALIDATION_HORIZON_PNG: "Mean forecast error against lead time: flow, CVM and blend.",
+    layout.VALIDATION_CLIFF_PNG: "CLiFF-map dominant directions against the mean flow.",
+    layout.VALIDATION_WORST_PNG: "The worst reconstructions and where each left its track.",
+}
+
+
+def _protocol_table(m: dict[str, Any]) -> Table:
+    """Reconstruction and leave-one-out: one row each that was run."""
     rows = []
     for proto, label in (("reconstruction", "reconstruction (in-sample)"), ("loo", "leave-one-out")):
         if f"validate.{proto}.tracks" in m:
@@ -317,80 +347,73 @@ def _validation(data: ReportData) -> Section:
                     fmt(m.get(f"validate.{proto}.mean_final_error_m"), " m") if proto == "reconstruction" else "n/a",
                 ]
             )
-    s.tables.append(
-        Table(
-            ["protocol", "tracks", "mean error", "median", "p90", "mean final error"],
-            rows,
-            "Per-track mean distance between the moved and the tracked pedestrian",
-        )
+    return Table(
+        ["protocol", "tracks", "mean error", "median", "p90", "mean final error"],
+        rows,
+        "Per-track mean distance between the moved and the tracked pedestrian",
     )
+
+
+def _forecast_table(m: dict[str, Any]) -> Table | None:
+    """The forecast protocol: one row per horizon (None when it was not run)."""
     hs = sorted({k.split(".")[2] for k in m if k.startswith("validate.forecast.")}, key=horizon_of_key)
-    if hs:
-        frows = []
-        for h in hs:
+    if not hs:
+        return None
+    frows = []
+    for h in hs:
 
-            def g(k: str, h: str = h) -> Any:
-                return m.get(f"validate.forecast.{h}.{k}")
+        def g(k: str, h: str = h) -> Any:
+            return m.get(f"validate.forecast.{h}.{k}")
 
-            frows.append(
-                [
-                    f"{horizon_of_key(h):g} s",
-                    fmt(g("cases")),
-                    fmt(g("flow_ade_m"), " m"),
-                    fmt(g("cvm_ade_m"), " m"),
-                    fmt(g("blend_ade_m"), " m"),
-                    fmt(g("flow_fde_m"), " m"),
-                    fmt(g("cvm_fde_m"), " m"),
-                    fmt(g("blend_fde_m"), " m"),
-                    fmt(g("flow_beats_cvm")),
-                    fmt(g("blend_beats_cvm")),
-                ]
-            )
-        s.tables.append(
-            Table(
-                [
-                    "horizon",
-                    "cases",
-                    "ADE flow",
-                    "ADE CVM",
-                    "ADE blend",
-                    "FDE flow",
-                    "FDE CVM",
-                    "FDE blend",
-                    "flow beats CVM",
-                    "blend beats CVM",
-                ],
-                frows,
-                f"Forecast from {fmt(m.get('validate.forecast_origins'))} origins: average and final "
-                "displacement errors, all predictors on the same cases",
-            )
+        frows.append(
+            [
+                f"{horizon_of_key(h):g} s",
+                fmt(g("cases")),
+                fmt(g("flow_ade_m"), " m"),
+                fmt(g("cvm_ade_m"), " m"),
+                fmt(g("blend_ade_m"), " m"),
+                fmt(g("flow_fde_m"), " m"),
+                fmt(g("cvm_fde_m"), " m"),
+                fmt(g("blend_fde_m"), " m"),
+                fmt(g("flow_beats_cvm")),
+                fmt(g("blend_beats_cvm")),
+            ]
         )
+    return Table(
+        [
+            "horizon",
+            "cases",
+            "ADE flow",
+            "ADE CVM",
+            "ADE blend",
+            "FDE flow",
+            "FDE CVM",
+            "FDE blend",
+            "flow beats CVM",
+            "blend beats CVM",
+        ],
+        frows,
+        f"Forecast from {fmt(m.get('validate.forecast_origins'))} origins: average and final "
+        "displacement errors, all predictors on the same cases",
+    )
+
+
+def _worst_table(val: dict[str, Any]) -> Table | None:
+    """The worst reconstructions and what their tracks show (None when validate listed none)."""
     worst = [w for w in (val.get("worst_tracks") or []) if isinstance(w, dict)]
-    if worst:
-        s.tables.append(
-            Table(
-                ["track", "mean error", "final error", "left the track at", "where (x, y)", "largest gap",
-                 "fastest step", "nearest other", "cause"],
-                [[fmt(w.get("id")), fmt(w.get("error_m"), " m"), fmt(w.get("final_error_m"), " m"),
-                  fmt(w.get("left_at_s"), " s", 1),
-                  "n/a" if w.get("left_x_m") is None
-                  else f"{fmt(w.get('left_x_m'), '', 1)}, {fmt(w.get('left_y_m'), '', 1)}",
-                  fmt(w.get("largest_gap_s"), " s", 1), fmt(w.get("fastest_step_mps"), " m/s", 1),
-                  fmt(w.get("nearest_other_m"), " m", 2), str(w.get("cause", ""))] for w in worst],
-                "The worst reconstructions: where and when each left its track, and what the track shows there",
-            )
-        )
-    captions = {
-        layout.VALIDATION_PATHS_PNG: "Tracked (blue) and reconstructed (red) paths over the time-averaged field.",
-        layout.VALIDATION_ERRORS_PNG: "Per-track mean errors: reconstruction and leave-one-out, with the threshold.",
-        layout.VALIDATION_HORIZON_PNG: "Mean forecast error against lead time: flow, CVM and blend.",
-        layout.VALIDATION_CLIFF_PNG: "CLiFF-map dominant directions against the mean flow.",
-        layout.VALIDATION_WORST_PNG: "The worst reconstructions and where each left its track.",
-    }
-    for name in val.get("figures") or []:
-        if data.session.recorded(name):
-            s.figures.append(Figure(name, captions.get(name, name)))
-    return s
+    if not worst:
+        return None
+    return Table(
+        ["track", "mean error", "final error", "left the track at", "where (x, y)", "largest gap",
+         "fastest step", "nearest other", "cause"],
+        [[fmt(w.get("id")), fmt(w.get("error_m"), " m"), fmt(w.get("final_error_m"), " m"),
+          fmt(w.get("left_at_s"), " s", 1),
+          "n/a" if w.get("left_x_m") is None
+          else f"{fmt(w.get('left_x_m'), '', 1)}, {fmt(w.get('left_y_m'), '', 1)}",
+          fmt(w.get("largest_gap_s"), " s", 1), fmt(w.get("fastest_step_mps"), " m/s", 1),
+          fmt(w.get("nearest_other_m"), " m", 2), str(w.get("cause", ""))] for w in worst],
+        "The worst reconstructions: where and when each left its track, and what the track shows there",
+    )
 
 
 def _planning(data: ReportData, figures: dict[str, str]) -> Section:
@@ -403,7 +426,28 @@ def _planning(data: ReportData, figures: dict[str, str]) -> Section:
     if not pl:
         s.paragraphs.append("No plan: run `fipp plan` (or `fipp run`).")
         return s
-    q = pl.get("query") or {}
+    s.paragraphs.append(_query_text(data, pl.get("query") or {}))
+    plans = pl.get("plans") or []
+    s.tables.append(_plans_table(m, plans))
+    deltas = _delta_table(m, plans)
+    if deltas is not None:
+        s.tables.append(deltas)
+    for name, why in (pl.get("failed") or {}).items():
+        s.paragraphs.append(f"{name}: no path ({why}).")
+    if "plan" in figures:
+        s.figures.append(
+            Figure(
+                figures["plan"],
+                "Planned paths over the flow frame they were planned on "
+                "(static obstacles grey, inflated by the robot radius lighter).",
+            )
+        )
+    return s
+
+
+def _query_text(data: ReportData, q: dict[str, Any]) -> str:
+    """The plan query ``q`` in words: where from and to, on which frame, and (automatic) the flow it crosses."""
+    m = data.metrics
     how = "given" if q.get("source") != "auto" else "automatic: crossing the dominant flow"
     auto = q.get("auto") or {}
     txt = (
@@ -418,9 +462,13 @@ def _planning(data: ReportData, figures: dict[str, str]) -> Section:
             f"({fmt(m.get('plan.query.flow_cells'))} cells at least "
             f"{fmt(data.config.get('report', {}).get('query_min_speed_mps'), ' m/s', 2)})."
         )
-    s.paragraphs.append(txt)
+    return txt
+
+
+def _plans_table(m: dict[str, Any], plans: list[dict[str, Any]]) -> Table:
+    """Every planner on the query, measured alike."""
     rows = []
-    for p in pl.get("plans") or []:
+    for p in plans:
         n = p["planner"]
         rows.append(
             [
@@ -436,26 +484,28 @@ def _planning(data: ReportData, figures: dict[str, str]) -> Section:
                 fmt(m.get(f"plan.{n}.planning_ms"), " ms", 1),
             ]
         )
-    s.tables.append(
-        Table(
-            [
-                "role",
-                "planner",
-                "objective",
-                "length",
-                "flow cost",
-                "fipp cost",
-                "against the flow",
-                "nearest pedestrian",
-                "expanded",
-                "planning time",
-            ],
-            rows,
-            "Every planner on the same query and flow frame, measured alike",
-        )
+    return Table(
+        [
+            "role",
+            "planner",
+            "objective",
+            "length",
+            "flow cost",
+            "fipp cost",
+            "against the flow",
+            "nearest pedestrian",
+            "expanded",
+            "planning time",
+        ],
+        rows,
+        "Every planner on the same query and flow frame, measured alike",
     )
+
+
+def _delta_table(m: dict[str, Any], plans: list[dict[str, Any]]) -> Table | None:
+    """Each planner minus the flow-unaware shortest path (None when no planner was compared)."""
     drows = []
-    for p in pl.get("plans") or []:
+    for p in plans:
         n = p["planner"]
         if f"plan.{n}_vs_shortest.delta_flow_cost" in m:
 
@@ -472,26 +522,14 @@ def _planning(data: ReportData, figures: dict[str, str]) -> Section:
                     fmt(d("min_pedestrian_distance_m"), " m", 2),
                 ]
             )
-    if drows:
-        s.tables.append(
-            Table(
-                ["planner", "length", "flow cost", "fipp cost", "against the flow", "nearest pedestrian"],
-                drows,
-                "Minus the flow-unaware shortest path (negative flow cost: less against the flow; "
-                "positive nearest pedestrian: more clearance)",
-            )
-        )
-    for name, why in (pl.get("failed") or {}).items():
-        s.paragraphs.append(f"{name}: no path ({why}).")
-    if "plan" in figures:
-        s.figures.append(
-            Figure(
-                figures["plan"],
-                "Planned paths over the flow frame they were planned on "
-                "(static obstacles grey, inflated by the robot radius lighter).",
-            )
-        )
-    return s
+    if not drows:
+        return None
+    return Table(
+        ["planner", "length", "flow cost", "fipp cost", "against the flow", "nearest pedestrian"],
+        drows,
+        "Minus the flow-unaware shortest path (negative flow cost: less against the flow; "
+        "positive nearest pedestrian: more clearance)",
+    )
 
 
 def _configuration(data: ReportData) -> Section:

@@ -6,6 +6,7 @@ import datetime as _dt
 from dataclasses import dataclass
 
 from .. import layout
+from ..flow.stage import shared_field
 from ..stages import StageContext, StageOutput
 from . import write_report
 
@@ -20,7 +21,7 @@ class ReportRequest:
 def compute(ctx: StageContext) -> StageOutput:
     """Write the report files; the result is ``{role: path}`` of every file written."""
     request = ctx.params if isinstance(ctx.params, ReportRequest) else ReportRequest()
-    field = ctx.field() if ctx.session.recorded(layout.FLOW) else None
+    field = shared_field(ctx) if ctx.session.recorded(layout.FLOW) else None
     written = write_report(ctx.session, ctx.cfg, field=field, progress=ctx.progress,
                            config_source=request.config_source)
     summary = {

@@ -145,30 +145,10 @@ class Tracker:
     def step(self, t: float, dt: float, det: Detections) -> TrackOutput:
         """Predict every track by ``dt``, update with this frame's detections, publish."""
         c = self.cfg
-        # predict
-        F = np.eye(4)
-        F[0, 2] = F[1, 3] = dt
-        q = c.process_noise_mps2**2
-        Q1 = q * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-        Q = np.zeros((4, 4))
-        Q[np.ix_([0, 2], [0, 2])] = Q1
-        Q[np.ix_([1, 3], [1, 3])] = Q1
-        self.x = self.x @ F.T
-        self.P = F @ self.P @ F.T + Q
+        self._predict(dt)
         rows = self._associate(det)
-        seen = np.zeros(len(self.gid), bool)
         old = rows >= 0
-        if old.any():
-            r = rows[old]
-            seen[r] = True
-            zmeas = det.xyz[old, :2]
-            P = self.P[r]
-            S = P[:, :2, :2] + self.r2 * np.eye(2)
-            K = P[:, :, :2] @ np.linalg.inv(S)
-            innov = zmeas - self.x[r, :2]
-            self.x[r] = self.x[r] + np.einsum("nij,nj->ni", K, innov)
-            self.P[r] = P - K @ P[:, :2, :]
-            self.z[r] = det.xyz[old, 2]
+        seen = self._update(det, rows, old)
         self.streak[seen] += 1
         self.missed_s[seen] = 0.0
         self.missed_s[~seen] += dt
@@ -185,24 +165,9 @@ class Tracker:
             cen[rows[old]] = det.xyz[old]
         self._keep(alive)
         box_lo, box_hi, cen = box_lo[alive], box_hi[alive], cen[alive]
-        # new tentative tracks
         new = ~old
-        k = int(new.sum())
-        if k:
-            x0 = np.zeros((k, 4))
-            x0[:, :2] = det.xyz[new, :2]
-            P0 = np.zeros((k, 4, 4))
-            P0[:, 0, 0] = P0[:, 1, 1] = self.r2
-            P0[:, 2, 2] = P0[:, 3, 3] = 1.0
-            self.gid = np.concatenate([self.gid, det.gid[new]])
-            self.tid = np.concatenate([self.tid, np.full(k, -1, np.int64)])
-            self.x = np.concatenate([self.x, x0])
-            self.P = np.concatenate([self.P, P0])
-            self.z = np.concatenate([self.z, det.xyz[new, 2]])
-            self.streak = np.concatenate([self.streak, np.ones(k, np.int64)])
-            self.confirmed = np.concatenate([self.confirmed, np.full(k, c.confirm_frames <= 1)])
-            self.missed_s = np.concatenate([self.missed_s, np.zeros(k)])
-            self.start = np.concatenate([self.start, np.full(k, t)])
+        if new.any():
+            self._born(t, det, new)
             box_lo = np.concatenate([box_lo, det.box_min[new]])
             box_hi = np.concatenate([box_hi, det.box_max[new]])
             cen = np.concatenate([cen, det.xyz[new]])
@@ -210,6 +175,57 @@ class Tracker:
         fresh = np.flatnonzero(self.confirmed & (self.tid < 0))
         self.tid[fresh] = self.next_id + np.arange(len(fresh))
         self.next_id += len(fresh)
+        return self._publish(t, box_lo, box_hi, cen)
+
+    def _predict(self, dt: float) -> None:
+        """Constant-velocity prediction of every track by ``dt``."""
+        F = np.eye(4)
+        F[0, 2] = F[1, 3] = dt
+        q = self.cfg.process_noise_mps2**2
+        Q1 = q * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
+        Q = np.zeros((4, 4))
+        Q[np.ix_([0, 2], [0, 2])] = Q1
+        Q[np.ix_([1, 3], [1, 3])] = Q1
+        self.x = self.x @ F.T
+        self.P = F @ self.P @ F.T + Q
+
+    def _update(self, det: Detections, rows: np.ndarray, old: np.ndarray) -> np.ndarray:
+        """Kalman update of the tracks the detections ``old`` were associated with (their ``rows``);
+        returns which tracks were seen."""
+        seen = np.zeros(len(self.gid), bool)
+        if old.any():
+            r = rows[old]
+            seen[r] = True
+            zmeas = det.xyz[old, :2]
+            P = self.P[r]
+            S = P[:, :2, :2] + self.r2 * np.eye(2)
+            K = P[:, :, :2] @ np.linalg.inv(S)
+            innov = zmeas - self.x[r, :2]
+            self.x[r] = self.x[r] + np.einsum("nij,nj->ni", K, innov)
+            self.P[r] = P - K @ P[:, :2, :]
+            self.z[r] = det.xyz[old, 2]
+        return seen
+
+    def _born(self, t: float, det: Detections, new: np.ndarray) -> None:
+        """New tentative tracks at the detections ``new`` (associated with no track)."""
+        k = int(new.sum())
+        x0 = np.zeros((k, 4))
+        x0[:, :2] = det.xyz[new, :2]
+        P0 = np.zeros((k, 4, 4))
+        P0[:, 0, 0] = P0[:, 1, 1] = self.r2
+        P0[:, 2, 2] = P0[:, 3, 3] = 1.0
+        self.gid = np.concatenate([self.gid, det.gid[new]])
+        self.tid = np.concatenate([self.tid, np.full(k, -1, np.int64)])
+        self.x = np.concatenate([self.x, x0])
+        self.P = np.concatenate([self.P, P0])
+        self.z = np.concatenate([self.z, det.xyz[new, 2]])
+        self.streak = np.concatenate([self.streak, np.ones(k, np.int64)])
+        self.confirmed = np.concatenate([self.confirmed, np.full(k, self.cfg.confirm_frames <= 1)])
+        self.missed_s = np.concatenate([self.missed_s, np.zeros(k)])
+        self.start = np.concatenate([self.start, np.full(k, t)])
+
+    def _publish(self, t: float, box_lo: np.ndarray, box_hi: np.ndarray, cen: np.ndarray) -> TrackOutput:
+        """The confirmed tracks at time ``t``, ordered by id, with their detection boxes (NaN when unseen)."""
         pub = self.confirmed
         n = int(pub.sum())
         pos = np.stack([self.x[pub, 0], self.x[pub, 1], self.z[pub]], -1)

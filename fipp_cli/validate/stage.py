@@ -14,6 +14,7 @@ from .. import layout
 from ..config import FippConfig
 from ..flow.dynamics import dynamics_forecaster
 from ..flow.field import FlowField
+from ..flow.stage import shared_field
 from ..schema import VisibilityMap
 from ..session import Session, file_hash, write_parquet_atomic
 from ..stages import StageContext, StageOutput
@@ -48,7 +49,7 @@ def compute(ctx: StageContext) -> StageOutput:
 
     t0 = time.perf_counter()
     request = ctx.params if isinstance(ctx.params, ValidateRequest) else ValidateRequest()
-    field = ctx.field()
+    field = shared_field(ctx)
     result = validate_session(ctx.session, field, ctx.cfg, request.protocols, ctx.progress)
     cliff = cliff_ref = None
     if request.cliff_path is not None:
