@@ -35,8 +35,8 @@ from fipp_cli.config.detect import DetectConfig  # noqa: E402
 from fipp_cli.detect import detect_scans, score_tracks  # noqa: E402
 from fipp_cli.detect.labels import people_from_legs, read_label_topic  # noqa: E402
 from fipp_cli.detect.laser_features import FEATURE_SET, FEATURES  # noqa: E402
+from fipp_cli.detect.legs import track_scans  # noqa: E402
 from fipp_cli.detect.model import packaged_model_path  # noqa: E402
-from fipp_cli.detect.track import track_scans  # noqa: E402
 from fipp_cli.detect.train import AUGMENT_M, Samples, fit, laser_settings, read_scans, recording_samples  # noqa: E402
 
 #: session -> (positive bag numbers, raw scan topic of each, the negative bag's scanner of that session)

@@ -34,11 +34,7 @@ FLOORS: dict[str, int] = {
 ALLOWED_UPWARD: dict[tuple[str, str], str] = {}
 
 #: cycles (sorted modules) through function-level imports that stay for now, and why
-ALLOWED_CYCLES: dict[tuple[str, ...], str] = {
-    ("fipp_cli.detect.legs", "fipp_cli.detect.track"): (
-        "pending: legs.py stands on track.py's filter, and track.track_scans dispatches to legs.track_leg_people; "
-        "track_scans moves to legs.py once detect/recording.py (being edited) imports it from there"),
-}
+ALLOWED_CYCLES: dict[tuple[str, ...], str] = {}
 
 #: who may import the report's figures: a library module does not draw; a stage draws its figures (docs/development.md)
 DRAWERS = ("fipp_cli.report",)

@@ -49,13 +49,14 @@ SETTINGS: OptionTable = {
 @click.option("-o", "--output", "out", type=OutputPath("folder"), required=True, help="Session folder to write.")
 @click.option("--tracker", type=click.Choice(["auto", "topic", "clouds", "scan"]), default=None,
               help="Where people come from: auto (default) = the recorded track topic when there is one (a "
-                   "simulator's ground truth aside), else people detected and tracked in the PointCloud2 topic, "
+                   "simulator's ground truth aside), else people detected and tracked in the point-cloud topic, "
                    "else in a LaserScan topic; topic, clouds or scan force one. docs/detection.md.")
 @click.option("--tracks-topic", default=None,
               help="People topic: tracks, or 3D detections that fipp then tracks (default: auto-detected by type, "
                    "tracks before detections, ground truth last; docs/ingest.md).")
 @click.option("--scan-topic", default=None, help="LaserScan topic for --tracker scan (default: auto-detected).")
-@click.option("--cloud-topic", default=None, help="PointCloud2 topic (default: auto-detected).")
+@click.option("--cloud-topic", default=None,
+              help="Point-cloud topic: PointCloud2, PointCloud or Livox CustomMsg (default: auto-detected).")
 @click.option("--fixed-frame", default=None, help="Frame to place tracks in (default: root of the tf tree).")
 @person_class_option
 @detector_model_option

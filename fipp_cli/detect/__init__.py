@@ -34,7 +34,7 @@ Learned classifiers (the default of both paths; ``classifier: rules`` keeps the 
 ``laser_features`` / ``cloud_features`` compute the features, ``model.DetectorModel`` (trees as
 plain arrays, no pickle; the packaged ones in ``models/``) scores them, ``train`` /
 ``train_clouds`` fit new ones from labelled recordings (``fipp train-detector``), ``labels``
-reads leg labels, ``sanity`` says when tracks look like clutter, ``track.track_scans`` tracks 2D
+reads leg labels, ``sanity`` says when tracks look like clutter, ``legs.track_scans`` tracks 2D
 detections (``legs`` pairs leg tracks instead, an option).
 """
 

@@ -41,6 +41,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ..config.detect import DEFAULT_CONFIG, DetectConfig, LaserDetectConfig, TrackingConfig
 from ..errors import BadInputError
+from .track import _forward, _smooth, fill_gaps, track
 from .types import DetectionTable, concat_detections, detections_frame
 
 #: the leg filter (see the module docstring, step 1): legs accelerate ~5x harder than people, are measured
@@ -74,8 +75,6 @@ def leg_tracks(legs: pd.DataFrame, scan_times: np.ndarray) -> pd.DataFrame:
     """Leg tracks at every scan of their life: ``uid, f`` (index into the sorted unique ``scan_times``),
     ``t, x, y, vx, vy`` (smoothed; interpolated at scans where the leg went unseen), ``seen``, ``score``
     (the leg's, 0 when unseen), ``n_points``."""
-    from .track import _forward, _smooth  # the people tracker's filter (track.py imports this module)
-
     cols = {"uid": "int64", "f": "int64", "t": "float64", "x": "float64", "y": "float64", "vx": "float64",
             "vy": "float64", "seen": "bool", "score": "float64", "n_points": "int64"}
     empty = pd.DataFrame({k: pd.Series([], dtype=v) for k, v in cols.items()})
@@ -198,9 +197,7 @@ def people_detections(dense: pd.DataFrame, groups: dict[int, int], cfg: DetectCo
 
 def track_leg_people(detections: DetectionTable, cfg: DetectConfig = DEFAULT_CONFIG) -> pd.DataFrame:
     """People tracks from leg tracks (``people_from: leg_tracks``): the track table ``t, frame, id, x, y, vx,
-    vy`` at the scan stamps, as ``track.track_scans`` gives for ``scan_pairs``."""
-    from .track import fill_gaps, track  # track.py imports this module
-
+    vy`` at the scan stamps, as ``track_scans`` gives for ``scan_pairs``."""
     if detections.legs is None:
         raise BadInputError("people_from leg_tracks needs the leg detections of detect_scans (DetectionTable.legs)")
     dense = leg_tracks(detections.legs, detections.scan_times)
@@ -219,3 +216,17 @@ def _unexplained(scan_people: pd.DataFrame, from_tracks: pd.DataFrame, radius_m:
     j = a[["index", "t", "x", "y"]].merge(from_tracks[["t", "x", "y"]], on="t", suffixes=("", "_p"))
     near = j["index"][np.hypot(j["x"] - j["x_p"], j["y"] - j["y_p"]).to_numpy() <= radius_m]
     return a[~a["index"].isin(near)].drop(columns="index")
+
+
+def track_scans(detections: DetectionTable, cfg: DetectConfig = DEFAULT_CONFIG) -> pd.DataFrame:
+    """Tracks of 2D laser detections: with a learned leg classifier, tracks its detections half
+    believe in are dropped (mean score below ``laser.track_min_score``, or below the leg threshold
+    when that is lower: a model whose scores run low, trained on little data, keeps its tracks; a
+    track of single legs, scored at half their leg's, needs paired scans to stay); then each track's
+    unseen scans between two detections are filled (``laser.fill_gaps_s``). With
+    ``laser.people_from: leg_tracks`` the people come from leg tracks paired by their motion instead
+    (``track_leg_people``)."""
+    if cfg.laser.people_from == "leg_tracks":
+        return track_leg_people(detections, cfg)
+    floor = min(cfg.laser.track_min_score, float(detections.model["threshold"])) if detections.model else None
+    return fill_gaps(track(detections, cfg, floor), detections.scan_times, cfg.laser.fill_gaps_s)

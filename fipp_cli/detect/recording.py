@@ -26,11 +26,12 @@ from ..ingest.frames import TfBuffer
 from ..recordings import door
 from ..recordings.base import RecordingReader
 from ..recordings.messages import stamp_ns
-from ..recordings.pointcloud import CloudLayoutError, cloud_points
+from ..recordings.pointcloud import CloudLayoutError, cloud_points, finite_xyz
 from .clouds import detect_clouds
 from .laser import detect_scans, scan_fault
+from .legs import track_scans
 from .sanity import Scene, TrackDoubts, scene_of_scans, track_doubts
-from .track import track, track_scans
+from .track import track
 from .types import CloudScan, DetectionTable, LaserScan2D
 
 
@@ -96,12 +97,14 @@ class _Fault(Exception):
 
 
 def _decode_cloud(msg: Any) -> np.ndarray:
-    """A PointCloud2's points (n, 3) float64 in its own frame, or :class:`_Fault` saying why not."""
+    """A cloud's finite points (n, 3) float64 in its own frame (``PointCloud2``, Livox ``CustomMsg``,
+    ``PointCloud``: ``pointcloud.cloud_points``), or :class:`_Fault` saying why not. The NaN
+    padding of organised clouds (Ouster, Hesai: a NaN for every beam without a return) is dropped."""
     try:
         cloud = cloud_points(msg)
     except CloudLayoutError as exc:
         raise _Fault(exc.reason) from None
-    return np.stack([np.asarray(cloud[k], dtype=np.float64) for k in ("x", "y", "z")], axis=1)
+    return finite_xyz(cloud)[0]
 
 
 def _decode_laser(msg: Any) -> tuple[np.ndarray, float, float, float, float]:

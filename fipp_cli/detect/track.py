@@ -362,19 +362,3 @@ def fill_gaps(tracks: pd.DataFrame, scan_times: np.ndarray, max_gap_s: float) ->
     table, _ = make_table(rows["t"].to_numpy(), rows["id"].to_numpy(), rows["x"].to_numpy(), rows["y"].to_numpy(),
                           rows["vx"].to_numpy(), rows["vy"].to_numpy(), given="table")
     return table
-
-
-def track_scans(detections: DetectionTable, cfg: DetectConfig = DEFAULT_CONFIG) -> pd.DataFrame:
-    """Tracks of 2D laser detections: with a learned leg classifier, tracks its detections half
-    believe in are dropped (mean score below ``laser.track_min_score``, or below the leg threshold
-    when that is lower: a model whose scores run low, trained on little data, keeps its tracks; a
-    track of single legs, scored at half their leg's, needs paired scans to stay); then each track's
-    unseen scans between two detections are filled (``laser.fill_gaps_s``). With
-    ``laser.people_from: leg_tracks`` the people come from leg tracks paired by their motion instead
-    (``legs.track_leg_people``)."""
-    if cfg.laser.people_from == "leg_tracks":
-        from .legs import track_leg_people  # legs.py stands on this module's filter
-
-        return track_leg_people(detections, cfg)
-    floor = min(cfg.laser.track_min_score, float(detections.model["threshold"])) if detections.model else None
-    return fill_gaps(track(detections, cfg, floor), detections.scan_times, cfg.laser.fill_gaps_s)

@@ -119,8 +119,8 @@ def cloud_recording_samples(samples: train.Samples, path: str | Path, *, truth: 
         chosen = choose_cloud(topics, cloud_topic or icfg.cloud_topic, path)
         if chosen.topic is None:
             listing = ", ".join(f"{t.name} [{t.msgtype}]" for t in topics) or "none"
-            raise BadInputError(f"no sensor_msgs/msg/PointCloud2 topic to train --kind clouds on; topics: {listing}",
-                                path)
+            raise BadInputError("no point-cloud topic (PointCloud2, PointCloud, Livox CustomMsg) to train --kind "
+                                f"clouds on; topics: {listing}", path)
         topic = chosen.topic
         buf = _tf_buffer(reader, path, icfg)
         fixed = icfg.fixed_frame or _sensor_fixed_frame(buf, _first_frame(reader, topic, path), topic, path)

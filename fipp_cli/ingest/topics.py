@@ -135,11 +135,12 @@ def choose_tracks(topics: list[TopicInfo], override: str | None, path: str | Pat
 
 
 def choose_cloud(topics: list[TopicInfo], override: str | None, path: str | Path | None = None) -> TopicChoice:
-    """The point-cloud topic: the named one, else the PointCloud2 topic with most messages."""
+    """The point-cloud topic: the named one, else the point-cloud topic (PointCloud2, PointCloud, Livox
+    CustomMsg) with most messages."""
     if override:
         return _named(topics, override, "point cloud", lambda m: m in POINTCLOUD_TYPES, "ingest.cloud_topic", path)
     cands = [t for t in topics if t.msgtype in POINTCLOUD_TYPES]
-    return _pick(cands, "sensor_msgs/msg/PointCloud2", lambda t: (-t.count, t.name))
+    return _pick(cands, "point cloud", lambda t: (-t.count, t.name))
 
 
 def _named(topics: list[TopicInfo], name: str, kind: str, ok: Callable[[str], bool], setting: str,
@@ -194,7 +195,7 @@ class TrackerChoice:
 def choose_tracker(topics: list[TopicInfo], tracker: str, tracks_topic: str | None, cloud_topic: str | None,
                    scan_topic: str | None, path: str | Path | None = None) -> TrackerChoice:
     """Resolve ``--tracker``: auto = the recorded people topic (tracks or detections) when there is one
-    (a named one, or one that is not a simulator's ground truth), else the PointCloud2 topic, else a
+    (a named one, or one that is not a simulator's ground truth), else the point-cloud topic, else a
     LaserScan topic; a refused type (Detection2DArray) is never used, and the why says so.
     ``path`` (default: the CLI's current input) is the recording a refusal names."""
     tracks = choose_tracks(topics, tracks_topic, path)

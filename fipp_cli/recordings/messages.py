@@ -20,7 +20,7 @@ from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_
 from rosbags.typesys.store import Typestore
 
 from ..errors import BadInputError, cause_of
-from .cloudmsgs import FAST_DECODERS
+from .cloudmsgs import fast_decoder
 from .people import (
     FAMILIES,
     PEOPLE_TYPES,
@@ -175,7 +175,7 @@ def deserialize(store: Typestore, encoding: str, raw: bytes, msgtype: str) -> An
     """One message's bytes as a message object, by its serialisation (``ros1``, else CDR). Cloud
     types whose points are arrays of messages (Livox, ``sensor_msgs/PointCloud``) are read straight
     into numpy by :mod:`.cloudmsgs`: rosbags would build one Python object per point."""
-    fast = FAST_DECODERS.get(normalize_type(msgtype))
+    fast = fast_decoder(store.fielddefs, normalize_type(msgtype))
     if fast is not None:
         return fast(raw, encoding == "ros1")
     if encoding == "ros1":

@@ -448,7 +448,7 @@ class Bag1SalvageReader:
             if c is None or c.topic not in wanted:
                 continue
             try:
-                obj = self._store.deserialize_ros1(raw, c.msgtype)
+                obj = deserialize(self._store, "ros1", raw, c.msgtype)
             except Exception as exc:
                 raise BadInputError(f"cannot decode a message on {c.topic} at {ns / 1e9:.3f} s: {cause_of(exc)}",
                                     self.path) from None

@@ -164,7 +164,8 @@ def test_bad_input_is_refused_in_one_line(recs: dict[str, Path], trained: tuple[
             header=w.header(1_000, "laser"), angle_min=-1.0, angle_max=1.0, angle_increment=0.5, time_increment=0.0,
             scan_time=0.1, range_min=0.1, range_max=10.0, ranges=np.ones(5, np.float32),
             intensities=np.zeros(0, np.float32)))
-    refuse([*clouds, "--positive", laser, "-o", out], str(laser), "no sensor_msgs/msg/PointCloud2 topic", out=out)
+    refuse([*clouds, "--positive", laser, "-o", out], str(laser),
+           "no point-cloud topic (PointCloud2, PointCloud, Livox CustomMsg)", out=out)
     refuse([*clouds, "--positive", neg, "-o", out], str(neg), "no ground-truth track topic", out=out)
     refuse([*clouds, "--positive", pos, "--truth-topic", "/velodyne_points", "-o", out], str(pos),
            "--truth-topic /velodyne_points is sensor_msgs/msg/PointCloud2, not a people-track topic", out=out)

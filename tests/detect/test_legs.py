@@ -10,8 +10,7 @@ import pytest
 
 from fipp_cli.config.detect import DetectConfig, LaserDetectConfig
 from fipp_cli.detect import LaserScan2D, detect_scans
-from fipp_cli.detect.legs import leg_tracks, track_leg_people
-from fipp_cli.detect.track import track_scans
+from fipp_cli.detect.legs import leg_tracks, track_leg_people, track_scans
 from fipp_cli.detect.types import DetectionTable, empty_detections
 from fipp_cli.errors import BadInputError
 

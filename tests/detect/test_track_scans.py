@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from fipp_cli.config.detect import DetectConfig
-from fipp_cli.detect.track import track_scans
+from fipp_cli.detect.legs import track_scans
 from fipp_cli.detect.types import DetectionTable, detections_frame
 
 CFG = DetectConfig()
