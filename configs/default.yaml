@@ -24,6 +24,15 @@ ingest:
   max_stamp_jitter_s: 2.0     # s: track messages whose header stamp is off the log time by more than this beyond the median offset are dropped
   backward_stamps: sort       # header stamps running backwards: sort (with a warning) or refuse
   salvage: false              # read a cut recording up to the damage (every complete message; damaged MCAP chunks skipped), with a warning
+  recorded_tracks: smoothed   # recorded tracks (topic or table): raw = as read; smoothed = a tracker's jumps rejected or split, RTS-smoothed (raw kept in x_raw, y_raw, id_raw)
+  smoothing:
+    max_step_mps: 5.0         # m/s: a step between consecutive rows of a track faster than this is a tracker's jump
+    max_outlier_rows: 2       # a run of at most this many rows between jumps is rejected (its positions filled from the track)
+    split_jumps: true         # a jump left between kept rows starts a new track (new id above the largest)
+    smooth: true              # RTS-smooth the kept rows (constant-velocity model)
+    meas_sigma_m: 0.05        # m: position noise of the recorded tracks
+    accel_sigma_mps2: 2.0     # m/s^2: white acceleration of the constant-velocity model
+    init_speed_sigma_mps: 100.0 # m/s: velocity uncertainty at a track's first row (diffuse: the first steps decide, no pull towards standing)
   max_people_per_frame: 10000 # guard: refuse a frame with more people than this
   max_frames: 2000000         # guard: refuse more distinct track stamps than this
   max_duration_s: 604800.0    # s: guard: refuse tracks spanning more than this (a week)

@@ -351,6 +351,7 @@ class SessionInfo:
     stages: dict[str, StageRecord] = field(default_factory=dict)
     schema_version: int = SCHEMA_VERSION
     detection: dict[str, Any] | None = None  # what the detector made of the sensor topic, when people were detected
+    smoothing: dict[str, Any] | None = None  # what cleaning the recorded tracks did (ingest.recorded_tracks)
 
     def stage(self, name: str) -> StageRecord | None:
         """The record of stage ``name``, or None when it never ran."""
@@ -395,6 +396,7 @@ class SessionInfo:
                                                        "grid_shape": list(self.cloud.grid_shape)},
             "stages": {name: rec.to_json() for name, rec in self.stages.items()},
             **({"detection": self.detection} if self.detection is not None else {}),
+            **({"smoothing": self.smoothing} if self.smoothing is not None else {}),
         }
 
     @classmethod
@@ -428,6 +430,7 @@ class SessionInfo:
             cloud=None if cloud_node is None else CloudInfo.from_node(cloud_node),
             stages=stages,
             detection=top.obj_dict("detection") or None,
+            smoothing=top.obj_dict("smoothing") or None,
         )
 
 

@@ -59,11 +59,39 @@ class VisibilityConfig:
 
 
 @dataclass(frozen=True)
+class TrackSmoothingConfig:
+    """How recorded tracks are cleaned (``ingest.smoothing``; docs/validation.md "Noisy tracker output")."""
+
+    #: m/s: a step between consecutive rows of a track faster than this is a tracker's jump
+    max_step_mps: float = 5.0
+    #: a run of at most this many rows between jumps (or a jump and the track's end) is rejected
+    max_outlier_rows: int = 2
+    #: a jump left between kept rows starts a new track (new id; the read one in ``id_raw``)
+    split_jumps: bool = True
+    #: RTS-smooth the kept rows (else they keep their positions; rejected rows are still filled)
+    smooth: bool = True
+    #: m: position noise of the recorded tracks (the filter's measurement noise)
+    meas_sigma_m: float = 0.05
+    #: m/s^2: white acceleration of the constant-velocity model
+    accel_sigma_mps2: float = 2.0
+    #: m/s: velocity uncertainty at a track's first row
+    init_speed_sigma_mps: float = 100.0
+
+    def validate(self) -> None:
+        for name in ("max_step_mps", "meas_sigma_m", "accel_sigma_mps2", "init_speed_sigma_mps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value}")
+        if self.max_outlier_rows < 0:
+            raise ValueError("max_outlier_rows must be >= 0")
+
+
+@dataclass(frozen=True)
 class IngestConfig:
     """Settings for turning a recording or table into a session."""
 
     #: where people come from: auto = the recorded track topic when there is one (ground truth aside), else
-    #: people detected in the PointCloud2 topic, else in a LaserScan topic; topic | clouds | scan force one
+    #: people detected in the point-cloud topic, else in a LaserScan topic; topic | clouds | scan force one
     #: (docs/detection.md)
     tracker: Literal["auto", "topic", "clouds", "scan"] = "auto"
     tracks_topic: str | None = None
@@ -99,6 +127,10 @@ class IngestConfig:
     max_people_per_frame: int = 10_000  # refuse a frame with more people than this
     max_frames: int = 2_000_000  # refuse more distinct track stamps than this
     max_duration_s: float = 604_800.0  # s: refuse tracks spanning more than this (a week)
+    #: recorded tracks (a track topic or a table): raw = as read; smoothed = a tracker's jumps rejected or split and
+    #: the tracks RTS-smoothed, the raw values kept in tracks.parquet's x_raw, y_raw, id_raw (docs/validation.md)
+    recorded_tracks: Literal["raw", "smoothed"] = "smoothed"
+    smoothing: TrackSmoothingConfig = TrackSmoothingConfig()
     visibility: VisibilityConfig = VisibilityConfig()
 
     def validate(self) -> None:
@@ -121,6 +153,7 @@ class IngestConfig:
                 raise ValueError(f"{name} must be > 0")
         if not 0 <= self.max_dropped_share <= 1:
             raise ValueError("max_dropped_share must be in [0, 1]")
+        self.smoothing.validate()
         for name in ("max_people_per_frame", "max_frames"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1")

@@ -46,6 +46,7 @@ from ..session import (
 )
 from ..tracks import Tracks, make_table
 from .frames import TfBuffer
+from .smooth import smooth_tracks
 from .topics import TopicChoice, choose_cloud, choose_tracker, people_topics, refused_why
 from .visibility import VisibilitySpool
 
@@ -76,6 +77,7 @@ def ingest(path: str | Path, out: str | Path, cfg: FippConfig, fmt: str | None =
         tracks = read_table(path, form.name, cfg.ingest.dt_s, cfg.ingest)
         if cfg.ingest.fixed_frame:
             tracks = replace(tracks, frame_id=cfg.ingest.fixed_frame)
+        tracks, smoothing = _clean_recorded(tracks, cfg.ingest)
         tracks = _drop_short(tracks, cfg.ingest.min_track_points, path)
         info = _base_info(path, form.name, "table", "text", file_hash(path))
         info["config"] = cfg.to_dict()
@@ -86,6 +88,8 @@ def ingest(path: str | Path, out: str | Path, cfg: FippConfig, fmt: str | None =
             cloud=None,
             tf_source="none",
         )
+        if smoothing is not None:
+            info["smoothing"] = smoothing
         checked = SessionInfo.from_json(info)
         with staged_dir(out) as tmp:
             write_tracks_atomic(tmp / TRACKS_FILE, tracks.table)
@@ -295,6 +299,7 @@ def _ingest_recording(
         batches = _stream_messages(reader, plan, buf, clouds, icfg.time_source == "log", path, progress)
         detected = None
         people: _PeopleSource | None = None
+        smoothing: dict[str, Any] | None = None
         if plan.source == "topic":
             batches = _admit_batches(batches, plan.tracks_topic, path, icfg, icfg.time_source == "log")
             entries = sum(len(b.ids) for b in batches)
@@ -308,7 +313,9 @@ def _ingest_recording(
                                    where=plan.tracks_topic, identified=identified)
             people = _PeopleSource(plan.tracks_topic, plan.tracks.msgtype, identified, labels_seen, entries,
                                    int(len(tracks.table)), icfg.person_classes)
-            if not identified:
+            if identified:
+                tracks, smoothing = _clean_recorded(tracks, icfg)
+            else:
                 tracks = track_detections(tracks, cfg, plan.tracks_topic, path)
             messages = len(batches)
         else:
@@ -323,12 +330,12 @@ def _ingest_recording(
             tracks = Tracks(detected.tracks, fixed, "detector")
             track_frames, messages = [sensor_frame], len(detected.detections.scan_times)
         tracks = _drop_short(tracks, icfg.min_track_points, path)
-        # engineer D's hook (noisy tracker output): ``tracks = smooth(tracks, cfg)`` goes here, for recorded
-        # tracks only (``people is not None and people.identified``): fipp's own tracker already smoothed the rest
         info = _recording_info(
             reader, path, cfg, hasher.result(), fixed, tracks, plan, messages, track_frames, buf.source, topics,
             people,
         )
+        if smoothing is not None:
+            info["smoothing"] = smoothing
         if detected is not None:
             info["detection"] = detected.summary()
         elif people is not None and not people.identified:
@@ -363,7 +370,8 @@ def _plan_topics(topics: list[TopicInfo], icfg: IngestConfig, path: Path) -> _To
             "no people-track topic (tracks or 3D detections of a type fipp reads: docs/ingest.md), point cloud or "
             f"laser scan to detect people in{unused}; topics: {listing}", path)
     if choice.source != "topic" and (choice.sensor is None or choice.sensor.topic is None):
-        kind = "sensor_msgs/PointCloud2" if choice.source == "clouds" else "sensor_msgs/LaserScan"
+        kind = ("point cloud (PointCloud2, PointCloud, Livox CustomMsg)" if choice.source == "clouds"
+                else "sensor_msgs/LaserScan")
         raise BadInputError(f"--tracker {choice.source} needs a {kind} topic; topics: {listing}", path)
     counts = {t.name: t.count for t in topics}
     n_clouds = counts.get(cloud.topic, 0) if cloud.topic else 0
@@ -850,6 +858,13 @@ class _PeopleSource:
             "labels": dict(self.labels),
             "tracker": "detect.tracking (Kalman filter, RTS smoother, re-linking)",
         }
+
+
+def _clean_recorded(tracks: Tracks, icfg: IngestConfig) -> tuple[Tracks, dict[str, Any] | None]:
+    """Recorded tracks cleaned of a tracker's jumps and smoothed (``ingest.recorded_tracks``), or as read."""
+    if icfg.recorded_tracks == "raw":
+        return tracks, None
+    return smooth_tracks(tracks, icfg.smoothing)
 
 
 def _drop_short(tracks: Tracks, min_points: int, path: Path) -> Tracks:

@@ -163,7 +163,10 @@ def test_session_metadata_and_reingest_replaces(tmp_path: Path) -> None:
     assert info["config"] == CFG.to_dict()
     assert info["fipp_version"]
     on_disk = pd.read_parquet(tmp_path / "s" / "tracks.parquet")
-    assert list(on_disk.columns) == ["t", "frame", "track_id", "x", "y", "vx", "vy"]
+    # recorded tracks are cleaned by default (ingest.recorded_tracks: smoothed): the values read stay beside them
+    assert list(on_disk.columns) == ["t", "frame", "track_id", "x", "y", "vx", "vy", "x_raw", "y_raw", "id_raw",
+                                     "rejected"]
+    assert info["smoothing"]["applied"] is True and info["smoothing"]["rejected_rows"] == 0
     # a table ingested over a cloud session drops the stale visibility
     tbl = tmp_path / "t.csv"
     tbl.write_text("t,id,x,y\n0,1,0,0\n1,1,1,0\n")
@@ -184,7 +187,8 @@ def test_recording_without_definitions_uses_bundled_types(tmp_path: Path) -> Non
     import shutil
 
     shutil.copy(db3, tmp_path / "bare.db3")
-    res = ingest(tmp_path / "bare.db3", tmp_path / "s", CFG)
+    raw = replace_path(CFG, "ingest.recorded_tracks", "raw")  # read exactly as recorded: no cleaning
+    res = ingest(tmp_path / "bare.db3", tmp_path / "s", raw)
     df = _people(res.session)
     p = df[df["id"] == 3].sort_values("t")
     np.testing.assert_allclose(p[["x", "y"]].to_numpy(), truth.people_xy[:, 2], atol=1e-9)

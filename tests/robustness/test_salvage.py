@@ -58,11 +58,12 @@ def test_a_cut_recording_is_salvaged_to_within_one_chunk(tmp_path: Path, name: s
     t0 = full["t"].min()
     # within one chunk (about 1.5 s of messages here) of the cut, which falls about 60 % into the 20 s
     assert got["t"].max() - t0 >= 20 * CUT - 4.0
-    # what was salvaged is what the whole recording says up to there (tracks shorter at the end aside)
+    # what was salvaged is what the whole recording says up to there (tracks shorter at the end aside): the
+    # values read (x_raw, id_raw), since cleaning a track (ingest.recorded_tracks) looks at its later rows too
     before = full[full["t"] <= got["t"].max() - 1.0]
-    merged = before.merge(got, on=["t", "track_id"], suffixes=("", "_s"))
+    merged = before.merge(got, on=["t", "id_raw"], suffixes=("", "_s"))
     assert len(merged) >= 0.97 * len(before)
-    assert (merged["x"] - merged["x_s"]).abs().max() < 1e-9
+    assert (merged["x_raw"] - merged["x_raw_s"]).abs().max() < 1e-9
 
 
 def test_a_damaged_mcap_chunk_fails_its_crc_or_is_skipped_under_salvage(tmp_path: Path) -> None:
