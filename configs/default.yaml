@@ -175,7 +175,7 @@ validate:
 
 plan:
   planner: astar              # astar | lao | shortest (flow-unaware A*) | rollout (trajectory-rollout baseline)
-  cost: fipp                  # fipp = step length + flow term (default, admissible); paper = literal c_g + c_r + c_f
+  cost: fipp                  # fipp = step length + flow term (default, admissible); paper = literal c_g + c_r + c_f; dynamics = the flow term from the map of dynamics (per-cell direction components), fipp's where the map knows nothing
   connectivity: 8             # moves per cell: 4, 8 or 16 (16 adds knight moves)
   robot_radius_m: 0.3         # m: static obstacles are inflated by this radius
   flow_weight: 2.0            # w: weight of the flow term (dimensionless); 0 = flow-unaware
@@ -288,7 +288,7 @@ report:
 
 experiment:
   scenarios: [chaotic, single-flow, double-flow, intersection]  # crowd scenarios of the closed-loop study (the simulate layouts)
-  planners: [fipp, fipp-lao, tr, shortest]  # fipp (A*), fipp-lao (LAO*), fipp-time (A* through time), tr (trajectory rollout), shortest (flow-unaware A*)
+  planners: [fipp, fipp-lao, tr, shortest]  # fipp (A*), fipp-lao (LAO*), fipp-time (A* through time), tr (trajectory rollout), shortest (flow-unaware A*), orca (ORCA), sf (social-force robot)
   seeds: 10                   # seeds per scenario (episodes per scenario and planner)
   first_seed: 0               # seeds first_seed .. first_seed + seeds - 1 (docs/experiment.md reports 100-119)
   people: null                # pedestrians in the area; null = drawn per seed in people_min..people_max
@@ -319,6 +319,15 @@ experiment:
   time_horizon_s: 8.0         # s: fipp-time: forecast this far (then the last forecast frame holds)
   time_forecast: field        # fipp-time beyond now, the people: field = moved through the current field; dynamics = the map-of-dynamics predictor (docs/experiment.md)
   time_unknown: zero          # fipp-time beyond now, cells the current field does not know: zero = 0 m/s; dynamics = the map's usual motion
+  occlusion: true             # the robot's sensor sees only people not hidden behind others or walls (2D angular test, experiment/occlusion.py); false = it sees through them (--no-occlusion)
+  occlusion_min_visible: 0.5  # share of a person's angular width in view for a detection (partial occlusion rule), in (0, 1]
+  # baselines (ORCA, social force)
+  orca_time_horizon_s: 3.0    # s, ORCA: avoid each tracked person for this long
+  orca_wall_horizon_s: 1.0    # s, ORCA: and the walls for this long
+  orca_neighbour_m: 6.0       # m, ORCA: people farther away are ignored
+  orca_max_neighbours: 10     # ORCA: the nearest ones only
+  orca_margin_m: 0.05         # m, ORCA: added to robot_radius_m + plan.rollout.pedestrian_radius_m
+  orca_responsibility: 1.0    # ORCA: the robot's share of each avoidance (0.5 reciprocal ORCA, 1 = VO: people may not yield)
   workers: 0                  # worker processes; 0 = one per core
   bootstrap_resamples: 2000   # resamples of the 95 % bootstrap intervals
   mcap: true                  # write experiment.mcap (one episode per scenario)

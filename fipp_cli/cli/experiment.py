@@ -49,6 +49,7 @@ SETTINGS: dict[str, Any] = {
     "start": ("experiment.start", lambda p: list(parse_point(p, "start"))),
     "goal": ("experiment.goal", lambda p: list(parse_point(p, "goal"))),
     "no_mcap": ("experiment.mcap", lambda flag: False if flag else None),
+    "no_occlusion": ("experiment.occlusion", lambda flag: False if flag else None),
     "queries": "experiment.replay_queries",
     "dt": "ingest.dt_s",
 }
@@ -73,6 +74,9 @@ SETTINGS: dict[str, Any] = {
 @click.option("--goal", default=None, metavar="X,Y", help="Fixed goal in metres (with --start).")
 @click.option("--workers", type=int, default=None, help="Worker processes (default: one per core).")
 @click.option("--no-mcap", is_flag=True, help="Do not write experiment.mcap.")
+@click.option("--no-occlusion", is_flag=True,
+              help="The robot's sensor sees through people and walls (default: only the people in view are "
+                   "tracked, experiment.occlusion).")
 @click.option("--recording", default=None, metavar="REC|SESSION", type=click.Path(),
               help="Replay: the planners among the recorded pedestrians of this recording or session (ingested "
                    "into OUT/<name>.fipp first) instead of a simulated crowd. The recorded people cannot react to "
@@ -87,30 +91,33 @@ SETTINGS: dict[str, Any] = {
 @json_option
 def command(out: str, scenario: str | None, planner: str | None, seeds: int | None, first_seed: int | None,
             people: int | None, non_reactive: bool, start: str | None, goal: str | None, workers: int | None,
-            no_mcap: bool, recording: str | None, queries: int | None, fmt: str | None, dt: float | None,
-            config_path: str | None, as_json: bool) -> None:
+            no_mcap: bool, no_occlusion: bool, recording: str | None, queries: int | None, fmt: str | None,
+            dt: float | None, config_path: str | None, as_json: bool) -> None:
     """The paper's closed-loop study: a robot crosses a simulated crowd with each planner.
 
     Per scenario and seed: the social-force crowd of `fipp simulate` (25-50 people unless
     --people), a random start and goal shared by every planner (a paired comparison), the
-    simulated tracker on the robot. Every replan_s the planner gets the tracks reported so
-    far and the flow field extracted from them (never the ground truth); the robot follows
+    simulated tracker on the robot, which sees only the people not hidden behind others or
+    walls (--no-occlusion: everyone in range). Every replan_s the planner gets the tracks
+    reported so far and the flow field extracted from them (never the ground truth); the robot follows
     within its speed, acceleration and turn-rate limits; pedestrians avoid it unless
     --non-reactive.
 
     Metrics per episode: social violations (entries of a pedestrian within
     violation_distance_m = 0.5 m of the robot), time in violation, minimum distance,
-    success, time to goal, path length, efficiency (path length / time), planning time.
-    Per scenario and planner: means with 95 % bootstrap intervals, success rate, and FIPP
-    minus TR paired by seed. See docs/experiment.md.
+    success, time to goal, path length, efficiency (path length / time), planning time;
+    time in the intimate (< 0.45 m) and personal (< 1.2 m) zones, path irregularity (rad/m),
+    jerk. Per scenario and planner: means with 95 % bootstrap intervals, success rate,
+    minimum-distance quantiles, and FIPP minus TR paired by seed. See docs/experiment.md.
 
     With --recording REC|SESSION the crowd is a real recording replayed as it was
     (counterfactual: would the planner have kept more distance from these people than
-    TR?); the planners see the recorded tracks up to the current time only and the field
-    extracted from them so far. A table needs --dt (ETH/UCY: 0.4).
+    TR?); the planners see the recorded tracks up to the current time only (of the people
+    in view from the robot, unless --no-occlusion) and the field extracted from them so far.
+    A table needs --dt (ETH/UCY: 0.4).
 
     Errors (exit 2): an unknown scenario or planner, zero seeds, a start or goal outside
-    the scenario's area; a recording with too few people to draw queries.
+    the scenario's area; a recording without tracked people or with too few to draw queries.
     """
     from ..experiment.run import run_experiment, run_replay
 

@@ -81,9 +81,10 @@ SETTINGS: OptionTable = {
               help="astar: A* on the flow cost; lao: Flow-Informed LAO*, the flow may push the robot "
                    "off a move; shortest: flow-unaware A*; rollout: trajectory-rollout local planner (the paper's "
                    f"TR). Default {default('plan.planner')}.")
-@click.option("--cost", "cost_model", type=click.Choice(["fipp", "paper"]), default=None,
+@click.option("--cost", "cost_model", type=click.Choice(["fipp", "paper", "dynamics"]), default=None,
               help="fipp: step length plus a flow term, admissible heuristic; paper: the literal "
-                   f"c_g + c_r + c_f of the paper. Default {default('plan.cost')}. See docs/planning.md.")
+                   "c_g + c_r + c_f of the paper; dynamics: the flow term from the map of dynamics of the tracks "
+                   f"(fipp's where it knows nothing). Default {default('plan.cost')}. See docs/planning.md.")
 @click.option("--connectivity", type=click.Choice(["4", "8", "16"]), default=None,
               help=f"Moves per cell (default {default('plan.connectivity')}).")
 @click.option("-o", "--output", "out", type=OutputPath("folder"), default=None,

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 EXPERIMENT_SCENARIOS: tuple[str, ...] = ("chaotic", "single-flow", "double-flow", "intersection")
-EXPERIMENT_PLANNERS: tuple[str, ...] = ("fipp", "fipp-lao", "fipp-time", "tr", "shortest")
+EXPERIMENT_PLANNERS: tuple[str, ...] = ("fipp", "fipp-lao", "fipp-time", "tr", "shortest", "orca", "sf")
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,15 @@ class ExperimentConfig:
     time_horizon_s: float = 8.0
     time_forecast: Literal["field", "dynamics"] = "field"
     time_unknown: Literal["zero", "dynamics"] = "zero"
+    occlusion: bool = True  # the tracker sees only people not hidden behind others or walls (experiment/occlusion.py)
+    occlusion_min_visible: float = 0.5  # share of a person's angular width in view for a detection
+    # baselines (ORCA, social force)
+    orca_time_horizon_s: float = 3.0  # ORCA: avoid each tracked person for this long
+    orca_wall_horizon_s: float = 1.0  # ORCA: and the walls for this long
+    orca_neighbour_m: float = 6.0  # ORCA: people farther away are ignored
+    orca_max_neighbours: int = 10  # ORCA: the nearest ones only
+    orca_margin_m: float = 0.05  # ORCA: added to robot_radius_m + plan.rollout.pedestrian_radius_m
+    orca_responsibility: float = 1.0  # ORCA: the robot's share of each avoidance (0.5 reciprocal, 1 = VO)
     workers: int = 0
     bootstrap_resamples: int = 2000
     mcap: bool = True
@@ -88,6 +97,14 @@ class ExperimentConfig:
                      "safety_horizon_s", "time_horizon_s"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0")
+        if not 0 < self.occlusion_min_visible <= 1:
+            raise ValueError("occlusion_min_visible must be in (0, 1]")
+        if (min(self.orca_time_horizon_s, self.orca_wall_horizon_s, self.orca_neighbour_m) <= 0
+                or self.orca_max_neighbours < 1 or self.orca_margin_m < 0):
+            raise ValueError("orca horizons and orca_neighbour_m must be > 0, orca_max_neighbours >= 1, "
+                             "orca_margin_m >= 0")
+        if not 0 < self.orca_responsibility <= 1:
+            raise ValueError("orca_responsibility must be in (0, 1]")
         if self.replan_s < self.step_s - 1e-9:
             raise ValueError("replan_s must be >= step_s")
         if self.workers < 0:

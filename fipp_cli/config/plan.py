@@ -49,7 +49,9 @@ class PlanConfig:
     """Settings for planning a path on one frame of a flow field."""
 
     planner: Literal["astar", "lao", "shortest", "rollout"] = "astar"
-    cost: Literal["fipp", "paper"] = "fipp"
+    # fipp: length + flow term of the frame's mean flow; paper: the literal c_g + c_r + c_f; dynamics: the flow
+    # term from the map of dynamics (per-cell direction components) where it is confident, fipp's elsewhere
+    cost: Literal["fipp", "paper", "dynamics"] = "fipp"
     connectivity: int = 8
     robot_radius_m: float = 0.3
     flow_weight: float = 2.0

@@ -3,8 +3,9 @@ a robot going from a start to a goal with one planner, the tracker and the flow 
 updated every step, the planner called every ``replan_s``.
 
 Per step of ``step_s`` (the crowd's frame): the tracker observes the crowd (ground truth ->
-detections -> tracks), the field takes that frame's tracks, the state is recorded; every
-``replan_s`` the planner gets an ``Observation`` (tracks and field so far, nothing else);
+the people in view of the robot's sensor (``experiment.occlusion``) -> detections ->
+tracks), the field takes that frame's tracks, the state is recorded; every ``replan_s``
+the planner gets an ``Observation`` (tracks and field so far, nothing else);
 the robot applies the command within its limits; the crowd moves ``substeps`` times with
 the robot as an obstacle it avoids (``reactive``; ``--non-reactive`` hides the robot from
 it). Before the robot departs the crowd runs ``warmup_s`` with the robot standing at its
@@ -31,7 +32,7 @@ from ..flow.grid import Grid
 from ..sim.crowd import SocialForceCrowd
 from ..sim.scenarios import Area, area_for, groups_for
 from .planners import Controller, make_controller
-from .world import F64, IncrementalField, Observation, Robot, Sensing, uses_dynamics
+from .world import F64, IncrementalField, Observation, Robot, Sensing, occlusion_for, uses_dynamics
 
 FAR = np.array([1e6, 1e6])  # where a non-reactive crowd believes the robot is
 
@@ -154,10 +155,11 @@ def run_episode(cfg: FippConfig, spec: EpisodeSpec, keep_observations: bool = Fa
     area = s.area
     crowd = SocialForceCrowd(ccfg, area, groups_for(spec.scenario, area, ccfg), np.random.default_rng(s.crowd_seed),
                              np.array(s.start))
-    sensing = Sensing(cfg.simulate.tracker, np.random.default_rng(s.track_seed), 0.5 * ccfg.body_height_m)
+    occ = occlusion_for(e, ccfg.body_radius_m, area.walls(), cfg.simulate.lidar.azimuth_step_deg)
+    sensing = Sensing(cfg.simulate.tracker, np.random.default_rng(s.track_seed), 0.5 * ccfg.body_height_m, occ)
     grid = flow_grid(area, e.flow_resolution_m)
     ext = dataclasses.replace(cfg.extract, resolution_m=e.flow_resolution_m)
-    fld = IncrementalField(grid, ext, uses_dynamics(spec.planner, e))
+    fld = IncrementalField(grid, ext, uses_dynamics(spec.planner, e, cfg.plan.cost))
     box = (area.x0, area.y0, area.x1, area.y1)
     ctrl: Controller = make_controller(spec.planner, cfg, grid, box)
     goal = np.array(s.goal)

@@ -13,7 +13,14 @@ gives a (speed, turn rate) command every step.
 ``shortest``   flow-unaware A* (cost = length, no social term), followed the same way
 ``tr``         the trajectory-rollout planner of ``fipp plan --planner rollout``: one
                ``RolloutPlanner.choose`` per cycle on the tracks observed now
+``orca``       ORCA (``baselines.py``): the velocity nearest the goal direction outside every
+               tracked person's velocity obstacle and off the walls, every step
+``sf``         a social-force robot (``baselines.py``): the crowd's own model drives it
 =============  ================================================================================
+
+With ``plan.cost: dynamics`` the grid planners (not ``shortest``) read their flow term from the
+map of dynamics (``fipp_cli.plan.costs.dynamics_layer``; LAO*'s drift follows the lane the robot
+is in, ``costs.lane_flow``); an empty map gives the ``fipp`` cost.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..config import FippConfig
+from ..errors import UsageError
 from ..flow import dynamics as D
 from ..flow.grid import Grid
 from ..flow.models import MODELS, neighbours
@@ -32,9 +40,12 @@ from ..plan import costs as C
 from ..plan.lao import build_mdp, lao_star
 from ..plan.rollout import FlowFrame, RolloutPlanner, predict
 from ..plan.timed import add_node_cost, social_map, timed_astar
+from . import baselines as B
 from .world import F64, Observation, Robot
 
 GRID_PLANNERS = ("fipp", "fipp-lao", "fipp-time", "shortest")
+BASELINE_PLANNERS = ("orca", "sf")
+KNOWN_PLANNERS = (*GRID_PLANNERS, "tr", *BASELINE_PLANNERS)
 
 
 class Controller(Protocol):
@@ -136,6 +147,7 @@ class GridController:
         self.prm = np.array([w, cfg.plan.flow_ref_speed_mps, cfg.plan.flow_saturation_mps])
         self.follower = PathFollower(cfg)
         self.model = MODELS[cfg.extract.model]
+        self.dynamics = cfg.plan.cost == "dynamics" and name != "shortest"
 
     def _cells(self, robot: Robot, goal: F64) -> tuple[tuple[int, int], tuple[int, int]]:
         g = self.grid
@@ -184,6 +196,14 @@ class GridController:
                 S[k] = social_map(self.grid, fut[k - 1], social_w, e.social_sigma_m)
         return U, V, S
 
+    def _layer(self, obs: Observation) -> C.DynamicsLayer | None:
+        """The map of dynamics on the grid for ``plan.cost: dynamics`` (None: the fipp cost)."""
+        f, pc = obs.field, self.cfg.plan
+        if not self.dynamics or f.dynamics is None:
+            return None
+        return C.dynamics_layer(f.dynamics, self.grid, pc.flow_ref_speed_mps, pc.flow_saturation_mps,
+                                self.cfg.extract.dynamics_prior_weight)
+
     def replan(self, obs: Observation, robot: Robot, goal: F64) -> dict[str, int]:
         e = self.cfg.experiment
         m = self.moves
@@ -191,20 +211,26 @@ class GridController:
         self.follower.peds = (obs.track_xy.copy(), obs.track_v.copy())
         U, V, S = self._frames(obs)
         res = self.grid.resolution
+        layer = self._layer(obs)
         if self.name == "fipp-lao":
             g = self.grid
-            costs = C.edge_cost_array(self.free.astype(np.uint8), U[0], V[0], np.ones((1, 1)), m.table, m.length,
-                                      m.ux, m.uy, C.MODE_FIPP, self.prm, g.x0, g.y0, res, *start, *gcell)
+            if layer is not None:
+                costs = C.dynamics_edge_cost_array(self.free.astype(np.uint8), U[0], V[0], layer.terms, m.table,
+                                                   m.length, m.ux, m.uy, self.prm, res)
+            else:
+                costs = C.edge_cost_array(self.free.astype(np.uint8), U[0], V[0], np.ones((1, 1)), m.table, m.length,
+                                          m.ux, m.uy, C.MODE_FIPP, self.prm, g.x0, g.y0, res, *start, *gcell)
             if S[0].any():
                 costs = add_node_cost(costs, S[0], m.table, m.length, res)
+            lanes = C.lane_flow(layer, U[0], V[0], m) if layer is not None else None
             mdp = build_mdp(costs, U[0], V[0], m.table, m.ux, m.uy, self.cfg.plan.drift_max_prob,
-                            self.cfg.plan.drift_speed_mps)
+                            self.cfg.plan.drift_speed_mps, lanes)
             r = lao_star(mdp, start, gcell, C.H_OCTILE, res, 1.0, float(m.length.max() * res),
                          self.cfg.plan.lao_epsilon, self.cfg.plan.lao_max_iterations)
             cells, expanded, ok = r.cells, r.expanded, r.found
         else:
             tr = timed_astar(self.free, U, V, S, e.time_frame_s, e.max_speed_mps, m.table, m.length, m.ux, m.uy,
-                             self.prm, res, start, gcell)
+                             self.prm, res, start, gcell, layer.terms if layer is not None else None)
             cells, expanded, ok = tr.cells, tr.expanded, tr.found
         if ok and len(cells):
             g = self.grid
@@ -243,8 +269,86 @@ class RolloutController:
         return self.cmd
 
 
+def orca_params(cfg: FippConfig) -> B.OrcaParams:
+    """ORCA's settings: ``experiment.orca_*`` (the defaults of ``OrcaParams`` where a setting is absent)."""
+    e, d = cfg.experiment, B.OrcaParams()
+    margin = float(getattr(e, "orca_margin_m", 0.05))
+    return B.OrcaParams(
+        radius_m=e.robot_radius_m + cfg.plan.rollout.pedestrian_radius_m + margin,
+        time_horizon_s=float(getattr(e, "orca_time_horizon_s", d.time_horizon_s)),
+        wall_horizon_s=float(getattr(e, "orca_wall_horizon_s", d.wall_horizon_s)),
+        neighbour_m=float(getattr(e, "orca_neighbour_m", d.neighbour_m)),
+        max_neighbours=int(getattr(e, "orca_max_neighbours", d.max_neighbours)),
+        responsibility=float(getattr(e, "orca_responsibility", d.responsibility)),
+        step_s=e.step_s,
+    )
+
+
+def social_force_params(cfg: FippConfig) -> B.SocialForceParams:
+    """The crowd's social force (``simulate.crowd``) for the robot: people push it as hard as it pushes them."""
+    c, r = cfg.simulate.crowd, cfg.experiment.robot_radius_m
+    return B.SocialForceParams(
+        relaxation_s=c.relaxation_s, strength_mps2=c.robot_strength_mps2, range_m=c.person_range_m,
+        anisotropy=c.anisotropy, contact_stiffness_ps2=c.contact_stiffness_ps2,
+        wall_strength_mps2=c.wall_strength_mps2, wall_range_m=c.wall_range_m, radius_m=r + c.body_radius_m,
+        robot_radius_m=r,
+    )
+
+
+class BaselineController:
+    """``orca`` and ``sf``: a velocity every step from the tracks of the last cycle (moved at constant
+    velocity between cycles, as the safety layer does), turned into a unicycle command."""
+
+    def __init__(self, name: str, cfg: FippConfig, area: tuple[float, float, float, float]) -> None:
+        self.name = name
+        self.e = cfg.experiment
+        x0, y0, x1, y1 = area
+        c = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+        self.walls: F64 = np.stack([c, np.roll(c, -1, axis=0)], axis=1)
+        self.orca = orca_params(cfg)
+        self.sf = social_force_params(cfg)
+        self.peds: tuple[F64, F64] = (np.zeros((0, 2)), np.zeros((0, 2)))
+        self.next: F64 | None = None  # the velocity computed in the cycle's replan (so it is timed)
+        self.infeasible = 0  # ORCA steps whose linear program was empty
+        self.lines: tuple[F64, F64, NDArray[np.bool_]] = (np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool))
+
+    def replan(self, obs: Observation, robot: Robot, goal: F64) -> dict[str, int]:
+        self.peds = (obs.track_xy.copy(), obs.track_v.copy())
+        self.next = self.velocity(robot, goal)
+        return {"expanded": len(obs.track_xy)}
+
+    def velocity(self, robot: Robot, goal: F64) -> F64:
+        """The holonomic velocity the baseline wants now (ORCA: its half-planes kept in ``self.lines``)."""
+        e = self.e
+        xy, pv = self.peds
+        v = robot.speed * np.array([np.cos(robot.yaw), np.sin(robot.yaw)])
+        pref = B.preferred_velocity(robot.xy, goal, e.max_speed_mps, e.max_accel_mps2, e.goal_tolerance_m)
+        if self.name == "orca":
+            n, b, hard = B.orca_constraints(robot.xy, v, xy, pv, self.walls, e.robot_radius_m, self.orca)
+            self.lines = (n, b, hard)
+            out, ok = B.solve_velocity(n, b, pref, e.max_speed_mps, hard)
+            self.infeasible += not ok
+            return out
+        return B.social_force_velocity(robot.xy, v, goal, float(np.hypot(*pref)), e.max_speed_mps, e.max_accel_mps2,
+                                       e.step_s, xy, self.walls, self.sf)
+
+    def command(self, robot: Robot, goal: F64) -> tuple[float, float]:
+        e = self.e
+        v_des, self.next = (self.velocity(robot, goal) if self.next is None else self.next), None
+        v, w = B.to_unicycle(v_des, robot.yaw, e.max_speed_mps, e.max_yaw_rate_rps)
+        if self.name == "orca":  # the speed along the heading the robot will have keeps the half-planes
+            v = B.speed_along(robot.yaw + w * e.step_s, v, e.max_speed_mps, *self.lines)
+        xy, pv = self.peds
+        self.peds = (xy + pv * e.step_s, pv)
+        return v, w
+
+
 def make_controller(name: str, cfg: FippConfig, grid: Grid, area: tuple[float, float, float, float]) -> Controller:
-    """The controller of an experiment planner name."""
+    """The controller of an experiment planner name (UsageError naming the known ones otherwise)."""
     if name == "tr":
         return RolloutController(cfg, grid, area)
-    return GridController(name, cfg, grid, area)
+    if name in BASELINE_PLANNERS:
+        return BaselineController(name, cfg, area)
+    if name in GRID_PLANNERS:
+        return GridController(name, cfg, grid, area)
+    raise UsageError(f"unknown planner {name!r}; known: {', '.join(KNOWN_PLANNERS)}")

@@ -39,9 +39,13 @@ from .. import layout
 from ..config import FippConfig
 from ..errors import BadInputError
 from ..flow.grid import Grid
+from ..sim.scenarios import Area
 from .episode import EpisodeResult, EpisodeSpec, drive_within, replan_timed
+from .occlusion import Occlusion
 from .planners import Controller, make_controller
-from .world import F64, IncrementalField, Observation, Robot, uses_dynamics
+from .world import F64, IncrementalField, Observation, Robot, occlusion_for, uses_dynamics
+
+NO_TRACKS = "--recording needs tracked people to replay, and this recording has none"
 
 
 @dataclass(frozen=True)
@@ -97,7 +101,7 @@ def recorded_from_table(table: pd.DataFrame, name: str, where: str) -> Recorded:
     """
     tab = table[np.isfinite(table["x"]) & np.isfinite(table["y"])].sort_values(["id", "t"], kind="stable")
     if tab.empty:
-        raise BadInputError("the recording has no tracked people", where)
+        raise BadInputError(f"{NO_TRACKS} (no track row with a position)", where)
     t = tab["t"].to_numpy(np.float64)
     pid = tab["id"].to_numpy(np.int64)
     pxy = tab[["x", "y"]].to_numpy(np.float64)
@@ -133,7 +137,10 @@ def load_recorded(session_path: str, name: str) -> Recorded:
     from ..session import Session
 
     s = Session(Path(session_path))
-    return recorded_from_table(s.read_tracks().table, name, str(s.file(layout.TRACKS)))
+    where = str(s.file(layout.TRACKS))
+    if not s.file(layout.TRACKS).is_file() or s.info.tracks.rows == 0:
+        raise BadInputError(f"{NO_TRACKS} (the session holds no people tracks)", where)
+    return recorded_from_table(s.read_tracks().table, name, where)
 
 
 def draw_queries(rec: Recorded, cfg: FippConfig) -> list[ReplayQuery]:
@@ -175,6 +182,37 @@ def draw_queries(rec: Recorded, cfg: FippConfig) -> list[ReplayQuery]:
     return out
 
 
+class _Feed:
+    """The recorded frames fed to the field as the clock passes them, each seen from where the
+    robot is then (only the people in view when there is an occlusion model); the last frame fed
+    is what the next observation holds."""
+
+    def __init__(self, rec: Recorded, fld: IncrementalField, occ: Occlusion | None, first: int) -> None:
+        self.rec, self.fld, self.occ = rec, fld, occ
+        self.next = first  # next frame to feed
+        self.last = -1  # last frame fed
+        self.seen = np.zeros(len(rec.ids), dtype=bool)  # who the sensor saw in the last frame fed
+
+    def until(self, t: float, sensor_xy: F64) -> None:
+        """Feed every recorded frame at or before ``t``."""
+        rec = self.rec
+        while self.next < len(rec.times) and rec.times[self.next] <= t + 1e-9:
+            j = self.next
+            ok = rec.present[j].copy()
+            if self.occ is not None:
+                ok[ok] = self.occ.visible(sensor_xy, rec.xy[j][ok])
+            self.fld.update(float(rec.times[j]), rec.xy[j][ok], rec.velocity(j)[ok])
+            self.last, self.seen = j, ok
+            self.next += 1
+
+    def tracks(self) -> tuple[NDArray[np.int64], F64, F64]:
+        """Ids, positions and backward-difference velocities of the last frame fed (as seen)."""
+        if self.last < 0:
+            return np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2))
+        ok = self.seen
+        return self.rec.ids[ok], self.rec.xy[self.last][ok], self.rec.velocity(self.last)[ok]
+
+
 def run_replay_episode(cfg: FippConfig, rec: Recorded, spec: EpisodeSpec, q: ReplayQuery,
                        keep_observations: bool = False) -> EpisodeResult:
     """One planner on one query among the recorded people (see the module docstring)."""
@@ -182,25 +220,17 @@ def run_replay_episode(cfg: FippConfig, rec: Recorded, spec: EpisodeSpec, q: Rep
     x0, y0, x1, y1 = rec.area
     grid = Grid.covering(x0, x1, y0, y1, e.flow_resolution_m)
     fld = IncrementalField(grid, dataclasses.replace(cfg.extract, resolution_m=e.flow_resolution_m),
-                           uses_dynamics(spec.planner, e))
+                           uses_dynamics(spec.planner, e, cfg.plan.cost))
     ctrl: Controller = make_controller(spec.planner, cfg, grid, rec.area)
     goal = np.array(q.goal)
     robot = Robot(q.start[0], q.start[1], float(np.arctan2(goal[1] - q.start[1], goal[0] - q.start[0])))
     dt = e.step_s
-    fed = int(np.searchsorted(rec.times, q.t0 - e.warmup_s, side="left"))  # next frame to feed
-    last = -1  # last frame fed
-    for j in range(fed if fld.dynamics is not None else 0):  # before the warm-up: the map of dynamics only
+    occ = occlusion_for(e, cfg.simulate.crowd.body_radius_m, Area(x0, y0, x1, y1).walls(),
+                        cfg.simulate.lidar.azimuth_step_deg)
+    feed = _Feed(rec, fld, occ, int(np.searchsorted(rec.times, q.t0 - e.warmup_s, side="left")))
+    for j in range(feed.next if fld.dynamics is not None else 0):  # before the warm-up: the map of dynamics only
         ok = rec.present[j]
         fld.remember(float(rec.times[j]), rec.xy[j][ok], rec.velocity(j)[ok])
-
-    def sense(t: float) -> None:
-        nonlocal fed, last
-        while fed < len(rec.times) and rec.times[fed] <= t + 1e-9:
-            ok = rec.present[fed]
-            fld.update(float(rec.times[fed]), rec.xy[fed][ok], rec.velocity(fed)[ok])
-            last = fed
-            fed += 1
-
     every = max(1, int(round(e.replan_s / dt)))
     n_steps = int(np.floor(min(e.time_limit_s, float(rec.times[-1]) - q.t0) / dt + 1e-9)) + 1
     ts, rxy, p_step, p_id, p_xy = [], [], [], [], []
@@ -210,7 +240,7 @@ def run_replay_episode(cfg: FippConfig, rec: Recorded, spec: EpisodeSpec, q: Rep
     seen: set[int] = set()
     for i in range(n_steps):
         t = i * dt
-        sense(q.t0 + t)
+        feed.until(q.t0 + t, robot.xy)
         ids, pos = rec.at(q.t0 + t)
         seen.update(ids.tolist())
         ts.append(t)
@@ -224,12 +254,7 @@ def run_replay_episode(cfg: FippConfig, rec: Recorded, spec: EpisodeSpec, q: Rep
         if i == n_steps - 1:
             break
         if i % every == 0:
-            if last >= 0:
-                ok = rec.present[last]
-                tid, txy, tv = rec.ids[ok], rec.xy[last][ok], rec.velocity(last)[ok]
-            else:
-                tid, txy, tv = np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2))
-            obs = Observation(q.t0 + t, tid, txy, tv, fld.snapshot())
+            obs = Observation(q.t0 + t, *feed.tracks(), fld.snapshot())
             if keep_observations:
                 observations.append(obs)
             expanded += replan_timed(ctrl, obs, robot, goal, plan_ms)

@@ -21,7 +21,8 @@ from .episode import EpisodeResult
 
 BARS_PNG = "experiment_bars.png"
 PATHS_PNG = "experiment_paths.png"
-COLORS = {"fipp": "#d62728", "fipp-lao": "#9467bd", "fipp-time": "#e377c2", "tr": "#ff7f0e", "shortest": "#333333"}
+COLORS = {"fipp": "#d62728", "fipp-lao": "#9467bd", "fipp-time": "#e377c2", "tr": "#ff7f0e", "shortest": "#333333",
+          "orca": "#1f77b4", "sf": "#2ca02c"}
 
 
 def bars_figure(doc: dict[str, Any], dest: Path) -> None:
@@ -109,6 +110,55 @@ def _ci(v: list[float] | None, digits: int = 2) -> str:
     return "n/a" if v is None or not np.all(np.isfinite(v)) else f"[{v[0]:.{digits}f}, {v[1]:.{digits}f}]"
 
 
+def _sensing_sentence(cfg: FippConfig) -> str:
+    e = cfg.experiment
+    if not e.occlusion:
+        return "No occlusion model: the sensor sees through people (experiment.occlusion off)."
+    return (f"The sensor sees only the people in view: a person hidden behind others or walls (less than "
+            f"{e.occlusion_min_visible:g} of their angular width in view) is not detected.")
+
+
+def _mean_ci(a: dict[str, Any], key: str, digits: int) -> list[str]:
+    return [fmt(a.get(f"{key}_mean"), digits=digits), _ci(a.get(f"{key}_ci95"), digits)]
+
+
+def social_sections(doc: dict[str, Any]) -> list[Section]:
+    """The social-navigation metrics per scenario and planner, and their paired differences."""
+    rows = []
+    for sc, by in doc["scenarios"].items():
+        for pl, a in by.items():
+            q = a.get("min_distance_m_quantiles") or {}
+            rows.append([sc, pl, *_mean_ci(a, "time_to_goal_s", 1), *_mean_ci(a, "path_irregularity_radpm", 3),
+                         *_mean_ci(a, "intimate_time_s", 2), *_mean_ci(a, "personal_time_s", 2),
+                         *_mean_ci(a, "jerk_mps3", 1),
+                         " / ".join(fmt(q.get(k), digits=2) for k in ("p10", "p25", "p50", "p75", "p90"))])
+    header = ["scenario", "planner", "time to goal s", "95 % CI", "path irregularity rad/m", "95 % CI",
+              "intimate s (< 0.45 m)", "95 % CI", "personal s (0.45-1.2 m)", "95 % CI", "jerk m/s^3", "95 % CI",
+              "min distance m p10 / p25 / p50 / p75 / p90"]
+    social = Section("Social-navigation metrics", "social", [
+        "Time to goal over the episodes that reached it; path irregularity = total heading change per metre of "
+        "path; time with the nearest pedestrian's centre in the intimate (< 0.45 m) and personal (0.45 to 1.2 m) "
+        "zones of the robot's centre, per episode; jerk = mean norm of the third difference of the robot's "
+        "positions at the step rate; the per-episode minimum distance as quantiles over the episodes."],
+        [Table(header, rows)])
+    drows = []
+    for sc, by in doc["paired_differences"].items():
+        for name, d in by.items():
+            drows.append([sc, name.replace("_minus_", " - "), fmt(d.get("time_to_goal_pairs")),
+                          fmt(d.get("time_to_goal_s_diff_mean"), digits=1), _ci(d.get("time_to_goal_s_diff_ci95"), 1),
+                          fmt(d.get("path_irregularity_radpm_diff_mean"), digits=3),
+                          _ci(d.get("path_irregularity_radpm_diff_ci95"), 3),
+                          fmt(d.get("intimate_time_s_diff_mean"), digits=2), _ci(d.get("intimate_time_s_diff_ci95")),
+                          fmt(d.get("personal_time_s_diff_mean"), digits=2), _ci(d.get("personal_time_s_diff_ci95")),
+                          fmt(d.get("jerk_mps3_diff_mean"), digits=1), _ci(d.get("jerk_mps3_diff_ci95"), 1)])
+    diff = Section("Social-navigation metrics, FIPP minus TR, paired by seed", "social-paired",
+                   ["Negative values favour FIPP (time to goal over the seeds both reached)."],
+                   [Table(["scenario", "difference", "pairs (both reached)", "time to goal s", "95 % CI",
+                           "path irregularity rad/m", "95 % CI", "intimate s", "95 % CI", "personal s", "95 % CI",
+                           "jerk m/s^3", "95 % CI"], drows)])
+    return [social, diff]
+
+
 def sections(cfg: FippConfig, doc: dict[str, Any]) -> list[Section]:
     """The report's content (every number from ``doc``, i.e. experiment.json)."""
     e = cfg.experiment
@@ -122,10 +172,12 @@ def sections(cfg: FippConfig, doc: dict[str, Any]) -> list[Section]:
             "departure time with people present and a start and goal where people walked, the same for every "
             "planner (paired). The recorded pedestrians cannot react to the robot (they were recorded without "
             "it): the numbers answer 'would this planner have kept more distance from these people than TR?'. "
-            "Planners see the recorded tracks up to the current time only and the flow field extracted from them "
+            "Planners see the recorded tracks up to the current time only (of the people in view from the robot "
+            "when occlusion is on) and the flow field extracted from them "
             f"so far, and replan every {e.replan_s:g} s; the robot (radius {e.robot_radius_m:g} m, at most "
             f"{e.max_speed_mps:g} m/s) has {e.time_limit_s:g} s or until the recording ends. A violation is one "
             f"entry of a pedestrian's centre into {doc['violation_distance_m']:g} m of the robot's centre.",
+            _sensing_sentence(cfg),
             f"Wall time {doc.get('wall_s', 0):.1f} s with {doc.get('workers', 1)} worker process(es)."])
     else:
         intro = Section("Set-up", "setup", [
@@ -135,6 +187,7 @@ def sections(cfg: FippConfig, doc: dict[str, Any]) -> list[Section]:
             f"them so far, and replan every {e.replan_s:g} s; the robot (radius {e.robot_radius_m:g} m, at most "
             f"{e.max_speed_mps:g} m/s) has {e.time_limit_s:g} s. A violation is one entry of a pedestrian's centre "
             f"into {doc['violation_distance_m']:g} m of the robot's centre.",
+            _sensing_sentence(cfg),
             f"Wall time {doc.get('wall_s', 0):.1f} s with {doc.get('workers', 1)} worker process(es)."])
     header = ["scenario", "planner", "episodes", "violations", "95 % CI", "violation time s", "min distance m",
               "success", "time to goal s", "path m", "efficiency m/s", "95 % CI", "planning ms"]
@@ -161,7 +214,7 @@ def sections(cfg: FippConfig, doc: dict[str, Any]) -> list[Section]:
                    [Table(["scenario", "difference", "pairs", "violations", "95 % CI", "efficiency m/s", "95 % CI",
                            "min distance m", "95 % CI", "time to goal s (both reached)"], drows)])
     paths = Section("Paths", "paths", [], [], [Figure(PATHS_PNG, "First seed of each scenario: every planner's path")])
-    return [intro, results, diff, paths]
+    return [intro, results, diff, *social_sections(doc), paths]
 
 
 def write_report(cfg: FippConfig, out: Path, doc: dict[str, Any], episodes: list[EpisodeResult]) -> dict[str, str]:

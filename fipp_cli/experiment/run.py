@@ -104,7 +104,10 @@ def summarise(cfg: FippConfig, episodes: list[EpisodeResult]) -> dict[str, Any]:
         scenarios[sc] = {pl: aggregate(rs, e.bootstrap_resamples) for pl, rs in by_pl.items()}
         if BASELINE in by_pl:
             diffs[sc] = {f"{pl}_minus_{BASELINE}": paired(by_pl[pl], by_pl[BASELINE], e.bootstrap_resamples)
-                         for pl in e.planners if pl in FIPP_PLANNERS}
+                         for pl in e.planners if pl in (*FIPP_PLANNERS, "orca", "sf")}
+        if "orca" in by_pl:  # the second bar: FIPP no worse than ORCA
+            diffs.setdefault(sc, {}).update({f"{pl}_minus_orca": paired(by_pl[pl], by_pl["orca"], e.bootstrap_resamples)
+                                             for pl in e.planners if pl in FIPP_PLANNERS})
     return {
         "fipp_version": __version__,
         "violation_distance_m": e.violation_distance_m,

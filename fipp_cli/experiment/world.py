@@ -5,8 +5,9 @@
   so a cycle costs one frame's work, never a recomputation of all frames; beside it the map
   of dynamics of everything tracked so far (``fipp_cli.flow.dynamics``, advanced each frame).
 - ``Sensing``: the simulated tracker (``fipp_cli.sim.tracker``, no LiDAR: everyone within
-  range is detected at their true position plus noise) on the robot; its tracks are all a
-  planner is given.
+  range and not hidden behind others or walls (``occlusion.Occlusion``, unless
+  ``experiment.occlusion`` is off) is detected at their true position plus noise) on the
+  robot; its tracks are all a planner is given.
 - ``Robot``: a unicycle disc with speed, acceleration and turn-rate limits.
 """
 
@@ -23,7 +24,8 @@ from ..config.simulate import TrackerConfig
 from ..flow.dynamics import DynamicsMap, dynamics_grid
 from ..flow.grid import Grid
 from ..flow.models import MODELS, neighbours
-from ..sim.tracker import Tracker, detect_without_sensor
+from ..sim.tracker import Detections, Tracker, detect_without_sensor
+from .occlusion import Occlusion
 
 F64 = NDArray[np.float64]
 
@@ -94,8 +96,11 @@ class IncrementalField:
         return FieldSnapshot(self.grid, float(self.time), u, v, known.reshape(shape), self.dynamics)
 
 
-def uses_dynamics(planner: str, cfg: ExperimentConfig) -> bool:
-    """Whether ``planner`` reads the map of dynamics (``fipp-time`` with a ``dynamics`` forecast)."""
+def uses_dynamics(planner: str, cfg: ExperimentConfig, cost: str = "fipp") -> bool:
+    """Whether ``planner`` reads the map of dynamics (``fipp-time`` with a ``dynamics`` forecast, or
+    a grid planner but ``shortest`` on the ``dynamics`` cost, ``plan.cost``)."""
+    if cost == "dynamics" and planner in ("fipp", "fipp-lao", "fipp-time"):
+        return True
     return planner == "fipp-time" and "dynamics" in (cfg.time_forecast, cfg.time_unknown)
 
 
@@ -111,20 +116,35 @@ class Observation:
     field: FieldSnapshot
 
 
-class Sensing:
-    """The tracker on the robot: detections within range (true position + noise), CV-Kalman tracks."""
+def occlusion_for(cfg: ExperimentConfig, body_radius_m: float, walls: F64, azimuth_step_deg: float) -> Occlusion | None:
+    """The sensor's occlusion model (people as discs of ``body_radius_m``, ``walls`` (m, 2, 2), beams
+    every ``azimuth_step_deg``), or None when ``experiment.occlusion`` is off."""
+    if not cfg.occlusion:
+        return None
+    return Occlusion(body_radius_m, np.asarray(walls, dtype=np.float64).reshape(-1, 2, 2), cfg.occlusion_min_visible,
+                     float(np.deg2rad(azimuth_step_deg)))
 
-    def __init__(self, cfg: TrackerConfig, rng: np.random.Generator, body_z: float) -> None:
+
+class Sensing:
+    """The tracker on the robot: detections within range and in view (true position + noise),
+    CV-Kalman tracks."""
+
+    def __init__(self, cfg: TrackerConfig, rng: np.random.Generator, body_z: float,
+                 occlusion: Occlusion | None = None) -> None:
         self.cfg = cfg
         self.tracker = Tracker(cfg)
         self.rng = rng
         self.z = body_z
+        self.occlusion = occlusion
         self.t_last: float | None = None
 
     def step(self, t: float, ids: NDArray[np.int64], pos: F64, sensor_xy: F64) -> tuple[NDArray[np.int64], F64, F64]:
         """Published tracks (ids, xy, velocity) of the frame at ``t``."""
         det = detect_without_sensor(ids, pos, self.z, sensor_xy, self.cfg.detection_range_m, self.rng,
                                     self.cfg.position_noise_m)
+        if self.occlusion is not None:  # after the noise draw: the same noise stream with or without occlusion
+            seen = np.isin(det.gid, ids[self.occlusion.visible(sensor_xy, pos)])
+            det = Detections(det.gid[seen], det.xyz[seen], det.box_min[seen], det.box_max[seen])
         dt = 0.0 if self.t_last is None else t - self.t_last
         self.t_last = t
         out = self.tracker.step(t, dt, det)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .costs import edge_cost, flow_penalty, heuristic
+from .costs import NO_DYNAMICS, dynamics_penalty, edge_cost, flow_penalty, heuristic
 
 
 @dataclass(frozen=True)
@@ -138,11 +138,13 @@ def _down(
 def astar_kernel(
     free: np.ndarray, u: np.ndarray, v: np.ndarray, node_w: np.ndarray,
     table: np.ndarray, length: np.ndarray, ux: np.ndarray, uy: np.ndarray,
-    mode: int, prm: np.ndarray, x0: float, y0: float, res: float,
+    mode: int, prm: np.ndarray, dyn: np.ndarray, x0: float, y0: float, res: float,
     hmode: int, hscale: float, lmax: float,
     sy: int, sx: int, gy: int, gx: int,
 ) -> tuple[float, np.ndarray, int]:
     """A* from (sy, sx) to (gy, gx); returns (cost, path (n, 2), expanded).
+
+    ``dyn``: the map of dynamics' terms (``costs.DynamicsLayer.terms``) for ``MODE_DYNAMICS``.
 
     Indexed 4-ary heap keyed by (f, h) with decrease-key: each cell is in the heap at most
     once, ``pos`` is its slot (-1 never reached, -2 closed).
@@ -196,6 +198,9 @@ def astar_kernel(
                                                           ux[k], uy[k], prm[1], prm[2]))
             elif mode == 2:
                 c = node_w[by, bx] * lens[k]
+            elif mode == 3:
+                c = lens[k] * (1.0 + prm[0] * dynamics_penalty(dyn, iy, ix, by, bx, 0.5 * (ua + u[by, bx]),
+                                                               0.5 * (va + v[by, bx]), ux[k], uy[k], prm[1], prm[2]))
             else:
                 c = edge_cost(
                     mode, ua, va, u[by, bx], v[by, bx], ux[k], uy[k], lens[k], prm,
@@ -226,14 +231,19 @@ def astar(
     ux: np.ndarray, uy: np.ndarray, mode: int, prm: np.ndarray,
     x0: float, y0: float, res: float, hmode: int, hscale: float,
     start: tuple[int, int], goal: tuple[int, int], node_w: np.ndarray | None = None,
+    dyn: np.ndarray | None = None,
 ) -> SearchResult:
-    """Typed wrapper around :func:`astar_kernel` (cells are (iy, ix))."""
+    """Typed wrapper around :func:`astar_kernel` (cells are (iy, ix)); ``dyn`` the map of
+    dynamics' terms (``costs.DynamicsLayer.terms``, (4, ny, nx)), needed by ``MODE_DYNAMICS``."""
     free8 = np.ascontiguousarray(free, dtype=np.uint8)
     nw = np.ones((1, 1)) if node_w is None else np.ascontiguousarray(node_w, dtype=np.float64)
+    if mode == 3 and (dyn is None or dyn.shape != (4, *free.shape)):
+        raise ValueError("MODE_DYNAMICS needs the map of dynamics' terms (4, ny, nx) on the search grid")
+    dterms = NO_DYNAMICS if dyn is None else np.ascontiguousarray(dyn, dtype=np.float64)
     lmax = float(length.max() * res)
     cost, path, expanded = astar_kernel(
         free8, np.ascontiguousarray(u, dtype=np.float64), np.ascontiguousarray(v, dtype=np.float64), nw,
-        table, length, ux, uy, int(mode), prm, float(x0), float(y0), float(res),
+        table, length, ux, uy, int(mode), prm, dterms, float(x0), float(y0), float(res),
         int(hmode), float(hscale), lmax, int(start[0]), int(start[1]), int(goal[0]), int(goal[1]),
     )
     return SearchResult(float(cost), path, int(expanded))

@@ -6,7 +6,9 @@ probability ``p = p_max * min(1, c / v_drift)``, where ``c = max(0, -d.f)`` is t
 speed against the move (m/s), the robot is carried one cell along the flow instead (to the
 legal neighbour whose direction is nearest the flow's; it stays put when there is none);
 otherwise it arrives where it meant to. The action's cost is paid either way.
-With ``p_max = 0`` every move is deterministic and LAO* returns A*'s cost.
+With ``p_max = 0`` every move is deterministic and LAO* returns A*'s cost. With the
+``dynamics`` cost the flow of a move is the lane the robot is in (``costs.lane_flow``: the
+heaviest component of the map within 90 degrees of the move, else the map's mean), per move.
 
 Improved LAO*: repeat a depth-first traversal of the best partial solution graph from the
 start; in postorder expand each unexpanded tip and back up every visited state
@@ -87,7 +89,7 @@ class LaoResult:
 @numba.njit(cache=True)
 def _build_mdp(
     costs: np.ndarray, u: np.ndarray, v: np.ndarray, table: np.ndarray, ux: np.ndarray, uy: np.ndarray,
-    pmax: float, vdrift: float,
+    pmax: float, vdrift: float, FX: np.ndarray, FY: np.ndarray, per_move: bool,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     K, ny, nx = costs.shape
     N = ny * nx
@@ -108,8 +110,12 @@ def _build_mdp(
                 b = by * nx + bx
                 succ[k, a] = b
                 cost[k, a] = c
-                fx = 0.5 * (u[iy, ix] + u[by, bx])
-                fy = 0.5 * (v[iy, ix] + v[by, bx])
+                if per_move:  # the flow of move k in each cell (the lane the robot is in)
+                    fx = 0.5 * (FX[k, iy, ix] + FX[k, by, bx])
+                    fy = 0.5 * (FY[k, iy, ix] + FY[k, by, bx])
+                else:
+                    fx = 0.5 * (u[iy, ix] + u[by, bx])
+                    fy = 0.5 * (v[iy, ix] + v[by, bx])
                 counter = -(fx * ux[k] + fy * uy[k])
                 p = 0.0
                 if counter > 0.0 and pmax > 0.0:
@@ -137,12 +143,19 @@ def _build_mdp(
 
 def build_mdp(
     costs: np.ndarray, u: np.ndarray, v: np.ndarray, table: np.ndarray, ux: np.ndarray, uy: np.ndarray,
-    drift_max_prob: float, drift_speed: float,
+    drift_max_prob: float, drift_speed: float, flow: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Mdp:
-    """The MDP of the moves in ``costs`` (K, ny, nx) with the flow (u, v) perturbing them."""
+    """The MDP of the moves in ``costs`` (K, ny, nx) with the flow (u, v) perturbing them; ``flow``
+    (two (K, ny, nx) arrays, ``costs.lane_flow``) replaces (u, v) by a flow per move."""
+    per_move = flow is not None
+    FX, FY = (np.zeros((1, 1, 1)), np.zeros((1, 1, 1))) if flow is None else (
+        np.ascontiguousarray(flow[0], dtype=np.float64), np.ascontiguousarray(flow[1], dtype=np.float64))
+    if per_move and (FX.shape != costs.shape or FY.shape != costs.shape):
+        raise ValueError("build_mdp: the flow per move must be (K, ny, nx) like the costs")
     succ, drift, pd, cost, dcost = _build_mdp(
         np.ascontiguousarray(costs, dtype=np.float64), np.ascontiguousarray(u, dtype=np.float64),
         np.ascontiguousarray(v, dtype=np.float64), table, ux, uy, float(drift_max_prob), float(drift_speed),
+        FX, FY, per_move,
     )
     return Mdp(succ, drift, pd, cost, costs.shape[1:], np.ascontiguousarray(table, dtype=np.int64), dcost)
 

@@ -1,8 +1,9 @@
 """One entry point for every planner, the search space it runs on, and the metrics of a plan.
 
 ``build_problem`` freezes one frame of a flow field, lays the inflated static obstacles on its
-grid and checks the query; ``plan`` runs the chosen planner (A*, LAO*, flow-unaware A*,
-trajectory rollout) and measures the result with ``plan_metrics``, the same way for all.
+grid (and, for the ``dynamics`` cost, the map of dynamics) and checks the query; ``plan`` runs
+the chosen planner (A*, LAO*, flow-unaware A*, trajectory rollout) and measures the result
+with ``plan_metrics``, the same way for all.
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ class PlanProblem:
     start_cell: tuple[int, int]  # (iy, ix)
     goal_cell: tuple[int, int]
     where: str = "flow field"  # the file the query is about, for error messages
+    dynamics: C.DynamicsLayer | None = None  # the map of dynamics on this grid (the ``dynamics`` cost), if any
 
     @property
     def flow(self) -> FlowFrame:
@@ -133,8 +135,10 @@ def obstacles_on_grid(grid: Grid, visibility: VisibilityMap | None, radius: floa
 def build_problem(
     field_: FlowField, start: tuple[float, float], goal: tuple[float, float], cfg: PlanConfig,
     t: float | None = None, visibility: VisibilityMap | None = None, where: str = "flow field",
+    dynamics: C.DynamicsLayer | None = None,
 ) -> PlanProblem:
-    """Freeze the frame nearest ``t`` (default the last), lay obstacles, check start and goal."""
+    """Freeze the frame nearest ``t`` (default the last), lay obstacles, check start and goal;
+    ``dynamics`` (``costs.dynamics_layer`` on the field's grid) is kept for the ``dynamics`` cost."""
     if len(field_.times) == 0:
         raise BadInputError("flow field has no frames", where)
     k = len(field_.times) - 1 if t is None else field_.frame_index(t)
@@ -171,6 +175,7 @@ def build_problem(
         cells[0],
         cells[1],
         where,
+        dynamics,
     )
 
 
@@ -178,7 +183,9 @@ def _cost_setup(
     problem: PlanProblem, cfg: PlanConfig, cost_model: str, flow_weight: float
 ) -> tuple[C.Moves, int, np.ndarray, int]:
     m = C.moves(cfg.connectivity)
-    mode = C.MODE_PAPER if cost_model == "paper" else C.MODE_FIPP
+    mode = C.cost_mode(cost_model)
+    if mode == C.MODE_DYNAMICS and problem.dynamics is None:
+        mode = C.MODE_FIPP  # an empty map of dynamics: the fipp cost (the plan stage warns)
     prm = np.array([flow_weight, cfg.flow_ref_speed_mps, cfg.flow_saturation_mps], dtype=np.float64)
     return m, mode, prm, C.heuristic_for(cfg.connectivity, cost_model)
 
@@ -198,8 +205,9 @@ class _Search:
     def astar(self, mode: int, prm: np.ndarray, hmode: int, hscale: float) -> SearchResult:
         """A* from start to goal with this cost mode and heuristic."""
         p, g, m = self.problem, self.problem.grid, self.moves
+        dyn = p.dynamics.terms if mode == C.MODE_DYNAMICS and p.dynamics is not None else None
         return astar(self.free, p.u, p.v, m.table, m.length, m.ux, m.uy, mode, prm, g.x0, g.y0,
-                     g.resolution, hmode, hscale, p.start_cell, p.goal_cell)
+                     g.resolution, hmode, hscale, p.start_cell, p.goal_cell, dyn=dyn)
 
 
 @dataclass(frozen=True)
@@ -234,7 +242,7 @@ def plan(
     Raises NoPathError when the goal cannot be reached.
     """
     planner = planner or cfg.planner
-    cost_model = cost_model or cfg.cost
+    cost_model = C.check_cost_model(cost_model or cfg.cost, problem.where)
     if planner not in PLANNERS:
         raise BadInputError(f"unknown planner {planner!r}; known: {', '.join(PLANNERS)}")
     warm_up()
@@ -251,7 +259,15 @@ def plan(
     ms = (time.perf_counter() - t0) * 1e3
     metrics = plan_metrics(problem, out.xy, cfg, pedestrians, out.times)
     label = {"shortest": "length", "rollout": "time_s"}.get(planner, cost_model)
-    return Plan(planner, label, out.xy, float(out.cost), int(out.expanded), ms, metrics, out.extra, out.policy)
+    extra = {**out.extra, **dynamics_extra(problem)} if label == "dynamics" else out.extra
+    return Plan(planner, label, out.xy, float(out.cost), int(out.expanded), ms, metrics, extra, out.policy)
+
+
+def dynamics_extra(problem: PlanProblem) -> dict[str, Any]:
+    """What a plan on the ``dynamics`` cost adds to its summary: the grid cells the map knows
+    and whether it fell back to the ``fipp`` cost (an empty map)."""
+    cells = problem.dynamics.known_cells if problem.dynamics is not None else 0
+    return {"dynamics_cells": cells, "dynamics_fallback": problem.dynamics is None}
 
 
 def _run_astar(space: _Search) -> _Outcome:
@@ -266,7 +282,11 @@ def _run_astar(space: _Search) -> _Outcome:
 def _run_lao(space: _Search, cfg: PlanConfig) -> _Outcome:
     """LAO* on the drift MDP: the most likely path of its policy, and the policy."""
     problem, g, m = space.problem, space.problem.grid, space.moves
-    costs = C.edge_cost_array(
+    layer = problem.dynamics if space.mode == C.MODE_DYNAMICS else None
+    costs = C.dynamics_edge_cost_array(
+        space.free.astype(np.uint8), problem.u, problem.v, layer.terms, m.table, m.length, m.ux, m.uy, space.prm,
+        g.resolution,
+    ) if layer is not None else C.edge_cost_array(
         space.free.astype(np.uint8),
         problem.u,
         problem.v,
@@ -287,7 +307,8 @@ def _run_lao(space: _Search, cfg: PlanConfig) -> _Outcome:
     reach = space.astar(C.MODE_FIPP, space.prm * [0, 1, 1], C.heuristic_for(cfg.connectivity, "fipp"), 1.0)
     if not reach.found:
         raise NoPathError(_no_path(problem), problem.where)
-    mdp = build_mdp(costs, problem.u, problem.v, m.table, m.ux, m.uy, cfg.drift_max_prob, cfg.drift_speed_mps)
+    flow = C.lane_flow(layer, problem.u, problem.v, m) if layer is not None else None
+    mdp = build_mdp(costs, problem.u, problem.v, m.table, m.ux, m.uy, cfg.drift_max_prob, cfg.drift_speed_mps, flow)
     lao_result = lao_star(
         mdp,
         problem.start_cell,
@@ -337,8 +358,11 @@ def warm_up() -> None:
     z = np.zeros((3, 3))
     m = C.moves(8)
     prm = np.array([1.0, 1.0, 1.0])
-    for mode in (C.MODE_FIPP, C.MODE_PAPER):
-        astar(free, z, z, m.table, m.length, m.ux, m.uy, mode, prm, 0.0, 0.0, 1.0, C.H_OCTILE, 1.0, (0, 0), (2, 2))
+    dyn = np.zeros((4, 3, 3))
+    for mode in (C.MODE_FIPP, C.MODE_PAPER, C.MODE_DYNAMICS):
+        astar(free, z, z, m.table, m.length, m.ux, m.uy, mode, prm, 0.0, 0.0, 1.0, C.H_OCTILE, 1.0, (0, 0), (2, 2),
+              dyn=dyn if mode == C.MODE_DYNAMICS else None)
+    C.dynamics_edge_cost_array(free.astype(np.uint8), z, z, dyn, m.table, m.length, m.ux, m.uy, prm, 1.0)
     costs = C.edge_cost_array(
         free.astype(np.uint8),
         z,
@@ -359,6 +383,7 @@ def warm_up() -> None:
         2,
     )
     mdp = build_mdp(costs, z, z, m.table, m.ux, m.uy, 0.3, 1.0)
+    build_mdp(costs, z, z, m.table, m.ux, m.uy, 0.3, 1.0, (np.zeros((m.k, 3, 3)), np.zeros((m.k, 3, 3))))
     lao_star(mdp, (0, 0), (2, 2), C.H_OCTILE, 1.0, 1.0, float(np.sqrt(2)))
     _WARM = True
 

@@ -15,9 +15,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import layout
+from .. import layout, notices
 from ..config import FippConfig
 from ..errors import BadInputError, UsageError
+from ..flow.dynamics import build_dynamics, dynamics_grid
 from ..flow.field import FlowField
 from ..flow.grid import Grid
 from ..flow.stage import shared_field
@@ -30,6 +31,7 @@ from .planner import (
     Plan,
     PlanProblem,
     build_problem,
+    dynamics_extra,
     obstacles_on_grid,
     plan,
     plan_metrics,
@@ -125,7 +127,8 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
                       (float(request.goal[0]), float(request.goal[1])), t, "given", time_choice=choice)
     else:
         query = auto_query(field, vis, cfg, where)
-    problem = build_problem(field, query.start, query.goal, cfg.plan, query.time, vis, where=where)
+    problem = with_dynamics(session, field, cfg, build_problem(field, query.start, query.goal, cfg.plan, query.time,
+                                                               vis, where=where))
     peds = Pedestrians(session.read_tracks()) if session.file(layout.TRACKS).is_file() else None
     names = list(dict.fromkeys(cfg.report.compare_planners)) if request.compare else []
     total = 2 + len(names)
@@ -155,7 +158,8 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
 
     written = write_outputs(session.path, problem, main, base, cfg.to_dict(), inputs,
                             draw=draw if request.figure else None)
-    sweep = tuple(time_sweep(field, query, cfg, vis, peds, request.sweep, where)) if request.sweep is not None else ()
+    sweep = tuple(time_sweep(session, field, query, cfg, vis, peds, request.sweep, where)) \
+        if request.sweep is not None else ()
     if request.compare:
         failed: dict[str, str] = {}
         for i, name in enumerate(names):
@@ -171,6 +175,27 @@ def plan_query(session: Session, field: FlowField, cfg: FippConfig, request: Pla
     return PlanOutcome(problem, main, base, tuple(plans), written, query, rel, sweep)
 
 
+def with_dynamics(session: Session, field: FlowField, cfg: FippConfig, problem: PlanProblem,
+                  warn: bool = True) -> PlanProblem:
+    """``problem`` with the map of dynamics of the session's tracks up to the planned frame's
+    time (causal, as a robot planning then would know it; on the field's grid through
+    ``extract.dynamics_*``), when ``plan.cost`` is ``dynamics``. No tracks, or no moving
+    observation up to then: a warning that the cost falls back to the ``fipp`` cost."""
+    if cfg.plan.cost != "dynamics":
+        return problem
+    ext = cfg.extract
+    path = session.file(layout.TRACKS)
+    layer = None
+    if path.is_file():
+        dmap = build_dynamics(session.read_tracks(), dynamics_grid(field.grid, ext), ext, until=problem.time)
+        layer = C.dynamics_layer(dmap, field.grid, cfg.plan.flow_ref_speed_mps, cfg.plan.flow_saturation_mps,
+                                 ext.dynamics_prior_weight)
+    if layer is None and warn:
+        notices.warn(f"plan.cost dynamics: the map of dynamics is empty (no moving tracks up to t = {problem.time:.3f} "
+                     "s); the cost falls back to the fipp cost", path if path.is_file() else session.path)
+    return dataclasses.replace(problem, dynamics=layer)
+
+
 #: the name of ``fipp plan --through-time``'s planner in plan.json, the summary and the figure
 THROUGH_TIME = "astar-time"
 
@@ -179,12 +204,13 @@ def plan_through_time(field: FlowField, problem: PlanProblem, cfg: FippConfig, p
     """A* through time (``fipp_cli.plan.timed``): the move from a cell the robot reaches at time
     ``t`` (leaving at the plan time, ``plan.robot_speed_mps``) costs the fipp cost on the field's
     frame nearest ``t`` (the recorded frames up to ``plan.time_horizon_s`` after the plan's, the
-    last one after that). No social term. Needs the fipp cost and 4 or 8 moves (octile distance is
-    its heuristic). The metrics are those of every planner (measured on the plan's frame)."""
+    last one after that). No social term. Needs the fipp or dynamics cost and 4 or 8 moves (octile
+    distance is its heuristic); the dynamics cost reads ``problem.dynamics`` (the same map for every
+    frame). The metrics are those of every planner (measured on the plan's frame)."""
     pc = cfg.plan
-    if pc.planner != "astar" or pc.cost != "fipp" or pc.connectivity == 16:
-        raise UsageError(f"--through-time plans A* on the fipp cost with 4 or 8 moves, not planner {pc.planner!r}, "
-                         f"cost {pc.cost!r}, connectivity {pc.connectivity}")
+    if pc.planner != "astar" or pc.cost not in ("fipp", "dynamics") or pc.connectivity == 16:
+        raise UsageError(f"--through-time plans A* on the fipp cost or the dynamics cost with 4 or 8 moves, not "
+                         f"planner {pc.planner!r}, cost {pc.cost!r}, connectivity {pc.connectivity}")
     warm_up()
     warm_up_timed()
     m = C.moves(pc.connectivity)
@@ -192,8 +218,9 @@ def plan_through_time(field: FlowField, problem: PlanProblem, cfg: FippConfig, p
     S = np.zeros_like(U)
     prm = np.array([pc.flow_weight, pc.flow_ref_speed_mps, pc.flow_saturation_mps])
     t0 = time.perf_counter()
+    dyn = problem.dynamics.terms if pc.cost == "dynamics" and problem.dynamics is not None else None
     r = timed_astar(~problem.blocked, U, V, S, period, pc.robot_speed_mps, m.table, m.length, m.ux, m.uy, prm,
-                    problem.grid.resolution, problem.start_cell, problem.goal_cell)
+                    problem.grid.resolution, problem.start_cell, problem.goal_cell, dyn)
     ms = (time.perf_counter() - t0) * 1e3
     if not r.found:
         raise NoPathError(f"no path from start to goal through time on {len(U)} frames", problem.where)
@@ -201,7 +228,9 @@ def plan_through_time(field: FlowField, problem: PlanProblem, cfg: FippConfig, p
     metrics = plan_metrics(problem, xy, pc, pedestrians)
     extra = {"through_time": True, "time_frames": len(U), "time_frame_s": round(period, 6),
              "time_horizon_s": pc.time_horizon_s, "arrival_s": round(float(r.times[-1]), 3)}
-    return Plan(THROUGH_TIME, "fipp", xy, r.cost, r.expanded, ms, metrics, extra)
+    if pc.cost == "dynamics":
+        extra.update(dynamics_extra(problem))
+    return Plan(THROUGH_TIME, pc.cost, xy, r.cost, r.expanded, ms, metrics, extra)
 
 
 def busiest_time(field: FlowField) -> float:
@@ -240,12 +269,13 @@ def sweep_times(field: FlowField, sweep: str | float, limit: int | None = None) 
     return [float(t[i]) for i in idx]
 
 
-def time_sweep(field: FlowField, query: Query, cfg: FippConfig, vis: VisibilityMap | None, peds: Pedestrians | None,
-               sweep: str | float, where: str) -> list[dict[str, Any]]:
+def time_sweep(session: Session, field: FlowField, query: Query, cfg: FippConfig, vis: VisibilityMap | None,
+               peds: Pedestrians | None, sweep: str | float, where: str) -> list[dict[str, Any]]:
     """The query planned (``plan.planner`` and flow-unaware A*) on each frame of the sweep."""
     rows = []
     for t in sweep_times(field, sweep, cfg.plan.max_sweep_times):
         problem = build_problem(field, query.start, query.goal, cfg.plan, t, vis, where=where)
+        problem = with_dynamics(session, field, cfg, problem, warn=False)
         main = plan_through_time(field, problem, cfg, peds) if cfg.plan.through_time else plan(
             problem, cfg.plan, None, None, peds)
         base = plan(problem, cfg.plan, "shortest", None, peds)

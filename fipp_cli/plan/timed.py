@@ -13,6 +13,10 @@ is the frozen-frame search of ``fipp plan`` plus the social term; with more fram
 cost of entering a cell uses the field at the time the robot would get there (the last
 observed frame first, then the forecast frames).
 
+With the map of dynamics (``dyn``, ``costs.DynamicsLayer.terms``) ``pen`` is the ``dynamics``
+cost's (``costs.dynamics_penalty``): the map's (one, for every frame: it is the crowd's usual
+motion) where it is confident, frame ``k``'s ``fipp`` penalty where it is not.
+
 Every move still costs at least ``L``, so octile distance is admissible. With costs that
 depend on the arrival time, closing each cell once (on its first, cheapest label) is the
 usual approximation of time-dependent A*: it is exact when the costs do not depend on
@@ -31,7 +35,7 @@ from ..flow.field import FlowField
 from ..flow.grid import Grid
 from ..flow.models import disk_stencil
 from .astar import decrease, pop_min, push, walk_back
-from .costs import flow_penalty, heuristic
+from .costs import NO_DYNAMICS, dynamics_penalty, flow_penalty, heuristic
 
 F64 = NDArray[np.float64]
 
@@ -51,8 +55,10 @@ class TimedResult:
 
 
 @numba.njit(cache=True)
-def timed_astar_kernel(free, U, V, S, frame_s, speed, table, length, ux, uy, prm, res, sy, sx, gy, gx):  # type: ignore[no-untyped-def]
-    """A* on frames (T, ny, nx) of flow U, V and social penalty S; returns (cost, path, times, expanded)."""
+def timed_astar_kernel(free, U, V, S, frame_s, speed, table, length, ux, uy, prm, dyn, use_dyn, res, sy, sx, gy, gx):  # type: ignore[no-untyped-def]
+    """A* on frames (T, ny, nx) of flow U, V and social penalty S; returns (cost, path, times, expanded).
+
+    ``use_dyn``: the flow term is ``dynamics_penalty`` with ``dyn`` (4, ny, nx), else ``flow_penalty``."""
     T, ny, nx = U.shape
     N = ny * nx
     K = table.shape[0]
@@ -96,8 +102,12 @@ def timed_astar_kernel(free, U, V, S, frame_s, speed, table, length, ux, uy, prm
             if pos[b] == -2:
                 continue
             L = length[k] * res
-            pen = flow_penalty(0.5 * (U[kf, ay, ax] + U[kf, by, bx]), 0.5 * (V[kf, ay, ax] + V[kf, by, bx]),
-                               ux[k], uy[k], prm[1], prm[2])
+            fx = 0.5 * (U[kf, ay, ax] + U[kf, by, bx])
+            fy = 0.5 * (V[kf, ay, ax] + V[kf, by, bx])
+            if use_dyn:
+                pen = dynamics_penalty(dyn, ay, ax, by, bx, fx, fy, ux[k], uy[k], prm[1], prm[2])
+            else:
+                pen = flow_penalty(fx, fy, ux[k], uy[k], prm[1], prm[2])
             c = L * (1.0 + prm[0] * pen) + L * S[kf, by, bx]
             gb = g[a] + c
             if pos[b] == -1:
@@ -127,12 +137,18 @@ def timed_astar_kernel(free, U, V, S, frame_s, speed, table, length, ux, uy, prm
 def timed_astar(
     free: NDArray[np.bool_], U: F64, V: F64, S: F64, frame_s: float, speed: float, table: NDArray[np.int64],
     length: F64, ux: F64, uy: F64, prm: F64, res: float, start: tuple[int, int], goal: tuple[int, int],
+    dyn: F64 | None = None,
 ) -> TimedResult:
-    """Typed wrapper of :func:`timed_astar_kernel`; U, V, S are (T, ny, nx) or (ny, nx)."""
+    """Typed wrapper of :func:`timed_astar_kernel`; U, V, S are (T, ny, nx) or (ny, nx); ``dyn`` the
+    map of dynamics' terms (4, ny, nx) for the ``dynamics`` cost (None: the ``fipp`` cost)."""
     U3, V3, S3 = (np.ascontiguousarray(np.asarray(a, dtype=np.float64).reshape((-1, *free.shape))) for a in (U, V, S))
+    if dyn is not None and dyn.shape != (4, *free.shape):
+        raise ValueError("the map of dynamics' terms must be (4, ny, nx) on the search grid")
+    dterms = NO_DYNAMICS if dyn is None else np.ascontiguousarray(dyn, dtype=np.float64)
     cost, path, times, expanded = timed_astar_kernel(
         np.ascontiguousarray(free, dtype=np.uint8), U3, V3, S3, float(frame_s), float(speed), table, length, ux, uy,
-        np.ascontiguousarray(prm, dtype=np.float64), float(res), int(start[0]), int(start[1]), int(goal[0]),
+        np.ascontiguousarray(prm, dtype=np.float64), dterms, dyn is not None, float(res), int(start[0]), int(start[1]),
+        int(goal[0]),
         int(goal[1]),
     )
     return TimedResult(float(cost), path, times, int(expanded))
@@ -150,8 +166,9 @@ def warm_up() -> None:
 
     m = moves(8)
     z = np.zeros((1, 3, 3))
-    timed_astar(np.ones((3, 3), bool), z, z, z, 1.0, 1.0, m.table, m.length, m.ux, m.uy, np.array([2.0, 1.0, 2.0]),
-                1.0, (0, 0), (2, 2))
+    for dyn in (None, np.zeros((4, 3, 3))):
+        timed_astar(np.ones((3, 3), bool), z, z, z, 1.0, 1.0, m.table, m.length, m.ux, m.uy,
+                    np.array([2.0, 1.0, 2.0]), 1.0, (0, 0), (2, 2), dyn)
     _WARM = True
 
 

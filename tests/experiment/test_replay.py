@@ -14,6 +14,7 @@ from click.testing import CliRunner
 from fipp_cli.cli.main import cli
 from fipp_cli.config import config_from_dict
 from fipp_cli.experiment.episode import EpisodeSpec
+from fipp_cli.experiment.occlusion import Occlusion
 from fipp_cli.experiment.replay import draw_queries, recorded_from_table, run_replay_episode
 from tests.cliutil import assert_one_line_error
 
@@ -64,7 +65,7 @@ def test_observations_are_causal(repo_root: Path) -> None:
     tab["t"] = tab["f"] / 10 * 0.4
     rec = recorded_from_table(tab, "zara", "zara01_head.txt")
     cfg = config_from_dict({"experiment": {"time_limit_s": 6.0, "seeds": 1, "bootstrap_resamples": 200,
-                                           "time_forecast": "dynamics"}})
+                                           "time_forecast": "dynamics", "occlusion": False}})  # every person seen
     (q,) = draw_queries(rec, cfg)
     assert draw_queries(rec, cfg) == [q]  # seeded
     plain = run_replay_episode(cfg, rec, EpisodeSpec("zara", "fipp", 0), q, keep_observations=True)
@@ -87,6 +88,28 @@ def test_observations_are_causal(repo_root: Path) -> None:
             both = ok & rec.present[j - 1]
             v = (rec.xy[j] - rec.xy[j - 1]) / (rec.times[j] - rec.times[j - 1])
             assert np.allclose(obs.track_v[both[ok]], v[both])
+
+
+def test_with_occlusion_the_planner_sees_the_recorded_people_in_view_only(repo_root: Path) -> None:
+    tab = pd.read_csv(repo_root / "tests/data/zara01_head.txt", sep=r"\s+", header=None, names=["f", "id", "x", "y"])
+    tab["t"] = tab["f"] / 10 * 0.4
+    rec = recorded_from_table(tab, "zara", "zara01_head.txt")
+    cfg = config_from_dict({"experiment": {"time_limit_s": 6.0, "seeds": 1, "bootstrap_resamples": 200}})
+    assert cfg.experiment.occlusion
+    (q,) = draw_queries(rec, cfg)
+    res = run_replay_episode(cfg, rec, EpisodeSpec("zara", "fipp", 0), q, keep_observations=True)
+    occ = Occlusion(cfg.simulate.crowd.body_radius_m, resolution_rad=float(np.deg2rad(0.2)))
+    dt, hidden = cfg.experiment.step_s, 0
+    for obs in res.observations:
+        j = int(np.searchsorted(rec.times, obs.time + 1e-9, side="right")) - 1
+        ok = rec.present[j]
+        # the frame was fed at the first step at or after its time (warm-up frames at the start), seen from there
+        fed_at = max(0, int(np.ceil((rec.times[j] - q.t0) / dt - 1e-6)))
+        vis = occ.visible(res.robot_xy[fed_at], rec.xy[j][ok])
+        assert np.array_equal(np.sort(obs.track_ids), np.sort(rec.ids[ok][vis]))
+        assert np.allclose(obs.track_xy, rec.xy[j][ok][vis])
+        hidden += int((~vis).sum())
+    assert hidden > 0  # someone was behind someone else in this crowd
 
 
 def test_too_few_people_is_a_one_line_error(tmp_path: Path, repo_root: Path) -> None:
@@ -120,3 +143,30 @@ def test_replay_of_a_session_uses_it_as_is(zara: tuple[Path, dict], tmp_path: Pa
     assert r.exit_code == 0, r.output
     doc = json.loads((tmp_path / "o2" / "experiment.json").read_text())
     assert doc["replay"]["session"] == str(session) and not (tmp_path / "o2" / "zara01_head.fipp").exists()
+
+
+def test_recording_without_tracks_is_a_one_line_error(tmp_path: Path) -> None:
+    # a simulated recording whose tracker saw nobody (detection range 1 cm): the track topic holds no one
+    blind = tmp_path / "blind.yaml"
+    blind.write_text("simulate:\n  tracker:\n    detection_range_m: 0.01\n")
+    rec = tmp_path / "nobody.mcap"
+    r = CliRunner().invoke(cli, ["simulate", "-o", str(rec), "--format", "mcap", "--pedestrians", "1", "--duration",
+                                 "0.5", "--lidar", "none", "--config", str(blind)])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(cli, ["experiment", "--recording", str(rec), "-o", str(tmp_path / "out"), "--queries", "1",
+                                 "--no-mcap"])
+    assert_one_line_error(r, 2, "nobody.mcap", "tracks", "no usable position")
+
+
+def test_a_session_without_tracks_is_refused_in_one_line(zara: tuple[Path, dict], tmp_path: Path) -> None:
+    import shutil
+
+    from fipp_cli.errors import BadInputError
+    from fipp_cli.experiment.replay import load_recorded
+
+    session = tmp_path / "untracked.fipp"
+    shutil.copytree(zara[0] / "zara01_head.fipp", session)
+    (session / "tracks.parquet").unlink()
+    with pytest.raises(BadInputError, match="--recording needs tracked people") as err:
+        load_recorded(str(session), "untracked")
+    assert err.value.path is not None and err.value.path.endswith("tracks.parquet")

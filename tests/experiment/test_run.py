@@ -37,7 +37,9 @@ def test_outputs_and_recomputable_episodes(tiny: FippConfig, tmp_path: Path) -> 
     agg = doc["scenarios"]["double-flow"]["fipp"]
     for key in ("episodes", "violations_mean", "violations_ci95", "violation_time_s_mean", "min_distance_m_mean",
                 "success_rate", "time_to_goal_s_mean", "path_length_m_mean", "efficiency_mps_mean",
-                "efficiency_ci95", "planning_ms_mean"):
+                "efficiency_ci95", "planning_ms_mean", "time_to_goal_s_ci95", "path_irregularity_radpm_mean",
+                "path_irregularity_radpm_ci95", "intimate_time_s_mean", "intimate_time_s_ci95", "personal_time_s_mean",
+                "personal_time_s_ci95", "jerk_mps3_mean", "jerk_mps3_ci95", "min_distance_m_quantiles"):
         assert key in agg
     assert agg["episodes"] == 2
     assert doc["paired_differences"]["double-flow"]["fipp_minus_tr"]["pairs"] == 2
@@ -57,6 +59,16 @@ def test_outputs_and_recomputable_episodes(tiny: FippConfig, tmp_path: Path) -> 
         assert abs(d.min() - row["min_distance_m"]) < 1e-5
         path = np.hypot(*np.diff(robot[["x", "y"]].to_numpy(), axis=0).T).sum()
         assert abs(path - row["path_length_m"]) < 1e-5
+        # the social-navigation metrics too (tolerance: the parquet's float64 against the same numbers rounded to 1e-6)
+        nearest = pd.Series(d).groupby(peds["t"].to_numpy()).min()
+        assert abs((nearest < 0.45).sum() * 0.1 - row["intimate_time_s"]) < 1e-5
+        assert abs(((nearest >= 0.45) & (nearest < 1.2)).sum() * 0.1 - row["personal_time_s"]) < 1e-5
+        seg = np.diff(robot[["x", "y"]].to_numpy(), axis=0)
+        seg = seg[np.hypot(*seg.T) >= 1e-4]
+        turns = np.angle(np.exp(1j * np.diff(np.arctan2(seg[:, 1], seg[:, 0]))))
+        assert abs(np.abs(turns).sum() / path - row["path_irregularity_radpm"]) < 1e-5
+        jerk = np.hypot(*(np.diff(robot[["x", "y"]].to_numpy(), n=3, axis=0) / 0.1**3).T).mean()
+        assert abs(jerk - row["jerk_mps3"]) < 1e-4
     assert len(res.episodes) == 4
 
 
