@@ -67,6 +67,7 @@ class TfBuffer:
         self.max_link_speed_mps = max_link_speed_mps
         self._raw: dict[tuple[str, str], list[tuple[int, tuple[float, ...], bool]]] = defaultdict(list)
         self._edges: dict[tuple[str, str], _Edge] = {}
+        self._built: dict[tuple[str, str], int] = {}  # rows of _raw[key] already in _edges[key]
         self._adj: dict[str, set[str]] = defaultdict(set)
         self._dirty = False
         self.source = "none"
@@ -100,19 +101,31 @@ class TfBuffer:
             self.source = "odometry"
 
     def finalize(self) -> TfBuffer:
-        """Sort the transforms collected so far into interpolable edges (call again after more ``add``)."""
+        """Sort the transforms collected so far into interpolable edges (call again after more ``add``).
+
+        Incremental: a link whose new transforms all come at or after its last stamp is extended and
+        checked from there on (ingest calls this at every batch of clouds: rebuilding every edge was
+        quadratic in the recording's length, 20 s of a one-hour recording); any other link is rebuilt.
+        The edges and the refusals are the same as a rebuild's."""
         if not self._dirty:
             return self
         for key, rows in self._raw.items():
-            static = all(r[2] for r in rows)
-            arr = np.array([r[1] for r in rows], dtype=np.float64)
-            times = np.array([r[0] for r in rows], dtype=np.int64)
-            order = np.argsort(times, kind="stable")
-            times, arr = times[order], arr[order]
-            uniq = np.r_[True, times[1:] != times[:-1]]
-            check_repeated(key[0], key[1], times, arr, uniq)
-            self._edges[key] = _Edge(times[uniq], arr[uniq, :3], arr[uniq, 3:], static)
-            check_motion(key[0], key[1], self._edges[key], self.max_link_speed_mps)
+            done = self._built.get(key, 0)
+            if done == len(rows):
+                continue
+            old = self._edges.get(key)
+            fresh = rows[done:]
+            static = all(r[2] for r in fresh) and (old is None or old.static)
+            times, arr = _sorted_rows(fresh)
+            if old is None or done == 0 or static != old.static or times[0] < old.times[-1]:
+                times, arr = _sorted_rows(rows)
+                uniq = np.r_[True, times[1:] != times[:-1]]
+                check_repeated(key[0], key[1], times, arr, uniq)
+                self._edges[key] = _Edge(times[uniq], arr[uniq, :3], arr[uniq, 3:], static)
+                check_motion(key[0], key[1], self._edges[key], self.max_link_speed_mps)
+            else:
+                self._edges[key] = _extend(key, old, times, arr, self.max_link_speed_mps)
+            self._built[key] = len(rows)
             self._adj[key[0]].add(key[1])
             self._adj[key[1]].add(key[0])
         self._dirty = False
@@ -359,6 +372,37 @@ def check_motion(parent: str, child: str, edge: _Edge, max_speed_mps: float) -> 
             f"transform {link} moves {dist[k]:.6g} m between {edge.times[a] / 1e9:.3f} and "
             f"{edge.times[b] / 1e9:.3f} s ({speed[k]:.4g} m/s), faster than ingest.max_link_speed_mps = "
             f"{max_speed_mps:g}: a teleport in the tf (raise the setting if the frame really moves that fast)")
+
+
+def _sorted_rows(rows: list[tuple[int, tuple[float, ...], bool]]) -> tuple[np.ndarray, np.ndarray]:
+    """Stamps and values (translation, quaternion) of transform rows, stably sorted by stamp."""
+    arr = np.array([r[1] for r in rows], dtype=np.float64).reshape(-1, 7)
+    times = np.array([r[0] for r in rows], dtype=np.int64)
+    order = np.argsort(times, kind="stable")
+    return times[order], arr[order]
+
+
+def _extend(key: tuple[str, str], old: _Edge, times: np.ndarray, arr: np.ndarray, max_speed_mps: float) -> _Edge:
+    """``old`` with sorted new rows none of which comes before its last stamp, checked as a rebuild
+    of every row would check them: a new row at an existing stamp against the row kept there
+    (:func:`check_repeated`), the motion (:func:`check_motion`) of every window that the new rows
+    reach. The old rows passed these checks already, and rows before ``old.times[-1] - window``
+    keep their windows."""
+    last = np.r_[old.trans[-1], old.quat[-1]]
+    t_all = np.r_[old.times[-1:], times]
+    a_all = np.vstack([last[None, :], arr])
+    uniq = np.r_[True, t_all[1:] != t_all[:-1]]
+    check_repeated(key[0], key[1], t_all, a_all, uniq)
+    t_new, a_new = t_all[1:][uniq[1:]], a_all[1:][uniq[1:]]
+    edge = _Edge(np.r_[old.times, t_new], np.vstack([old.trans, a_new[:, :3]]),
+                 np.vstack([old.quat, a_new[:, 3:]]), old.static)
+    if old.static:  # every row against the first: the first and the new ones
+        check_motion(key[0], key[1], _Edge(np.r_[edge.times[:1], t_new], np.vstack([edge.trans[:1], a_new[:, :3]]),
+                                           np.vstack([edge.quat[:1], a_new[:, 3:]]), True), max_speed_mps)
+        return edge
+    i0 = int(np.searchsorted(edge.times, old.times[-1] - int(SPEED_WINDOW_S * 1e9), side="right"))
+    check_motion(key[0], key[1], _Edge(edge.times[i0:], edge.trans[i0:], edge.quat[i0:], False), max_speed_mps)
+    return edge
 
 
 def yaw_of(R: np.ndarray) -> np.ndarray:

@@ -12,8 +12,6 @@ observed up to one cell beyond the farthest return of its sector.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numba
 import numpy as np
 
@@ -109,24 +107,27 @@ def scan_kernel(
 
 @numba.njit(cache=True, nogil=True)
 def scan_batch_kernel(
-    xs: Any, ys: Any, zs: Any, R: np.ndarray, t: np.ndarray, resolution: float, max_range: float, bins: int,
+    xyz: np.ndarray, off: np.ndarray, R: np.ndarray, t: np.ndarray, resolution: float, max_range: float, bins: int,
     rc: int, ground_max_z: float, obstacle_max_z: float, reach32: np.ndarray, hits: np.ndarray,
 ) -> None:
     """``scan_kernel`` over a batch of scans in one call (one GIL hand-off per batch).
 
-    ``xs, ys, zs``: typed lists of the scans' coordinate arrays (views of the messages'
-    buffers); scan ``b`` at pose ``R[b], t[b]`` gives ``reach32[b]`` (its reach as
-    float32, the spool's precision) and ``hits[b]``.
+    ``xyz``: (3, n) the batch's sensor-frame coordinates, scan ``b`` in columns
+    ``off[b]:off[b + 1]``; scan ``b`` at pose ``R[b], t[b]`` gives ``reach32[b]`` (its reach
+    as float32, the spool's precision) and ``hits[b]``. Plain arrays, not a typed list of the
+    messages' views: numba compiles a typed list's machinery in every process (a second of a
+    fresh ``fipp ingest``), and cannot cache it.
     """
-    nscan = len(xs)
+    nscan = off.shape[0] - 1
     nmax = 1
     for b in range(nscan):
-        nmax = max(nmax, xs[b].shape[0])
+        nmax = max(nmax, off[b + 1] - off[b])
     reach2 = np.zeros(bins)
     wbuf = np.empty((nmax, 3))
     for b in range(nscan):
-        scan_kernel(xs[b], ys[b], zs[b], R[b], t[b], resolution, max_range, bins, rc, ground_max_z, obstacle_max_z,
-                    reach2, wbuf, hits[b])
+        i0, i1 = off[b], off[b + 1]
+        scan_kernel(xyz[0, i0:i1], xyz[1, i0:i1], xyz[2, i0:i1], R[b], t[b], resolution, max_range, bins, rc,
+                    ground_max_z, obstacle_max_z, reach2, wbuf, hits[b])
         for j in range(bins):
             reach32[b, j] = np.float32(reach2[j])
 

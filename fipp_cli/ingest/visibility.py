@@ -11,8 +11,9 @@ static obstacle.
 Each scan is reduced (compiled loop, see ``scan.py``) to the reach of each azimuth
 sector and a bitmap of obstacle candidates in a sensor-centred stencil, which are spooled
 to a temporary file; the clouds themselves are dropped. Scans are handed over in batches (views
-of the messages' buffers, never copied) to a worker thread that reduces a whole batch in one
-call of a kernel running without the GIL, while the reader decompresses the next chunk. When the stream ends,
+of the messages' buffers) to a worker thread that packs a batch's coordinates into one array
+(exact: float32 as they are, other types as float64) and reduces it in one call of a kernel
+running without the GIL, while the reader decompresses the next chunk. When the stream ends,
 the grid is laid over everything seen and the spool is replayed into global per-frame masks.
 Memory stays flat however long the recording.
 """
@@ -27,26 +28,28 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numba
 import numpy as np
-from numba.typed import List
 
 from ..config.ingest import VisibilityConfig
 from ..flow.grid import Grid
 from .scan import Stencil, replay_kernel, scan_batch_kernel
 
-_TYPES: dict[tuple[Any, ...], Any] = {}
+Scan = tuple[np.ndarray, np.ndarray, np.ndarray]  # x, y, z: views of one message
 
 
-def _numba_type(a: np.ndarray) -> Any:
-    """numba's type of an array (a typed list holds arrays of one type), cached by what it
-    depends on (``numba.typeof`` costs about 20 us)."""
-    f = a.flags
-    key = (a.dtype.str, a.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned)
-    kind = _TYPES.get(key)
-    if kind is None:
-        kind = _TYPES[key] = numba.typeof(a)  # type: ignore[no-untyped-call]
-    return kind
+def _pack(scans: list[Scan]) -> tuple[np.ndarray, np.ndarray]:
+    """(3, n) coordinates of a batch of scans and the first column of each (n + 1 offsets):
+    float32 when every coordinate is float32 (the kernel sees the values of the message), else
+    float64, which holds float32, float64 and the integer types exactly."""
+    sizes = np.array([len(x) for x, _, _ in scans], dtype=np.int64)
+    off = np.zeros(len(scans) + 1, np.int64)
+    np.cumsum(sizes, out=off[1:])
+    f32 = all(a.dtype == np.float32 for scan in scans for a in scan)
+    xyz = np.empty((3, int(off[-1])), np.float32 if f32 else np.float64)
+    for k, scan in enumerate(scans):
+        for row, a in zip(xyz, scan, strict=True):
+            row[off[k] : off[k + 1]] = a
+    return xyz, off
 
 
 def _call_into(fn: Callable[..., object], args: tuple[Any, ...], failed: list[BaseException]) -> None:
@@ -79,16 +82,13 @@ class VisibilitySpool:
         self._cells: list[tuple[int, int]] = []
         self._poses: list[tuple[float, float, float, float, float]] = []
         self._out_path: Path | None = None
-        # the batch being filled: typed lists of x, y, z arrays (of one numba type), poses, first record
-        self._kind: Any = None
-        self._xyz: tuple[Any, Any, Any] | None = None
+        # the batch being filled: the scans' coordinate views, poses, first record
+        self._scans: list[Scan] = []
         self._points = 0
         self._R: list[np.ndarray] = []
         self._t: list[np.ndarray] = []
-        self._keep: list[Any] = []
         self._k0 = 0
-        self._queue: queue.Queue[tuple[int, tuple[Any, Any, Any], np.ndarray, np.ndarray, list[Any]] | None] = (
-            queue.Queue(2))
+        self._queue: queue.Queue[tuple[int, list[Scan], np.ndarray, np.ndarray] | None] = queue.Queue(2)
         self._worker: threading.Thread | None = None
         self._error: BaseException | None = None
 
@@ -106,21 +106,9 @@ class VisibilitySpool:
         self._poses.append((stamp_s, float(t[0]), float(t[1]), float(t[2]), float(np.arctan2(R[1, 0], R[0, 0]))))
 
     def _queue_scan(self, R: np.ndarray, t: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> None:
-        """Add one scan to the batch as it is (native float32 views of the message); other
-        coordinates (float64, integers, big-endian) as float64, which holds them exactly, so
-        the kernel sees the same values. Hand the batch over when full."""
-        kind = _numba_type(x)
-        if not (x.dtype == np.float32 and x.dtype.isnative and _numba_type(y) == kind == _numba_type(z)):
-            x, y, z = (np.ascontiguousarray(a, np.float64) for a in (x, y, z))
-            kind = _numba_type(x)
-        if self._R and kind != self._kind:
-            self._submit()
-        if self._xyz is None:
-            self._kind = kind
-            self._xyz = (List.empty_list(kind), List.empty_list(kind), List.empty_list(kind))
-        for lst, a in zip(self._xyz, (x, y, z), strict=True):
-            lst.append(a)
-        self._keep.append(x.base if x.base is not None else x)  # the message buffers, alive until reduced
+        """Add one scan to the batch as it is (views of the message, packed by the worker:
+        :func:`_pack`); hand the batch over when full."""
+        self._scans.append((x, y, z))
         self._R.append(R)
         self._t.append(t)
         self._points += len(x)
@@ -129,21 +117,21 @@ class VisibilitySpool:
 
     def _submit(self) -> None:
         """Hand the filled batch to the worker thread (started on first use)."""
-        if not self._R or self._xyz is None:
+        if not self._R:
             return
         if self._error is not None:
             raise self._error
         if self._worker is None:
             self._worker = threading.Thread(target=self._work, name="fipp-scan-reduce", daemon=True)
             self._worker.start()
-        self._queue.put((self._k0, self._xyz, np.stack(self._R).astype(np.float64),
-                         np.stack(self._t).astype(np.float64), self._keep))
+        self._queue.put((self._k0, self._scans, np.stack(self._R).astype(np.float64),
+                         np.stack(self._t).astype(np.float64)))
         self._k0 += len(self._R)
-        self._xyz, self._kind, self._points = None, None, 0
-        self._R, self._t, self._keep = [], [], []
+        self._scans, self._points = [], 0
+        self._R, self._t = [], []
 
     def _work(self) -> None:
-        """The worker: reduce each batch without the GIL, write its records at once."""
+        """The worker: pack each batch, reduce it without the GIL, write its records at once."""
         c, st = self.cfg, self.stencil
         bins = c.azimuth_bins
         while True:
@@ -153,12 +141,13 @@ class VisibilitySpool:
                     return
                 if self._error is not None:
                     continue
-                k0, (xs, ys, zs), R, t, _ = item
+                k0, scans, R, t = item
+                xyz, off = _pack(scans)
                 m = len(R)
                 rec = np.empty((m, self._rec), np.uint8)
                 reach32 = np.empty((m, bins), np.float32)
                 hits = np.empty((m, self._nb), np.uint8)
-                scan_batch_kernel(xs, ys, zs, R, t, c.resolution_m, c.max_range_m, bins, st.rc, c.ground_max_z_m,
+                scan_batch_kernel(xyz, off, R, t, c.resolution_m, c.max_range_m, bins, st.rc, c.ground_max_z_m,
                                   c.obstacle_max_z_m, reach32, hits)
                 rec[:, : 4 * bins] = reach32.view(np.uint8)
                 rec[:, 4 * bins :] = hits
