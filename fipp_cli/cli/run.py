@@ -51,7 +51,8 @@ SETTINGS: OptionTable = {"dt": "ingest.dt_s", "tracker": "ingest.tracker",
 @click.option("--check", is_flag=True, help="Exit 1 when a recording fails the validation check (after the report).")
 @click.option("--workers", type=int, default=1, show_default=True, metavar="N",
               help="Run the recordings N at a time on a local Dask cluster (N worker processes; 1: one after the "
-                   "other in this process).")
+                   "other in this process); a single recording runs here with its extract split by time windows "
+                   "over the cluster (the same flow.npz).")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run the recordings on an existing Dask cluster (e.g. tcp://host:8786, started with "
                    "'dask scheduler' and 'dask worker ADDRESS'); inputs and -o OUT on a file system the workers share.")

@@ -7,12 +7,16 @@ or held, and a cell without a fresh estimate keeps its last one for ``memory_s``
 processed in time order, streaming: the extract stage hands each output frame to a
 ``FlowWriter`` as it is computed (``flow.npz``, a chunked store: one chunk in memory whatever
 the recording's length); ``compute_field`` without a writer (validate's fields of subsets of
-the tracks) holds the output frames in memory.
+the tracks) holds the output frames in memory. With a mapper (``fipp run RECORDING --workers N``)
+the frames are computed by time windows on a cluster (``plan_windows``, ``extract_window``): a
+frame depends on the ``memory_s`` before it only, so each window, warmed up over that span,
+gives the serial frames bit for bit.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +36,8 @@ from .models import MODELS, neighbours
 from .store import MAX_FLOW_SPEED_MPS, FlowWriter
 
 Progress = Callable[[int, int], None]
+#: ``map(fn, tasks)``: ``fn`` over ``tasks``, results in order (``fipp_cli.pipeline.split.Mapper.map``)
+MapOrdered = Callable[[Callable[[Any], Any], Iterable[Any]], Iterator[Any]]
 
 
 def grid_for(tracks: Tracks, cfg: ExtractConfig, visibility: VisibilityMap | None = None) -> Grid:
@@ -136,6 +142,7 @@ def compute_field(
     times: np.ndarray | None = None,
     progress: Progress | None = None,
     writer: FlowWriter | None = None,
+    mapper: MapOrdered | None = None,
 ) -> FlowField:
     """The flow field of a track table (any subset of rows) on ``grid``.
 
@@ -146,13 +153,76 @@ def compute_field(
     With ``writer`` every output frame goes to it as it is computed and the result is the
     finished store, loaded lazily (``max_output_mb`` then caps its bytes on disk); without,
     the frames are held in memory (``max_output_mb`` caps their raw size).
+    With ``mapper`` (``map(fn, tasks)`` yielding results in order, e.g. on a Dask cluster) the
+    frames are computed by time windows (:func:`plan_windows`, :func:`extract_window`), the same
+    frames bit for bit, and handed on in order as the windows come back.
     """
     try:
-        return _compute_field(tracks, grid, cfg, visibility, times, progress, writer)
+        return _compute_field(tracks, grid, cfg, visibility, times, progress, writer, mapper)
     except BaseException:
         if writer is not None:
             writer.abort()
         raise
+
+
+@dataclass(frozen=True)
+class _Stamps:
+    """The usable rows sorted by time, and their distinct stamps (rows ``bounds[s]:bounds[s + 1]`` at ``stamps[s]``)."""
+
+    t: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    stamps: np.ndarray
+    bounds: np.ndarray
+
+    @staticmethod
+    def of(t: np.ndarray, pos: np.ndarray, vel: np.ndarray) -> _Stamps:
+        stamps, first = np.unique(t, return_index=True)
+        return _Stamps(t, pos, vel, stamps, np.r_[first, len(t)].astype(np.int64))
+
+    def cut(self, lo: int, hi: int) -> _Stamps:
+        """The rows of stamps ``lo:hi``."""
+        a, b = int(self.bounds[lo]), int(self.bounds[hi])
+        return _Stamps(self.t[a:b], self.pos[a:b], self.vel[a:b], self.stamps[lo:hi], self.bounds[lo:hi + 1] - a)
+
+
+class _Out:
+    """Where the frames go: rows of held arrays ``(T, n)`` (returned, or a window's), or one frame
+    buffer handed to ``writer`` (streaming)."""
+
+    def __init__(self, T: int, n: int, writer: FlowWriter | None) -> None:
+        self.writer = writer
+        held = 0 if writer is not None else T
+        self.u = np.zeros((held, n), dtype=np.float32)
+        self.v = np.zeros((held, n), dtype=np.float32)
+        self.k = np.zeros((held, n), dtype=bool)
+        self._frame = (np.zeros(n, np.float32), np.zeros(n, np.float32), np.zeros(n, bool))
+
+    def buffers(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self._frame if self.writer is not None else (self.u[i], self.v[i], self.k[i])
+
+    def done(self, i: int) -> None:
+        if self.writer is not None:
+            self.writer.add(*self._frame)
+
+    def put(self, k0: int, u: np.ndarray, v: np.ndarray, known: np.ndarray) -> None:
+        """Frames ``k0:k0 + len(u)`` computed elsewhere (a window's)."""
+        if self.writer is None:
+            self.u[k0:k0 + len(u)], self.v[k0:k0 + len(u)], self.k[k0:k0 + len(u)] = u, v, known
+            return
+        for i in range(len(u)):
+            self.writer.add(u[i], v[i], known[i])
+
+    def frames(self, ny: int, nx: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.u.reshape(-1, ny, nx), self.v.reshape(-1, ny, nx), self.k.reshape(-1, ny, nx)
+
+
+def _stamp_range(stamps: np.ndarray, out_t: np.ndarray, cfg: ExtractConfig) -> tuple[int, int]:
+    """The stamps that can influence the frames ``out_t`` through the memory (those before
+    ``out_t[0] - memory_s`` leave every cell unknown by then)."""
+    lo = int(np.searchsorted(stamps, out_t[0] - cfg.memory_s - 1e-9, side="left"))
+    hi = int(np.searchsorted(stamps, out_t[-1] + 1e-9, side="right"))
+    return lo, hi
 
 
 def _compute_field(
@@ -163,56 +233,65 @@ def _compute_field(
     times: np.ndarray | None,
     progress: Progress | None,
     writer: FlowWriter | None,
+    mapper: MapOrdered | None,
 ) -> FlowField:
-    model = MODELS[cfg.model]
-    t_all, pos_all, vel_all = _rows(tracks, cfg)
-    stamps, first = np.unique(t_all, return_index=True)
-    bounds = np.r_[first, len(t_all)]
-    out_t = output_times(stamps, cfg, times)
+    rows = _Stamps.of(*_rows(tracks, cfg))
+    out_t = output_times(rows.stamps, cfg, times)
     T, n = len(out_t), grid.nx * grid.ny
     if writer is None:
         _check_held_size(T, n, cfg)
-    held = 0 if writer is not None else T  # frames held in memory (none when streaming to a store)
-    U = np.zeros((held, grid.ny, grid.nx), dtype=np.float32)
-    V = np.zeros((held, grid.ny, grid.nx), dtype=np.float32)
-    K = np.zeros((held, grid.ny, grid.nx), dtype=bool)
-    frame_u = np.zeros(n, dtype=np.float32)  # the frame being emitted, when streaming
-    frame_v = np.zeros(n, dtype=np.float32)
-    frame_k = np.zeros(n, dtype=bool)
-    view = _View(visibility, grid)
+    out = _Out(T, n, writer)
+    if T == 0:
+        return _finish(writer, grid, out_t, out.frames(grid.ny, grid.nx), cfg.model, {})
+    lo, hi = _stamp_range(rows.stamps, out_t, cfg)
+    windows = plan_windows(rows.stamps, out_t, cfg, n) if mapper is not None else []
+    if len(windows) > 1 and mapper is not None:
+        capped = _split(rows, grid, cfg, visibility, out_t, windows, out, progress, mapper)
+    else:
+        capped = _run_stamps(rows, grid, cfg, _View(visibility, grid), out_t, (lo, hi, lo), out, progress)
+    meta: dict[str, Any] = {"model": cfg.model, "extract": _section(cfg), "frames_processed": hi - lo}
+    if capped:
+        meta["capped"] = _capped_summary(capped)
+    return _finish(writer, grid, out_t, out.frames(grid.ny, grid.nx), cfg.model, meta)
+
+
+def _run_stamps(rows: _Stamps, grid: Grid, cfg: ExtractConfig, view: _View, out_t: np.ndarray,
+                span: tuple[int, int, int], out: _Out, progress: Progress | None) -> list[tuple[float, int, float]]:
+    """Process stamps ``lo:hi`` of ``rows`` (``span = (lo, hi, own)``) in time order, emitting every
+    frame of ``out_t`` into ``out`` once the stamps up to it are in; the frames where the model
+    diverged among stamps ``own:hi`` (a window's warm-up is another window's)."""
+    lo, hi, own = span
+    model = MODELS[cfg.model]
+    stamps, bounds = rows.stamps, rows.bounds
+    T, n = len(out_t), grid.nx * grid.ny
     last_u = np.zeros(n, dtype=np.float32)  # the stored precision
     last_v = np.zeros(n, dtype=np.float32)
     last_t = np.full(n, -np.inf)
-    if T == 0:
-        return _finish(writer, grid, out_t, (U, V, K), cfg.model, {})
-    # only stamps that can influence a stored frame through the memory
-    lo = int(np.searchsorted(stamps, out_t[0] - cfg.memory_s - 1e-9, side="left"))
-    hi = int(np.searchsorted(stamps, out_t[-1] + 1e-9, side="right"))
     k_out = 0
-    total = hi - lo
     hold = cfg.empty_cells == "hold"
     capped: list[tuple[float, int, float]] = []  # (stamp, cells capped, peak speed) of the frames the model diverged
 
     def emit_until(t_limit: float) -> None:
         nonlocal k_out
         while k_out < T and out_t[k_out] < t_limit:
-            tau = out_t[k_out]
-            fu, fv, known = (frame_u, frame_v, frame_k) if writer is not None else (
-                U[k_out].reshape(-1), V[k_out].reshape(-1), K[k_out].reshape(-1))
-            np.greater_equal(last_t, tau - cfg.memory_s - 1e-9, out=known)
+            fu, fv, known = out.buffers(k_out)
+            np.greater_equal(last_t, out_t[k_out] - cfg.memory_s - 1e-9, out=known)
             np.multiply(last_u, known, out=fu)
             np.multiply(last_v, known, out=fv)
-            if writer is not None:
-                writer.add(fu, fv, known)
+            # -0.0 -> +0.0: an unknown cell is 0 whatever the sign of its last value, which a window
+            # of a split extract never saw
+            np.add(fu, np.float32(0.0), out=fu)
+            np.add(fv, np.float32(0.0), out=fv)
+            out.done(k_out)
             k_out += 1
 
-    for j, s in enumerate(range(lo, hi)):
+    for s in range(lo, hi):
         ts = stamps[s]
         emit_until(ts - 1e-9)
         a, b = bounds[s], bounds[s + 1]
-        nb = neighbours(grid, pos_all[a:b], vel_all[a:b], cfg.radius_m)
+        nb = neighbours(grid, rows.pos[a:b], rows.vel[a:b], cfg.radius_m)
         res = model(nb, cfg)
-        if res.capped:
+        if res.capped and s >= own:
             capped.append((float(ts), res.capped, res.peak_mps))
         in_view = view.mask(ts)
         if res.everywhere or not hold:  # every visible cell is fresh, 0 unless touched
@@ -224,13 +303,128 @@ def _compute_field(
         last_u[res.cells] = res.vel[:, 0]
         last_v[res.cells] = res.vel[:, 1]
         last_t[res.cells] = ts
-        if progress is not None:
-            progress(j + 1, total)
+        if progress is not None and s >= own:
+            progress(s - own + 1, hi - own)
     emit_until(np.inf)
-    meta: dict[str, Any] = {"model": cfg.model, "extract": _section(cfg), "frames_processed": total}
-    if capped:
-        meta["capped"] = _capped_summary(capped)
-    return _finish(writer, grid, out_t, (U, V, K), cfg.model, meta)
+    return capped
+
+
+# -- by time windows ------------------------------------------------------------------------------------
+
+#: raw MB (u, v, known) of the frames one window returns: a few windows in flight stay within a few hundred MB
+WINDOW_MB = 96.0
+#: a window spans at least this many ``memory_s`` (its warm-up, computed twice, is at most ~1/8 of its work)
+MIN_WINDOW_MEMORIES = 8.0
+#: a recording is split only into at least this many windows (else the serial loop, without a cluster's overhead)
+MIN_WINDOWS = 2
+
+
+@dataclass(frozen=True)
+class Window:
+    """Frames ``k0:k1`` of the output, computed from stamps ``lo:hi`` (``lo:own`` is the warm-up)."""
+
+    k0: int
+    k1: int
+    lo: int
+    own: int
+    hi: int
+
+
+@dataclass(frozen=True)
+class WindowTask:
+    """What a worker needs for one window: its rows (stamps ``lo:hi``, rebased), frame times, the
+    visibility frames over its stamps, grid and settings (picklable, no file read)."""
+
+    window: Window
+    rows: _Stamps
+    out_t: np.ndarray
+    grid: Grid
+    cfg: ExtractConfig
+    visibility: VisibilityMap | None
+
+
+@dataclass(frozen=True)
+class WindowResult:
+    """A window's frames ``(k1 - k0, ny * nx)`` and where the model diverged in its own stamps."""
+
+    u: np.ndarray
+    v: np.ndarray
+    known: np.ndarray
+    capped: list[tuple[float, int, float]]
+
+
+def splittable(cfg: ExtractConfig) -> bool:
+    """Whether windows can give the serial frames: the state a frame depends on reaches back
+    ``memory_s`` (``empty_cells`` hold or zero alike: a cell not refreshed within it is unknown,
+    0), so an infinite memory depends on the whole past and stays serial. ``fill_gaps_s`` and
+    the velocities are computed once, over the whole table, before the split."""
+    return bool(np.isfinite(cfg.memory_s))
+
+
+def plan_windows(stamps: np.ndarray, out_t: np.ndarray, cfg: ExtractConfig, ncells: int,
+                 window_mb: float | None = None) -> list[Window]:
+    """The windows of a split extract, in order: each of whole frames, at most ``window_mb`` of
+    raw frames (default ``WINDOW_MB``; but spanning at least ``MIN_WINDOW_MEMORIES`` x ``memory_s``), its
+    warm-up reaching ``memory_s`` before its first frame. Empty when the settings or the length
+    do not allow a split worth its overhead."""
+    T = len(out_t)
+    if T == 0 or not splittable(cfg):
+        return []
+    mb = WINDOW_MB if window_mb is None else window_mb
+    per = max(1, int(mb * 1e6 // max(9 * ncells, 1)))
+    span = float(out_t[-1] - out_t[0])
+    if span > 0 and T > 1:  # frames per memory_s, on average
+        per = max(per, int(np.ceil(MIN_WINDOW_MEMORIES * cfg.memory_s * (T - 1) / span)))
+    if T < MIN_WINDOWS * per:
+        return []
+    k0s = np.arange(0, T, per)
+    k1s = np.r_[k0s[1:], T]
+    los = np.searchsorted(stamps, out_t[k0s] - cfg.memory_s - 1e-9, side="left")
+    # a window's stamps end where the serial loop emits its last frame: the first stamp ts with
+    # out_t[k1 - 1] < ts - 1e-9 (the loop's own test); the last window ends where the serial range does
+    his = np.searchsorted(stamps - 1e-9, out_t[k1s - 1], side="right")
+    his[-1] = _stamp_range(stamps, out_t, cfg)[1]
+    owns = np.r_[los[0], his[:-1]]
+    return [Window(int(a), int(b), int(lo), int(min(own, hi)), int(hi))
+            for a, b, lo, own, hi in zip(k0s, k1s, los, owns, his, strict=True)]
+
+
+def window_tasks(rows: _Stamps, grid: Grid, cfg: ExtractConfig, visibility: VisibilityMap | None,
+                 out_t: np.ndarray, windows: list[Window]) -> Iterator[WindowTask]:
+    """One task per window (made as the mapper asks for them)."""
+    for w in windows:
+        vis = visibility
+        if vis is not None and len(vis.stamps) and w.hi > w.lo:
+            first, last = rows.stamps[w.lo], rows.stamps[w.hi - 1]
+            a = max(int(np.searchsorted(vis.stamps, first + 1e-9, side="right")) - 1, 0)
+            b = max(int(np.searchsorted(vis.stamps, last + 1e-9, side="right")), a + 1)
+            vis = replace(vis, stamps=vis.stamps[a:b], observed=vis.observed[a:b])
+        yield WindowTask(w, rows.cut(w.lo, w.hi), out_t[w.k0:w.k1], grid, cfg, vis)
+
+
+def extract_window(task: WindowTask) -> WindowResult:
+    """The frames of one window (on a worker): the serial loop over the window's stamps."""
+    w, grid = task.window, task.grid
+    out = _Out(w.k1 - w.k0, grid.nx * grid.ny, None)
+    nst = w.hi - w.lo
+    capped = _run_stamps(task.rows, grid, task.cfg, _View(task.visibility, grid), task.out_t,
+                         (0, nst, w.own - w.lo), out, None)
+    return WindowResult(out.u, out.v, out.k, capped)
+
+
+def _split(rows: _Stamps, grid: Grid, cfg: ExtractConfig, visibility: VisibilityMap | None, out_t: np.ndarray,
+           windows: list[Window], out: _Out, progress: Progress | None,
+           mapper: MapOrdered) -> list[tuple[float, int, float]]:
+    """Frames by windows through ``mapper``, written into ``out`` in order as they come back."""
+    capped: list[tuple[float, int, float]] = []
+    total = windows[-1].hi - windows[0].lo
+    tasks = window_tasks(rows, grid, cfg, visibility, out_t, windows)
+    for w, res in zip(windows, mapper(extract_window, tasks), strict=True):
+        out.put(w.k0, res.u, res.v, res.known)
+        capped += res.capped
+        if progress is not None:
+            progress(w.hi - windows[0].lo, total)
+    return capped
 
 
 def _check_held_size(T: int, n: int, cfg: ExtractConfig) -> None:
@@ -319,11 +513,11 @@ def _section(cfg: ExtractConfig) -> dict[str, Any]:
 
 
 def extract(session: Session, cfg: FippConfig, progress: Progress | None = None,
-            dest: str | Path | None = None) -> FlowField:
+            dest: str | Path | None = None, mapper: MapOrdered | None = None) -> FlowField:
     """Read a session's tracks (and visibility map) and compute its flow field: in memory
     (nothing written), or, with ``dest``, streamed into the chunked store ``dest`` (memory
     flat in the recording's length; ``extract.max_output_mb`` caps its size on disk) and
-    returned loaded lazily from it."""
+    returned loaded lazily from it. ``mapper`` computes it by time windows (``compute_field``)."""
     session.require()
     tracks = session.read_tracks()
     vis = session.read_visibility()
@@ -333,7 +527,7 @@ def extract(session: Session, cfg: FippConfig, progress: Progress | None = None,
         return {"config": cfg.to_dict()}
 
     writer = FlowWriter(dest, grid, cfg.extract.max_output_mb, provenance) if dest is not None else None
-    field = compute_field(tracks, grid, cfg.extract, vis, progress=progress, writer=writer)
+    field = compute_field(tracks, grid, cfg.extract, vis, progress=progress, writer=writer, mapper=mapper)
     if writer is None:
         field.meta.update(provenance())
     capped = field.meta.get("capped")

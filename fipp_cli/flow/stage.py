@@ -12,6 +12,9 @@ from .field import FlowField
 
 #: the key of the flow field in ``StageContext.shared``
 _SHARED = "field"
+#: the key of the run's mapper in ``StageContext.shared`` (``fipp_cli.pipeline.split.Mapper``: the cluster of
+#: ``fipp run RECORDING --workers N``), absent for a serial run
+MAPPER = "mapper"
 
 
 @dataclass(frozen=True)
@@ -50,7 +53,8 @@ def shared_field(ctx: StageContext) -> FlowField:
 def compute(ctx: StageContext) -> StageOutput:
     """Extract the field, write flow.npz (and flow_frame.png, flow_mean.png); result: the field."""
     request = ctx.params if isinstance(ctx.params, ExtractRequest) else ExtractRequest()
-    field = extract(ctx.session, ctx.cfg, ctx.progress, dest=ctx.session.file(layout.FLOW))  # streamed to disk
+    mapper = ctx.shared.get(MAPPER)  # windows on the cluster, the same flow.npz
+    field = extract(ctx.session, ctx.cfg, ctx.progress, dest=ctx.session.file(layout.FLOW), mapper=mapper)
     ctx.shared[_SHARED] = field
     outputs = [layout.FLOW]
     if request.figures:

@@ -9,7 +9,7 @@ the first stages alone, for scripts.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..config import FippConfig
 from ..session import Session
@@ -52,7 +52,7 @@ __all__ = [
 
 def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tuple[float, float] | None = None,
         goal: tuple[float, float] | None = None, t: float | None = None, fmt: str | None = None,
-        bars: StageBars | None = None, events: StageEvents | None = None) -> RunResult:
+        bars: StageBars | None = None, events: StageEvents | None = None, mapper: Any = None) -> RunResult:
     """The whole job on one recording (or session): ingest, extract, validate, plan, report.
 
     Every stage that is current is skipped. ``start``/``goal`` give the query (else the
@@ -60,11 +60,12 @@ def run(target: str | Path, out: str | Path | None, cfg: FippConfig, start: tupl
     validation check does not stop the job (the report shows it); nor does a validate or
     plan stage that cannot run on this input: its error is recorded in session.json, shown
     in the report and returned in ``RunResult.errors``, and the stage is retried next time.
+    ``mapper`` (``split.Mapper``) computes what splits by time windows (extract) on its cluster.
     """
     from ..plan.stage import PlanRequest
 
     return run_stages(target, cfg, until="report", out=out, fmt=fmt, keep_going=True, bars=bars, events=events,
-                      params={"plan": PlanRequest(start, goal, t)})
+                      params={"plan": PlanRequest(start, goal, t)}, mapper=mapper)
 
 
 def open_or_ingest(target: str | Path, out: str | Path | None, cfg: FippConfig, fmt: str | None = None,

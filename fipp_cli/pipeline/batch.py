@@ -167,7 +167,8 @@ def run_batch(recordings: tuple[str, ...], out: str | Path | None, cfg: FippConf
     ``workers > 1`` runs the recordings on a local Dask cluster of that many worker processes,
     ``scheduler`` (an address) on an existing Dask cluster; then ``on_progress(done, running,
     total, recording, error)`` is told as each recording finishes (stage bars and events stay
-    on the workers)."""
+    on the workers). A single recording runs here instead, its extract split by time windows
+    over the cluster (``split.Mapper``; the same session as a serial run)."""
     from . import run
 
     if workers < 1:
@@ -187,6 +188,8 @@ def run_batch(recordings: tuple[str, ...], out: str | Path | None, cfg: FippConf
                                else [Path(out) if out is not None else None])
     results: list[RunResult] = []
     failures: list[tuple[Path, FippError]] = []
+    if (workers > 1 or scheduler is not None) and not is_batch:  # one recording: its time windows on the cluster
+        return _run_split(paths[0], outs[0], cfg, start, goal, t, fmt, bars, events, on_recording, workers, scheduler)
     if workers > 1 or scheduler is not None:
         from .distributed import run_distributed
 
@@ -225,6 +228,30 @@ def run_batch(recordings: tuple[str, ...], out: str | Path | None, cfg: FippConf
             failures.append((rec, type(stage_error)(f"{stage}: {stage_error.message}", stage_error.path)))
     index = write_index(Path(out), results, whole) if is_batch and out is not None else None
     return BatchResult(tuple(paths), tuple(results), tuple(failures), index, is_batch)
+
+
+def _run_split(rec: Path, dest: Path | None, cfg: FippConfig, start: tuple[float, float] | None,
+               goal: tuple[float, float] | None, t: float | None, fmt: str | None,
+               bars: Callable[[int], StageBars] | None, events: Callable[[int, Path], StageEvents] | None,
+               on_recording: Callable[[int, int, Path, bool], None] | None, workers: int,
+               scheduler: str | None) -> BatchResult:
+    """One recording with a cluster: its stages here (bars and events as a serial run), the work
+    that splits by time windows (extract) on the cluster (``split.Mapper``); a task whose workers
+    died fails the recording with a ``WorkerError`` naming it, its stage having written nothing."""
+    from . import run
+    from .distributed import WorkerError, client_for
+    from .split import Mapper
+
+    with client_for(workers, scheduler) as client:  # an unreachable scheduler: one line, nothing announced
+        if on_recording is not None:
+            on_recording(0, 1, rec, False)
+        try:
+            res = run(rec, dest, cfg, start, goal, t, fmt, bars(0) if bars else None,
+                      events(0, rec) if events else None, mapper=Mapper(client))
+        except WorkerError as exc:
+            raise WorkerError(exc.message, exc.path or rec) from None
+    failures = tuple((rec, type(e)(f"{stage}: {e.message}", e.path)) for stage, e in res.errors)
+    return BatchResult((rec,), (res,), failures, None, False)
 
 
 def write_index(out: Path, results: list[RunResult],

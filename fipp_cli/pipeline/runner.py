@@ -185,7 +185,7 @@ def _no_bar(label: str) -> Iterator[Progress]:
 def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "report", out: str | Path | None = None,
                fmt: str | None = None, params: Mapping[str, Any] | None = None, force: Collection[str] = (),
                upstream: bool = True, keep_going: bool = False, bars: StageBars | None = None,
-               events: StageEvents | None = None) -> RunResult:
+               events: StageEvents | None = None, mapper: Any = None) -> RunResult:
     """Run ``until`` and (with ``upstream``) every stage it needs on a recording or session.
 
     ``target`` is a recording (ingested into ``out``, default ``./<name>.fipp``, unless that
@@ -193,7 +193,8 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
     current (:func:`record_is_current`) unless named in ``force``. ``params`` maps a stage to
     its request parameters (hashed into its inputs). With ``keep_going``, a FippError of a
     ``may_fail`` stage is recorded in session.json, reported as a ``failed`` event, returned
-    in ``RunResult.errors``, and the run goes on; otherwise it propagates.
+    in ``RunResult.errors``, and the run goes on; otherwise it propagates. ``mapper``
+    (``pipeline.split.Mapper``) is handed to the stages that split their work by time windows.
     """
     session, source = _resolve(target, out)
     for folder in {session.path, session.path.parent}:  # temporaries of runs killed before they could clean up
@@ -201,6 +202,10 @@ def run_stages(target: str | Path | Session, cfg: FippConfig, *, until: str = "r
             notices.warn(f"removed {stale.name}, left by a killed run", folder)
     run = _Run(session, source, cfg, fmt, dict(params or {}), force, upstream, keep_going, bars or _no_bar,
                events or (lambda event: None))
+    if mapper is not None:
+        from ..flow.stage import MAPPER
+
+        run.shared[MAPPER] = mapper
     todo = plan_until(until) if upstream else (*_stale_upstream(session, until), stage(until))
     for st in todo:
         run.one(st)

@@ -1,0 +1,130 @@
+"""One recording on several cores: ``Mapper``, a function over tasks, results in order.
+
+``fipp run RECORDING --workers N`` (one recording) runs its stages in this process and hands
+the work that splits by time windows (extract: ``flow.extract.plan_windows``) to a ``Mapper``
+on the Dask cluster ``--workers/--scheduler`` names: each window is one task, at most a few
+in flight, their results taken back in order (so ``flow.npz`` is written here, frame after
+frame, as a serial run writes it). A task whose worker died is retried by Dask on another
+worker; one that keeps killing its workers (``KilledWorker``) fails the recording with a
+``WorkerError`` naming the task, and the stage writes nothing (its writer is aborted).
+
+A stage takes the mapper as ``ctx.shared[flow.stage.MAPPER]`` (a ``map(fn, tasks)`` callable;
+None or absent: serial). The same object serves any stage whose work is a list of independent,
+picklable tasks (validate's tracks or forecast origins).
+"""
+
+from __future__ import annotations
+
+import uuid
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any, TypeVar
+
+from .distributed import WorkerError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: exception kinds Dask raises when a task's worker went away
+_LOST = ("KilledWorker", "CommClosedError", "FutureCancelledError", "CancelledError")
+
+
+class Mapper:
+    """Map a picklable module-level function over picklable tasks, results in task order.
+
+    ``client`` (a ``dask.distributed.Client``): each task one Dask task; else ``threads > 1``:
+    a thread pool in this process (for work that releases the GIL); else one after the other
+    here. ``in_flight`` bounds the tasks submitted and not yet taken back (default: workers
+    + 1), so memory stays a few results whatever the number of tasks; tasks are drawn from
+    the iterable only as they are submitted.
+    """
+
+    def __init__(self, client: Any = None, threads: int = 1, in_flight: int | None = None) -> None:
+        if threads < 1:
+            raise ValueError("threads must be >= 1")
+        self.client = client
+        self.threads = threads
+        self.in_flight = max(1, in_flight if in_flight is not None else self.workers + 1)
+
+    @property
+    def workers(self) -> int:
+        """Tasks that run at the same time: the cluster's worker threads, the threads, or 1."""
+        if self.client is None:
+            return self.threads
+        try:
+            info = self.client.scheduler_info().get("workers", {})
+            return max(1, sum(int(w.get("nthreads", 1)) for w in info.values()))
+        except Exception:
+            return 1
+
+    @property
+    def parallel(self) -> bool:
+        """Whether tasks may run side by side (a caller may then choose to split its work)."""
+        return self.client is not None or self.threads > 1
+
+    def map(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+        """``fn(task)`` for every task, yielded in order. A task's exception is raised as it is
+        (a ``FippError`` stays one); a task whose workers died raises ``WorkerError``. Tasks not
+        yet taken back are cancelled when the caller stops early."""
+        if self.client is not None:
+            return self._dask(fn, tasks)
+        if self.threads > 1:
+            return self._threads(fn, tasks)
+        return (fn(t) for t in tasks)
+
+    def __call__(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+        return self.map(fn, tasks)
+
+    def _dask(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+        run, label = uuid.uuid4().hex[:8], getattr(fn, "__name__", "task")
+        pending: deque[tuple[int, Any]] = deque()
+        it = iter(tasks)
+        i = 0
+        try:
+            while True:
+                while len(pending) < self.in_flight:
+                    task = next(it, _END)
+                    if task is _END:
+                        break
+                    key = f"fipp-{label}-{run}-{i}"
+                    pending.append((i, self.client.submit(fn, task, key=key, pure=False, retries=0)))
+                    i += 1
+                if not pending:
+                    return
+                n, fut = pending.popleft()
+                yield self._result(fut, n, label)
+        finally:
+            for _, fut in pending:
+                fut.cancel()
+
+    def _result(self, fut: Any, n: int, label: str) -> Any:
+        try:
+            return fut.result()
+        except Exception as exc:
+            kind = type(exc).__name__
+            if kind not in _LOST:
+                raise
+            raise WorkerError(f"{label}: task {n + 1} did not complete on the Dask cluster (its worker died: "
+                              f"{kind})") from None
+
+    def _threads(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+        pending: deque[Future[R]] = deque()
+        it = iter(tasks)
+        with ThreadPoolExecutor(self.threads) as pool:
+            try:
+                while True:
+                    while len(pending) < self.in_flight:
+                        task = next(it, _END)
+                        if task is _END:
+                            break
+                        pending.append(pool.submit(fn, task))
+                    if not pending:
+                        return
+                    yield pending.popleft().result()
+            finally:
+                for fut in pending:
+                    fut.cancel()
+
+
+_END: Any = object()
