@@ -172,6 +172,7 @@ validate:
   gap_s: 1.0                  # s: ... one whose departure follows a gap between rows longer than this, "gap"
   crowd_m: 1.0                # m: ... one with somebody this near when it was left, "crowd" (else "field")
   cliff_min_speed_mps: 0.05   # m/s: CLiFF comparison ignores cells where our mean flow is slower than this
+  workers: 1                  # processes for leave-one-out tracks and forecast origins (forked; 1: none); the same numbers
 
 plan:
   planner: astar              # astar | lao | shortest (flow-unaware A*) | rollout (trajectory-rollout baseline)

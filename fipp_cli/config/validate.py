@@ -33,6 +33,7 @@ class ValidateConfig:
     gap_s: float = 1.0
     crowd_m: float = 1.0
     cliff_min_speed_mps: float = 0.05
+    workers: int = 1
 
     def validate(self) -> None:
         """Raise ValueError on a setting out of range."""
@@ -62,5 +63,7 @@ class ValidateConfig:
             raise ValueError("worst_tracks must be >= 0")
         if not (self.departure_m > 0 and self.jump_speed_mps > 0 and self.gap_s > 0 and self.crowd_m >= 0):
             raise ValueError("departure_m, jump_speed_mps and gap_s must be > 0, crowd_m >= 0")
+        if not 1 <= self.workers <= 64:
+            raise ValueError("workers must be 1..64 (threads for leave-one-out tracks and forecast origins)")
         if self.cliff_min_speed_mps < 0:
             raise ValueError("cliff_min_speed_mps must be >= 0")

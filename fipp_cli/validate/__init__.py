@@ -13,11 +13,13 @@ from .protocols import (
     ErrorSummary,
     FieldBuilder,
     HorizonSummary,
+    PathRows,
     PathSet,
     ValidationResult,
     observed_until,
     run_validation,
 )
+from .ragged import RaggedTracks
 from .stage import VALIDATION_FILE, cliff_for, cliff_reference, extract_builder, validate_session, write_validation
 
 __all__ = [
@@ -28,7 +30,9 @@ __all__ = [
     "ErrorSummary",
     "FieldBuilder",
     "HorizonSummary",
+    "PathRows",
     "PathSet",
+    "RaggedTracks",
     "ValidationResult",
     "cliff_for",
     "cliff_reference",

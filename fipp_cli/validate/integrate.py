@@ -7,7 +7,7 @@ loop only over time steps).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Literal
 
 import numpy as np
@@ -110,17 +110,74 @@ def integrate_paths(
     between stamps longer than ``max_step_s`` are split into equal substeps.
     """
     starts = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
-    t_axis = np.asarray(t_axis, dtype=np.float64)
     start_idx = np.asarray(start_idx, dtype=np.int64)
-    end_idx = np.asarray(end_idx, dtype=np.int64)
     n, K = len(starts), len(t_axis)
     out = np.full((n, K, 2), np.nan)
     if n == 0 or K == 0:
         return out
+    out[np.arange(n), start_idx] = starts
+    for k, act, q in _march(velocity, starts, t_axis, start_idx, end_idx, method, max_step_s):
+        out[act, k] = q
+    return out
+
+
+def integrate_rows(
+    velocity: VelocityFn,
+    starts: np.ndarray,
+    t_axis: np.ndarray,
+    start_idx: np.ndarray,
+    end_idx: np.ndarray,
+    row_k: np.ndarray,
+    offsets: np.ndarray,
+    method: Literal["rk4", "rk2"] = "rk4",
+    max_step_s: float = 0.1,
+) -> np.ndarray:
+    """``integrate_paths`` kept only at each particle's own stamps: positions (R, 2).
+
+    Particle ``i`` is recorded at the stamps ``row_k[offsets[i]:offsets[i+1]]`` (ascending,
+    within ``[start_idx[i], end_idx[i]]``): memory in those rows, not particles x stamps. The
+    same steps as ``integrate_paths``, so the same numbers bit for bit.
+    """
+    starts = np.asarray(starts, dtype=np.float64).reshape(-1, 2)
+    start_idx = np.asarray(start_idx, dtype=np.int64)
+    row_k = np.asarray(row_k, dtype=np.int64)
+    offsets = np.asarray(offsets, dtype=np.int64)
+    n, R = len(starts), len(row_k)
+    out = np.full((R, 2), np.nan)
+    if n == 0 or R == 0 or len(t_axis) == 0:
+        return out
+    ptr = offsets[:-1].copy()  # the next row to fill of every particle
+    end = offsets[1:]
+
+    def record(idx: np.ndarray, k: np.ndarray | int, q: np.ndarray) -> None:
+        at = ptr[idx]
+        hit = (at < end[idx]) & (row_k[np.minimum(at, R - 1)] == k)
+        out[at[hit]] = q[hit]
+        ptr[idx[hit]] += 1
+
+    record(np.arange(n), start_idx, starts)
+    for k, act, q in _march(velocity, starts, t_axis, start_idx, end_idx, method, max_step_s):
+        record(act, k, q)
+    return out
+
+
+def _march(
+    velocity: VelocityFn,
+    starts: np.ndarray,
+    t_axis: np.ndarray,
+    start_idx: np.ndarray,
+    end_idx: np.ndarray,
+    method: str,
+    max_step_s: float,
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """The stepping of ``integrate_paths``: after each axis interval ``k - 1 -> k``, yields
+    ``(k, active particles, their positions at t_axis[k])``."""
+    t_axis = np.asarray(t_axis, dtype=np.float64)
+    start_idx = np.asarray(start_idx, dtype=np.int64)
+    end_idx = np.asarray(end_idx, dtype=np.int64)
     if method not in ("rk4", "rk2"):
         raise ValueError(f"unknown integrator {method!r}")
     p = starts.copy()
-    out[np.arange(n), start_idx] = starts
     k_first, k_last = int(start_idx.min()), int(end_idx.max())
     spans = np.diff(np.asarray(t_axis, dtype=np.float64)[k_first:k_last + 1])
     with np.errstate(over="ignore", invalid="ignore"):
@@ -153,5 +210,4 @@ def integrate_paths(
                 k2 = velocity(q + 0.5 * h * k1, t + 0.5 * h, act)
                 q = q + h * k2
         p[act] = q
-        out[act, k + 1] = q
-    return out
+        yield k + 1, act, q

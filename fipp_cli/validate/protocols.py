@@ -24,9 +24,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Collection, Mapping
+import multiprocessing
+from collections.abc import Callable, Collection, Iterator, Mapping
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -36,9 +38,10 @@ from ..config.extract import ExtractConfig
 from ..config.validate import ValidateConfig
 from ..errors import BadInputError, FippError, UsageError
 from ..flow.between import ViewMask
-from ..flow.field import FlowField
+from ..flow.field import FlowField, bilinear_rows, frame_of
 from ..tracks import Tracks, finite_difference_velocities
-from .integrate import VelocityFn, field_velocity, integrate_paths, known_sampler
+from .integrate import VelocityFn, field_velocity, integrate_paths, integrate_rows, known_sampler
+from .ragged import RaggedTracks, RowIndex
 
 PROTOCOLS: tuple[str, ...] = ("reconstruction", "loo", "forecast")
 PREDICTORS: tuple[str, ...] = ("flow", "cvm", "blend", "static", "dynamics")
@@ -118,14 +121,61 @@ class HorizonSummary:
         return d
 
 
+class PathRows:
+    """Paths stored per track (rows ``offsets[j]:offsets[j+1]`` at stamps ``k``) read as the
+    (n, K, 2) NaN-padded array they used to be: ``[j]`` is track ``j`` over every stamp,
+    ``[:, k]`` every track at stamp ``k``; nothing of size n x K is ever held."""
+
+    def __init__(self, pos: np.ndarray, offsets: np.ndarray, k: np.ndarray, n_stamps: int) -> None:
+        self.pos, self.offsets, self.k, self.n_stamps = pos, offsets, k, n_stamps
+        self._by_stamp: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (len(self.offsets) - 1, self.n_stamps, 2)
+
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    def row(self, j: int) -> np.ndarray:
+        """(K, 2) track ``j`` at every stamp (NaN where it has no row)."""
+        out = np.full((self.n_stamps, 2), np.nan)
+        a, b = int(self.offsets[j]), int(self.offsets[j + 1])
+        out[self.k[a:b]] = self.pos[a:b]
+        return out
+
+    def column(self, k: int) -> np.ndarray:
+        """(n, 2) every track at stamp ``k`` (NaN where a track has no row there)."""
+        if self._by_stamp is None:
+            order = np.argsort(self.k, kind="stable")
+            track = np.repeat(np.arange(len(self)), np.diff(self.offsets))[order]
+            self._by_stamp = (order, track, np.searchsorted(self.k[order], np.arange(self.n_stamps + 1)))
+        order, track, bounds = self._by_stamp
+        out = np.full((len(self), 2), np.nan)
+        sl = slice(int(bounds[k]), int(bounds[k + 1]))
+        out[track[sl]] = self.pos[order[sl]]
+        return out
+
+    def __getitem__(self, key: Any) -> np.ndarray:
+        if isinstance(key, tuple) and len(key) == 2 and key[0] == slice(None) and isinstance(key[1], (int, np.integer)):
+            return self.column(int(key[1]))
+        if isinstance(key, (int, np.integer)):
+            return self.row(int(key))
+        raise TypeError(f"PathRows reads [j] or [:, k], not {key!r}")
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return (self.row(j) for j in range(len(self)))
+
+
 @dataclass(frozen=True)
 class PathSet:
-    """Tracked and reconstructed paths of some tracks, for figures: (n, K, 2) NaN-padded."""
+    """Tracked and reconstructed paths of some tracks, for figures: read as (n, K, 2)
+    NaN-padded (``PathRows``), stored per track (the reconstruction at the tracked stamps)."""
 
     ids: np.ndarray
     times: np.ndarray
-    tracked: np.ndarray
-    predicted: np.ndarray
+    tracked: PathRows
+    predicted: PathRows
     error_m: np.ndarray  # (n,) mean error per track
 
 
@@ -221,18 +271,72 @@ class DenseTracks:
         return cls(times, ids, pos, first, last)
 
 
-def _stamp_period(dense: DenseTracks) -> float:
+T = TypeVar("T")
+R = TypeVar("R")
+#: the task the forked worker processes of ``_parallel`` run (set just before they fork)
+_TASK: Callable[[Any], Any] | None = None
+
+
+def _run_task(item: Any) -> Any:
+    assert _TASK is not None
+    return _TASK(item)
+
+
+def _parallel(fn: Callable[[T], R], items: list[T], workers: int) -> Iterator[R]:
+    """``fn`` over ``items`` in order on ``workers`` processes forked from this one (they share
+    its arrays copy-on-write and return small results); 1, or where this process may not fork
+    (a daemon, e.g. a Dask worker; no ``fork`` on this platform), one after the other here."""
+    global _TASK
+    if workers <= 1 or len(items) <= 1 or not _may_fork():
+        yield from map(fn, items)
+        return
+    _TASK = fn
+    try:
+        with ProcessPoolExecutor(max_workers=min(workers, len(items)),
+                                 mp_context=multiprocessing.get_context("fork")) as pool:
+            yield from pool.map(_run_task, items, chunksize=1)
+    finally:
+        _TASK = None
+
+
+def _may_fork() -> bool:
+    return "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
+
+
+def _stamp_period(tracks: RaggedTracks) -> float:
     """Median spacing between consecutive rows of the same track (s)."""
-    tr = dense.tracked
-    kk = np.where(tr, np.arange(len(dense.times))[None, :], -1)
-    diffs = []
-    for row in kk:  # per track, cheap (n rows of K ints)
-        r = row[row >= 0]
-        if r.size > 1:
-            diffs.append(np.diff(dense.times[r]))
-    if not diffs:
-        return float(np.median(np.diff(dense.times))) if len(dense.times) > 1 else 1.0
-    return float(np.median(np.concatenate(diffs)))
+    return tracks.stamp_period()
+
+
+def _row_errors(
+    pred: np.ndarray, truth: np.ndarray, offsets: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``_errors`` on rows stored per track (``offsets``): mean, final and max distance over
+    each track's rows after its first, and their counts."""
+    n = len(offsets) - 1
+    d = np.linalg.norm(pred - truth, axis=-1)
+    sizes = np.diff(offsets)
+    track = np.repeat(np.arange(n), sizes)
+    ok = np.isfinite(d)
+    ok[offsets[:-1][sizes > 0]] = False  # the start: error 0 by construction, not counted
+    cnt = np.bincount(track[ok], minlength=n).astype(np.int64)
+    total = np.bincount(track[ok], weights=d[ok], minlength=n)
+    mx = np.full(n, -np.inf)
+    np.maximum.at(mx, track[ok], d[ok])
+    lastrow = np.full(n, -1, dtype=np.int64)
+    np.maximum.at(lastrow, track[ok], np.flatnonzero(ok))
+    with np.errstate(invalid="ignore"):
+        mean = np.where(cnt > 0, total / np.maximum(cnt, 1), np.nan)
+    fde = d[np.maximum(lastrow, 0)] if len(d) else np.zeros(n)
+    return mean, np.where(lastrow >= 0, fde, np.nan), np.where(cnt > 0, mx, np.nan), cnt
+
+
+def _sub_rows(tracks: RaggedTracks, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices of tracks ``sel`` (in that order) and their offsets from 0."""
+    sizes = tracks.counts[sel]
+    offsets = np.r_[0, np.cumsum(sizes)].astype(np.int64)
+    rows = np.arange(int(offsets[-1])) - np.repeat(offsets[:-1], sizes) + np.repeat(tracks.offsets[sel], sizes)
+    return rows, offsets
 
 
 def _errors(
@@ -273,10 +377,10 @@ def _rows(protocol: str, **cols: np.ndarray) -> pd.DataFrame:
     return pd.DataFrame(data)
 
 
-def _track_rows(protocol: str, dense: DenseTracks, sel: np.ndarray, ade: np.ndarray, fde: np.ndarray,
+def _track_rows(protocol: str, tracks: RaggedTracks, sel: np.ndarray, ade: np.ndarray, fde: np.ndarray,
                 mx: np.ndarray, cnt: np.ndarray) -> pd.DataFrame:
     """One row per track of ``sel`` (reconstruction, leave-one-out): the whole track is the horizon."""
-    return _rows(protocol, id=dense.ids[sel], t0_s=dense.times[dense.first[sel]], horizon_s=dense.duration[sel],
+    return _rows(protocol, id=tracks.ids[sel], t0_s=tracks.times[tracks.first[sel]], horizon_s=tracks.duration[sel],
                  n_points=cnt, flow_ade_m=ade, flow_fde_m=fde, flow_max_m=mx)
 
 
@@ -318,28 +422,35 @@ def between_for(field: FlowField, extract: ExtractConfig | None, view: ViewMask 
 
 
 def reconstruct(
-    field: FlowField, dense: DenseTracks, sel: np.ndarray, cfg: ValidateConfig,
+    field: FlowField, dense: RaggedTracks, sel: np.ndarray, cfg: ValidateConfig,
     tracks: Tracks | None = None, between: Between | None = None,
 ) -> tuple[pd.DataFrame, ErrorSummary, PathSet]:
     """The paper's protocol on tracks ``sel`` (indices into ``dense``), all integrated at once
-    (``tracks``, the rows the field was built from, and ``between``: for ``time_sampling: tracks``)."""
-    pred = integrate_paths(
+    (``tracks``, the rows the field was built from, and ``between``: for ``time_sampling: tracks``),
+    kept at the tracked stamps only."""
+    rows, offsets = _sub_rows(dense, sel)
+    pred = integrate_rows(
         (between or Between()).velocity(field, tracks, cfg),
-        dense.pos[sel, dense.first[sel]],
+        dense.pos[dense.offsets[sel]],
         dense.times,
         dense.first[sel],
         dense.last[sel],
+        dense.k[rows],
+        offsets,
         cfg.integrator,
         cfg.max_step_s,
     )
-    ade, fde, mx, cnt = _errors(pred, dense.pos[sel], dense.first[sel])
-    rows = _track_rows("reconstruction", dense, sel, ade, fde, mx, cnt)
-    paths = PathSet(dense.ids[sel], dense.times, dense.pos[sel], pred, ade)
-    return rows, ErrorSummary.of(ade, fde), paths
+    truth = dense.pos[rows]
+    ade, fde, mx, cnt = _row_errors(pred, truth, offsets)
+    out = _track_rows("reconstruction", dense, sel, ade, fde, mx, cnt)
+    K = len(dense.times)
+    paths = PathSet(dense.ids[sel], dense.times, PathRows(truth, offsets, dense.k[rows], K),
+                    PathRows(pred, offsets, dense.k[rows], K), ade)
+    return out, ErrorSummary.of(ade, fde), paths
 
 
 def worst_tracks(
-    paths: PathSet, dense: DenseTracks, sel: np.ndarray, cfg: ValidateConfig
+    paths: PathSet, dense: RaggedTracks, sel: np.ndarray, cfg: ValidateConfig
 ) -> tuple[dict[str, Any], ...]:
     """The ``worst_tracks`` reconstructions with the largest mean error, worst first, and
     where they went wrong: ``left_at_s`` / ``left_x_m, left_y_m`` is the first tracked stamp
@@ -355,54 +466,124 @@ def worst_tracks(
         return ()
     err = np.where(np.isfinite(paths.error_m), paths.error_m, -np.inf)
     order = np.argsort(-err, kind="stable")[:n]
-    out: list[dict[str, Any]] = []
+    return tuple(_worst_one(paths, dense, int(j), int(sel[j]), cfg) for j in order)
+
+
+def _worst_one(paths: PathSet, dense: RaggedTracks, j: int, i: int, cfg: ValidateConfig) -> dict[str, Any]:
+    """One ``worst_tracks`` entry: reconstruction ``j`` of track ``i``."""
     times = dense.times
-    for j in order:
-        i = int(sel[j])
-        k = np.flatnonzero(np.isfinite(dense.pos[i, :, 0]))
-        d = np.linalg.norm(paths.predicted[j, k] - dense.pos[i, k], axis=1)
-        far = ~(d <= cfg.departure_m)  # NaN counts as far
-        stays = np.flatnonzero(far & np.flip(np.logical_and.accumulate(np.flip(far))))
-        left = int(k[stays[0]]) if stays.size else None
-        dt = np.diff(times[k])
-        steps = np.linalg.norm(np.diff(dense.pos[i, k], axis=0), axis=1) / np.where(dt > 0, dt, np.inf)
-        upto = len(k) - 1 if left is None else max(int(stays[0]), 1)
-        before = int(k[max(int(stays[0]) - 1, 0)]) if stays.size else int(k[-1])
-        others = np.linalg.norm(dense.pos[:, before] - dense.pos[i, before], axis=1)
-        others[i] = np.nan
-        nearest = float(np.nanmin(others)) if np.isfinite(others).any() else None
-        gap_end = times[k[1:]][dt > cfg.gap_s]
-        gap_len = dt[dt > cfg.gap_s]
-        if left is None:
-            cause = "none"
-        elif steps[:upto].size and float(steps[:upto].max()) > cfg.jump_speed_mps:
-            cause = "jump"
-        elif np.any((gap_end <= times[left] + _EPS) & (times[left] - gap_end <= gap_len + _EPS)):
-            cause = "gap"
-        elif nearest is not None and nearest <= cfg.crowd_m:
-            cause = "crowd"
-        else:
-            cause = "field"
-        out.append({
-            "id": int(dense.ids[i]),
-            "error_m": float(paths.error_m[j]),
-            "final_error_m": float(d[-1]) if np.isfinite(d[-1]) else None,
-            "start_s": float(times[k[0]]),
-            "end_s": float(times[k[-1]]),
-            "left_at_s": None if left is None else float(times[left]),
-            "left_x_m": None if left is None else float(dense.pos[i, left, 0]),
-            "left_y_m": None if left is None else float(dense.pos[i, left, 1]),
-            "largest_gap_s": float(dt.max()) if dt.size else 0.0,
-            "fastest_step_mps": float(steps.max()) if steps.size else 0.0,
-            "nearest_other_m": nearest,
-            "cause": cause,
-        })
-    return tuple(out)
+    a, b = int(dense.offsets[i]), int(dense.offsets[i + 1])
+    k = dense.k[a:b]
+    own = dense.pos[a:b]
+    pa, pb = int(paths.predicted.offsets[j]), int(paths.predicted.offsets[j + 1])
+    d = np.linalg.norm(paths.predicted.pos[pa:pb] - own, axis=1)
+    far = ~(d <= cfg.departure_m)  # NaN counts as far
+    stays = np.flatnonzero(far & np.flip(np.logical_and.accumulate(np.flip(far))))
+    left = int(k[stays[0]]) if stays.size else None
+    dt = np.diff(times[k])
+    steps = np.linalg.norm(np.diff(own, axis=0), axis=1) / np.where(dt > 0, dt, np.inf)
+    upto = len(k) - 1 if left is None else max(int(stays[0]), 1)
+    row_before = max(int(stays[0]) - 1, 0) if stays.size else len(k) - 1
+    at = dense.rows_at_stamp(int(k[row_before]))
+    others = np.linalg.norm(dense.pos[at] - own[row_before], axis=1)
+    others = others[dense.row_track[at] != i]
+    nearest = float(np.nanmin(others)) if np.isfinite(others).any() else None
+    gap_end = times[k[1:]][dt > cfg.gap_s]
+    gap_len = dt[dt > cfg.gap_s]
+    if left is None:
+        cause = "none"
+    elif steps[:upto].size and float(steps[:upto].max()) > cfg.jump_speed_mps:
+        cause = "jump"
+    elif np.any((gap_end <= times[left] + _EPS) & (times[left] - gap_end <= gap_len + _EPS)):
+        cause = "gap"
+    elif nearest is not None and nearest <= cfg.crowd_m:
+        cause = "crowd"
+    else:
+        cause = "field"
+    left_row = None if left is None else int(stays[0])
+    return {
+        "id": int(dense.ids[i]),
+        "error_m": float(paths.error_m[j]),
+        "final_error_m": float(d[-1]) if np.isfinite(d[-1]) else None,
+        "start_s": float(times[k[0]]),
+        "end_s": float(times[k[-1]]),
+        "left_at_s": None if left is None else float(times[left]),
+        "left_x_m": None if left_row is None else float(own[left_row, 0]),
+        "left_y_m": None if left_row is None else float(own[left_row, 1]),
+        "largest_gap_s": float(dt.max()) if dt.size else 0.0,
+        "fastest_step_mps": float(steps.max()) if steps.size else 0.0,
+        "nearest_other_m": nearest,
+        "cause": cause,
+    }
+
+
+#: MB of field frames a leave-one-out field may hold at once: a long track's lifespan is built
+#: and integrated in consecutive windows of frames of at most this size (the same numbers)
+LOO_CHUNK_MB = 160.0
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """Cuts the track table to what a field over a time window depends on (``RowIndex``):
+    the rows within ``memory_s`` (plus ``forecast_history_s``) before the window and a
+    ``fill_gaps_s`` pad either side, with ``MARGIN_ROWS`` more of every track in it.
+    Without the extract settings (a builder of unknown reach) every row is kept."""
+
+    tracks: Tracks
+    index: RowIndex | None
+    extract: ExtractConfig | None
+
+    @classmethod
+    def of(cls, tracks: Tracks, extract: ExtractConfig | None) -> _Rows:
+        return cls(tracks, RowIndex.of(tracks.table) if extract is not None else None, extract)
+
+    def window(self, t_lo: float, t_hi: float, drop_id: Any = None, history_s: float = 0.0) -> Tracks:
+        """The rows a field with frames in ``[t_lo, t_hi]`` is built from (``drop_id``'s left out)."""
+        if self.index is None or self.extract is None:
+            table = self.tracks.table
+            if drop_id is not None:
+                table = table[table["id"].to_numpy() != drop_id].reset_index(drop=True)
+            return Tracks(table, self.tracks.frame_id, self.tracks.velocity_source)
+        pad = max(self.extract.fill_gaps_s, 1.0) + 1.0
+        rows = self.index.window_rows(t_lo - history_s - self.extract.memory_s - pad, t_hi + pad, drop_id)
+        return self.index.tracks(rows, self.tracks)
+
+
+def _loo_chunks(a: int, b: int, frames: int) -> list[tuple[int, int]]:
+    """Stamp ranges ``[c0, c1]`` covering ``[a, b]``, consecutive ones sharing their end stamp."""
+    step = max(frames - 1, 1)
+    starts = list(range(a, b, step)) or [a]
+    return [(c, min(c + step, b)) for c in starts]
+
+
+def _loo_one(
+    rows: _Rows, dense: RaggedTracks, i: int, builder: FieldBuilder, cfg: ValidateConfig,
+    between: Between, frames: int,
+) -> tuple[float, float, float, int]:
+    """Leave-one-out of track ``i``: its lifespan in chunks of ``frames`` frames, each field
+    built without it from the rows that reach it; (ade, fde, max, count)."""
+    a, b = int(dense.first[i]), int(dense.last[i])
+    r0, r1 = int(dense.offsets[i]), int(dense.offsets[i + 1])
+    own_k = dense.k[r0:r1]
+    pred = np.full((r1 - r0, 2), np.nan)
+    q = dense.pos[r0 : r0 + 1]
+    pred[0] = q[0]
+    for c0, c1 in _loo_chunks(a, b, frames):
+        times = dense.times[c0 : c1 + 1]
+        others = rows.window(float(times[0]), float(times[-1]), dense.ids[i])
+        f = builder(others, times)
+        path = integrate_paths(between.velocity(f, others, cfg), q, times, np.array([0]), np.array([c1 - c0]),
+                               cfg.integrator, cfg.max_step_s)
+        inside = (own_k > c0) & (own_k <= c1)
+        pred[inside] = path[0, own_k[inside] - c0]
+        q = path[0, c1 - c0 : c1 - c0 + 1]
+    e = _row_errors(pred, dense.pos[r0:r1], np.array([0, r1 - r0]))
+    return float(e[0][0]), float(e[1][0]), float(e[2][0]), int(e[3][0])
 
 
 def leave_one_out(
     tracks: Tracks,
-    dense: DenseTracks,
+    dense: RaggedTracks,
     sel: np.ndarray,
     builder: FieldBuilder,
     cfg: ValidateConfig,
@@ -410,36 +591,28 @@ def leave_one_out(
     done0: int = 0,
     total: int = 0,
     between: Between | None = None,
+    cells: int = 0,
+    extract: ExtractConfig | None = None,
 ) -> tuple[pd.DataFrame, ErrorSummary]:
-    """Each track of ``sel`` through a field built without it, on its lifespan's frames only."""
-    table = tracks.table
-    id_col = table["id"].to_numpy()
+    """Each track of ``sel`` through a field built without it, on its lifespan's frames only
+    (in windows of at most ``LOO_CHUNK_MB`` of frames of ``cells`` cells; 0: the whole lifespan),
+    from the rows that field can depend on (``extract``: the settings it is built with)."""
+    frames = max(2, int(LOO_CHUNK_MB * 1e6 / (cells * 9))) if cells > 0 else len(dense.times) + 1
+    rows = _Rows.of(tracks, extract)
     ade = np.full(len(sel), np.nan)
     fde = np.full(len(sel), np.nan)
     mx = np.full(len(sel), np.nan)
     cnt = np.zeros(len(sel), dtype=np.int64)
-    for j, i in enumerate(sel):
-        a, b = int(dense.first[i]), int(dense.last[i])
-        others = Tracks(table[id_col != dense.ids[i]].reset_index(drop=True), tracks.frame_id, tracks.velocity_source)
-        times = dense.times[a : b + 1]
-        f = builder(others, times)
-        pred = integrate_paths(
-            (between or Between()).velocity(f, others, cfg),
-            dense.pos[i : i + 1, a],
-            times,
-            np.array([0]),
-            np.array([b - a]),
-            cfg.integrator,
-            cfg.max_step_s,
-        )
-        e = _errors(pred, dense.pos[i : i + 1, a : b + 1], np.array([0]))
-        ade[j], fde[j], mx[j], cnt[j] = e[0][0], e[1][0], e[2][0], e[3][0]
+    work = between or Between()
+    for j, result in enumerate(_parallel(
+            lambda i: _loo_one(rows, dense, int(i), builder, cfg, work, frames), list(sel), cfg.workers)):
+        ade[j], fde[j], mx[j], cnt[j] = result
         if progress is not None:
             progress(done0 + j + 1, total)
     return _track_rows("loo", dense, sel, ade, fde, mx, cnt), ErrorSummary.of(ade, fde)
 
 
-def forecast_origins(dense: DenseTracks, cfg: ValidateConfig) -> np.ndarray:
+def forecast_origins(dense: RaggedTracks | DenseTracks, cfg: ValidateConfig) -> np.ndarray:
     """Indices into ``dense.times`` of the forecast origins, one every ``forecast_stride_s``."""
     t = dense.times
     if len(t) < 2:
@@ -457,10 +630,13 @@ def observed_until(tracks: Tracks, t0: float) -> Tracks:
     """Rows with ``t <= t0``; velocities re-derived backward from those rows unless the
     tracker supplied them (``velocity_source == "message"``, causal by construction)."""
     df = tracks.table
-    sub = df[df["t"].to_numpy() <= t0 + _EPS].reset_index(drop=True)
+    keep = df["t"].to_numpy() <= t0 + _EPS
+    # one copy of each column (a recording's whole table near its end), not two
+    sub = pd.DataFrame({c: df[c].to_numpy()[keep] for c in df.columns}, copy=False)
     if tracks.velocity_source != "message" and len(sub):
         v = finite_difference_velocities(sub)
-        sub = sub.assign(vx=v[:, 0], vy=v[:, 1])
+        sub["vx"] = v[:, 0]
+        sub["vy"] = v[:, 1]
     return Tracks(sub, tracks.frame_id, tracks.velocity_source)
 
 
@@ -478,27 +654,6 @@ def forecast_field(
 
 
 @dataclass(frozen=True)
-class _SeenIndex:
-    """For every track and stamp index ``k``: its nearest tracked stamps around ``k``.
-
-    ``last_at_or_before[i, k]`` is the last tracked index <= k (-1 when none yet);
-    ``first_at_or_after[i, k]`` the first tracked index >= k (``K`` when none).
-    """
-
-    last_at_or_before: NDArray[np.int64]  # (n, K)
-    first_at_or_after: NDArray[np.int64]  # (n, K)
-
-    @classmethod
-    def of(cls, dense: DenseTracks) -> _SeenIndex:
-        n_stamps = len(dense.times)
-        stamp = np.arange(n_stamps)[None, :]
-        tracked = dense.tracked
-        last = np.maximum.accumulate(np.where(tracked, stamp, -1), axis=1)
-        first = np.minimum.accumulate(np.where(tracked, stamp, n_stamps)[:, ::-1], axis=1)[:, ::-1]
-        return cls(last, first)
-
-
-@dataclass(frozen=True)
 class _OriginCases:
     """The pedestrians forecast from one origin, on the stamps of its longest horizon.
 
@@ -512,6 +667,7 @@ class _OriginCases:
     velocity: NDArray[np.float64]  # (m, 2) their backward-difference velocity at t0
     window_times: NDArray[np.float64]  # (L,) dense.times from t0 to t0 + longest horizon
     last_offset: NDArray[np.int64]  # (m,) last stamp offset each pedestrian is forecast to
+    truth: NDArray[np.float64]  # (m, L, 2) their tracked positions on the window, NaN where untracked
 
     @property
     def lead(self) -> NDArray[np.float64]:
@@ -562,7 +718,7 @@ class _LeadCurve:
 
 def forecast(
     tracks: Tracks,
-    dense: DenseTracks,
+    dense: RaggedTracks,
     builder: FieldBuilder,
     cfg: ValidateConfig,
     origins: NDArray[np.int64],
@@ -570,24 +726,36 @@ def forecast(
     done0: int = 0,
     total: int = 0,
     forecaster: Forecaster | None = None,
+    extract: ExtractConfig | None = None,
 ) -> tuple[pd.DataFrame, dict[float, HorizonSummary], pd.DataFrame]:
-    """Flow, CVM and blended forecasts from each origin, all pedestrians of an origin at once."""
+    """Flow, CVM and blended forecasts from each origin, all pedestrians of an origin at once;
+    the origins on ``cfg.workers`` workers (each one's field from the rows that reach it:
+    ``extract``, the settings it is built with)."""
     period = _stamp_period(dense)
     horizons = sorted({float(h) for h in cfg.horizons_s})
     half_period = 0.5 * period + _EPS  # how far an FDE stamp may lie from t0 + horizon
-    seen = _SeenIndex.of(dense)
     curve = _LeadCurve.empty(period, horizons[-1])
+    rows_of = _Rows.of(tracks, extract)
     frames: list[pd.DataFrame] = []
-    for n_done, origin in enumerate(origins, start=1):
-        window_stamp = _velocity_window_stamp(dense, int(origin), cfg)
+
+    def one(origin: int) -> tuple[_OriginCases, dict[str, NDArray[np.float64]]] | None:
+        window_stamp = _velocity_window_stamp(dense, origin, cfg)
         if window_stamp < 0:
-            continue  # no stamp a velocity window back (and, as ever, no progress tick)
-        cases = _origin_cases(dense, seen, int(origin), window_stamp, horizons, half_period)
-        if cases is not None:
-            errors = _predictor_errors(tracks, dense, builder, cfg, cases, forecaster)
+            return None  # no stamp a velocity window back (and, as ever, no progress tick)
+        cases = _origin_cases(dense, origin, window_stamp, horizons, half_period)
+        if cases is None:
+            return None
+        return cases, _predictor_errors(tracks, rows_of, dense.times, builder, cfg, cases, forecaster)
+
+    for n_done, (origin, got) in enumerate(zip(origins, _parallel(one, [int(o) for o in origins], cfg.workers),
+                                               strict=True), start=1):
+        if _velocity_window_stamp(dense, int(origin), cfg) < 0:
+            continue
+        if got is not None:
+            cases, errors = got
             curve.add(cases.lead, errors)
             for horizon_s in horizons:
-                rows = _horizon_rows(dense, seen, cases, errors, horizon_s, half_period)
+                rows = _horizon_rows(dense, cases, errors, horizon_s, half_period)
                 if rows is not None:
                     frames.append(rows)
         if progress is not None:
@@ -596,15 +764,8 @@ def forecast(
     return rows, _horizon_summaries(rows, horizons), curve.frame()
 
 
-def _velocity_window_stamp(dense: DenseTracks, origin: int, cfg: ValidateConfig) -> int:
-    """Index of the last stamp at least ``velocity_window_s`` before the origin (-1 when none)."""
-    t0 = dense.times[origin]
-    return int(np.searchsorted(dense.times, t0 - cfg.velocity_window_s + _EPS, side="right")) - 1
-
-
 def _origin_cases(
-    dense: DenseTracks,
-    seen: _SeenIndex,
+    dense: RaggedTracks,
     origin: int,
     window_stamp: int,
     horizons: list[float],
@@ -614,27 +775,33 @@ def _origin_cases(
     until at least the shortest horizon; None when there is none."""
     times = dense.times
     t0 = times[origin]
-    previous = seen.last_at_or_before[:, window_stamp]
-    track_end_t = times[dense.last]
-    chosen = np.flatnonzero(
-        dense.tracked[:, origin] & (previous >= 0) & (track_end_t >= t0 + horizons[0] - half_period)
-    )
+    at = dense.rows_at_stamp(origin)
+    present = dense.row_track[at]
+    previous = dense.last_at_or_before(present, window_stamp)
+    ok = (previous >= 0) & (times[dense.last[present]] >= t0 + horizons[0] - half_period)
+    chosen, at, previous = present[ok], at[ok], previous[ok]
     if not chosen.size:
         return None
-    velocity = (dense.pos[chosen, origin] - dense.pos[chosen, previous[chosen]]) / (t0 - times[previous[chosen]])[
-        :, None
-    ]
+    before = dense.pos[dense.row_at(chosen, previous)]
+    velocity = (dense.pos[at] - before) / (t0 - times[previous])[:, None]
     window_end = int(np.searchsorted(times, t0 + horizons[-1] + half_period, side="right")) - 1
     last_offset = np.minimum(dense.last[chosen], window_end) - origin
     return _OriginCases(
         origin=origin,
         t0=t0,
         tracks=chosen,
-        start=dense.pos[chosen, origin],
+        start=dense.pos[at],
         velocity=velocity,
         window_times=times[origin : window_end + 1],
         last_offset=last_offset,
+        truth=dense.window(chosen, origin, window_end + 1 - origin),
     )
+
+
+def _velocity_window_stamp(dense: RaggedTracks, origin: int, cfg: ValidateConfig) -> int:
+    """Index of the last stamp at least ``velocity_window_s`` before the origin (-1 when none)."""
+    t0 = dense.times[origin]
+    return int(np.searchsorted(dense.times, t0 - cfg.velocity_window_s + _EPS, side="right")) - 1
 
 
 def _blended_velocity(
@@ -663,26 +830,58 @@ def _blended_velocity(
     return velocity
 
 
+def _one_frame_velocity(
+    field: FlowField,
+    own_velocity: NDArray[np.float64],
+    is_blend: NDArray[np.bool_],
+    t0: float,
+    blend_tau_s: float,
+) -> VelocityFn:
+    """``_blended_velocity`` of a one-frame field sampled ``plain``, in one bilinear pass over
+    (u, v, known) instead of three ``FlowField.sample`` calls: the same weights and order of
+    operations (``bilinear_rows``), so the same numbers (a forecast's field has one frame)."""
+    g = field.grid
+    flat = np.empty((g.nx * g.ny, 3), dtype=np.float32)
+    flat[:, 0] = frame_of(field.u, 0).ravel()
+    flat[:, 1] = frame_of(field.v, 0).ravel()
+    flat[:, 2] = frame_of(field.known, 0).ravel()
+    geom = (float(g.x0), float(g.y0), float(g.resolution), int(g.nx), int(g.ny))
+
+    def velocity(q: np.ndarray, t: float, idx: np.ndarray) -> np.ndarray:
+        a = bilinear_rows(flat.__getitem__, geom, q[:, 0], q[:, 1])
+        out = np.ascontiguousarray(a[:, :2])
+        blend = is_blend[idx]
+        if not blend.any():
+            return out
+        own_weight = math.exp(-(t - t0) / blend_tau_s)
+        known = np.clip(a[blend, 2], 0.0, 1.0)[:, None]
+        own = own_velocity[idx[blend]]
+        out[blend] = own_weight * own + (1.0 - own_weight) * (known * out[blend] + (1.0 - known) * own)
+        return out
+
+    return velocity
+
+
 def _predictor_errors(
     tracks: Tracks,
-    dense: DenseTracks,
+    rows_of: _Rows,
+    times: NDArray[np.float64],
     builder: FieldBuilder,
     cfg: ValidateConfig,
     cases: _OriginCases,
     forecaster: Forecaster | None = None,
 ) -> dict[str, NDArray[np.float64]]:
     """Distance to the tracked position of every predictor, per case and window stamp (m, L)."""
-    observed = observed_until(tracks, cases.t0)
-    field = forecast_field(builder, observed, dense.times, cases.t0, cfg.forecast_history_s)
+    near = observed_until(rows_of.window(cases.t0, cases.t0, history_s=cfg.forecast_history_s), cases.t0)
+    field = forecast_field(builder, near, times, cases.t0, cfg.forecast_history_s)
     n_cases = cases.tracks.size
-    velocity = _blended_velocity(
-        field_velocity(field, "linear", cfg.sampling),
-        known_sampler(field),
-        np.concatenate([cases.velocity, cases.velocity]),
-        np.r_[np.zeros(n_cases, bool), np.ones(n_cases, bool)],
-        cases.t0,
-        cfg.blend_tau_s,
-    )
+    own = np.concatenate([cases.velocity, cases.velocity])
+    is_blend = np.r_[np.zeros(n_cases, bool), np.ones(n_cases, bool)]
+    if len(field.times) == 1 and cfg.sampling == "plain":
+        velocity = _one_frame_velocity(field, own, is_blend, cases.t0, cfg.blend_tau_s)
+    else:
+        velocity = _blended_velocity(field_velocity(field, "linear", cfg.sampling), known_sampler(field), own,
+                                     is_blend, cases.t0, cfg.blend_tau_s)
     # the first n_cases particles follow the flow, the next n_cases the blend
     moved = integrate_paths(
         velocity,
@@ -696,9 +895,9 @@ def _predictor_errors(
     window = np.arange(len(cases.window_times))
     cvm = cases.start[:, None, :] + cases.velocity[:, None, :] * cases.lead[None, :, None]
     cvm = np.where((window[None, :] <= cases.last_offset[:, None])[..., None], cvm, np.nan)
-    truth = dense.pos[cases.tracks, cases.origin : cases.origin + len(cases.window_times)]
+    truth = cases.truth
     if forecaster is not None:
-        dyn = forecaster(observed, cases.t0, cases.start, cases.velocity, cases.lead)
+        dyn = forecaster(observed_until(tracks, cases.t0), cases.t0, cases.start, cases.velocity, cases.lead)
         dyn = np.where((window[None, :] <= cases.last_offset[:, None])[..., None], dyn, np.nan)
     else:
         dyn = np.full(truth.shape, np.nan)
@@ -712,8 +911,7 @@ def _predictor_errors(
 
 
 def _final_stamp(
-    dense: DenseTracks,
-    seen: _SeenIndex,
+    dense: RaggedTracks,
     cases: _OriginCases,
     horizon_s: float,
     half_period: float,
@@ -726,10 +924,10 @@ def _final_stamp(
     target = cases.t0 + horizon_s
     origin = cases.origin
     at_target = int(np.searchsorted(window_times, target + _EPS, side="right")) - 1
-    before = seen.last_at_or_before[cases.tracks, origin + at_target] - origin
+    before = dense.last_at_or_before(cases.tracks, origin + at_target) - origin
     after = (
         np.minimum(
-            seen.first_at_or_after[cases.tracks, min(origin + at_target + 1, len(dense.times) - 1)],
+            dense.first_at_or_after(cases.tracks, min(origin + at_target + 1, len(dense.times) - 1)),
             origin + n_window - 1,
         )
         - origin
@@ -740,7 +938,7 @@ def _final_stamp(
         (after > at_target)
         & (after <= cases.last_offset)
         & (gap_after < gap_before)
-        & dense.tracked[cases.tracks, origin + np.clip(after, 0, n_window - 1)]
+        & (dense.row_at(cases.tracks, origin + np.clip(after, 0, n_window - 1)) >= 0)
     )
     final = np.where(use_after, after, before)
     gap = np.where(use_after, gap_after, gap_before)
@@ -749,8 +947,7 @@ def _final_stamp(
 
 
 def _horizon_rows(
-    dense: DenseTracks,
-    seen: _SeenIndex,
+    dense: RaggedTracks,
     cases: _OriginCases,
     errors: Mapping[str, NDArray[np.float64]],
     horizon_s: float,
@@ -758,7 +955,7 @@ def _horizon_rows(
 ) -> pd.DataFrame | None:
     """One ``forecast`` row per case with a valid FDE stamp at ``horizon_s``: ADE over the
     stamps after the origin up to it, FDE at it (None when no case has one)."""
-    final, valid = _final_stamp(dense, seen, cases, horizon_s, half_period)
+    final, valid = _final_stamp(dense, cases, horizon_s, half_period)
     if not valid.any():
         return None
     kept = np.flatnonzero(valid)
@@ -809,7 +1006,7 @@ def _horizon_summaries(rows: pd.DataFrame, horizons: list[float]) -> dict[float,
 
 
 # ---------------------------------------------------------------------------- entry point
-def select_tracks(dense: DenseTracks, cfg: ValidateConfig) -> np.ndarray:
+def select_tracks(dense: RaggedTracks | DenseTracks, cfg: ValidateConfig) -> np.ndarray:
     """Indices of the tracks validated: at least two rows and ``min_duration_s`` long."""
     ok = (dense.last > dense.first) & (dense.duration >= cfg.min_duration_s - _EPS)
     return np.flatnonzero(ok)
@@ -840,7 +1037,9 @@ def run_validation(
 
     ``field`` is the in-sample field of all tracks; ``builder`` makes the fields of
     leave-one-out and forecast (required for those). ``source`` names the session in errors.
-    ``extract`` (default: what the field records) and ``view`` serve ``time_sampling: tracks``.
+    ``extract`` (default: what the field records) and ``view`` serve ``time_sampling: tracks``;
+    ``extract`` also says which rows a leave-one-out or forecast field can depend on (the builder
+    must build with it), so each is built from those rows only.
     """
     unknown = set(protocols) - set(PROTOCOLS)
     if unknown:
@@ -852,7 +1051,7 @@ def run_validation(
         raise BadInputError("flow field has no frames", source)
     if len(tracks) == 0:
         raise BadInputError("no tracks to validate", source)
-    dense = DenseTracks.of(tracks)
+    dense = RaggedTracks.of(tracks)
     sel = select_tracks(dense, cfg)
     if sel.size == 0:
         raise BadInputError(
@@ -864,6 +1063,7 @@ def run_validation(
     origins = forecast_origins(dense, cfg) if "forecast" in chosen else np.zeros(0, dtype=np.int64)
     total = 1 + len(loo_sel) + len(origins)
     between = between_for(field, extract, view, cfg, source)
+    reach = extract if extract is not None else between.extract  # how far back a field's rows reach
     rows_r, rec, paths = reconstruct(field, dense, sel, cfg, tracks, between)
     worst = worst_tracks(paths, dense, sel, cfg)
     if progress is not None:
@@ -872,14 +1072,15 @@ def run_validation(
     loo = None
     if "loo" in chosen:
         assert builder is not None
-        rows_l, loo = leave_one_out(tracks, dense, loo_sel, builder, cfg, progress, 1, total, between)
+        rows_l, loo = leave_one_out(tracks, dense, loo_sel, builder, cfg, progress, 1, total, between,
+                                    field.grid.nx * field.grid.ny, reach)
         parts.append(rows_l)
     fc: dict[float, HorizonSummary] = {}
     curve = pd.DataFrame({"lead_s": [], "cases": [], **{f"{p}_m": [] for p in PREDICTORS}})
     if "forecast" in chosen:
         assert builder is not None
         rows_f, fc, curve = forecast(tracks, dense, builder, cfg, origins, progress, 1 + len(loo_sel), total,
-                                     forecaster)
+                                     forecaster, reach)
         parts.append(rows_f)
     rows = pd.concat([p for p in parts if len(p)], ignore_index=True) if any(len(p) for p in parts) else _empty_rows()
     return ValidationResult(
