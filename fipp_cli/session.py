@@ -27,7 +27,7 @@ import pandas as pd
 from . import layout
 from .errors import BadInputError
 from .schema import SessionInfo, StageRecord, VisibilityMap
-from .tracks import Tracks, validate_table
+from .tracks import RAW_COLUMNS, Tracks, validate_table
 
 _TMP_OWNER = re.compile(re.escape(layout.TMP_PREFIX) + r"(\d+)@([^~/]+)~")
 
@@ -277,11 +277,19 @@ class Session:
         self.write_info(info)
         return info
 
-    def read_tracks(self) -> Tracks:
-        """Load tracks.parquet with its frame and velocity source."""
+    def read_tracks(self, raw: bool = False) -> Tracks:
+        """Load tracks.parquet with its frame and velocity source. The values ingest read before cleaning
+        them (``x_raw, y_raw, id_raw, rejected``, ``ingest.recorded_tracks``) only with ``raw``: the stages
+        do not use them, and they are a third of the table's memory."""
         p = self.file(layout.TRACKS)
         try:
-            df = pd.read_parquet(p).rename(columns={"track_id": "id"})
+            columns = None
+            if not raw:
+                import pyarrow.parquet as pq
+
+                names = pq.read_schema(p).names
+                columns = [c for c in names if c not in RAW_COLUMNS]
+            df = pd.read_parquet(p, columns=columns).rename(columns={"track_id": "id"})
         except Exception as exc:  # a cut or foreign file: pyarrow raises assorted kinds
             raise BadInputError(f"cannot read tracks: {type(exc).__name__}: {exc}"[:300], p) from None
         validate_table(df, str(p))

@@ -17,6 +17,8 @@ from numpy.typing import ArrayLike
 from .errors import BadInputError
 
 TRACK_COLUMNS: tuple[str, ...] = ("t", "frame", "id", "x", "y", "vx", "vy")
+#: the values ingest read before cleaning recorded tracks (``ingest/smooth.py``), kept beside them in tracks.parquet
+RAW_COLUMNS: tuple[str, ...] = ("x_raw", "y_raw", "id_raw", "rejected")
 #: message: the tracker's own (causal); table: the table's columns; finite_difference: from positions;
 #: detector: fipp's smoothed tracker (forward-backward, so not causal: forecasts re-derive them)
 VelocitySource = Literal["message", "table", "finite_difference", "detector"]

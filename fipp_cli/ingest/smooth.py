@@ -34,10 +34,9 @@ import numpy as np
 import pandas as pd
 
 from ..config.ingest import TrackSmoothingConfig
-from ..tracks import TRACK_COLUMNS, Tracks, finite_difference_velocities
+from ..tracks import RAW_COLUMNS, TRACK_COLUMNS, Tracks, finite_difference_velocities
 
 #: the extra columns of a cleaned track table (beside ``TRACK_COLUMNS``)
-RAW_COLUMNS: tuple[str, ...] = ("x_raw", "y_raw", "id_raw", "rejected")
 
 
 DEFAULT_SMOOTHING = TrackSmoothingConfig()

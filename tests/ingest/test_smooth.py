@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -184,3 +186,18 @@ def test_settings_are_checked() -> None:
         TrackSmoothingConfig(max_step_mps=0.0).validate()
     with pytest.raises(ValueError, match="max_outlier_rows"):
         TrackSmoothingConfig(max_outlier_rows=-1).validate()
+
+
+def test_a_session_reads_the_raw_values_only_when_asked(tmp_path: Path) -> None:
+    from fipp_cli.config import FippConfig
+    from fipp_cli.ingest.ingest import ingest
+
+    rows = [f"{0.1 * k:.1f},1,{0.1 * k:.3f},0" for k in range(20)]
+    rows += [f"{0.1 * k:.1f},2,0,{0.1 * k:.3f}" for k in range(20)]
+    (tmp_path / "t.csv").write_text("t,id,x,y\n" + "\n".join(rows) + "\n")
+    res = ingest(tmp_path / "t.csv", tmp_path / "s", FippConfig())
+    assert not set(RAW_COLUMNS) & set(res.session.read_tracks().table.columns)  # the stages' view
+    raw = res.session.read_tracks(raw=True).table
+    assert set(RAW_COLUMNS) <= set(raw.columns)
+    # a straight walk at 1 m/s is returned as read (diffuse start: no pull towards standing)
+    assert np.abs(raw["x"].to_numpy() - raw["x_raw"].to_numpy()).max() < 1e-6
