@@ -7,6 +7,7 @@ and the measurements that chose the planner settings (on seeds 0-9).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -43,7 +44,7 @@ class ExperimentConfig:
     flow_resolution_m: float = 0.25
     lookahead_m: float = 1.0
     safety_horizon_s: float = 1.0
-    social_weight: float = 3.0
+    social_weight: float = 1.0  # chosen on seeds 0-9 with local_control orca (docs/experiment.md, "Local control")
     social_sigma_m: float = 0.6
     social_horizon_s: float = 1.0
     time_frame_s: float = 1.0
@@ -59,6 +60,10 @@ class ExperimentConfig:
     orca_max_neighbours: int = 10  # ORCA: the nearest ones only
     orca_margin_m: float = 0.05  # ORCA: added to robot_radius_m + plan.rollout.pedestrian_radius_m
     orca_responsibility: float = 1.0  # ORCA: the robot's share of each avoidance (0.5 reciprocal, 1 = VO)
+    # local control
+    local_control: Literal["safety", "orca"] = "orca"  # grid planners' follower: stop/slow layer or ORCA to the path
+    #: the flow term's weight of the grid planners in the loop (None: plan.flow_weight, fipp plan's)
+    flow_weight: float | None = 0.5
     workers: int = 0
     bootstrap_resamples: int = 2000
     mcap: bool = True
@@ -72,6 +77,8 @@ class ExperimentConfig:
 
     def validate(self) -> None:
         """Raise ValueError on a setting out of range (names and choices are checked by the CLI)."""
+        if self.flow_weight is not None and not (math.isfinite(self.flow_weight) and self.flow_weight >= 0):
+            raise ValueError("flow_weight must be >= 0 (or null: plan.flow_weight)")
         unknown = [s for s in self.scenarios if s not in EXPERIMENT_SCENARIOS]
         if unknown or not self.scenarios:
             raise ValueError(f"unknown scenario(s) {', '.join(unknown) or '(none)'}; known: "

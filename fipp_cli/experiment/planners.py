@@ -18,6 +18,9 @@ gives a (speed, turn rate) command every step.
 ``sf``         a social-force robot (``baselines.py``): the crowd's own model drives it
 =============  ================================================================================
 
+With ``experiment.local_control: orca`` the follower of ``fipp``, ``fipp-lao`` and ``fipp-time``
+(not ``shortest``'s) drives by ORCA toward the pure-pursuit target instead of the stop/slow layer.
+
 With ``plan.cost: dynamics`` the grid planners (not ``shortest``) read their flow term from the
 map of dynamics (``fipp_cli.plan.costs.dynamics_layer``; LAO*'s drift follows the lane the robot
 is in, ``costs.lane_flow``); an empty map gives the ``fipp`` cost.
@@ -69,6 +72,14 @@ def wall_blocked(grid: Grid, area: tuple[float, float, float, float], radius: fl
     return out
 
 
+def area_walls(area: tuple[float, float, float, float]) -> F64:
+    """The four sides of the area (x0, y0, x1, y1) as segments (4, 2, 2)."""
+    x0, y0, x1, y1 = area
+    c = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64)
+    out: F64 = np.stack([c, np.roll(c, -1, axis=0)], axis=1)
+    return out
+
+
 def nearest_free(free: NDArray[np.bool_], cell: tuple[int, int]) -> tuple[int, int]:
     """``cell`` if free, else the nearest free cell (the robot may stand in an inflated margin)."""
     if free[cell]:
@@ -79,11 +90,20 @@ def nearest_free(free: NDArray[np.bool_], cell: tuple[int, int]) -> tuple[int, i
 
 
 class PathFollower:
-    """Pure pursuit on a polyline: head for the point ``lookahead_m`` beyond the nearest one."""
+    """Pure pursuit on a polyline: head for the point ``lookahead_m`` beyond the nearest one.
 
-    def __init__(self, cfg: FippConfig) -> None:
+    The local layer (``local_control``): ``safety`` scales pure pursuit's speed by ``safe_speed``;
+    ``orca`` gives ORCA the preferred velocity toward that target at pure pursuit's speed (its
+    heading factor left to ``to_unicycle``) among the tracks (moved at constant velocity between
+    cycles, as ``BaselineController``) and the walls, and drives as the ``orca`` baseline does."""
+
+    def __init__(self, cfg: FippConfig, walls: F64 | None = None, local_control: str | None = None) -> None:
         self.e = cfg.experiment
         self.ped_radius = cfg.plan.rollout.pedestrian_radius_m
+        self.local = self.e.local_control if local_control is None else local_control
+        self.walls: F64 = np.zeros((0, 2, 2)) if walls is None else walls
+        self.orca = orca_params(cfg)
+        self.infeasible = 0  # ORCA steps whose linear program was empty
         self.path: F64 = np.zeros((0, 2))
         self.peds: tuple[F64, F64] = (np.zeros((0, 2)), np.zeros((0, 2)))  # tracks now (moved at CV)
 
@@ -110,7 +130,8 @@ class PathFollower:
         ok = np.flatnonzero(clear >= e.robot_radius_m + self.ped_radius)
         return float(scales[ok[0]] * v) if len(ok) else float(scales[int(np.argmax(clear))] * v)
 
-    def command(self, robot: Robot, goal: F64) -> tuple[float, float]:
+    def target(self, robot: Robot, goal: F64) -> F64:
+        """The pure-pursuit target: ``lookahead_m`` along the path beyond its point nearest the robot."""
         e = self.e
         path = self.path if len(self.path) >= 2 else np.stack([robot.xy, goal])
         seg = np.diff(path, axis=0)
@@ -121,15 +142,41 @@ class PathFollower:
         cum = np.r_[0.0, np.cumsum(np.sqrt(L2))]
         s = cum[j] + w[j] * np.sqrt(L2[j]) + e.lookahead_m
         s = min(s, cum[-1])
-        target = np.array([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])])
-        d = target - robot.xy
-        err = float(np.mod(np.arctan2(d[1], d[0]) - robot.yaw + np.pi, 2 * np.pi) - np.pi)
-        w_cmd = float(np.clip(2.5 * err, -e.max_yaw_rate_rps, e.max_yaw_rate_rps))
+        out: F64 = np.array([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])])
+        return out
+
+    def stop_speed(self, robot: Robot, goal: F64) -> float:
+        """Pure pursuit's speed limit near the goal: stop there within ``max_accel_mps2``."""
+        e = self.e
         dist_goal = float(np.hypot(*(goal - robot.xy)))
-        v = e.max_speed_mps * max(0.0, np.cos(err)) ** 2
-        v = min(v, float(np.sqrt(2.0 * e.max_accel_mps2 * max(dist_goal - 0.5 * e.goal_tolerance_m, 0.0))) + 0.05)
+        return min(e.max_speed_mps,
+                   float(np.sqrt(2.0 * e.max_accel_mps2 * max(dist_goal - 0.5 * e.goal_tolerance_m, 0.0))) + 0.05)
+
+    def orca_command(self, robot: Robot, goal: F64) -> tuple[float, float]:
+        """ORCA toward the pure-pursuit target (see the class docstring), as a unicycle command."""
+        e = self.e
+        d = self.target(robot, goal) - robot.xy
+        dist = float(np.hypot(*d))
+        pref = d * (self.stop_speed(robot, goal) / dist) if dist > 1e-9 else np.zeros(2)
+        v_now = robot.speed * np.array([np.cos(robot.yaw), np.sin(robot.yaw)])
         xy, pv = self.peds
-        v = self.safe_speed(robot, v, w_cmd, xy, pv)
+        n, b, hard = B.orca_constraints(robot.xy, v_now, xy, pv, self.walls, e.robot_radius_m, self.orca)
+        v_des, ok = B.solve_velocity(n, b, pref, e.max_speed_mps, hard)
+        self.infeasible += not ok
+        v, w = B.to_unicycle(v_des, robot.yaw, e.max_speed_mps, e.max_yaw_rate_rps)
+        return B.speed_along(robot.yaw + w * e.step_s, v, e.max_speed_mps, n, b, hard), w
+
+    def command(self, robot: Robot, goal: F64) -> tuple[float, float]:
+        e = self.e
+        xy, pv = self.peds
+        if self.local == "orca":
+            v, w_cmd = self.orca_command(robot, goal)
+        else:
+            d = self.target(robot, goal) - robot.xy
+            err = float(np.mod(np.arctan2(d[1], d[0]) - robot.yaw + np.pi, 2 * np.pi) - np.pi)
+            w_cmd = float(np.clip(2.5 * err, -e.max_yaw_rate_rps, e.max_yaw_rate_rps))
+            v = min(e.max_speed_mps * max(0.0, np.cos(err)) ** 2, self.stop_speed(robot, goal))
+            v = self.safe_speed(robot, v, w_cmd, xy, pv)
         self.peds = (xy + pv * e.step_s, pv)
         return v, w_cmd
 
@@ -143,9 +190,11 @@ class GridController:
         self.grid = grid
         self.free = ~wall_blocked(grid, area, cfg.experiment.robot_radius_m)
         self.moves = C.moves(cfg.plan.connectivity)
-        w = 0.0 if name == "shortest" else cfg.plan.flow_weight
+        e = cfg.experiment
+        w = 0.0 if name == "shortest" else (cfg.plan.flow_weight if e.flow_weight is None else e.flow_weight)
         self.prm = np.array([w, cfg.plan.flow_ref_speed_mps, cfg.plan.flow_saturation_mps])
-        self.follower = PathFollower(cfg)
+        local = "safety" if name == "shortest" else cfg.experiment.local_control
+        self.follower = PathFollower(cfg, area_walls(area), local)
         self.model = MODELS[cfg.extract.model]
         self.dynamics = cfg.plan.cost == "dynamics" and name != "shortest"
 
@@ -302,9 +351,7 @@ class BaselineController:
     def __init__(self, name: str, cfg: FippConfig, area: tuple[float, float, float, float]) -> None:
         self.name = name
         self.e = cfg.experiment
-        x0, y0, x1, y1 = area
-        c = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-        self.walls: F64 = np.stack([c, np.roll(c, -1, axis=0)], axis=1)
+        self.walls = area_walls(area)
         self.orca = orca_params(cfg)
         self.sf = social_force_params(cfg)
         self.peds: tuple[F64, F64] = (np.zeros((0, 2)), np.zeros((0, 2)))
