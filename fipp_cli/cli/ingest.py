@@ -109,6 +109,7 @@ def command(recording: str, out: str, tracker: str | None, tracks_topic: str | N
         "tracked_by": "fipp" if info.detection is not None else "recording",
         "tracks_why": info.tracks.why,
         "detection": info.detection,
+        "smoothing": info.smoothing,
     }
     if as_json:
         echo_json(summary)

@@ -136,6 +136,11 @@ def ingest_lines(s: Mapping[str, Any]) -> list[str]:
         model = det.get("model")
         if model:
             lines.append(f"model    {model['name']} ({model['file']}, threshold {model['threshold']:.3f})")
+    sm = s.get("smoothing")
+    if sm and sm.get("applied"):
+        lines.append(f"cleaned  {sm['rejected_rows']} jump rows rejected, {sm['splits']} tracks split at a jump, "
+                     f"all RTS-smoothed (mean shift {100 * sm['kept_shift_mean_m']:.1f} cm; values read kept in "
+                     "x_raw, y_raw, id_raw; ingest.recorded_tracks: raw to keep them as read)")
     if s["cloud_topic"]:
         lines.append(f"clouds   {s['cloud_frames']} frames from {s['cloud_topic']} -> visibility.npz")
     else:

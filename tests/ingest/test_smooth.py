@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -201,3 +202,20 @@ def test_a_session_reads_the_raw_values_only_when_asked(tmp_path: Path) -> None:
     assert set(RAW_COLUMNS) <= set(raw.columns)
     # a straight walk at 1 m/s is returned as read (diffuse start: no pull towards standing)
     assert np.abs(raw["x"].to_numpy() - raw["x_raw"].to_numpy()).max() < 1e-6
+
+
+def test_ingest_says_what_cleaning_did(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from fipp_cli.cli.main import cli
+
+    # person 1 walks at 1 m/s and jumps 1 m sideways for one row (10 m/s at 10 Hz): one row rejected
+    rows = [f"{0.1 * k:.1f},1,{0.1 * k:.3f},{1.0 if k == 10 else 0.0}" for k in range(20)]
+    rows += [f"{0.1 * k:.1f},2,0,{0.1 * k:.3f}" for k in range(20)]
+    (tmp_path / "t.csv").write_text("t,id,x,y\n" + "\n".join(rows) + "\n")
+    res = CliRunner().invoke(cli, ["ingest", str(tmp_path / "t.csv"), "-o", str(tmp_path / "s")])
+    assert res.exit_code == 0, res.output
+    (line,) = [ln for ln in res.stdout.splitlines() if ln.startswith("cleaned")]
+    assert "1 jump rows rejected" in line and "0 tracks split" in line and "x_raw" in line
+    js = CliRunner().invoke(cli, ["ingest", str(tmp_path / "t.csv"), "-o", str(tmp_path / "s"), "--json"])
+    assert json.loads(js.stdout)["smoothing"]["rejected_rows"] == 1
