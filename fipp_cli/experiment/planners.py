@@ -37,8 +37,8 @@ from numpy.typing import NDArray
 from ..config import FippConfig
 from ..errors import UsageError
 from ..flow import dynamics as D
+from ..flow.fast import evaluate
 from ..flow.grid import Grid
-from ..flow.models import MODELS, neighbours
 from ..plan import costs as C
 from ..plan.lao import build_mdp, lao_star
 from ..plan.rollout import FlowFrame, RolloutPlanner, predict
@@ -195,7 +195,6 @@ class GridController:
         self.prm = np.array([w, cfg.plan.flow_ref_speed_mps, cfg.plan.flow_saturation_mps])
         local = "safety" if name == "shortest" else cfg.experiment.local_control
         self.follower = PathFollower(cfg, area_walls(area), local)
-        self.model = MODELS[cfg.extract.model]
         self.dynamics = cfg.plan.cost == "dynamics" and name != "shortest"
 
     def _cells(self, robot: Robot, goal: F64) -> tuple[tuple[int, int], tuple[int, int]]:
@@ -237,8 +236,7 @@ class GridController:
             vel = np.diff(np.concatenate([obs.track_xy[None], fut]), axis=0) / e.time_frame_s
             n = self.grid.nx * self.grid.ny
             for k in range(1, T):  # one model evaluation per forecast frame
-                nb = neighbours(self.grid, fut[k - 1], vel[k - 1], self.cfg.extract.radius_m)
-                res = self.model(nb, self.cfg.extract)
+                res = evaluate(self.grid, fut[k - 1], vel[k - 1], self.cfg.extract)
                 uk, vk = U[k].reshape(n), V[k].reshape(n)
                 uk[res.cells] = res.vel[:, 0]
                 vk[res.cells] = res.vel[:, 1]

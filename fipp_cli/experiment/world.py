@@ -22,8 +22,8 @@ from ..config.experiment import ExperimentConfig
 from ..config.extract import ExtractConfig
 from ..config.simulate import TrackerConfig
 from ..flow.dynamics import DynamicsMap, dynamics_grid
+from ..flow.fast import evaluate
 from ..flow.grid import Grid
-from ..flow.models import MODELS, neighbours
 from ..sim.tracker import Detections, Tracker, detect_without_sensor
 from .occlusion import Occlusion
 
@@ -53,7 +53,6 @@ class IncrementalField:
     def __init__(self, grid: Grid, cfg: ExtractConfig, dynamics: bool = True) -> None:
         self.grid = grid
         self.cfg = cfg
-        self.model = MODELS[cfg.model]
         n = grid.nx * grid.ny
         self.last_u = np.zeros(n, dtype=np.float32)
         self.last_v = np.zeros(n, dtype=np.float32)
@@ -67,8 +66,7 @@ class IncrementalField:
         """Add the tracks of one frame at ``t`` (every cell counts as in view: no occlusion model)."""
         if t < self.time:
             raise ValueError("IncrementalField.update: frames must arrive in time order")
-        nb = neighbours(self.grid, pos, vel, self.cfg.radius_m)
-        res = self.model(nb, self.cfg)
+        res = evaluate(self.grid, pos, vel, self.cfg)
         if res.everywhere or self.cfg.empty_cells != "hold":
             self.last_u[:] = 0.0
             self.last_v[:] = 0.0

@@ -35,8 +35,9 @@ import numpy as np
 from ..config.extract import ExtractConfig
 from ..tracks import Tracks
 from .extract import track_rows
+from .fast import evaluate, local_bilinear
 from .field import FlowField, bilinear_rows, frame_of
-from .models import MODELS, neighbours
+from .models import CellValues
 
 #: cells in view at a time (flat mask over the grid), as the extractor's visibility gives them
 ViewMask = Callable[[float], np.ndarray]
@@ -45,6 +46,9 @@ _CACHE = 8
 _SHARE_S = 1e-6
 #: at most this many query points use the local evaluation
 LOCAL_MAX_POINTS = 16
+_NO_VIEW = np.zeros(0, dtype=bool)
+_NO_CELLS = np.zeros(0, dtype=np.int64)
+_NO_VEL = np.zeros((0, 2), dtype=np.float32)
 #: m: a later query at the same time may move this far from the points a local frame was made for
 _SLACK_M = 0.5
 
@@ -56,7 +60,6 @@ class TrackedSampler:
 
     def __init__(self, field: FlowField, tracks: Tracks, cfg: ExtractConfig, view: ViewMask | None = None) -> None:
         self.field, self.cfg, self.view = field, cfg, view
-        self.model = MODELS[cfg.model]
         self.times = np.asarray(field.times, dtype=np.float64)
         g = field.grid
         self._geom = (float(g.x0), float(g.y0), float(g.resolution), int(g.nx), int(g.ny))
@@ -70,7 +73,8 @@ class TrackedSampler:
         self._v0, self._dv = vel[seg], vel[seg + 1] - vel[seg]
         self._longest = float((self._t1 - self._t0).max()) if len(seg) else 0.0
         self._stamps = np.unique(t)  # where people appear, disappear or change segment
-        self._cache: dict[tuple[int, float], tuple[np.ndarray, np.ndarray, np.ndarray | None]] = {}
+        self._cache: dict[tuple[int, float], tuple[tuple[int, CellValues | None, bool], np.ndarray | None]] = {}
+        self._built: dict[tuple[int, float], tuple[tuple[int, int], np.ndarray, np.ndarray]] = {}
         # a person contributes to a cell within h of the person's cell centre (<= res / sqrt 2 away);
         # a point reads the four cell centres around it (<= res * sqrt 2 away)
         self._reach = cfg.radius_m + 1.5 * np.sqrt(2.0) * g.resolution
@@ -95,45 +99,79 @@ class TrackedSampler:
     def frame_at(self, t: float, points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(velocity (cells, 2) float32, known (cells,)) of the field at ``t``, flat over the grid;
         with at most ``LOCAL_MAX_POINTS`` ``points`` (m, 2), exact only near them (module docstring)."""
-        key = self._key(t)
-        local = points is not None and len(points) <= LOCAL_MAX_POINTS
-        hit = self._cache.get(key)
-        if hit is not None:
-            uv, known, made_for = hit
-            if made_for is None:
-                return uv, known
-            if local and points is not None and len(made_for) and bool(_within(points, made_for, _SLACK_M).all()):
-                return uv, known
-        uv, known = self._compute(t, points if local else None)
-        if len(self._cache) >= _CACHE:
-            self._cache.clear()
-        self._cache[key] = (uv, known, None if not local or points is None else np.array(points, dtype=np.float64))
-        return uv, known
-
-    def _compute(self, t: float, points: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        f, times = self.field, self.times
-        T = len(times)
-        ka = int(np.searchsorted(times, t, side="right")) - 1
-        k = min(max(ka, 0), T - 1)
+        k, res, zero = self._state(t, points)
+        built = self._built.get(self._key(t)) if points is None or len(points) > LOCAL_MAX_POINTS else None
+        if built is not None and built[0] == (k, id(res)):
+            return built[1], built[2]
+        f = self.field
         uv = np.empty((f.grid.nx * f.grid.ny, 2), dtype=np.float32)
         uv[:, 0] = frame_of(f.u, k).ravel()
         uv[:, 1] = frame_of(f.v, k).ravel()
         known = np.array(frame_of(f.known, k), dtype=bool).ravel()
-        if 0 <= ka < T - 1 and times[ka] < t:
-            pos, vel = self.people_at(t)
-            if points is None:
-                nb = neighbours(f.grid, pos, vel, self.cfg.radius_m)
-            else:
-                near = _within(pos, points, self._reach + _SLACK_M)
-                nb = neighbours(f.grid, pos[near], vel[near], self.cfg.radius_m, frame_vel=vel)
-            res = self.model(nb, self.cfg)
-            if res.everywhere or self.cfg.empty_cells != "hold":
-                in_view = np.ones(len(known), dtype=bool) if self.view is None else self.view(t)
+        if res is not None:
+            if zero:
+                in_view = self._in_view(t, len(known))
                 uv[in_view] = 0.0
                 known[in_view] = True
             uv[res.cells] = res.vel
             known[res.cells] = True
+        if points is None or len(points) > LOCAL_MAX_POINTS:  # whole frames: reused by the steps that share a time
+            if len(self._built) >= _CACHE:
+                self._built.clear()
+            self._built[self._key(t)] = ((k, id(res)), uv, known)
         return uv, known
+
+    def _state(self, t: float, points: np.ndarray | None) -> tuple[int, CellValues | None, bool]:
+        """What the field at ``t`` is made of: frame ``k`` and, strictly between two frames, the
+        model's cells on top of it (after zeroing the cells in view, ``zero``); cached by time
+        (module docstring), local to ``points`` when there are few."""
+        key = self._key(t)
+        local = points is not None and len(points) <= LOCAL_MAX_POINTS
+        hit = self._cache.get(key)
+        if hit is not None:
+            state, made_for = hit
+            if made_for is None:
+                return state
+            if local and points is not None and len(made_for) and bool(_within(points, made_for, _SLACK_M).all()):
+                return state
+        state = self._compute(t, points if local else None)
+        if len(self._cache) >= _CACHE:
+            self._cache.clear()
+        self._cache[key] = (state, None if not local or points is None else np.array(points, dtype=np.float64))
+        return state
+
+    def _compute(self, t: float, points: np.ndarray | None) -> tuple[int, CellValues | None, bool]:
+        times = self.times
+        T = len(times)
+        ka = int(np.searchsorted(times, t, side="right")) - 1
+        k = min(max(ka, 0), T - 1)
+        if not (0 <= ka < T - 1 and times[ka] < t):
+            return k, None, False
+        pos, vel = self.people_at(t)
+        if points is None:
+            res = evaluate(self.field.grid, pos, vel, self.cfg)
+        else:
+            near = _within(pos, points, self._reach + _SLACK_M)
+            res = evaluate(self.field.grid, pos[near], vel[near], self.cfg, frame_vel=vel)
+        return k, res, res.everywhere or self.cfg.empty_cells != "hold"
+
+    def _in_view(self, t: float, n: int) -> np.ndarray:
+        return np.ones(n, dtype=bool) if self.view is None else self.view(t)
+
+    def _local(self, t: float, points: np.ndarray) -> np.ndarray:
+        """(m, 2) velocity at few ``points`` at ``t``: what ``frame_at`` would hold at their corner
+        cells, bilinear as ``FlowField.sample``, without building the whole frame (compiled)."""
+        k, res, zero = self._state(t, points)
+        f = self.field
+        fu = np.ascontiguousarray(frame_of(f.u, k), dtype=np.float32).ravel()
+        fv = np.ascontiguousarray(frame_of(f.v, k), dtype=np.float32).ravel()
+        in_view = self._in_view(t, len(fu)) if zero else _NO_VIEW
+        cells = res.cells if res is not None else _NO_CELLS
+        cvel = res.vel.astype(np.float32) if res is not None else _NO_VEL
+        x0, y0, r, nx, ny = self._geom
+        out: np.ndarray = local_bilinear(points[:, 0], points[:, 1], x0, y0, r, nx, ny, fu, fv, cells, cvel,
+                                         in_view, zero)
+        return out
 
     def _bilinear(self, values: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """(m, c) of ``values`` (cells, c) at points, bilinear as ``FlowField.sample`` (0 outside)."""
@@ -145,8 +183,12 @@ class TrackedSampler:
         y = np.asarray(y, dtype=np.float64).ravel()
         if len(self.times) == 0:
             return np.zeros(x.shape), np.zeros(x.shape)
-        uv, _ = self.frame_at(float(t), np.stack([x, y], axis=1))
-        a = self._bilinear(uv, x, y)
+        points = np.stack([x, y], axis=1)
+        if len(points) <= LOCAL_MAX_POINTS:
+            a = self._local(float(t), points)
+        else:
+            uv, _ = self.frame_at(float(t), points)
+            a = self._bilinear(uv, x, y)
         return a[:, 0], a[:, 1]
 
     def known_share(self, x: Any, y: Any, t: float) -> np.ndarray:

@@ -30,9 +30,9 @@ from ..notices import warn
 from ..schema import VisibilityMap
 from ..session import Session
 from ..tracks import Tracks, finite_difference_velocities
+from .fast import evaluate
 from .field import FlowField
 from .grid import Grid, check_cell_size
-from .models import MODELS, neighbours
 from .store import MAX_FLOW_SPEED_MPS, FlowWriter
 
 Progress = Callable[[int, int], None]
@@ -261,7 +261,6 @@ def _run_stamps(rows: _Stamps, grid: Grid, cfg: ExtractConfig, view: _View, out_
     frame of ``out_t`` into ``out`` once the stamps up to it are in; the frames where the model
     diverged among stamps ``own:hi`` (a window's warm-up is another window's)."""
     lo, hi, own = span
-    model = MODELS[cfg.model]
     stamps, bounds = rows.stamps, rows.bounds
     T, n = len(out_t), grid.nx * grid.ny
     last_u = np.zeros(n, dtype=np.float32)  # the stored precision
@@ -289,8 +288,7 @@ def _run_stamps(rows: _Stamps, grid: Grid, cfg: ExtractConfig, view: _View, out_
         ts = stamps[s]
         emit_until(ts - 1e-9)
         a, b = bounds[s], bounds[s + 1]
-        nb = neighbours(grid, rows.pos[a:b], rows.vel[a:b], cfg.radius_m)
-        res = model(nb, cfg)
+        res = evaluate(grid, rows.pos[a:b], rows.vel[a:b], cfg)
         if res.capped and s >= own:
             capped.append((float(ts), res.capped, res.peak_mps))
         in_view = view.mask(ts)
