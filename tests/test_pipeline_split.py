@@ -215,8 +215,18 @@ def test_one_recording_on_two_workers_is_the_serial_session_and_a_lost_worker_fa
         return real_split(*args)
 
     monkeypatch.setattr(ex, "_split", counted)
+    shared: list[str] = []
+    real_share = Mapper.share
+
+    def share(self: Mapper, obj: Any) -> Any:
+        shared.append(getattr(obj, "__qualname__", type(obj).__name__))
+        return real_share(self, obj)
+
+    monkeypatch.setattr(Mapper, "share", share)
     split = run_batch((str(rec),), tmp_path / "split", cfg, fmt="eth-ucy", workers=2)
     assert calls and calls[0] >= 3  # the extract went by windows over the cluster
+    # and validate's leave-one-out tracks and forecast origins too
+    assert shared == ["leave_one_out.<locals>.<lambda>", "forecast.<locals>.one"]
     assert [s.status for s in split.results[0].stages] == [s.status for s in serial.results[0].stages]
     assert (tmp_path / "split" / layout.FLOW).read_bytes() == (tmp_path / "serial" / layout.FLOW).read_bytes()
     one, two = (json.loads((tmp_path / d / layout.METRICS).read_text()) for d in ("serial", "split"))
@@ -231,6 +241,32 @@ def test_one_recording_on_two_workers_is_the_serial_session_and_a_lost_worker_fa
     assert not (dead / layout.FLOW).exists() and not list(dead.glob("*.tmp*")) and not list(dead.glob(".*flow*"))
     info = Session(dead).info
     assert info.stage("ingest") is not None and info.stage("extract") is None  # no half-written session
+
+
+def test_a_worker_lost_in_validation_fails_the_recording_and_writes_no_validation(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    import dask
+
+    from fipp_cli.validate import protocols
+
+    rec = tmp_path / "zara.txt"
+    shutil.copy(DATA / "zara01_head.txt", rec)
+
+    def dying(*args: Any) -> Any:  # a closure: sent to the workers by value, and kills them
+        os._exit(3)
+
+    monkeypatch.setattr(protocols, "_loo_one", dying)
+    out = tmp_path / "dead"
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        res = run_batch((str(rec),), out, _fast(), fmt="eth-ucy", workers=2)
+    [(path, err)] = res.failures  # the recording is listed as failed, naming the stage and the tasks
+    assert path == rec and isinstance(err, WorkerError)
+    assert str(err).startswith("validate: leave-one-out: task 1 did not complete") and "worker died" in str(err)
+    info = Session(out).info
+    record = info.stage("validate")  # recorded as failed, with no outputs
+    assert info.stage("extract") is not None and record is not None
+    assert record.outputs == {} and record.error is not None and "worker died" in record.error
+    assert not (out / layout.VALIDATION).exists() and not list(out.glob("*.tmp*"))
 
 
 def test_a_lost_worker_fails_its_recording_and_the_batch_goes_on(monkeypatch: pytest.MonkeyPatch,

@@ -9,8 +9,9 @@ worker; one that keeps killing its workers (``KilledWorker``) fails the recordin
 ``WorkerError`` naming the task, and the stage writes nothing (its writer is aborted).
 
 A stage takes the mapper as ``ctx.shared[flow.stage.MAPPER]`` (a ``map(fn, tasks)`` callable;
-None or absent: serial). The same object serves any stage whose work is a list of independent,
-picklable tasks (validate's tracks or forecast origins).
+None or absent: serial). The same object serves any stage whose work is a list of independent tasks: validate runs its
+leave-one-out tracks and forecast origins on it, the state they share sent to every worker once
+(``share``).
 """
 
 from __future__ import annotations
@@ -63,12 +64,20 @@ class Mapper:
         """Whether tasks may run side by side (a caller may then choose to split its work)."""
         return self.client is not None or self.threads > 1
 
-    def map(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+    def share(self, obj: Any) -> Any:
+        """``obj`` as tasks should hold it: sent once to every worker of the cluster (a Dask future
+        that a task's arguments may hold, resolved there), or ``obj`` itself without a cluster."""
+        if self.client is None:
+            return obj
+        return self.client.scatter(obj, broadcast=True, hash=False)
+
+    def map(self, fn: Callable[[T], R], tasks: Iterable[T], label: str | None = None) -> Iterator[R]:
         """``fn(task)`` for every task, yielded in order. A task's exception is raised as it is
         (a ``FippError`` stays one); a task whose workers died raises ``WorkerError``. Tasks not
-        yet taken back are cancelled when the caller stops early."""
+        yet taken back are cancelled when the caller stops early. ``label`` names the tasks in
+        errors and Dask keys (default: ``fn``'s name)."""
         if self.client is not None:
-            return self._dask(fn, tasks)
+            return self._dask(fn, tasks, label or getattr(fn, "__name__", "task"))
         if self.threads > 1:
             return self._threads(fn, tasks)
         return (fn(t) for t in tasks)
@@ -76,8 +85,8 @@ class Mapper:
     def __call__(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
         return self.map(fn, tasks)
 
-    def _dask(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
-        run, label = uuid.uuid4().hex[:8], getattr(fn, "__name__", "task")
+    def _dask(self, fn: Callable[[T], R], tasks: Iterable[T], label: str) -> Iterator[R]:
+        run = uuid.uuid4().hex[:8]
         pending: deque[tuple[int, Any]] = deque()
         it = iter(tasks)
         i = 0
@@ -87,7 +96,7 @@ class Mapper:
                     task = next(it, _END)
                     if task is _END:
                         break
-                    key = f"fipp-{label}-{run}-{i}"
+                    key = f"fipp-{label.replace(' ', '-')}-{run}-{i}"
                     pending.append((i, self.client.submit(fn, task, key=key, pure=False, retries=0)))
                     i += 1
                 if not pending:

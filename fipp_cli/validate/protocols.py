@@ -25,10 +25,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import multiprocessing
-from collections.abc import Callable, Collection, Iterator, Mapping
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 import pandas as pd
@@ -282,11 +282,36 @@ def _run_task(item: Any) -> Any:
     return _TASK(item)
 
 
-def _parallel(fn: Callable[[T], R], items: list[T], workers: int) -> Iterator[R]:
-    """``fn`` over ``items`` in order on ``workers`` processes forked from this one (they share
-    its arrays copy-on-write and return small results); 1, or where this process may not fork
-    (a daemon, e.g. a Dask worker; no ``fork`` on this platform), one after the other here."""
+class TaskMap(Protocol):
+    """Where independent tasks may run side by side: ``fipp_cli.pipeline.split.Mapper`` (the Dask
+    cluster of ``fipp run RECORDING --workers N``), duck-typed so that this floor imports no pipeline."""
+
+    @property
+    def parallel(self) -> bool: ...
+
+    def share(self, obj: Any) -> Any: ...
+
+    def map(self, fn: Callable[[Any], Any], tasks: Iterable[Any], label: str | None = None) -> Iterator[Any]: ...
+
+
+def _apply(task: tuple[Callable[[Any], Any], Any]) -> Any:
+    """``fn(item)`` of a ``(shared fn, item)`` task (module level: what a cluster's worker runs)."""
+    fn, item = task
+    return fn(item)
+
+
+def _parallel(fn: Callable[[T], R], items: list[T], workers: int, tasks: TaskMap | None = None,
+              label: str = "task") -> Iterator[R]:
+    """``fn`` over ``items`` in order: on ``tasks`` when it is parallel (``fn``, with everything it
+    holds, sent once to every worker, then one small task per item); else on ``workers`` processes
+    forked from this one (they share its arrays copy-on-write and return small results); 1, or
+    where this process may not fork (a daemon, e.g. a Dask worker; no ``fork`` on this platform),
+    one after the other here."""
     global _TASK
+    if tasks is not None and tasks.parallel and len(items) > 1:
+        shared = tasks.share(fn)
+        yield from tasks.map(_apply, ((shared, item) for item in items), label)
+        return
     if workers <= 1 or len(items) <= 1 or not _may_fork():
         yield from map(fn, items)
         return
@@ -593,6 +618,7 @@ def leave_one_out(
     between: Between | None = None,
     cells: int = 0,
     extract: ExtractConfig | None = None,
+    tasks: TaskMap | None = None,
 ) -> tuple[pd.DataFrame, ErrorSummary]:
     """Each track of ``sel`` through a field built without it, on its lifespan's frames only
     (in windows of at most ``LOO_CHUNK_MB`` of frames of ``cells`` cells; 0: the whole lifespan),
@@ -605,7 +631,8 @@ def leave_one_out(
     cnt = np.zeros(len(sel), dtype=np.int64)
     work = between or Between()
     for j, result in enumerate(_parallel(
-            lambda i: _loo_one(rows, dense, int(i), builder, cfg, work, frames), list(sel), cfg.workers)):
+            lambda i: _loo_one(rows, dense, int(i), builder, cfg, work, frames), list(sel), cfg.workers, tasks,
+            "leave-one-out")):
         ade[j], fde[j], mx[j], cnt[j] = result
         if progress is not None:
             progress(done0 + j + 1, total)
@@ -727,6 +754,7 @@ def forecast(
     total: int = 0,
     forecaster: Forecaster | None = None,
     extract: ExtractConfig | None = None,
+    tasks: TaskMap | None = None,
 ) -> tuple[pd.DataFrame, dict[float, HorizonSummary], pd.DataFrame]:
     """Flow, CVM and blended forecasts from each origin, all pedestrians of an origin at once;
     the origins on ``cfg.workers`` workers (each one's field from the rows that reach it:
@@ -747,8 +775,8 @@ def forecast(
             return None
         return cases, _predictor_errors(tracks, rows_of, dense.times, builder, cfg, cases, forecaster)
 
-    for n_done, (origin, got) in enumerate(zip(origins, _parallel(one, [int(o) for o in origins], cfg.workers),
-                                               strict=True), start=1):
+    results = _parallel(one, [int(o) for o in origins], cfg.workers, tasks, "forecast")
+    for n_done, (origin, got) in enumerate(zip(origins, results, strict=True), start=1):
         if _velocity_window_stamp(dense, int(origin), cfg) < 0:
             continue
         if got is not None:
@@ -1032,6 +1060,7 @@ def run_validation(
     forecaster: Forecaster | None = None,
     extract: ExtractConfig | None = None,
     view: ViewMask | None = None,
+    tasks: TaskMap | None = None,
 ) -> ValidationResult:
     """Run the chosen protocols (reconstruction always: it is the pass/fail check).
 
@@ -1039,7 +1068,8 @@ def run_validation(
     leave-one-out and forecast (required for those). ``source`` names the session in errors.
     ``extract`` (default: what the field records) and ``view`` serve ``time_sampling: tracks``;
     ``extract`` also says which rows a leave-one-out or forecast field can depend on (the builder
-    must build with it), so each is built from those rows only.
+    must build with it), so each is built from those rows only. ``tasks`` (a cluster) runs the
+    leave-one-out tracks and the forecast origins when it is parallel (else ``cfg.workers``).
     """
     unknown = set(protocols) - set(PROTOCOLS)
     if unknown:
@@ -1073,14 +1103,14 @@ def run_validation(
     if "loo" in chosen:
         assert builder is not None
         rows_l, loo = leave_one_out(tracks, dense, loo_sel, builder, cfg, progress, 1, total, between,
-                                    field.grid.nx * field.grid.ny, reach)
+                                    field.grid.nx * field.grid.ny, reach, tasks)
         parts.append(rows_l)
     fc: dict[float, HorizonSummary] = {}
     curve = pd.DataFrame({"lead_s": [], "cases": [], **{f"{p}_m": [] for p in PREDICTORS}})
     if "forecast" in chosen:
         assert builder is not None
         rows_f, fc, curve = forecast(tracks, dense, builder, cfg, origins, progress, 1 + len(loo_sel), total,
-                                     forecaster, reach)
+                                     forecaster, reach, tasks)
         parts.append(rows_f)
     rows = pd.concat([p for p in parts if len(p)], ignore_index=True) if any(len(p) for p in parts) else _empty_rows()
     return ValidationResult(

@@ -14,13 +14,13 @@ from .. import layout
 from ..config import FippConfig
 from ..flow.dynamics import dynamics_forecaster
 from ..flow.field import FlowField
-from ..flow.stage import shared_field
+from ..flow.stage import MAPPER, shared_field
 from ..schema import VisibilityMap
 from ..session import Session, file_hash, write_parquet_atomic
 from ..stages import StageContext, StageOutput
 from ..tracks import Tracks
 from .cliff import CliffComparison, compare_cliff, read_cliff, track_directions_vs_cliff
-from .protocols import PROTOCOLS, FieldBuilder, Progress, ValidationResult, run_validation
+from .protocols import PROTOCOLS, FieldBuilder, Progress, TaskMap, ValidationResult, run_validation
 
 VALIDATION_FILE = layout.VALIDATION
 
@@ -50,7 +50,8 @@ def compute(ctx: StageContext) -> StageOutput:
     t0 = time.perf_counter()
     request = ctx.params if isinstance(ctx.params, ValidateRequest) else ValidateRequest()
     field = shared_field(ctx)
-    result = validate_session(ctx.session, field, ctx.cfg, request.protocols, ctx.progress)
+    # one recording on a cluster (fipp run RECORDING --workers N): its tracks and origins there
+    result = validate_session(ctx.session, field, ctx.cfg, request.protocols, ctx.progress, ctx.shared.get(MAPPER))
     cliff = cliff_ref = None
     if request.cliff_path is not None:
         cliff = cliff_for(field, request.cliff_path, ctx.cfg)
@@ -80,8 +81,10 @@ def validate_session(
     cfg: FippConfig,
     protocols: Collection[str] = PROTOCOLS,
     progress: Progress | None = None,
+    tasks: TaskMap | None = None,
 ) -> ValidationResult:
-    """Run the protocols on a session's tracks against its flow field (nothing written)."""
+    """Run the protocols on a session's tracks against its flow field (nothing written); ``tasks``
+    (a cluster) runs the leave-one-out tracks and forecast origins."""
     session.require()
     from ..flow.extract import view_mask
 
@@ -92,7 +95,7 @@ def validate_session(
         tracks, field, cfg.validate, builder, protocols, progress,
         effective_config=cfg.to_dict(), source=str(session.path),
         forecaster=dynamics_forecaster(field.grid, cfg.extract),
-        extract=cfg.extract, view=view_mask(visibility, field.grid),
+        extract=cfg.extract, view=view_mask(visibility, field.grid), tasks=tasks,
     )
 
 
