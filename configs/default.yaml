@@ -332,6 +332,7 @@ experiment:
   # local control
   local_control: orca         # local layer of fipp, fipp-lao, fipp-time: orca = ORCA toward the pure-pursuit target with the orca_* settings; safety = pure pursuit + the stop/slow layer (safety_horizon_s) (docs/experiment.md, "Local control")
   flow_weight: 0.5            # the flow term's weight of the grid planners in the loop (null: plan.flow_weight); chosen on seeds 0-9 with local_control orca
+  smooth_path: false          # the grid planners' path pulled taut where a straight segment costs no more (plan/smooth.py)
   workers: 0                  # worker processes; 0 = one per core
   bootstrap_resamples: 2000   # resamples of the 95 % bootstrap intervals
   mcap: true                  # write experiment.mcap (one episode per scenario)

@@ -64,6 +64,8 @@ class ExperimentConfig:
     local_control: Literal["safety", "orca"] = "orca"  # grid planners' follower: stop/slow layer or ORCA to the path
     #: the flow term's weight of the grid planners in the loop (None: plan.flow_weight, fipp plan's)
     flow_weight: float | None = 0.5
+    #: the grid planners' path pulled taut where a straight segment costs no more (plan/smooth.py)
+    smooth_path: bool = False
     workers: int = 0
     bootstrap_resamples: int = 2000
     mcap: bool = True

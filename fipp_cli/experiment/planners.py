@@ -42,6 +42,7 @@ from ..flow.grid import Grid
 from ..plan import costs as C
 from ..plan.lao import build_mdp, lao_star
 from ..plan.rollout import FlowFrame, RolloutPlanner, predict
+from ..plan.smooth import shortcut
 from ..plan.timed import add_node_cost, social_map, timed_astar
 from . import baselines as B
 from .world import F64, Observation, Robot
@@ -282,6 +283,8 @@ class GridController:
         if ok and len(cells):
             g = self.grid
             xy = np.stack([g.x0 + (cells[:, 1] + 0.5) * res, g.y0 + (cells[:, 0] + 0.5) * res], axis=1)
+            if e.smooth_path and self.name != "fipp-time" and layer is None:  # a timed path keeps its steps
+                xy = shortcut(xy, self.free, U[0], V[0], S[0], self.prm, (g.x0, g.y0), res)
             self.follower.path = np.concatenate([robot.xy[None], xy[1:-1], goal[None]]) if len(xy) > 1 else \
                 np.stack([robot.xy, goal])
         return {"expanded": int(expanded)}

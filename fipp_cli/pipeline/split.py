@@ -77,7 +77,7 @@ class Mapper:
         yet taken back are cancelled when the caller stops early. ``label`` names the tasks in
         errors and Dask keys (default: ``fn``'s name)."""
         if self.client is not None:
-            return self._dask(fn, tasks, label or getattr(fn, "__name__", "task"))
+            return self._dask(fn, tasks, label or str(getattr(fn, "__name__", "task")))
         if self.threads > 1:
             return self._threads(fn, tasks)
         return (fn(t) for t in tasks)

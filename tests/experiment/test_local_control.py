@@ -111,3 +111,26 @@ def test_orca_follower_is_deterministic(tiny: FippConfig) -> None:
     np.testing.assert_array_equal(a.robot_xy, b.robot_xy)  # bit-identical: no randomness, no timing in the loop
     np.testing.assert_array_equal(a.ped_xy, b.ped_xy)
     assert a.time_to_goal_s == b.time_to_goal_s
+
+
+def test_smoothed_paths_are_straight_in_an_empty_world_and_drive_shorter(tiny: FippConfig) -> None:
+    """``smooth_path``: nobody in view, a still field: the replanned grid path is the straight line
+    to the goal (two points), and the episode drives less far than with the grid's 45-degree legs."""
+    cfg = config_from_dict({"experiment": {"smooth_path": True}}, _empty_world(tiny))
+    e = cfg.experiment
+    area = area_for(cfg.simulate.crowd)
+    grid = flow_grid(area, e.flow_resolution_m)
+    ctrl = GridController("fipp", cfg, grid, (area.x0, area.y0, area.x1, area.y1))
+    z = np.zeros(grid.shape)
+    none = np.zeros((0, 2))
+    robot, goal = Robot(-8.0, -5.0, 0.0), np.array([8.0, 4.0])
+    ctrl.replan(Observation(0.0, np.zeros(0, np.int64), none, none,
+                            FieldSnapshot(grid, 0.0, z, z, np.zeros(grid.shape, bool))), robot, goal)
+    np.testing.assert_allclose(ctrl.follower.path, [robot.xy, goal], atol=1e-9)
+    lengths = []
+    for c in (cfg, _empty_world(tiny)):
+        r = run_episode(c, EpisodeSpec("chaotic", "fipp", 0))
+        assert r.reached
+        lengths.append(float(np.hypot(*np.diff(r.robot_xy, axis=0).T).sum()))
+    straight = float(np.hypot(16.0, 9.0))
+    assert lengths[0] < 1.05 * straight and lengths[0] < lengths[1]
