@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -30,11 +30,14 @@ def write_report(
     field: FlowField | None = None,
     progress: Callable[[int, int], None] | None = None,
     config_source: str = "this run",
+    paths: Any = None,
 ) -> dict[str, Path]:
     """Write the report files of ``session``; return ``{role: path}`` of every file written.
 
     Reads what the stages left in the session (whatever subset exists); draws the figures the
     stages did not (flow figures when missing, the recording overview, a few flow frames).
+    ``paths``: the reconstruction paths of the validate stage of this run (``fipp.mcap`` shows
+    them; without, they are integrated again here).
     """
     from ..session import write_json_atomic
     from .figures.field import field_figures
@@ -78,7 +81,8 @@ def write_report(
     written["markdown"] = write_markdown(data, figures, session.file(REPORT_MD))
     tick(4, steps)
     if cfg.report.mcap:
-        paths = reconstruction_paths(data, cfg)
+        if paths is None:
+            paths = reconstruction_paths(data, cfg)
         written["mcap"] = write_mcap(data, cfg, session.file(MCAP_FILE), doc, paths)
     tick(6, steps)
     return written

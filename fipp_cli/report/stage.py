@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from .. import layout
 from ..flow.stage import shared_field
 from ..stages import StageContext, StageOutput
+from ..validate.stage import PATHS
 from . import write_report
 
 
@@ -23,7 +24,7 @@ def compute(ctx: StageContext) -> StageOutput:
     request = ctx.params if isinstance(ctx.params, ReportRequest) else ReportRequest()
     field = shared_field(ctx) if ctx.session.recorded(layout.FLOW) else None
     written = write_report(ctx.session, ctx.cfg, field=field, progress=ctx.progress,
-                           config_source=request.config_source)
+                           config_source=request.config_source, paths=ctx.shared.get(PATHS))
     summary = {
         "outputs": {role: p.name for role, p in written.items()},
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),

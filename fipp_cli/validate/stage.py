@@ -42,6 +42,9 @@ class ValidateRequest:
         digest = file_hash(cliff) if cliff is not None and Path(cliff).is_file() else None
         return cls(tuple(protocols), cliff, digest, figures)
 
+#: the key of this run's reconstruction paths in ``StageContext.shared`` (``protocols.PathSet``)
+PATHS = "validation_paths"
+
 
 def compute(ctx: StageContext) -> StageOutput:
     """Run the protocols, write validation.parquet and the figures; the summary is recorded."""
@@ -59,6 +62,7 @@ def compute(ctx: StageContext) -> StageOutput:
     figures = (validation_figures(result, field, ctx.session.path, cliff, ctx.cfg.validate.figure_tracks)
                if request.figures else None)
     summary = write_validation(ctx.session, result, cliff, figures, time.perf_counter() - t0, cliff_ref)
+    ctx.shared[PATHS] = result.paths  # the report's fipp.mcap shows them (not integrated twice)
     outputs = (VALIDATION_FILE, *[p.name for p in figures or []])
     return StageOutput(outputs, summary, result)
 

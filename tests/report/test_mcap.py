@@ -116,3 +116,22 @@ def test_messages_follow_their_schemas(sample_run: RunResult) -> None:
                     )
                     assert e["lifetime"] == {"sec": 0, "nsec": 0}
     assert len(seen) == 8
+
+
+def test_predicted_paths_are_the_validate_stages_and_equal_a_fresh_reconstruction(sample_run: RunResult) -> None:
+    """The report takes the run's reconstruction paths from its validate stage instead of integrating
+    them again; the recording's visibility does not change them, so both give the same lines."""
+    from fipp_cli.report.foxglove import reconstruction_paths
+    from fipp_cli.report.metrics import collect
+
+    from .conftest import fast_config
+
+    s = sample_run.session
+    cfg = fast_config()
+    fresh = reconstruction_paths(collect(s, cfg, FlowField.load(s.file("flow.npz")), "test"), cfg)
+    _, msgs, _, _ = _read(s.file("fipp.mcap"))
+    lines = {e["id"]: e["lines"][0]["points"] for e in msgs["/fipp/predicted_paths"][0][3]["entities"]}
+    assert len(lines) == len(fresh.ids) > 5
+    for tid, p in zip(fresh.ids, fresh.predicted, strict=True):
+        pts = np.array([(q["x"], q["y"]) for q in lines[f"predicted/{int(tid)}"]])
+        np.testing.assert_allclose(pts, p[np.isfinite(p).all(axis=1)], rtol=0, atol=1e-9)
