@@ -541,6 +541,24 @@ def reconstruction_paths(data: ReportData, cfg: FippConfig) -> Any:
     return res.paths
 
 
+#: stands in for a grid's base64 data while the rest of the message is JSON-encoded
+_DATA_MARK = "fipp-grid-data-mark"
+
+
+def message_json(msg: dict[str, Any]) -> bytes:
+    """``json.dumps(msg, separators=(",", ":"), allow_nan=False)`` as bytes, the same bytes, with a
+    grid's base64 ``data`` spliced in instead of scanned for escapes: base64 needs none, and a
+    10-minute field's frames hold gigabytes of it (the scan was a third of the report's time)."""
+    data = msg.get("data")
+    if not isinstance(data, str) or len(data) < 4096:
+        return json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+    head = json.dumps({**msg, "data": _DATA_MARK}, separators=(",", ":"), allow_nan=False)
+    before, mark, after = head.partition(f'"{_DATA_MARK}"')
+    if not mark:  # not where it was put (cannot happen for fipp's grids): encode it all
+        return json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+    return b"".join((before.encode(), b'"', data.encode("ascii"), b'"', after.encode()))
+
+
 def write_mcap(
     data: ReportData, cfg: FippConfig, dest: str | Path, metrics_doc: dict[str, Any] | None = None, paths: Any = None
 ) -> Path:
@@ -564,7 +582,7 @@ def write_mcap(
             if topic not in channels:
                 channels[topic] = w.register_channel(topic, "json", schemas[kinds.get(topic, "foxglove.SceneUpdate")])
                 seq[topic] = 0
-            payload = json.dumps(build(), separators=(",", ":"), allow_nan=False).encode()
+            payload = message_json(build())
             w.add_message(channels[topic], log_time=ns, data=payload, publish_time=ns, sequence=seq[topic])
             seq[topic] += 1
         plan_t = ((data.plans or {}).get("query") or {}).get("time_s")

@@ -135,3 +135,16 @@ def test_predicted_paths_are_the_validate_stages_and_equal_a_fresh_reconstructio
     for tid, p in zip(fresh.ids, fresh.predicted, strict=True):
         pts = np.array([(q["x"], q["y"]) for q in lines[f"predicted/{int(tid)}"]])
         np.testing.assert_allclose(pts, p[np.isfinite(p).all(axis=1)], rtol=0, atol=1e-9)
+
+
+def test_message_json_gives_json_dumps_bytes_for_grids_and_everything_else() -> None:
+    from fipp_cli.flow.grid import Grid
+    from fipp_cli.report.foxglove import grid_message, message_json
+
+    rng = np.random.default_rng(0)
+    g = Grid(-3.5, 2.25, 0.15, 80, 60)
+    u = rng.normal(size=(60, 80)).astype(np.float32)
+    grid = grid_message(g, 123_456_789, "map", {"u": u, "v": -u})
+    assert len(grid["data"]) > 4096
+    for msg in (grid, {"a": [1.5, "x/y"], "data": "short"}, {"entities": [], "deletions": []}):
+        assert message_json(msg) == json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
