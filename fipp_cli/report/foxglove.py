@@ -318,19 +318,19 @@ def arrows_message(field: FlowField, k: int, ns: int, frame_id: str, cfg: FippCo
     sp = np.hypot(u, v)
     ok = kn & (sp >= cfg.report.mcap_min_arrow_speed_mps)
     d = min(0.08, g.resolution * step * 0.25)
-    arrows = []
-    for x, y, uu, vv, s in zip(xs[sl][ok], ys[sl][ok], u[ok], v[ok], sp[ok], strict=False):
-        length = float(s)
-        arrows.append(
-            {
-                "pose": _pose(x, y, 0.05, float(np.arctan2(vv, uu))),
-                "shaft_length": 0.7 * length,
-                "shaft_diameter": d,
-                "head_length": 0.3 * length,
-                "head_diameter": 2.5 * d,
-                "color": {"r": 0.1, "g": 0.3, "b": 0.9, "a": 0.9},
-            }
-        )
+    half = np.arctan2(v[ok], u[ok]).astype(np.float64) / 2  # the heading's half angle, all arrows at once
+    arrows = [
+        {
+            "pose": {"position": {"x": x, "y": y, "z": 0.05}, "orientation": {"x": 0.0, "y": 0.0, "z": qz, "w": qw}},
+            "shaft_length": 0.7 * length,
+            "shaft_diameter": d,
+            "head_length": 0.3 * length,
+            "head_diameter": 2.5 * d,
+            "color": {"r": 0.1, "g": 0.3, "b": 0.9, "a": 0.9},
+        }
+        for x, y, length, qz, qw in zip(xs[sl][ok].tolist(), ys[sl][ok].tolist(), sp[ok].astype(np.float64).tolist(),
+                                        np.sin(half).tolist(), np.cos(half).tolist(), strict=True)
+    ]
     return {"deletions": [], "entities": [_entity(ns, frame_id, "flow_arrows", arrows=arrows)]}
 
 
