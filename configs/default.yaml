@@ -313,7 +313,7 @@ experiment:
   flow_resolution_m: 0.25     # m: the flow field's (and the grid planners') cell size in the loop
   lookahead_m: 1.0            # m: pure pursuit look-ahead of the grid planners' path follower
   safety_horizon_s: 1.0       # s: the follower slows (1, 1/2, 1/4, 0 x speed) so no tracked person comes within robot + pedestrian radius over this time; 0 = off
-  social_weight: 1.0          # social cost per metre at a tracked pedestrian's position (Gaussian, sum over people); 0 = flow cost only
+  social_weight: 0.5          # social cost per metre at a tracked pedestrian's position (Gaussian, sum over people); 0 = flow cost only; chosen on seeds 0-19 (docs/experiment.md)
   social_sigma_m: 0.6         # m: width of that Gaussian
   social_horizon_s: 1.0       # s: also place each pedestrian this far ahead at constant velocity (frozen-frame planners)
   time_frame_s: 1.0           # s: fipp-time: spacing of the forecast frames
@@ -331,7 +331,7 @@ experiment:
   orca_responsibility: 1.0    # ORCA: the robot's share of each avoidance (0.5 reciprocal ORCA, 1 = VO: people may not yield)
   # local control
   local_control: orca         # local layer of fipp, fipp-lao, fipp-time: orca = ORCA toward the pure-pursuit target with the orca_* settings; safety = pure pursuit + the stop/slow layer (safety_horizon_s) (docs/experiment.md, "Local control")
-  flow_weight: 0.5            # the flow term's weight of the grid planners in the loop (null: plan.flow_weight); chosen on seeds 0-9 with local_control orca
+  flow_weight: 0.25           # the flow term's weight of the grid planners in the loop (null: plan.flow_weight); chosen on seeds 0-19 with local_control orca
   smooth_path: false          # the grid planners' path pulled taut where a straight segment costs no more (plan/smooth.py)
   workers: 0                  # worker processes; 0 = one per core
   bootstrap_resamples: 2000   # resamples of the 95 % bootstrap intervals

@@ -2,7 +2,7 @@
 crowd, planners replanning on what the tracker reports), its metrics and outputs.
 
 Units: metres, seconds, m/s, m/s^2, rad/s. ``docs/experiment.md`` explains every setting
-and the measurements that chose the planner settings (on seeds 0-9).
+and the measurements that chose the planner settings (on seeds 0-19).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ class ExperimentConfig:
     flow_resolution_m: float = 0.25
     lookahead_m: float = 1.0
     safety_horizon_s: float = 1.0
-    social_weight: float = 1.0  # chosen on seeds 0-9 with local_control orca (docs/experiment.md, "Local control")
+    social_weight: float = 0.5  # chosen on seeds 0-19 with local_control orca (docs/experiment.md, "Local control")
     social_sigma_m: float = 0.6
     social_horizon_s: float = 1.0
     time_frame_s: float = 1.0
@@ -63,7 +63,7 @@ class ExperimentConfig:
     # local control
     local_control: Literal["safety", "orca"] = "orca"  # grid planners' follower: stop/slow layer or ORCA to the path
     #: the flow term's weight of the grid planners in the loop (None: plan.flow_weight, fipp plan's)
-    flow_weight: float | None = 0.5
+    flow_weight: float | None = 0.25
     #: the grid planners' path pulled taut where a straight segment costs no more (plan/smooth.py)
     smooth_path: bool = False
     workers: int = 0
