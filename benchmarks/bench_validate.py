@@ -37,8 +37,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT / "scripts"))
 
 from bench_memory import crowd_table  # noqa: E402
+from measure_validation import SETS  # noqa: E402  (the same shared real sets, one list)
 
 from fipp_cli.config import FippConfig, replace_path  # noqa: E402
 from fipp_cli.flow.dynamics import dynamics_forecaster  # noqa: E402
@@ -47,16 +49,6 @@ from fipp_cli.pipeline import ensure_flow, open_or_ingest  # noqa: E402
 from fipp_cli.session import Session  # noqa: E402
 from fipp_cli.validate import protocols  # noqa: E402
 from fipp_cli.validate.stage import extract_builder  # noqa: E402
-
-DATA = Path("/work/shared/data")
-SETS = {
-    "hotel": (DATA / "eth_ucy/biwi_hotel.txt", "eth-ucy", 0.4),
-    "zara01": (DATA / "eth_ucy/crowds_zara01.txt", "eth-ucy", 0.4),
-    "students003": (DATA / "eth_ucy/students003.txt", "eth-ucy", 0.4),
-    "hermes-uo": (DATA / "hermes/uo-180-180-120.txt", "hermes", None),
-    "hermes-bo": (DATA / "hermes/bo-360-090-090.txt", "hermes", None),
-    "thor1": (DATA / "thor/exp-1-run-2.csv", "thor", None),
-}
 
 
 def dense_module() -> Any:

@@ -73,8 +73,9 @@ class TrackedSampler:
         self._v0, self._dv = vel[seg], vel[seg + 1] - vel[seg]
         self._longest = float((self._t1 - self._t0).max()) if len(seg) else 0.0
         self._stamps = np.unique(t)  # where people appear, disappear or change segment
-        self._cache: dict[tuple[int, float], tuple[tuple[int, CellValues | None, bool], np.ndarray | None]] = {}
-        self._built: dict[tuple[int, float], tuple[tuple[int, int], np.ndarray, np.ndarray]] = {}
+        # time key -> (state, the points a local state was made for (None: whole), the whole frame once built)
+        self._cache: dict[tuple[int, float], tuple[tuple[int, CellValues | None, bool], np.ndarray | None,
+                                                   tuple[np.ndarray, np.ndarray] | None]] = {}
         # a person contributes to a cell within h of the person's cell centre (<= res / sqrt 2 away);
         # a point reads the four cell centres around it (<= res * sqrt 2 away)
         self._reach = cfg.radius_m + 1.5 * np.sqrt(2.0) * g.resolution
@@ -99,10 +100,11 @@ class TrackedSampler:
     def frame_at(self, t: float, points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(velocity (cells, 2) float32, known (cells,)) of the field at ``t``, flat over the grid;
         with at most ``LOCAL_MAX_POINTS`` ``points`` (m, 2), exact only near them (module docstring)."""
+        whole = points is None or len(points) > LOCAL_MAX_POINTS
         k, res, zero = self._state(t, points)
-        built = self._built.get(self._key(t)) if points is None or len(points) > LOCAL_MAX_POINTS else None
-        if built is not None and built[0] == (k, id(res)):
-            return built[1], built[2]
+        entry = self._cache[self._key(t)]
+        if whole and entry[2] is not None:  # built by an earlier step at this time
+            return entry[2]
         f = self.field
         uv = np.empty((f.grid.nx * f.grid.ny, 2), dtype=np.float32)
         uv[:, 0] = frame_of(f.u, k).ravel()
@@ -115,10 +117,8 @@ class TrackedSampler:
                 known[in_view] = True
             uv[res.cells] = res.vel
             known[res.cells] = True
-        if points is None or len(points) > LOCAL_MAX_POINTS:  # whole frames: reused by the steps that share a time
-            if len(self._built) >= _CACHE:
-                self._built.clear()
-            self._built[self._key(t)] = ((k, id(res)), uv, known)
+        if whole:  # kept with its state: reused by the steps that share a time
+            self._cache[self._key(t)] = (entry[0], entry[1], (uv, known))
         return uv, known
 
     def _state(self, t: float, points: np.ndarray | None) -> tuple[int, CellValues | None, bool]:
@@ -129,7 +129,7 @@ class TrackedSampler:
         local = points is not None and len(points) <= LOCAL_MAX_POINTS
         hit = self._cache.get(key)
         if hit is not None:
-            state, made_for = hit
+            state, made_for, _ = hit
             if made_for is None:
                 return state
             if local and points is not None and len(made_for) and bool(_within(points, made_for, _SLACK_M).all()):
@@ -137,7 +137,7 @@ class TrackedSampler:
         state = self._compute(t, points if local else None)
         if len(self._cache) >= _CACHE:
             self._cache.clear()
-        self._cache[key] = (state, None if not local or points is None else np.array(points, dtype=np.float64))
+        self._cache[key] = (state, None if not local or points is None else np.array(points, dtype=np.float64), None)
         return state
 
     def _compute(self, t: float, points: np.ndarray | None) -> tuple[int, CellValues | None, bool]:

@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import uuid
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from collections.abc import Callable, Generator, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import closing
 from typing import Any, TypeVar
 
 from .distributed import WorkerError
@@ -87,25 +88,14 @@ class Mapper:
 
     def _dask(self, fn: Callable[[T], R], tasks: Iterable[T], label: str) -> Iterator[R]:
         run = uuid.uuid4().hex[:8]
-        pending: deque[tuple[int, Any]] = deque()
-        it = iter(tasks)
-        i = 0
-        try:
-            while True:
-                while len(pending) < self.in_flight:
-                    task = next(it, _END)
-                    if task is _END:
-                        break
-                    key = f"fipp-{label.replace(' ', '-')}-{run}-{i}"
-                    pending.append((i, self.client.submit(fn, task, key=key, pure=False, retries=0)))
-                    i += 1
-                if not pending:
-                    return
-                n, fut = pending.popleft()
+        stem = f"fipp-{label.replace(' ', '-')}-{run}"
+
+        def submit(i: int, task: T) -> Any:
+            return self.client.submit(fn, task, key=f"{stem}-{i}", pure=False, retries=0)
+
+        with closing(self._in_order(submit, tasks)) as futures:  # an early stop cancels the rest here
+            for n, fut in futures:
                 yield self._result(fut, n, label)
-        finally:
-            for _, fut in pending:
-                fut.cancel()
 
     def _result(self, fut: Any, n: int, label: str) -> Any:
         try:
@@ -118,22 +108,32 @@ class Mapper:
                               f"{kind})") from None
 
     def _threads(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
-        pending: deque[Future[R]] = deque()
+        with ThreadPoolExecutor(self.threads) as pool, \
+                closing(self._in_order(lambda _i, task: pool.submit(fn, task), tasks)) as futures:
+            for _, fut in futures:  # closed (the rest cancelled) before the pool waits for its threads
+                yield fut.result()
+
+    def _in_order(self, submit: Callable[[int, T], Any], tasks: Iterable[T]) -> Generator[tuple[int, Any], None, None]:
+        """``(i, future)`` of the tasks in order, at most ``in_flight`` submitted and not yet taken
+        back (tasks drawn from the iterable only as they are submitted); the ones not taken back
+        are cancelled when the caller stops early."""
+        pending: deque[tuple[int, Any]] = deque()
         it = iter(tasks)
-        with ThreadPoolExecutor(self.threads) as pool:
-            try:
-                while True:
-                    while len(pending) < self.in_flight:
-                        task = next(it, _END)
-                        if task is _END:
-                            break
-                        pending.append(pool.submit(fn, task))
-                    if not pending:
-                        return
-                    yield pending.popleft().result()
-            finally:
-                for fut in pending:
-                    fut.cancel()
+        i = 0
+        try:
+            while True:
+                while len(pending) < self.in_flight:
+                    task = next(it, _END)
+                    if task is _END:
+                        break
+                    pending.append((i, submit(i, task)))
+                    i += 1
+                if not pending:
+                    return
+                yield pending.popleft()
+        finally:
+            for _, fut in pending:
+                fut.cancel()
 
 
 _END: Any = object()

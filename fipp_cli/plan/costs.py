@@ -133,6 +133,19 @@ class CostParams:
 
 
 @numba.njit(cache=True, inline="always")
+def move_allowed(free: np.ndarray, table: np.ndarray, k: int, ay: int, ax: int) -> bool:
+    """Whether move ``k`` (a row of ``Moves.table``) from cell (ay, ax) ends on a free cell of the grid
+    without cutting a blocked corner (the cost arrays and the A* through time; ``astar_kernel`` inlines
+    the same rule with the closed-set test between its two halves, which its hot loop is measured faster with)."""
+    ny, nx = free.shape
+    by = ay + table[k, 0]
+    bx = ax + table[k, 1]
+    if by < 0 or by >= ny or bx < 0 or bx >= nx or not free[by, bx]:
+        return False
+    return bool(free[ay + table[k, 2], ax + table[k, 3]] and free[ay + table[k, 4], ax + table[k, 5]])
+
+
+@numba.njit(cache=True, inline="always")
 def flow_penalty(fx: float, fy: float, ux: float, uy: float, ref: float, sat: float) -> float:
     """Dimensionless penalty of moving along unit (ux, uy) through flow (fx, fy) m/s."""
     m = math.sqrt(fx * fx + fy * fy)
@@ -238,12 +251,10 @@ def edge_cost_array(
             if not free[iy, ix]:
                 continue
             for k in range(K):
+                if not move_allowed(free, table, k, iy, ix):
+                    continue
                 by = iy + table[k, 0]
                 bx = ix + table[k, 1]
-                if by < 0 or by >= ny or bx < 0 or bx >= nx or not free[by, bx]:
-                    continue
-                if not free[iy + table[k, 2], ix + table[k, 3]] or not free[iy + table[k, 4], ix + table[k, 5]]:
-                    continue
                 if mode == 2:
                     out[k, iy, ix] = node_w[by, bx] * length[k] * res
                 else:
@@ -268,12 +279,10 @@ def dynamics_edge_cost_array(
             if not free[iy, ix]:
                 continue
             for k in range(K):
+                if not move_allowed(free, table, k, iy, ix):
+                    continue
                 by = iy + table[k, 0]
                 bx = ix + table[k, 1]
-                if by < 0 or by >= ny or bx < 0 or bx >= nx or not free[by, bx]:
-                    continue
-                if not free[iy + table[k, 2], ix + table[k, 3]] or not free[iy + table[k, 4], ix + table[k, 5]]:
-                    continue
                 pen = dynamics_penalty(dyn, iy, ix, by, bx, 0.5 * (u[iy, ix] + u[by, bx]),
                                        0.5 * (v[iy, ix] + v[by, bx]), ux[k], uy[k], prm[1], prm[2])
                 out[k, iy, ix] = length[k] * res * (1.0 + prm[0] * pen)

@@ -35,7 +35,7 @@ from ..flow.field import FlowField
 from ..flow.grid import Grid
 from ..flow.models import disk_stencil
 from .astar import decrease, pop_min, push, walk_back
-from .costs import NO_DYNAMICS, dynamics_penalty, flow_penalty, heuristic
+from .costs import NO_DYNAMICS, dynamics_penalty, flow_penalty, heuristic, move_allowed
 
 F64 = NDArray[np.float64]
 
@@ -92,12 +92,10 @@ def timed_astar_kernel(free, U, V, S, frame_s, speed, table, length, ux, uy, prm
         if kf > T - 1:
             kf = T - 1
         for k in range(K):
+            if not move_allowed(free, table, k, ay, ax):
+                continue
             by = ay + table[k, 0]
             bx = ax + table[k, 1]
-            if by < 0 or by >= ny or bx < 0 or bx >= nx or not free[by, bx]:
-                continue
-            if not free[ay + table[k, 2], ax + table[k, 3]] or not free[ay + table[k, 4], ax + table[k, 5]]:
-                continue
             b = by * nx + bx
             if pos[b] == -2:
                 continue
