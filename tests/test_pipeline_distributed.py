@@ -78,3 +78,24 @@ def test_bad_cluster_options_are_one_line_errors(tmp_path: Path, option: tuple[s
     lines = res.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("fipp: error: ") and cause in lines[0], res.stderr
     assert not (tmp_path / "out" / "session.json").exists()
+
+
+def _worker_settings() -> dict[str, Any]:
+    import os
+
+    import dask
+
+    return {"trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"), "omp": os.environ.get("OMP_NUM_THREADS"),
+            "profile": dask.config.get("distributed.worker.profile.enabled")}
+
+
+def test_fipps_local_workers_keep_glibcs_adaptive_allocator_and_run_no_profiler() -> None:
+    """Dask sets MALLOC_TRIM_THRESHOLD_ in its workers, which cost a leave-one-out 18 % more CPU there
+    than in the main process; its stack sampler cost an idle cluster a tenth of a core."""
+    from fipp_cli.pipeline.distributed import client_for, worker_environ
+
+    assert "MALLOC_TRIM_THRESHOLD_" not in worker_environ()
+    assert str(worker_environ().get("OMP_NUM_THREADS")) == "1"  # Dask's other settings stay
+    with client_for(1, None) as client:
+        (seen,) = client.run(_worker_settings).values()
+    assert seen == {"trim": None, "omp": "1", "profile": False}

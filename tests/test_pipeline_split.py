@@ -166,6 +166,33 @@ def test_the_mapper_keeps_order_bounds_what_is_in_flight_and_passes_errors_on(ma
         list(mapper.map(_fail_on_3, range(6)))
 
 
+def test_a_call_may_keep_more_tasks_in_flight_than_the_mapper_and_still_yields_in_order() -> None:
+    """``ahead``: a long task at the head no longer holds the others back (they were drawn and run)."""
+    import threading
+
+    gate = threading.Event()
+    drawn: list[int] = []
+
+    def slow_first(x: int) -> int:
+        if x == 0:
+            gate.wait(5.0)
+        return x * x
+
+    def tasks() -> Iterator[int]:
+        for i in range(12):
+            drawn.append(i)
+            yield i
+
+    mapper = Mapper(threads=2, in_flight=2)
+    it = mapper.map(slow_first, tasks(), ahead=8)
+    first = threading.Timer(0.2, gate.set)
+    first.start()
+    assert next(it) == 0
+    assert len(drawn) >= 8  # eight drawn while the first one was held, not in_flight's two
+    assert list(it) == [i * i for i in range(1, 12)]
+    first.join()
+
+
 def _fast() -> FippConfig:
     cfg = FippConfig()
     return dataclasses.replace(

@@ -25,6 +25,16 @@ from .runner import RunResult, StageRun
 #: seconds to wait for an existing scheduler to answer
 CONNECT_TIMEOUT_S = 5.0
 
+#: Dask's housekeeping, slowed down: the statistical profiler sampling every worker's stack each
+#: 10 ms and the 20 ms event-loop tick cost an idle local cluster 11 % of a core (docs/flow-model.md)
+QUIET: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.admin.system-monitor.gil.enabled": False,
+    "distributed.worker.memory.monitor-interval": "500ms",
+}
+
 #: (recordings done, running, total, the recording just finished, its error or None)
 Progress = Callable[[int, int, int, Path, "FippError | None"], None]
 
@@ -80,7 +90,7 @@ def client_for(workers: int, scheduler: str | None) -> Iterator[Any]:
         raise UsageError("--workers/--scheduler need dask[distributed] (pip install 'dask[distributed]')") from None
     import dask
 
-    with dask.config.set({"distributed.worker.daemon": False, "distributed.logging.distributed": "error"}):
+    with dask.config.set({"distributed.worker.daemon": False, "distributed.logging.distributed": "error", **QUIET}):
         if scheduler is not None:
             try:
                 client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
@@ -90,9 +100,23 @@ def client_for(workers: int, scheduler: str | None) -> Iterator[Any]:
             with client:
                 yield client
             return
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
         with cluster, Client(cluster) as client:
             yield client
+
+
+def worker_environ() -> dict[str, Any]:
+    """What the workers of fipp's local cluster are started with: Dask's settings but its
+    ``MALLOC_TRIM_THRESHOLD_``. Setting that variable at all turns off glibc's adaptive mmap
+    threshold, so every large temporary array is mapped, faulted in and unmapped again: the same
+    leave-one-out took 18 % more CPU in a worker than in this process (docs/flow-model.md)."""
+    import dask
+    import distributed  # noqa: F401  # its defaults are in dask's configuration once it is imported
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return env
 
 
 def run_distributed(paths: list[Path], outs: list[Path | None], cfg: FippConfig, start: tuple[float, float] | None,

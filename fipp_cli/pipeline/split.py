@@ -72,28 +72,32 @@ class Mapper:
             return obj
         return self.client.scatter(obj, broadcast=True, hash=False)
 
-    def map(self, fn: Callable[[T], R], tasks: Iterable[T], label: str | None = None) -> Iterator[R]:
+    def map(self, fn: Callable[[T], R], tasks: Iterable[T], label: str | None = None,
+            ahead: int | None = None) -> Iterator[R]:
         """``fn(task)`` for every task, yielded in order. A task's exception is raised as it is
         (a ``FippError`` stays one); a task whose workers died raises ``WorkerError``. Tasks not
         yet taken back are cancelled when the caller stops early. ``label`` names the tasks in
-        errors and Dask keys (default: ``fn``'s name)."""
+        errors and Dask keys (default: ``fn``'s name). ``ahead``: tasks in flight for this call
+        instead of ``in_flight``; tasks with small results of uneven length want many, or a long
+        one at the head of the queue leaves the other workers idle while they wait on it."""
+        bound = self.in_flight if ahead is None else max(1, ahead)
         if self.client is not None:
-            return self._dask(fn, tasks, label or str(getattr(fn, "__name__", "task")))
+            return self._dask(fn, tasks, label or str(getattr(fn, "__name__", "task")), bound)
         if self.threads > 1:
-            return self._threads(fn, tasks)
+            return self._threads(fn, tasks, bound)
         return (fn(t) for t in tasks)
 
     def __call__(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
         return self.map(fn, tasks)
 
-    def _dask(self, fn: Callable[[T], R], tasks: Iterable[T], label: str) -> Iterator[R]:
+    def _dask(self, fn: Callable[[T], R], tasks: Iterable[T], label: str, bound: int) -> Iterator[R]:
         run = uuid.uuid4().hex[:8]
         stem = f"fipp-{label.replace(' ', '-')}-{run}"
 
         def submit(i: int, task: T) -> Any:
             return self.client.submit(fn, task, key=f"{stem}-{i}", pure=False, retries=0)
 
-        with closing(self._in_order(submit, tasks)) as futures:  # an early stop cancels the rest here
+        with closing(self._in_order(submit, tasks, bound)) as futures:  # an early stop cancels the rest here
             for n, fut in futures:
                 yield self._result(fut, n, label)
 
@@ -107,14 +111,16 @@ class Mapper:
             raise WorkerError(f"{label}: task {n + 1} did not complete on the Dask cluster (its worker died: "
                               f"{kind})") from None
 
-    def _threads(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[R]:
+    def _threads(self, fn: Callable[[T], R], tasks: Iterable[T], bound: int) -> Iterator[R]:
         with ThreadPoolExecutor(self.threads) as pool, \
-                closing(self._in_order(lambda _i, task: pool.submit(fn, task), tasks)) as futures:
+                closing(self._in_order(lambda _i, task: pool.submit(fn, task), tasks, bound)) as futures:
             for _, fut in futures:  # closed (the rest cancelled) before the pool waits for its threads
                 yield fut.result()
 
-    def _in_order(self, submit: Callable[[int, T], Any], tasks: Iterable[T]) -> Generator[tuple[int, Any], None, None]:
-        """``(i, future)`` of the tasks in order, at most ``in_flight`` submitted and not yet taken
+    @staticmethod
+    def _in_order(submit: Callable[[int, T], Any], tasks: Iterable[T],
+                  bound: int) -> Generator[tuple[int, Any], None, None]:
+        """``(i, future)`` of the tasks in order, at most ``bound`` submitted and not yet taken
         back (tasks drawn from the iterable only as they are submitted); the ones not taken back
         are cancelled when the caller stops early."""
         pending: deque[tuple[int, Any]] = deque()
@@ -122,7 +128,7 @@ class Mapper:
         i = 0
         try:
             while True:
-                while len(pending) < self.in_flight:
+                while len(pending) < bound:
                     task = next(it, _END)
                     if task is _END:
                         break

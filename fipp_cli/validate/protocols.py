@@ -291,7 +291,8 @@ class TaskMap(Protocol):
 
     def share(self, obj: Any) -> Any: ...
 
-    def map(self, fn: Callable[[Any], Any], tasks: Iterable[Any], label: str | None = None) -> Iterator[Any]: ...
+    def map(self, fn: Callable[[Any], Any], tasks: Iterable[Any], label: str | None = None,
+            ahead: int | None = None) -> Iterator[Any]: ...
 
 
 def _apply(task: tuple[Callable[[Any], Any], Any]) -> Any:
@@ -301,16 +302,17 @@ def _apply(task: tuple[Callable[[Any], Any], Any]) -> Any:
 
 
 def _parallel(fn: Callable[[T], R], items: list[T], workers: int, tasks: TaskMap | None = None,
-              label: str = "task") -> Iterator[R]:
+              label: str = "task", ahead: int = 32) -> Iterator[R]:
     """``fn`` over ``items`` in order: on ``tasks`` when it is parallel (``fn``, with everything it
-    holds, sent once to every worker, then one small task per item); else on ``workers`` processes
+    holds, sent once to every worker, then one small task per item, at most ``ahead`` of them in
+    flight, so that a long one does not leave the other workers waiting); else on ``workers`` processes
     forked from this one (they share its arrays copy-on-write and return small results); 1, or
     where this process may not fork (a daemon, e.g. a Dask worker; no ``fork`` on this platform),
     one after the other here."""
     global _TASK
     if tasks is not None and tasks.parallel and len(items) > 1:
         shared = tasks.share(fn)
-        yield from tasks.map(_apply, ((shared, item) for item in items), label)
+        yield from tasks.map(_apply, ((shared, item) for item in items), label, ahead)
         return
     if workers <= 1 or len(items) <= 1 or not _may_fork():
         yield from map(fn, items)
@@ -546,6 +548,9 @@ def _worst_one(paths: PathSet, dense: RaggedTracks, j: int, i: int, cfg: Validat
 #: and integrated in consecutive windows of frames of at most this size (the same numbers)
 LOO_CHUNK_MB = 160.0
 
+#: leave-one-out tasks a cluster holds in flight (each result is four numbers)
+LOO_AHEAD = 256
+
 
 @dataclass(frozen=True)
 class _Rows:
@@ -630,12 +635,15 @@ def leave_one_out(
     mx = np.full(len(sel), np.nan)
     cnt = np.zeros(len(sel), dtype=np.int64)
     work = between or Between()
-    for j, result in enumerate(_parallel(
-            lambda i: _loo_one(rows, dense, int(i), builder, cfg, work, frames), list(sel), cfg.workers, tasks,
-            "leave-one-out")):
+    # longest lifespans first, so that the last tasks are short ones (a track's result does not
+    # depend on when it runs); results are small: many in flight
+    order = np.argsort(-(dense.last[sel] - dense.first[sel]), kind="stable")
+    for n, (j, result) in enumerate(zip(order, _parallel(
+            lambda i: _loo_one(rows, dense, int(i), builder, cfg, work, frames), list(sel[order]), cfg.workers,
+            tasks, "leave-one-out", ahead=LOO_AHEAD), strict=True)):
         ade[j], fde[j], mx[j], cnt[j] = result
         if progress is not None:
-            progress(done0 + j + 1, total)
+            progress(done0 + n + 1, total)
     return _track_rows("loo", dense, sel, ade, fde, mx, cnt), ErrorSummary.of(ade, fde)
 
 
