@@ -92,10 +92,24 @@ def _worker_settings() -> dict[str, Any]:
 def test_fipps_local_workers_keep_glibcs_adaptive_allocator_and_run_no_profiler() -> None:
     """Dask sets MALLOC_TRIM_THRESHOLD_ in its workers, which cost a leave-one-out 18 % more CPU there
     than in the main process; its stack sampler cost an idle cluster a tenth of a core."""
-    from fipp_cli.pipeline.distributed import client_for, worker_environ
+    from fipp_cli.pipeline.distributed import client_for
 
-    assert "MALLOC_TRIM_THRESHOLD_" not in worker_environ()
-    assert str(worker_environ().get("OMP_NUM_THREADS")) == "1"  # Dask's other settings stay
     with client_for(1, None) as client:
         (seen,) = client.run(_worker_settings).values()
-    assert seen == {"trim": None, "omp": "1", "profile": False}
+    assert seen == {"trim": None, "omp": "1", "profile": False}  # Dask's thread settings stay
+
+
+def _flat(doc: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in doc.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
+def test_the_dask_settings_shipped_for_a_cluster_of_ones_own_are_the_local_clusters() -> None:
+    import yaml
+
+    from fipp_cli.pipeline.distributed import QUIET
+
+    shipped = yaml.safe_load((Path(__file__).parents[1] / "configs" / "dask" / "fipp.yaml").read_text())
+    assert _flat(shipped) == QUIET

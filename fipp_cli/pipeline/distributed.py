@@ -25,9 +25,15 @@ from .runner import RunResult, StageRun
 #: seconds to wait for an existing scheduler to answer
 CONNECT_TIMEOUT_S = 5.0
 
-#: Dask's housekeeping, slowed down: the statistical profiler sampling every worker's stack each
-#: 10 ms and the 20 ms event-loop tick cost an idle local cluster 11 % of a core (docs/flow-model.md)
+#: What fipp's local cluster runs with (and ``configs/dask/fipp.yaml`` gives a cluster of your own).
+#: Dask sets ``MALLOC_TRIM_THRESHOLD_`` in its workers; set at all, it turns off glibc's adaptive
+#: mmap threshold, so every large temporary array is mapped, faulted in and unmapped again: the
+#: same leave-one-out took 18 % more CPU in a worker than in the main process (None unsets it).
+#: Its housekeeping, slowed down: the statistical profiler sampling every worker's stack each
+#: 10 ms and the 20 ms event-loop tick cost an idle local cluster 11 % of a core
+#: (docs/flow-model.md, "One recording on several cores").
 QUIET: dict[str, Any] = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "2s",
@@ -100,23 +106,10 @@ def client_for(workers: int, scheduler: str | None) -> Iterator[Any]:
             with client:
                 yield client
             return
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
         with cluster, Client(cluster) as client:
             yield client
 
-
-def worker_environ() -> dict[str, Any]:
-    """What the workers of fipp's local cluster are started with: Dask's settings but its
-    ``MALLOC_TRIM_THRESHOLD_``. Setting that variable at all turns off glibc's adaptive mmap
-    threshold, so every large temporary array is mapped, faulted in and unmapped again: the same
-    leave-one-out took 18 % more CPU in a worker than in this process (docs/flow-model.md)."""
-    import dask
-    import distributed  # noqa: F401  # its defaults are in dask's configuration once it is imported
-
-    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
-    env.pop("MALLOC_TRIM_THRESHOLD_", None)
-    return env
 
 
 def run_distributed(paths: list[Path], outs: list[Path | None], cfg: FippConfig, start: tuple[float, float] | None,
