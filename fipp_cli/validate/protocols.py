@@ -607,6 +607,7 @@ def _loo_one(
         inside = (own_k > c0) & (own_k <= c1)
         pred[inside] = path[0, own_k[inside] - c0]
         q = path[0, c1 - c0 : c1 - c0 + 1]
+        del f, others  # before the next window's field is built: one window's frames at a time, not two
     e = _row_errors(pred, dense.pos[r0:r1], np.array([0, r1 - r0]))
     return float(e[0][0]), float(e[1][0]), float(e[2][0]), int(e[3][0])
 

@@ -131,6 +131,31 @@ def test_every_protocol_matches_the_dense_reference(seed: int, people: int, span
     _same(new, old)
 
 
+def test_a_lifespan_in_windows_holds_one_windows_field_at_a_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Memory flat in track length: the previous window's frames are let go before the next is built."""
+    import gc
+    import weakref
+
+    tracks = _coming_and_going(6, 6, 12.0)
+    extract = FippConfig().extract
+    field = compute_field(tracks, GRID, extract)
+    alive: list[weakref.ref[object]] = []
+    held: list[int] = []
+
+    def builder(sub: Tracks, times: np.ndarray) -> object:
+        gc.collect()
+        held.append(sum(r() is not None for r in alive))
+        f = compute_field(sub, GRID, extract, None, times)
+        alive.append(weakref.ref(f))
+        return f
+
+    monkeypatch.setattr(protocols, "LOO_CHUNK_MB", 0.3)  # 37 frames of 1792 cells: lifespans in windows
+    res = protocols.run_validation(tracks, field, FippConfig().validate, builder, ("reconstruction", "loo"),
+                                   extract=extract)
+    assert res.loo is not None and len(held) > 2 * res.loo.tracks  # several windows per lifespan
+    assert max(held) == 0
+
+
 def test_two_workers_give_the_same_rows() -> None:
     tracks = _coming_and_going(4, 10, 9.0)
     base = FippConfig()
