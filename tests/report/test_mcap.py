@@ -7,6 +7,7 @@ import json
 from collections import Counter, defaultdict
 
 import numpy as np
+import pytest
 from mcap.reader import make_reader
 
 from fipp_cli.flow.field import FlowField
@@ -137,7 +138,7 @@ def test_predicted_paths_are_the_validate_stages_and_equal_a_fresh_reconstructio
         np.testing.assert_allclose(pts, p[np.isfinite(p).all(axis=1)], rtol=0, atol=1e-9)
 
 
-def test_message_json_gives_json_dumps_bytes_for_grids_and_everything_else() -> None:
+def test_message_json_gives_json_dumps_values_and_refuses_nan() -> None:
     from fipp_cli.flow.grid import Grid
     from fipp_cli.report.foxglove import grid_message, message_json
 
@@ -146,5 +147,13 @@ def test_message_json_gives_json_dumps_bytes_for_grids_and_everything_else() -> 
     u = rng.normal(size=(60, 80)).astype(np.float32)
     grid = grid_message(g, 123_456_789, "map", {"u": u, "v": -u})
     assert len(grid["data"]) > 4096
+    # a grid's base64 and ordinary numbers: json.dumps's very bytes
     for msg in (grid, {"a": [1.5, "x/y"], "data": "short"}, {"entities": [], "deletions": []}):
         assert message_json(msg) == json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
+    # exponents, escapes, text that is not ASCII, a null: the same values (1e-05 is written 0.00001)
+    other = {"x": [1e-05, 2.5e-17, 1.0e21, -0.0, 0.1 + 0.2, 2**63 - 1], "t": "a \"quoted\" \\ path\n",
+             "frame_id": "Bahnhofshalle Zürich", "v": [None, 1]}
+    back = json.loads(message_json(other))
+    assert back == other and str(back["x"][3]) == "-0.0"
+    with pytest.raises(ValueError, match="not JSON compliant"):  # a NaN is refused, not written as null
+        message_json({"x": float("nan")})
