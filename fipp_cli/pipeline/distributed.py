@@ -111,7 +111,6 @@ def client_for(workers: int, scheduler: str | None) -> Iterator[Any]:
             yield client
 
 
-
 def run_distributed(paths: list[Path], outs: list[Path | None], cfg: FippConfig, start: tuple[float, float] | None,
                     goal: tuple[float, float] | None, t: float | None, fmt: str | None, workers: int,
                     scheduler: str | None, on_progress: Progress | None = None) -> list[RunResult | FippError]:
