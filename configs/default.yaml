@@ -163,6 +163,7 @@ validate:
   forecast_stride_s: 4.0      # s between forecast origins t0
   forecast_history_s: 0.0     # s: 0 = forecast through the field frame at t0; > 0 = through the mean of the frames in [t0 - this, t0]
   velocity_window_s: 0.4      # s: current velocity = backward difference of positions over this window (no future data)
+  forecast_positions: filtered  # filtered = forecasts start from and build their field of the causal positions ingest keeps (x_filtered, y_filtered: the forward filter alone); smoothed = the smoothed x, y, which use later rows
   blend_tau_s: 2.0            # s: blended predictor weighs the own velocity by exp(-lead/blend_tau_s), the flow by the rest
   loo_max_tracks: 0           # leave-one-out on at most this many tracks, evenly spread over the ids; 0 = every track
   figure_tracks: 40           # tracks drawn in the paths figure

@@ -17,6 +17,9 @@ from numpy.typing import ArrayLike
 from .errors import BadInputError
 
 TRACK_COLUMNS: tuple[str, ...] = ("t", "frame", "id", "x", "y", "vx", "vy")
+#: cleaned recorded tracks' causal positions: the forward Kalman filter alone, each row from the rows up
+#: to it (the smoother's ``x, y`` use later rows too); what a forecast from a time may have seen
+FILTERED_COLUMNS: tuple[str, ...] = ("x_filtered", "y_filtered")
 #: the values ingest read before cleaning recorded tracks (``ingest/smooth.py``), kept beside them in tracks.parquet
 RAW_COLUMNS: tuple[str, ...] = ("x_raw", "y_raw", "id_raw", "rejected")
 #: message: the tracker's own (causal); table: the table's columns; finite_difference: from positions;

@@ -18,7 +18,12 @@ faster than a person walks (12 m/s); jumps of 7-10 m/s pass it. Here, per track 
    curve between the smoothed states around them (the smoother's mean for this model), or the
    constant-velocity extrapolation at a part's end.
 
-The table keeps the raw values beside the cleaned ones: ``x_raw, y_raw, id_raw`` and ``rejected``.
+The table keeps the raw values beside the cleaned ones: ``x_raw, y_raw, id_raw`` and ``rejected``;
+and the causal positions ``x_filtered, y_filtered``: the forward filter of step 3 alone on kept rows
+(each from the rows up to it), constant velocity from the part's last kept row on rejected ones (the
+raw position where the part has none before). The smoother's positions use later rows, so a forecast
+from a time reads these (``fipp_cli/validate/protocols.py``); what stays non-causal in them is the
+outlier test of step 1, which looks at most ``max_outlier_rows`` + 1 rows ahead.
 Velocities: from finite differences (``finite_difference``) they are re-derived from the cleaned
 positions; given by the message or table they are kept on every kept row (the tracker's own, causal
 where it was) and taken from the smoothed curve on rejected rows. ``detector`` tracks (fipp's own,
@@ -34,7 +39,7 @@ import numpy as np
 import pandas as pd
 
 from ..config.ingest import TrackSmoothingConfig
-from ..tracks import RAW_COLUMNS, TRACK_COLUMNS, Tracks, finite_difference_velocities
+from ..tracks import FILTERED_COLUMNS, RAW_COLUMNS, TRACK_COLUMNS, Tracks, finite_difference_velocities
 
 #: the extra columns of a cleaned track table (beside ``TRACK_COLUMNS``)
 
@@ -70,24 +75,26 @@ def smooth_tracks(tracks: Tracks, cfg: TrackSmoothingConfig = DEFAULT_SMOOTHING)
     seg_kept = np.cumsum(starts) - 1
     seg = _segment_of_every_row(kept, seg_kept, track_of)
 
-    if cfg.smooth:
-        states = rts_smooth(t[k_idx], xy[k_idx], seg_kept, cfg.meas_sigma_m, cfg.accel_sigma_mps2,
-                            cfg.init_speed_sigma_mps)
-    else:
-        states = np.c_[xy[k_idx], _segment_differences(t[k_idx], xy[k_idx], seg_kept)]
+    smoothed, filtered = rts_smooth(t[k_idx], xy[k_idx], seg_kept, cfg.meas_sigma_m, cfg.accel_sigma_mps2,
+                                    cfg.init_speed_sigma_mps)
+    states = smoothed if cfg.smooth else np.c_[xy[k_idx], _segment_differences(t[k_idx], xy[k_idx], seg_kept)]
     out_xy = np.empty((n, 2))
     out_v = np.empty((n, 2))
     out_xy[k_idx] = states[:, :2]
     out_v[k_idx] = states[:, 2:]
+    causal = np.empty((n, 2))
+    causal[k_idx] = filtered[:, :2]
     if rejected.any():
         p, v = _fill(t, kept, seg, k_idx, states)
         out_xy[rejected], out_v[rejected] = p, v
+        causal[rejected] = _hold(t, kept, seg, k_idx, filtered, xy)
 
     # ids: a track's first part keeps its id, later parts count up from above the largest id
     seg_first_row = np.r_[True, seg[1:] != seg[:-1]]
     new_ids = _part_ids(ids, first, seg_first_row)
 
-    table = pd.DataFrame({"t": t, "id": new_ids, "x": out_xy[:, 0], "y": out_xy[:, 1]})
+    table = pd.DataFrame({"t": t, "id": new_ids, "x": out_xy[:, 0], "y": out_xy[:, 1],
+                          FILTERED_COLUMNS[0]: causal[:, 0], FILTERED_COLUMNS[1]: causal[:, 1]})
     if tracks.velocity_source == "finite_difference":
         fd = finite_difference_velocities(table)  # per (new) id, in time order whatever the row order
         table["vx"], table["vy"] = fd[:, 0], fd[:, 1]
@@ -99,7 +106,7 @@ def smooth_tracks(tracks: Tracks, cfg: TrackSmoothingConfig = DEFAULT_SMOOTHING)
     table["x_raw"], table["y_raw"], table["id_raw"], table["rejected"] = xy[:, 0], xy[:, 1], ids, rejected
     table = table.sort_values(["t", "id"], kind="stable").reset_index(drop=True)
     table["frame"] = np.unique(table["t"].to_numpy(), return_inverse=True)[1].astype(np.int64)
-    table = table[[*TRACK_COLUMNS, *RAW_COLUMNS]]
+    table = table[[*TRACK_COLUMNS, *FILTERED_COLUMNS, *RAW_COLUMNS]]
 
     shift = np.hypot(out_xy[:, 0] - xy[:, 0], out_xy[:, 1] - xy[:, 1])
     touched = np.zeros(int(track_of[-1]) + 1, bool)
@@ -119,6 +126,7 @@ def smooth_tracks(tracks: Tracks, cfg: TrackSmoothingConfig = DEFAULT_SMOOTHING)
         "rejected_shift_max_m": float(shift[rejected].max()) if rejected.any() else 0.0,
         "velocities": velocities,
         "raw_columns": list(RAW_COLUMNS),
+        "filtered_columns": list(FILTERED_COLUMNS),
         "settings": settings,
     }
     return replace(tracks, table=table), summary
@@ -195,6 +203,22 @@ def _fill(t: np.ndarray, kept: np.ndarray, seg: np.ndarray, k_idx: np.ndarray,
     return p, v
 
 
+def _hold(t: np.ndarray, kept: np.ndarray, seg: np.ndarray, k_idx: np.ndarray, filtered: np.ndarray,
+          raw: np.ndarray) -> np.ndarray:
+    """Causal positions of the rejected rows: the filtered state of the last kept row before them in
+    their part moved at its velocity; their raw position where the part has no kept row before."""
+    n = len(t)
+    full = np.zeros((n, 4))
+    full[k_idx] = filtered
+    rej = np.flatnonzero(~kept)
+    prev = np.maximum.accumulate(np.where(kept, np.arange(n), -1))[rej]
+    has_prev = (prev >= 0) & (seg[np.maximum(prev, 0)] == seg[rej])
+    prev = np.maximum(prev, 0)
+    ahead = full[prev, :2] + full[prev, 2:] * (t[rej] - t[prev])[:, None]
+    out: np.ndarray = np.where(has_prev[:, None], ahead, raw[rej])
+    return out
+
+
 def _part_ids(ids: np.ndarray, first: np.ndarray, part_start: np.ndarray) -> np.ndarray:
     """Ids of the parts (rows sorted by id, then t): a track's first part keeps its id, every later
     part gets the next id above the largest one, in order."""
@@ -205,15 +229,16 @@ def _part_ids(ids: np.ndarray, first: np.ndarray, part_start: np.ndarray) -> np.
 
 
 def rts_smooth(t: np.ndarray, z: np.ndarray, seg: np.ndarray, meas_sigma_m: float, accel_sigma_mps2: float,
-               init_speed_sigma_mps: float) -> np.ndarray:
-    """Smoothed states ``(x, y, vx, vy)`` per row of a constant-velocity Kalman filter + RTS smoother
-    run over each part (``seg``, rows grouped by part and in time order within it), all parts at once:
-    a Python loop over the step index, numpy over the parts. A part starts at its first position with
-    zero velocity (``init_speed_sigma_mps``)."""
+               init_speed_sigma_mps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothed and filtered states ``(x, y, vx, vy)`` per row of a constant-velocity Kalman filter +
+    RTS smoother run over each part (``seg``, rows grouped by part and in time order within it), all
+    parts at once: a Python loop over the step index, numpy over the parts. A part starts at its first
+    position with zero velocity (``init_speed_sigma_mps``). A filtered state depends on its part's rows
+    up to it only."""
     n = len(t)
     xs = np.zeros((n, 4))
     if n == 0:
-        return xs
+        return xs, xs.copy()
     start = np.r_[True, seg[1:] != seg[:-1]]
     first_row = np.flatnonzero(start)
     length = np.diff(np.r_[first_row, n])
@@ -246,7 +271,7 @@ def rts_smooth(t: np.ndarray, z: np.ndarray, seg: np.ndarray, meas_sigma_m: floa
         f = _transitions(t[r + 1] - t[r])
         c = pf[r] @ np.transpose(f, (0, 2, 1)) @ np.linalg.inv(pp[r + 1])
         xs[r] = xf[r] + np.einsum("aij,aj->ai", c, xs[r + 1] - xp[r + 1])
-    return xs
+    return xs, xf
 
 
 def _transitions(dt: np.ndarray) -> np.ndarray:

@@ -39,7 +39,7 @@ from ..config.validate import ValidateConfig
 from ..errors import BadInputError, FippError, UsageError
 from ..flow.between import ViewMask
 from ..flow.field import FlowField, bilinear_rows, frame_of
-from ..tracks import Tracks, finite_difference_velocities
+from ..tracks import FILTERED_COLUMNS, Tracks, finite_difference_velocities
 from .integrate import VelocityFn, field_velocity, integrate_paths, integrate_rows, known_sampler
 from .ragged import RaggedTracks, RowIndex
 
@@ -195,6 +195,7 @@ class ValidationResult:
     config: dict[str, Any] = field(default_factory=dict)
     forecast_origins: int = 0
     worst: tuple[dict[str, Any], ...] = ()
+    forecast_positions: str = ""  # what forecasts started from (``forecast_positions_used``)
 
     @property
     def passed(self) -> bool | None:
@@ -223,6 +224,7 @@ class ValidationResult:
             "loo_median_error_m": None if lo is None else lo.median_error_m,
             "loo_p90_error_m": None if lo is None else lo.p90_error_m,
             "forecast_origins": self.forecast_origins,
+            "forecast_positions": self.forecast_positions,
             "worst_tracks": [dict(w) for w in self.worst],
             "forecast": {_hkey(h): s.to_dict() for h, s in sorted(self.forecast.items())},
             "config": self.config,
@@ -662,6 +664,33 @@ def forecast_origins(dense: RaggedTracks | DenseTracks, cfg: ValidateConfig) -> 
     return np.unique(k)
 
 
+def forecast_positions_used(tracks: Tracks, cfg: ValidateConfig) -> str:
+    """Which positions a forecast starts from and builds its field of: ``filtered`` (the causal
+    ``x_filtered, y_filtered`` ingest keeps beside the smoothed ``x, y``), ``smoothed`` (chosen), or
+    ``x, y`` where the table has no filtered ones: tracks ingest did not clean (raw), fipp's own
+    (smoothed by its tracker) and sessions of earlier versions."""
+    if cfg.forecast_positions == "smoothed":
+        return "smoothed"
+    if not set(FILTERED_COLUMNS) <= set(tracks.table.columns):
+        return "x, y (the tracks hold no filtered positions)"
+    return "filtered"
+
+
+def forecast_view(tracks: Tracks, dense: RaggedTracks, cfg: ValidateConfig) -> tuple[Tracks, RaggedTracks]:
+    """The tracks a forecast from ``t0`` reads its past from, and their ragged positions (the rows
+    of ``dense``, in its order): with ``filtered`` positions, ``x, y`` replaced by them; the truth it
+    is scored against stays ``dense`` (the smoothed positions)."""
+    if forecast_positions_used(tracks, cfg) != "filtered":
+        return tracks, dense
+    table = tracks.table
+    seen = Tracks(table.assign(x=table[FILTERED_COLUMNS[0]].to_numpy(np.float64),
+                               y=table[FILTERED_COLUMNS[1]].to_numpy(np.float64)),
+                  tracks.frame_id, tracks.velocity_source)
+    seen_dense = RaggedTracks.of(seen)
+    assert np.array_equal(seen_dense.offsets, dense.offsets) and np.array_equal(seen_dense.k, dense.k)
+    return seen, seen_dense
+
+
 def observed_until(tracks: Tracks, t0: float) -> Tracks:
     """Rows with ``t <= t0``; velocities re-derived backward from those rows unless the
     tracker supplied them (``velocity_source == "message"``, causal by construction)."""
@@ -767,11 +796,12 @@ def forecast(
 ) -> tuple[pd.DataFrame, dict[float, HorizonSummary], pd.DataFrame]:
     """Flow, CVM and blended forecasts from each origin, all pedestrians of an origin at once;
     the origins on ``cfg.workers`` workers (each one's field from the rows that reach it:
-    ``extract``, the settings it is built with)."""
+    ``extract``, the settings it is built with). The past they read is ``forecast_view``'s."""
     period = _stamp_period(dense)
     horizons = sorted({float(h) for h in cfg.horizons_s})
     half_period = 0.5 * period + _EPS  # how far an FDE stamp may lie from t0 + horizon
     curve = _LeadCurve.empty(period, horizons[-1])
+    tracks, seen = forecast_view(tracks, dense, cfg)
     rows_of = _Rows.of(tracks, extract)
     frames: list[pd.DataFrame] = []
 
@@ -779,7 +809,7 @@ def forecast(
         window_stamp = _velocity_window_stamp(dense, origin, cfg)
         if window_stamp < 0:
             return None  # no stamp a velocity window back (and, as ever, no progress tick)
-        cases = _origin_cases(dense, origin, window_stamp, horizons, half_period)
+        cases = _origin_cases(dense, origin, window_stamp, horizons, half_period, seen)
         if cases is None:
             return None
         return cases, _predictor_errors(tracks, rows_of, dense.times, builder, cfg, cases, forecaster)
@@ -807,9 +837,12 @@ def _origin_cases(
     window_stamp: int,
     horizons: list[float],
     half_period: float,
+    seen: RaggedTracks | None = None,
 ) -> _OriginCases | None:
     """The pedestrians tracked at the origin, seen a velocity window before it and tracked
-    until at least the shortest horizon; None when there is none."""
+    until at least the shortest horizon; None when there is none. Their start and velocity are
+    ``seen``'s positions (``dense``'s rows; default ``dense``), their truth ``dense``'s."""
+    past = dense if seen is None else seen
     times = dense.times
     t0 = times[origin]
     at = dense.rows_at_stamp(origin)
@@ -819,15 +852,15 @@ def _origin_cases(
     chosen, at, previous = present[ok], at[ok], previous[ok]
     if not chosen.size:
         return None
-    before = dense.pos[dense.row_at(chosen, previous)]
-    velocity = (dense.pos[at] - before) / (t0 - times[previous])[:, None]
+    before = past.pos[dense.row_at(chosen, previous)]
+    velocity = (past.pos[at] - before) / (t0 - times[previous])[:, None]
     window_end = int(np.searchsorted(times, t0 + horizons[-1] + half_period, side="right")) - 1
     last_offset = np.minimum(dense.last[chosen], window_end) - origin
     return _OriginCases(
         origin=origin,
         t0=t0,
         tracks=chosen,
-        start=dense.pos[at],
+        start=past.pos[at],
         velocity=velocity,
         window_times=times[origin : window_end + 1],
         last_offset=last_offset,
@@ -1135,4 +1168,5 @@ def run_validation(
         config=dict(effective_config) if effective_config is not None else {"validate": dataclasses.asdict(cfg)},
         forecast_origins=int(len(origins)),
         worst=worst,
+        forecast_positions=forecast_positions_used(tracks, cfg) if "forecast" in chosen else "",
     )

@@ -163,9 +163,10 @@ def test_session_metadata_and_reingest_replaces(tmp_path: Path) -> None:
     assert info["config"] == CFG.to_dict()
     assert info["fipp_version"]
     on_disk = pd.read_parquet(tmp_path / "s" / "tracks.parquet")
-    # recorded tracks are cleaned by default (ingest.recorded_tracks: smoothed): the values read stay beside them
-    assert list(on_disk.columns) == ["t", "frame", "track_id", "x", "y", "vx", "vy", "x_raw", "y_raw", "id_raw",
-                                     "rejected"]
+    # recorded tracks are cleaned by default (ingest.recorded_tracks: smoothed): the values read stay beside
+    # them, and so do the causal (filtered) positions forecasts start from
+    assert list(on_disk.columns) == ["t", "frame", "track_id", "x", "y", "vx", "vy", "x_filtered", "y_filtered",
+                                     "x_raw", "y_raw", "id_raw", "rejected"]
     assert info["smoothing"]["applied"] is True and info["smoothing"]["rejected_rows"] == 0
     # a table ingested over a cloud session drops the stale visibility
     tbl = tmp_path / "t.csv"

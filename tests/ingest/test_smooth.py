@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from fipp_cli.ingest.smooth import RAW_COLUMNS, TrackSmoothingConfig, rts_smooth, smooth_tracks
-from fipp_cli.tracks import TRACK_COLUMNS, Tracks, make_table
+from fipp_cli.tracks import FILTERED_COLUMNS, TRACK_COLUMNS, Tracks, make_table
 
 DT = 0.4  # s, the ETH/UCY frame period
 #: m: the cleaned position of a one-frame jump lies this close to where the person walked (a straight
@@ -21,6 +21,9 @@ JUMP_TOL_M = 0.05
 #: at the last row, which only the past smooths)
 CLEAN_TOL_M = 0.06
 CLEAN_TRUTH_TOL_M = 0.05
+#: m: the forward filter alone (no later rows) stays this close to that line after 5 rows (four noise
+#: sigmas: it averages fewer rows than the smoother)
+FILTER_TOL_M = 0.08
 
 
 def _walk(tid: int, n: int, start: tuple[float, float], vel: tuple[float, float], t0: float = 0.0,
@@ -96,7 +99,7 @@ def test_id_swap_splits_the_track_and_keeps_raw_values() -> None:
     raw = _tracks(a, tail, other)
     cleaned, summary = smooth_tracks(raw)
     table = cleaned.table
-    assert list(table.columns) == [*TRACK_COLUMNS, *RAW_COLUMNS]
+    assert list(table.columns) == [*TRACK_COLUMNS, *FILTERED_COLUMNS, *RAW_COLUMNS]
     assert sorted(np.unique(table["id"]).tolist()) == [5, 9, 10]  # the tail is a new track above the largest id
     assert (table.loc[table["id"] == 10, "id_raw"] == 5).all()
     assert (table.loc[table["id"] == 10, "t"] >= 20 * DT - 1e-9).all()
@@ -137,8 +140,8 @@ def test_detector_tracks_pass_unchanged() -> None:
     assert same is det and summary["applied"] is False
 
 
-def _rts_reference(t: np.ndarray, z: np.ndarray, r: float, q: float, v0: float) -> np.ndarray:
-    """One track, one step at a time: the textbook filter and smoother."""
+def _rts_reference(t: np.ndarray, z: np.ndarray, r: float, q: float, v0: float) -> tuple[np.ndarray, np.ndarray]:
+    """One track, one step at a time: the textbook smoother's and filter's states."""
     n = len(t)
     xf, pf, xp, pp = np.zeros((n, 4)), np.zeros((n, 4, 4)), np.zeros((n, 4)), np.zeros((n, 4, 4))
     h = np.eye(2, 4)
@@ -163,7 +166,7 @@ def _rts_reference(t: np.ndarray, z: np.ndarray, r: float, q: float, v0: float) 
         f[0, 2] = f[1, 3] = dt
         c = pf[k] @ f.T @ np.linalg.inv(pp[k + 1])
         xs[k] = xf[k] + c @ (xs[k + 1] - xp[k + 1])
-    return xs
+    return xs, xf
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -177,9 +180,37 @@ def test_vectorised_smoother_equals_per_track_reference(seed: int) -> None:
         ts.append(t)
         zs.append(z)
     seg, t, z = np.concatenate(parts), np.concatenate(ts), np.concatenate(zs)
-    got = rts_smooth(t, z, seg, 0.05, 2.0, 2.0)
-    want = np.concatenate([_rts_reference(ti, zi, 0.05, 2.0, 2.0) for ti, zi in zip(ts, zs, strict=True)])
-    assert np.abs(got - want).max() < 1e-9
+    got, got_filtered = rts_smooth(t, z, seg, 0.05, 2.0, 2.0)
+    ref = [_rts_reference(ti, zi, 0.05, 2.0, 2.0) for ti, zi in zip(ts, zs, strict=True)]
+    assert np.abs(got - np.concatenate([r[0] for r in ref])).max() < 1e-9
+    assert np.abs(got_filtered - np.concatenate([r[1] for r in ref])).max() < 1e-9
+
+
+@pytest.mark.parametrize("smooth", [True, False])
+def test_filtered_positions_do_not_see_later_rows(smooth: bool) -> None:
+    """A forecast from a time may use x_filtered, y_filtered: a row's value does not change when the
+    track's rows more than max_outlier_rows + 1 after it change (the smoothed x, y do)."""
+    walk = _walk(3, 40, (0.0, 0.0), (1.0, 0.2), noise=0.02, seed=4)
+    walk.loc[10, "x"] += 9.0 * DT  # a rejected one-row jump before the cut
+    other = walk.copy()
+    cut = 25
+    other.loc[cut:, "y"] += np.linspace(0.5, 3.0, len(other) - cut)  # a turn after the cut
+    cfg = TrackSmoothingConfig(smooth=smooth)
+    a, _ = smooth_tracks(_tracks(walk), cfg)
+    b, _ = smooth_tracks(_tracks(other), cfg)
+    ta, tb = _track(a.table, 3), _track(b.table, 3)
+    before = slice(0, cut - cfg.max_outlier_rows - 1)
+    assert bool(ta.loc[10, "rejected"])
+    np.testing.assert_array_equal(ta[["x_filtered", "y_filtered"]].to_numpy()[before],
+                                  tb[["x_filtered", "y_filtered"]].to_numpy()[before])
+    if smooth:  # the smoother does see them (a little, this far back)
+        assert np.abs(ta["y"].to_numpy()[before] - tb["y"].to_numpy()[before]).max() > 1e-5
+    # the filter follows the walk on kept rows, and the rejected row is where the walk went
+    line = ta["t"].to_numpy() * 0.2
+    kept = np.flatnonzero(~ta["rejected"].to_numpy())
+    kept = kept[(kept >= 5) & (kept < cut)]
+    assert np.abs(ta["y_filtered"].to_numpy()[kept] - line[kept]).max() < FILTER_TOL_M
+    assert np.hypot(ta.loc[10, "x_filtered"] - ta.loc[10, "t"], ta.loc[10, "y_filtered"] - line[10]) < 2 * FILTER_TOL_M
 
 
 def test_settings_are_checked() -> None:

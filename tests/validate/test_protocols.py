@@ -181,3 +181,58 @@ def test_result_summary_has_the_documented_keys(tracks: Tracks) -> None:
         for k in ("flow_ade_m", "cvm_ade_m", "flow_fde_m", "cvm_fde_m", "blend_ade_m", "cases"):
             assert k in h
     assert set(r.rows["protocol"]) == {"reconstruction", "loo", "forecast"}
+
+
+def _cleaned_walkers(turn_after_s: float | None) -> Tracks:
+    """Two noisy walkers east, cleaned as ingest cleans recorded tracks; optionally turning north
+    after ``turn_after_s``."""
+    from fipp_cli.ingest.smooth import smooth_tracks
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 12.01, 0.4)
+    ts, ids, xs, ys = [], [], [], []
+    for pid, y0 in ((1, 0.0), (2, 1.5)):
+        y = y0 + (0.0 if turn_after_s is None else np.where(t > turn_after_s, t - turn_after_s, 0.0))
+        ts.append(t)
+        ids.append(np.full(len(t), pid))
+        xs.append(t + rng.normal(0, 0.03, len(t)))
+        ys.append(y + rng.normal(0, 0.03, len(t)))
+    table, src = make_table(np.concatenate(ts), np.concatenate(ids), np.concatenate(xs), np.concatenate(ys))
+    cleaned, _ = smooth_tracks(Tracks(table, "world", src))
+    return cleaned
+
+
+@pytest.mark.parametrize("positions", ["filtered", "smoothed"])
+def test_forecasts_from_cleaned_tracks_start_from_the_past_only_with_filtered_positions(positions: str) -> None:
+    """A turn after t = 8 s must not move where a forecast from t <= 6.4 s starts (the smoother's
+    positions there do see it; the outlier test looks at most 3 rows, 1.2 s, ahead)."""
+    from fipp_cli.validate.protocols import RaggedTracks, _origin_cases, _velocity_window_stamp, forecast_view
+
+    cfg = dataclasses.replace(CFG, forecast_positions=positions)  # type: ignore[arg-type]
+    starts = []
+    for turn in (None, 8.0):
+        tracks = _cleaned_walkers(turn)
+        dense = RaggedTracks.of(tracks)
+        seen_tracks, seen = forecast_view(tracks, dense, cfg)
+        origin = int(np.searchsorted(dense.times, 6.4 - 1e-9))
+        cases = _origin_cases(dense, origin, _velocity_window_stamp(dense, origin, cfg), [2.0, 4.0], 0.2 + 1e-9,
+                              seen)
+        assert cases is not None and cases.tracks.size == 2
+        past = seen_tracks.table[seen_tracks.table["t"] <= 6.4 + 1e-9]
+        starts.append((cases.start, cases.velocity, past[["x", "y"]].to_numpy()))
+        r = run_validation(tracks, uniform_field(1.0, 0.0, tracks.times), cfg,
+                           lambda s, t: uniform_field(1.0, 0.0, t), ("forecast",))
+        assert r.summary()["forecast_positions"] == positions
+    (s0, v0, p0), (s1, v1, p1) = starts
+    if positions == "filtered":
+        np.testing.assert_array_equal(s0, s1)
+        np.testing.assert_array_equal(v0, v1)
+        np.testing.assert_array_equal(p0, p1)  # the field's rows too
+    else:
+        assert np.abs(p0 - p1).max() > 1e-6  # the smoother's past moves with the future
+
+
+def test_tracks_without_filtered_positions_forecast_from_their_x_y(tracks: Tracks) -> None:
+    r = run_validation(tracks, uniform_field(1.0, 0.5, tracks.times), CFG,
+                       lambda s, t: uniform_field(1.0, 0.5, t), ("forecast",))
+    assert r.summary()["forecast_positions"] == "x, y (the tracks hold no filtered positions)"
