@@ -108,13 +108,23 @@ def smooth_tracks(tracks: Tracks, cfg: TrackSmoothingConfig = DEFAULT_SMOOTHING)
     table["frame"] = np.unique(table["t"].to_numpy(), return_inverse=True)[1].astype(np.int64)
     table = table[[*TRACK_COLUMNS, *FILTERED_COLUMNS, *RAW_COLUMNS]]
 
+    summary = _summary(xy, out_xy, track_of, kept, k_idx, k_jump, new_ids, cfg)
+    summary.update(velocities=velocities, raw_columns=list(RAW_COLUMNS), filtered_columns=list(FILTERED_COLUMNS),
+                   settings=settings)
+    return replace(tracks, table=table), summary
+
+
+def _summary(xy: np.ndarray, out_xy: np.ndarray, track_of: np.ndarray, kept: np.ndarray, k_idx: np.ndarray,
+             k_jump: np.ndarray, new_ids: np.ndarray, cfg: TrackSmoothingConfig) -> dict[str, Any]:
+    """The counts and shifts of a cleaning, for ``session.json``."""
+    rejected = ~kept
     shift = np.hypot(out_xy[:, 0] - xy[:, 0], out_xy[:, 1] - xy[:, 1])
     touched = np.zeros(int(track_of[-1]) + 1, bool)
     touched[track_of[rejected]] = True
     touched[track_of[k_idx[k_jump]]] = True
-    summary: dict[str, Any] = {
+    return {
         "applied": True,
-        "rows": n,
+        "rows": len(xy),
         "tracks_in": int(track_of[-1]) + 1,
         "tracks_out": int(len(np.unique(new_ids))),
         "rejected_rows": int(rejected.sum()),
@@ -124,12 +134,7 @@ def smooth_tracks(tracks: Tracks, cfg: TrackSmoothingConfig = DEFAULT_SMOOTHING)
         "kept_shift_mean_m": float(shift[kept].mean()),
         "kept_shift_max_m": float(shift[kept].max()),
         "rejected_shift_max_m": float(shift[rejected].max()) if rejected.any() else 0.0,
-        "velocities": velocities,
-        "raw_columns": list(RAW_COLUMNS),
-        "filtered_columns": list(FILTERED_COLUMNS),
-        "settings": settings,
     }
-    return replace(tracks, table=table), summary
 
 
 def _fast_steps(t: np.ndarray, xy: np.ndarray, max_mps: float) -> np.ndarray:
