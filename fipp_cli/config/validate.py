@@ -26,7 +26,7 @@ class ValidateConfig:
     velocity_window_s: float = 0.4
     # filtered: what a forecast from t0 starts from and builds its field of are the causal positions ingest
     # stores beside the smoothed ones (x_filtered, y_filtered); smoothed: the smoothed x, y (they use rows
-    # after t0). Where a session has no filtered positions (fipp's own tracks, older sessions) it is smoothed.
+    # after t0). Tracks without filtered positions (raw ingest, fipp's own, older sessions) are read as x, y.
     forecast_positions: Literal["filtered", "smoothed"] = "filtered"
     blend_tau_s: float = 2.0
     loo_max_tracks: int = 0

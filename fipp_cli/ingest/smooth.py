@@ -41,9 +41,6 @@ import pandas as pd
 from ..config.ingest import TrackSmoothingConfig
 from ..tracks import FILTERED_COLUMNS, RAW_COLUMNS, TRACK_COLUMNS, Tracks, finite_difference_velocities
 
-#: the extra columns of a cleaned track table (beside ``TRACK_COLUMNS``)
-
-
 DEFAULT_SMOOTHING = TrackSmoothingConfig()
 
 
