@@ -549,9 +549,13 @@ def message_json(msg: dict[str, Any]) -> bytes:
     writes a NaN as null: a message holding a null is encoded again by ``json``, which refuses a
     NaN (fipp's messages hold neither)."""
     out: bytes = orjson.dumps(msg)
-    if b"null" in out:
+    if any(null in out for null in _NULLS):
         return json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
     return out
+
+
+#: a null as a JSON value (after a key, first in or later in an array); a bare "null" may be letters of base64
+_NULLS = (b":null", b"[null", b",null")
 
 
 def write_mcap(

@@ -42,6 +42,7 @@ class ValidateRequest:
         digest = file_hash(cliff) if cliff is not None and Path(cliff).is_file() else None
         return cls(tuple(protocols), cliff, digest, figures)
 
+
 #: the key of this run's reconstruction paths in ``StageContext.shared`` (``protocols.PathSet``)
 PATHS = "validation_paths"
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fipp_cli.plan.smooth import _Field, shortcut
+from fipp_cli.plan.costs import flow_penalty
+from fipp_cli.plan.smooth import _Field, _penalty, shortcut
 
 RES = 0.25
 PRM = np.array([2.0, 1.0, 1.5])  # flow weight, reference speed, saturation
@@ -87,3 +88,15 @@ def test_a_shortcut_against_the_flow_or_past_a_person_is_not_taken() -> None:
     social[band] = 5.0  # people on the line: the same detour, for the social cost
     around = shortcut(pts, free, flowless, flowless, social, PRM, (0.0, 0.0), RES)
     assert len(around) > 2 and _inside(around, band) < 0.5 * _inside(line, band)
+
+
+def test_the_array_penalty_is_the_planners_flow_penalty() -> None:
+    """The shortcut's cost must be the grid planner's, or it would take shortcuts the planner avoids."""
+    rng = np.random.default_rng(7)
+    fx, fy = rng.normal(0, 1.2, 200), rng.normal(0, 1.2, 200)
+    fx[:5] = fy[:5] = 0.0  # no flow
+    a = rng.uniform(-np.pi, np.pi, 200)
+    ux, uy = np.cos(a), np.sin(a)
+    got = _penalty(fx, fy, ux, uy, 1.0, 2.0)
+    want = np.array([flow_penalty(*args, 1.0, 2.0) for args in zip(fx, fy, ux, uy, strict=True)])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)

@@ -155,5 +155,10 @@ def test_message_json_gives_json_dumps_values_and_refuses_nan() -> None:
              "frame_id": "Bahnhofshalle Zürich", "v": [None, 1]}
     back = json.loads(message_json(other))
     assert back == other and str(back["x"][3]) == "-0.0"
+    letters = {"data": "QUJDnullRA==", "x": [1.0]}  # "null" inside a string is no null: orjson's bytes
+    assert message_json(letters) == json.dumps(letters, separators=(",", ":")).encode()
+    for nan in ({"x": float("nan")}, {"x": [float("nan")]}, {"x": [1.0, float("nan")]}):
+        with pytest.raises(ValueError, match="not JSON compliant"):  # refused, not written as null
+            message_json(nan)
     with pytest.raises(ValueError, match="not JSON compliant"):  # a NaN is refused, not written as null
         message_json({"x": float("nan")})
